@@ -1,0 +1,191 @@
+//! The commands behind the command line: render a scene to EXR and PNG,
+//! list devices.
+
+use crate::gpu::{Gpu, GpuOptions};
+use crate::image::{write_exr, write_png};
+use crate::render::gpu_scene::GpuScene;
+use crate::render::{path, RenderSettings};
+use crate::scene::{load, Scene};
+use anyhow::{bail, Result};
+use glam::Vec3;
+use std::path::{Path, PathBuf};
+
+/// Everything `pipecast render` takes.
+#[derive(Clone, Debug)]
+pub struct RenderJob {
+    /// None renders the built-in Cornell box.
+    pub scene: Option<PathBuf>,
+    pub camera: Option<usize>,
+    pub spp: u32,
+    pub depth: u32,
+    pub width: Option<u32>,
+    pub height: Option<u32>,
+    pub seed: u32,
+    pub background: Vec3,
+    pub russian_roulette: Option<u32>,
+    pub batch: Option<u32>,
+    pub exr: PathBuf,
+    /// None: the EXR's path with a .png extension.
+    pub png: Option<PathBuf>,
+    pub no_png: bool,
+    pub exposure: f32,
+    pub device: Option<String>,
+    pub quiet: bool,
+}
+
+impl Default for RenderJob {
+    fn default() -> Self {
+        RenderJob {
+            scene: None,
+            camera: None,
+            spp: 64,
+            depth: 8,
+            width: None,
+            height: None,
+            seed: 0,
+            background: Vec3::ZERO,
+            russian_roulette: None,
+            batch: None,
+            exr: PathBuf::from("render.exr"),
+            png: None,
+            no_png: false,
+            exposure: 0.0,
+            device: None,
+            quiet: false,
+        }
+    }
+}
+
+/// `PIPECAST_VALIDATION=1` turns on the Khronos validation layer.
+pub fn validation_requested() -> bool {
+    std::env::var("PIPECAST_VALIDATION").is_ok_and(|v| !v.is_empty() && v != "0")
+}
+
+pub fn load_scene(path: Option<&Path>, camera: Option<usize>) -> Result<Scene> {
+    match path {
+        Some(p) => load::load_file(p, camera),
+        None => load::load_slice(crate::DEFAULT_SCENE, crate::DEFAULT_SCENE_NAME, None, camera),
+    }
+}
+
+fn check_output(path: &Path, ext: &str, flag: &str) -> Result<()> {
+    if path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()) != Some(ext.into()) {
+        bail!("{flag} {}: the file name must end in .{ext}", path.display());
+    }
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        if !dir.is_dir() {
+            bail!("{flag} {}: the folder {} does not exist", path.display(), dir.display());
+        }
+    }
+    Ok(())
+}
+
+/// Renders `job`, writes its files, and returns the summary line.
+pub fn render(job: &RenderJob) -> Result<String> {
+    check_output(&job.exr, "exr", "-o")?;
+    let png = if job.no_png { None } else { Some(job.png.clone().unwrap_or_else(|| job.exr.with_extension("png"))) };
+    if let Some(p) = &png {
+        check_output(p, "png", "--png")?;
+    }
+    if !job.exposure.is_finite() {
+        bail!("--exposure must be a finite number of stops");
+    }
+    let scene = load_scene(job.scene.as_deref(), job.camera)?;
+    for w in &scene.warnings {
+        eprintln!("pipecast: warning: {w}");
+    }
+    let (width, height) = RenderSettings::resolve_size(&scene, job.width, job.height);
+    let settings = RenderSettings {
+        width,
+        height,
+        spp: job.spp,
+        depth: job.depth,
+        seed: job.seed,
+        background: job.background,
+        russian_roulette: job.russian_roulette,
+        batch: job.batch,
+    };
+    settings.validate()?;
+    let gpu = Gpu::new(&GpuOptions { device: job.device.clone(), validation: validation_requested() })?;
+    let gpu_scene = GpuScene::upload(&gpu, &scene)?;
+    if !job.quiet {
+        eprintln!(
+            "pipecast: {} triangles, BVH of {} nodes (depth {}) built in {:.3} s; device {}",
+            gpu_scene.triangles, gpu_scene.bvh_nodes, gpu_scene.bvh_depth, gpu_scene.bvh_seconds, gpu.info.name
+        );
+    }
+    let bar = if job.quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(settings.spp as u64) };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} spp  {msg}  ETA {eta}")
+            .expect("static template"),
+    );
+    let t0 = std::time::Instant::now();
+    let (image, stats) = path::render(&gpu, &gpu_scene, &scene.camera, &settings, |done, rays| {
+        bar.set_position(done as u64);
+        bar.set_message(format!("{:.1} Mrays/s", rays as f64 / t0.elapsed().as_secs_f64().max(1e-9) / 1e6));
+    })?;
+    bar.finish_and_clear();
+    if gpu.validation_errors() > 0 {
+        bail!("Vulkan validation reported {} error(s); no output written", gpu.validation_errors());
+    }
+    if stats.nonfinite > 0 {
+        eprintln!("pipecast: warning: {} non-finite sample(s) were dropped", stats.nonfinite);
+    }
+    let scene_name = job.scene.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| crate::DEFAULT_SCENE_NAME.into());
+    let metadata = vec![
+        ("method".to_string(), "path".to_string()),
+        ("scene".into(), scene_name),
+        ("spp".into(), settings.spp.to_string()),
+        ("depth".into(), settings.depth.to_string()),
+        ("seed".into(), settings.seed.to_string()),
+        ("russian_roulette".into(), settings.russian_roulette.map_or("off".into(), |d| format!("from segment {d}"))),
+        ("background".into(), format!("{},{},{}", job.background.x, job.background.y, job.background.z)),
+        ("render_seconds".into(), format!("{:.6}", stats.seconds)),
+        ("gpu_seconds".into(), format!("{:.6}", stats.gpu_seconds)),
+        ("rays".into(), stats.rays.to_string()),
+        ("nonfinite_samples".into(), stats.nonfinite.to_string()),
+        ("device".into(), format!("{} ({})", gpu.info.name, gpu.info.driver)),
+        ("version".into(), env!("CARGO_PKG_VERSION").into()),
+    ];
+    write_exr(&job.exr, &image, &metadata)?;
+    let mut outputs = job.exr.display().to_string();
+    if let Some(p) = &png {
+        write_png(p, &image, job.exposure)?;
+        outputs += &format!(", {}", p.display());
+    }
+    Ok(format!(
+        "pipecast: {}x{}, {} spp, depth {} in {:.2} s ({:.4} s/spp, {:.1} Mrays/s, GPU {:.2} s) -> {}",
+        width,
+        height,
+        settings.spp,
+        settings.depth,
+        stats.seconds,
+        stats.seconds / settings.spp as f64,
+        stats.rays as f64 / stats.seconds / 1e6,
+        stats.gpu_seconds,
+        outputs
+    ))
+}
+
+/// `pipecast devices`: one block per Vulkan device.
+pub fn devices() -> Result<String> {
+    let mut out = String::new();
+    for d in crate::gpu::list_devices()? {
+        out += &format!(
+            "{}: {} ({})\n  driver: {}\n  Vulkan {}; maxStorageBufferRange {} MiB; maxMemoryAllocationSize {} MiB; device-local heap {} MiB; timestamps {}\n",
+            d.index,
+            d.name,
+            d.kind,
+            d.driver,
+            d.api,
+            d.max_storage_buffer_range >> 20,
+            d.max_allocation >> 20,
+            d.device_local_heap >> 20,
+            if d.timestamps { "yes" } else { "no" }
+        );
+    }
+    if out.is_empty() {
+        bail!("no Vulkan devices found (install mesa-vulkan-drivers for lavapipe)");
+    }
+    Ok(out)
+}

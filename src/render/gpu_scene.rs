@@ -1,0 +1,129 @@
+//! A scene's GPU buffers (bindings 0..4 of `shaders/lib/scene.wgsl`): the
+//! triangles in BVH order, their shading data, nodes, materials, emitters.
+
+use crate::gpu::{Buffer, Gpu};
+use crate::scene::bvh::Bvh;
+use crate::scene::Scene;
+use anyhow::Result;
+use bytemuck::{Pod, Zeroable};
+use glam::Vec3;
+use std::time::Instant;
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct GpuMaterial {
+    base_color: [f32; 4],
+    emission: [f32; 4],
+    lobes: [f32; 4],
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct GpuEmitter {
+    tri: u32,
+    cdf: f32,
+}
+
+/// What a kernel can be specialised to (its `override` constants).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct SceneFeatures {
+    pub mirror: bool,
+    pub glass: bool,
+    pub emitters: bool,
+}
+
+impl SceneFeatures {
+    pub fn overrides(&self) -> Vec<(&'static str, f64)> {
+        let b = |v: bool| if v { 1.0 } else { 0.0 };
+        vec![("HAS_MIRROR", b(self.mirror)), ("HAS_GLASS", b(self.glass)), ("HAS_EMITTERS", b(self.emitters))]
+    }
+}
+
+pub struct GpuScene {
+    pub buffers: [Buffer; 5],
+    pub features: SceneFeatures,
+    pub emitter_count: u32,
+    /// Scene-relative part of the ray offset (see `offset_origin`).
+    pub scene_eps: f32,
+    pub triangles: usize,
+    pub bvh_nodes: usize,
+    pub bvh_depth: usize,
+    pub bvh_seconds: f64,
+}
+
+impl GpuScene {
+    pub fn upload(gpu: &Gpu, scene: &Scene) -> Result<GpuScene> {
+        let start = Instant::now();
+        let bvh = Bvh::build(&scene.triangles);
+        let bvh_seconds = start.elapsed().as_secs_f64();
+        let (lo, hi) = scene.bounds();
+        let extent = (hi - lo).max_element().max(lo.abs().max(hi.abs()).max_element() * 1e-3);
+        let mut verts: Vec<[f32; 4]> = Vec::with_capacity(3 * bvh.order.len());
+        let mut shading: Vec<[f32; 4]> = Vec::with_capacity(3 * bvh.order.len());
+        let mut emitters: Vec<GpuEmitter> = Vec::new();
+        let mut powers: Vec<f64> = Vec::new();
+        for (slot, &t) in bvh.order.iter().enumerate() {
+            let tri = &scene.triangles[t as usize];
+            let m = &scene.materials[tri.material as usize];
+            for p in tri.p {
+                verts.push([p.x, p.y, p.z, 0.0]);
+            }
+            let w = [f32::from_bits(tri.material), 0.0, 0.0];
+            for (k, n) in tri.n.iter().enumerate() {
+                shading.push([n.x, n.y, n.z, w[k]]);
+            }
+            if m.is_emitter() {
+                let sides = if m.double_sided { 2.0 } else { 1.0 };
+                let lum = m.emission.dot(Vec3::new(0.2126, 0.7152, 0.0722)) as f64;
+                powers.push(tri.area() as f64 * lum * sides);
+                emitters.push(GpuEmitter { tri: slot as u32, cdf: 0.0 });
+            }
+        }
+        let total: f64 = powers.iter().sum();
+        let mut acc = 0.0;
+        for (e, p) in emitters.iter_mut().zip(&powers) {
+            acc += p;
+            e.cdf = (acc / total) as f32;
+            let area = scene.triangles[bvh.order[e.tri as usize] as usize].area() as f64;
+            shading[3 * e.tri as usize + 1][3] = (p / total / area) as f32;
+        }
+        if let Some(last) = emitters.last_mut() {
+            last.cdf = 1.0;
+        }
+        let materials: Vec<GpuMaterial> = scene
+            .materials
+            .iter()
+            .map(|m| GpuMaterial {
+                base_color: [m.base_color.x, m.base_color.y, m.base_color.z, m.w_diffuse],
+                emission: [m.emission.x, m.emission.y, m.emission.z, if m.double_sided { 1.0 } else { 0.0 }],
+                lobes: [m.w_mirror, m.w_glass, m.ior, 0.0],
+            })
+            .collect();
+        let used = |f: fn(&crate::scene::Material) -> bool| {
+            scene.triangles.iter().any(|t| f(&scene.materials[t.material as usize]))
+        };
+        let features =
+            SceneFeatures { mirror: used(|m| m.w_mirror > 0.0), glass: used(|m| m.w_glass > 0.0), emitters: !emitters.is_empty() };
+        let emitter_count = emitters.len() as u32;
+        if emitters.is_empty() {
+            emitters.push(GpuEmitter { tri: 0, cdf: 1.0 });
+        }
+        let buffers = [
+            gpu.buffer_with(&verts, "the triangle vertices")?,
+            gpu.buffer_with(&shading, "the triangle shading data")?,
+            gpu.buffer_with(&bvh.nodes, "the BVH")?,
+            gpu.buffer_with(&materials, "the materials")?,
+            gpu.buffer_with(&emitters, "the emitter table")?,
+        ];
+        Ok(GpuScene {
+            buffers,
+            features,
+            emitter_count,
+            scene_eps: extent * 1e-6,
+            triangles: bvh.order.len(),
+            bvh_nodes: bvh.nodes.len(),
+            bvh_depth: bvh.depth,
+            bvh_seconds,
+        })
+    }
+}

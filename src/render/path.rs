@@ -1,0 +1,140 @@
+//! The reference path tracer (`shaders/path_trace.wgsl` holds its estimator).
+//!
+//! Work is split into tiles (ranges of pixels whose film fits one binding)
+//! and sample batches (a fixed number of samples per dispatch, chosen from
+//! the image size alone so that a seed always gives the same image). Each
+//! dispatch returns per-pixel sums in f32; the host accumulates them in f64,
+//! so the mean stays exact to float rounding at any sample count.
+
+use super::gpu_scene::GpuScene;
+use super::{RenderSettings, RenderStats};
+use crate::gpu::shader::{compile, KernelSource};
+use crate::gpu::Gpu;
+use crate::image::Image;
+use crate::scene::Camera;
+use anyhow::Result;
+use bytemuck::{Pod, Zeroable};
+use std::time::Instant;
+
+/// Push constants of `path_trace.wgsl` (`Params`), 128 bytes.
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct Params {
+    cam_origin: [f32; 4],
+    cam_right: [f32; 4],
+    cam_up: [f32; 4],
+    cam_forward: [f32; 4],
+    background: [f32; 4],
+    width: u32,
+    height: u32,
+    pixel_offset: u32,
+    pixel_count: u32,
+    sample_start: u32,
+    sample_count: u32,
+    seed: u32,
+    max_depth: u32,
+    emitter_count: u32,
+    rr_depth: u32,
+    scene_eps: f32,
+    _pad: u32,
+}
+
+/// Pixels per tile: the film tile (16 bytes a pixel) stays within 64 MiB.
+const TILE_PIXELS: u32 = 1 << 22;
+/// Path segments aimed at per dispatch, bounding each submission's time.
+const SEGMENTS_PER_DISPATCH: u64 = 1 << 24;
+
+/// Samples per pixel in one dispatch for an image of `pixels` pixels.
+pub fn default_batch(pixels: u64, depth: u32, spp: u32) -> u32 {
+    let per_sample = pixels.min(TILE_PIXELS as u64) * depth as u64;
+    ((SEGMENTS_PER_DISPATCH / per_sample.max(1)) as u32).clamp(1, spp)
+}
+
+/// Camera vectors scaled for the kernel's film mapping.
+fn camera_vectors(camera: &Camera, width: u32, height: u32) -> ([f32; 4], [f32; 4], [f32; 4]) {
+    let tan_half = (0.5 * camera.yfov).tan();
+    let aspect = width as f32 / height as f32;
+    let right = camera.forward.cross(camera.up).normalize() * tan_half * aspect;
+    let up = camera.up * tan_half;
+    (right.extend(0.0).into(), up.extend(0.0).into(), camera.forward.extend(0.0).into())
+}
+
+/// Renders `settings.spp` samples per pixel. `progress` is called after each
+/// batch with the samples per pixel done so far.
+pub fn render(
+    gpu: &Gpu,
+    scene: &GpuScene,
+    camera: &Camera,
+    settings: &RenderSettings,
+    mut progress: impl FnMut(u32, u64),
+) -> Result<(Image, RenderStats)> {
+    settings.validate()?;
+    let start = Instant::now();
+    let spirv = compile(KernelSource::PathTrace, &scene.features.overrides())?;
+    let kernel = gpu.kernel("path_trace", &spirv, 7, std::mem::size_of::<Params>() as u32)?;
+    let pixels = settings.width as u64 * settings.height as u64;
+    let tile = pixels.min(TILE_PIXELS as u64) as u32;
+    let film = gpu.buffer(tile as u64 * 16, "the film tile")?;
+    let counters = gpu.buffer(16, "the counters")?;
+    let batch = settings.batch.unwrap_or_else(|| default_batch(pixels, settings.depth, settings.spp)).min(settings.spp);
+    let (right, up, forward) = camera_vectors(camera, settings.width, settings.height);
+    let bg = settings.background;
+    let mut params = Params {
+        cam_origin: camera.origin.extend(0.0).into(),
+        cam_right: right,
+        cam_up: up,
+        cam_forward: forward,
+        background: [bg.x, bg.y, bg.z, 0.0],
+        width: settings.width,
+        height: settings.height,
+        pixel_offset: 0,
+        pixel_count: 0,
+        sample_start: 0,
+        sample_count: 0,
+        seed: settings.seed,
+        max_depth: settings.depth,
+        emitter_count: scene.emitter_count,
+        rr_depth: settings.russian_roulette.unwrap_or(0),
+        scene_eps: scene.scene_eps,
+        _pad: 0,
+    };
+    let mut sum = vec![[0.0f64; 3]; pixels as usize];
+    let mut stats = RenderStats::default();
+    let mut done = 0u32;
+    while done < settings.spp {
+        let count = batch.min(settings.spp - done);
+        let mut offset = 0u64;
+        while offset < pixels {
+            let n = (pixels - offset).min(tile as u64) as u32;
+            params.pixel_offset = offset as u32;
+            params.pixel_count = n;
+            params.sample_start = done;
+            params.sample_count = count;
+            gpu.upload(&counters, &[0u8; 16])?;
+            let buffers = [&scene.buffers[0], &scene.buffers[1], &scene.buffers[2], &scene.buffers[3], &scene.buffers[4], &film, &counters];
+            stats.gpu_seconds += gpu.dispatch(&kernel, &buffers, bytemuck::bytes_of(&params), n)?;
+            stats.dispatches += 1;
+            let tile_sums: Vec<[f32; 4]> = gpu.download_as(&film)?;
+            for (acc, s) in sum[offset as usize..offset as usize + n as usize].iter_mut().zip(&tile_sums) {
+                for c in 0..3 {
+                    acc[c] += s[c] as f64;
+                }
+            }
+            let c: Vec<u32> = gpu.download_as(&counters)?;
+            stats.nonfinite += c[0] as u64;
+            stats.rays += c[1] as u64 | (c[2] as u64) << 32;
+            offset += n as u64;
+        }
+        done += count;
+        progress(done, stats.rays);
+    }
+    let inv = 1.0 / settings.spp as f64;
+    let image = Image {
+        width: settings.width,
+        height: settings.height,
+        pixels: sum.iter().map(|s| s.map(|v| (v * inv) as f32)).collect(),
+    };
+    stats.seconds = start.elapsed().as_secs_f64();
+    stats.peak_memory = gpu.peak_memory();
+    Ok((image, stats))
+}

@@ -1,0 +1,117 @@
+//! The scene as the renderers see it: world-space triangles with shading
+//! normals and a material each, the materials, a camera, and the emitters.
+
+pub mod bvh;
+pub mod load;
+
+use glam::Vec3;
+
+/// A material as pipecast models it: a weighted mixture of a Lambertian
+/// lobe, a perfect mirror and a smooth dielectric, plus emission.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Material {
+    pub name: String,
+    pub base_color: Vec3,
+    /// Emitted radiance (linear RGB).
+    pub emission: Vec3,
+    /// Emits from the back face too.
+    pub double_sided: bool,
+    pub w_diffuse: f32,
+    pub w_mirror: f32,
+    pub w_glass: f32,
+    pub ior: f32,
+}
+
+impl Material {
+    pub fn diffuse(name: &str, albedo: Vec3) -> Material {
+        Material {
+            name: name.into(),
+            base_color: albedo,
+            emission: Vec3::ZERO,
+            double_sided: false,
+            w_diffuse: 1.0,
+            w_mirror: 0.0,
+            w_glass: 0.0,
+            ior: 1.5,
+        }
+    }
+
+    pub fn is_emitter(&self) -> bool {
+        self.emission.max_element() > 0.0
+    }
+}
+
+/// One triangle in world space.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Triangle {
+    pub p: [Vec3; 3],
+    /// Unit vertex normals (the face normal when the mesh has none).
+    pub n: [Vec3; 3],
+    pub material: u32,
+}
+
+impl Triangle {
+    pub fn area(&self) -> f32 {
+        0.5 * (self.p[1] - self.p[0]).cross(self.p[2] - self.p[0]).length()
+    }
+
+    pub fn centroid(&self) -> Vec3 {
+        (self.p[0] + self.p[1] + self.p[2]) / 3.0
+    }
+}
+
+/// A pinhole camera: `forward` is the unit view direction, `up` the unit up
+/// vector orthogonal to it, `yfov` the vertical field of view in radians.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Camera {
+    pub origin: Vec3,
+    pub forward: Vec3,
+    pub up: Vec3,
+    pub yfov: f32,
+    /// Width / height, when the scene says.
+    pub aspect: Option<f32>,
+}
+
+impl Camera {
+    /// A camera looking down -z at the whole of `bounds`, used when the scene has none.
+    pub fn framing(lo: Vec3, hi: Vec3) -> Camera {
+        let center = 0.5 * (lo + hi);
+        let radius = (0.5 * (hi - lo).length()).max(f32::MIN_POSITIVE);
+        let yfov = 45f32.to_radians();
+        let distance = radius / (0.5 * yfov).sin();
+        Camera { origin: center + Vec3::Z * distance, forward: -Vec3::Z, up: Vec3::Y, yfov, aspect: None }
+    }
+}
+
+/// Everything a renderer needs from a scene file.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    pub triangles: Vec<Triangle>,
+    pub materials: Vec<Material>,
+    pub camera: Camera,
+    /// Messages about content that is ignored or approximated.
+    pub warnings: Vec<String>,
+}
+
+impl Scene {
+    /// Axis-aligned bounds of every triangle.
+    pub fn bounds(&self) -> (Vec3, Vec3) {
+        let mut lo = Vec3::splat(f32::INFINITY);
+        let mut hi = Vec3::splat(f32::NEG_INFINITY);
+        for t in &self.triangles {
+            for p in t.p {
+                lo = lo.min(p);
+                hi = hi.max(p);
+            }
+        }
+        if self.triangles.is_empty() {
+            (Vec3::ZERO, Vec3::ZERO)
+        } else {
+            (lo, hi)
+        }
+    }
+
+    pub fn has_emitters(&self) -> bool {
+        self.triangles.iter().any(|t| self.materials[t.material as usize].is_emitter())
+    }
+}

@@ -11,6 +11,8 @@ struct ProbeRay {
 // Per ray: (t, triangle, u, v) as bits; triangle = 0xffffffff on a miss.
 @group(0) @binding(6) var<storage, read_write> probe_hits: array<vec4<u32>>;
 
+var<private> steps: u32;
+
 @compute @workgroup_size(64)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x;
@@ -18,6 +20,6 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     let r = probe_rays[i];
-    let h = trace(r.org.xyz, r.dir.xyz, r.dir.w, false);
+    let h = trace(r.org.xyz, r.dir.xyz, r.dir.w, false, &steps);
     probe_hits[i] = vec4<u32>(bitcast<u32>(h.t), h.tri, bitcast<u32>(h.u), bitcast<u32>(h.v));
 }

@@ -1,5 +1,8 @@
-// Unidirectional path tracer: one invocation per pixel, looping over this
-// dispatch's samples, writing the sum of their radiance to the film tile.
+// Unidirectional path tracer: one invocation per (pixel, sample), writing
+// that sample's radiance to the film. One path per invocation also keeps each
+// invocation's loop iterations far below llvmpipe's per-invocation limit of
+// 65535 (past which it silently ends loops); `counters[3]` reports any
+// invocation that came near it.
 //
 // Estimator (light depth D = most segments per path, camera ray included,
 // as Mitsuba's max_depth): for segments k = 1..D the path x0 (camera),
@@ -31,6 +34,8 @@ struct Params {
     background: vec4<f32>,
     width: u32,
     height: u32,
+    // This dispatch covers pixels [pixel_offset, pixel_offset + pixel_count)
+    // and samples [sample_start, sample_start + sample_count).
     pixel_offset: u32,
     pixel_count: u32,
     sample_start: u32,
@@ -49,11 +54,15 @@ var<immediate> params: Params;
 @group(0) @binding(6) var<storage, read_write> counters: array<atomic<u32>>;
 
 // counters: [0] non-finite samples dropped, [1] rays traced (low word),
-// [2] carries into the high word.
+// [2] carries into the high word, [3] invocations near the loop limit.
 const COUNTER_NONFINITE: u32 = 0u;
 const COUNTER_RAYS: u32 = 1u;
+const COUNTER_LOOP_LIMIT: u32 = 3u;
+const LOOP_GUARD: u32 = 60000u;
 
 var<private> rays_traced: u32;
+// Loop iterations this invocation ran (BVH steps and path segments).
+var<private> loop_iterations: u32;
 
 struct SurfacePoint {
     p: vec3<f32>,
@@ -132,7 +141,7 @@ fn sample_direct(sp: SurfacePoint, rng: ptr<function, Rng>) -> vec3<f32> {
     let y_off = offset_origin(y, select(-nl, nl, cos_l > 0.0), params.scene_eps);
     let t_max = length(y_off - org);
     rays_traced += 1u;
-    if trace(org, wi, t_max, true).tri != NO_HIT {
+    if trace(org, wi, t_max, true, &loop_iterations).tri != NO_HIT {
         return vec3<f32>(0.0);
     }
     let pdf_light = sh.n1.w * dist2 / abs(cos_l);
@@ -148,7 +157,8 @@ fn radiance(org0: vec3<f32>, dir0: vec3<f32>, rng: ptr<function, Rng>) -> vec3<f
     // The solid-angle pdf of the last BSDF sample; 0 after a specular event.
     var bsdf_pdf = 0.0;
     for (var segment = 1u; segment <= params.max_depth; segment++) {
-        let hit = trace(org, dir, 3.0e38, false);
+        loop_iterations += 1u;
+        let hit = trace(org, dir, 3.0e38, false, &loop_iterations);
         rays_traced += 1u;
         if hit.tri == NO_HIT {
             l += beta * params.background.xyz;
@@ -221,31 +231,31 @@ fn radiance(org0: vec3<f32>, dir0: vec3<f32>, rng: ptr<function, Rng>) -> vec3<f
 
 @compute @workgroup_size(64)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let local = gid.x + gid.y * groups.x * 64u;
-    if local >= params.pixel_count {
+    let index = gid.x + gid.y * groups.x * 64u;
+    if index >= params.pixel_count * params.sample_count {
         return;
     }
-    let pixel = params.pixel_offset + local;
+    let pixel = params.pixel_offset + index % params.pixel_count;
+    let sample = params.sample_start + index / params.pixel_count;
     let px = pixel % params.width;
     let py = pixel / params.width;
-    var sum = vec3<f32>(0.0);
-    for (var s = 0u; s < params.sample_count; s++) {
-        var rng = rng_new(pixel, params.sample_start + s, params.seed);
-        // Box filter: a uniform point in the pixel; y grows downwards.
-        let fx = (f32(px) + rng_next(&rng)) / f32(params.width) * 2.0 - 1.0;
-        let fy = 1.0 - (f32(py) + rng_next(&rng)) / f32(params.height) * 2.0;
-        let dir = normalize(params.cam_forward.xyz + fx * params.cam_right.xyz + fy * params.cam_up.xyz);
-        let l = radiance(params.cam_origin.xyz, dir, &rng);
-        // Non-finite samples are counted and dropped, never accumulated.
-        if all(abs(l) <= vec3<f32>(3.0e38)) {
-            sum += l;
-        } else {
-            atomicAdd(&counters[COUNTER_NONFINITE], 1u);
-        }
+    var rng = rng_new(pixel, sample, params.seed);
+    // Box filter: a uniform point in the pixel; y grows downwards.
+    let fx = (f32(px) + rng_next(&rng)) / f32(params.width) * 2.0 - 1.0;
+    let fy = 1.0 - (f32(py) + rng_next(&rng)) / f32(params.height) * 2.0;
+    let dir = normalize(params.cam_forward.xyz + fx * params.cam_right.xyz + fy * params.cam_up.xyz);
+    var l = radiance(params.cam_origin.xyz, dir, &rng);
+    // Non-finite samples are counted and dropped, never accumulated.
+    if !all(abs(l) <= vec3<f32>(3.0e38)) {
+        atomicAdd(&counters[COUNTER_NONFINITE], 1u);
+        l = vec3<f32>(0.0);
     }
-    film[local] = vec4<f32>(sum, 0.0);
+    film[index] = vec4<f32>(l, 0.0);
     let before = atomicAdd(&counters[COUNTER_RAYS], rays_traced);
     if before + rays_traced < before {
         atomicAdd(&counters[COUNTER_RAYS + 1u], 1u);
+    }
+    if loop_iterations > LOOP_GUARD {
+        atomicAdd(&counters[COUNTER_LOOP_LIMIT], 1u);
     }
 }

@@ -1,7 +1,5 @@
-// BVH traversal with a short stack, closest hit and any hit.
-
-const BVH_STACK: u32 = 64u;
-const INTERIOR: u32 = 0x80000000u;
+// Stackless BVH traversal over miss links (see src/scene/bvh.rs): closest
+// hit and any hit.
 
 struct Hit {
     t: f32,
@@ -11,9 +9,10 @@ struct Hit {
 }
 
 const NO_HIT: u32 = 0xffffffffu;
+const END: u32 = 0xffffffffu;
 
-// Slab test; returns the entry distance or a huge value when missed.
-fn box_entry(lo: vec3<f32>, hi: vec3<f32>, org: vec3<f32>, inv_dir: vec3<f32>, t_max: f32) -> f32 {
+// Slab test: true when the ray enters the box before t_max.
+fn box_hit(lo: vec3<f32>, hi: vec3<f32>, org: vec3<f32>, inv_dir: vec3<f32>, t_max: f32) -> bool {
     let t0 = (lo - org) * inv_dir;
     let t1 = (hi - org) * inv_dir;
     let tn = min(t0, t1);
@@ -21,7 +20,7 @@ fn box_entry(lo: vec3<f32>, hi: vec3<f32>, org: vec3<f32>, inv_dir: vec3<f32>, t
     let t_near = max(max(tn.x, tn.y), max(tn.z, 0.0));
     // The factor absorbs rounding in the slab distances (Ize 2013).
     let t_far = min(min(tf.x, tf.y), min(tf.z, t_max)) * 1.00000024;
-    return select(3.0e38, t_near, t_near <= t_far);
+    return t_near <= t_far;
 }
 
 // Moller-Trumbore; x = t (or a negative value when missed), y, z = barycentrics.
@@ -47,66 +46,34 @@ fn safe_inverse(d: vec3<f32>) -> vec3<f32> {
 }
 
 // Closest hit with t in (0, t_max). `any_hit` stops at the first hit found.
-fn trace(org: vec3<f32>, dir: vec3<f32>, t_max: f32, any_hit: bool) -> Hit {
+// Adds the nodes it visits to `steps`.
+fn trace(org: vec3<f32>, dir: vec3<f32>, t_max: f32, any_hit: bool, steps: ptr<private, u32>) -> Hit {
     var hit = Hit(t_max, NO_HIT, 0.0, 0.0);
     let inv_dir = safe_inverse(dir);
-    var stack: array<u32, BVH_STACK>;
-    var sp = 0u;
-    var node_index = 0u;
-    if box_entry(bvh_nodes[0].lo, bvh_nodes[0].hi, org, inv_dir, hit.t) > 1.0e38 {
-        return hit;
-    }
-    loop {
-        let node = bvh_nodes[node_index];
-        if (node.b & INTERIOR) != 0u {
-            let first = node_index + 1u;
-            let second = node.a;
-            let c0 = bvh_nodes[first];
-            let c1 = bvh_nodes[second];
-            let d0 = box_entry(c0.lo, c0.hi, org, inv_dir, hit.t);
-            let d1 = box_entry(c1.lo, c1.hi, org, inv_dir, hit.t);
-            let hit0 = d0 < 1.0e38;
-            let hit1 = d1 < 1.0e38;
-            if hit0 && hit1 {
-                let near = select(second, first, d0 <= d1);
-                let far = select(first, second, d0 <= d1);
-                stack[sp] = far;
-                sp += 1u;
-                node_index = near;
-                continue;
-            }
-            if hit0 {
-                node_index = first;
-                continue;
-            }
-            if hit1 {
-                node_index = second;
-                continue;
-            }
-        } else {
-            for (var i = 0u; i < node.b; i++) {
-                let tri = node.a + i;
-                let r = intersect_triangle(tri, org, dir);
-                if r.x > 0.0 && r.x < hit.t {
-                    hit = Hit(r.x, tri, r.y, r.z);
-                }
-            }
-            if any_hit && hit.tri != NO_HIT {
-                return hit;
+    var i = 0u;
+    while i != END {
+        let node = bvh_nodes[i];
+        *steps += 1u;
+        if !box_hit(node.lo, node.hi, org, inv_dir, hit.t) {
+            i = node.miss;
+            continue;
+        }
+        if node.leaf == 0u {
+            i += 1u;
+            continue;
+        }
+        let first = node.leaf >> 4u;
+        let count = node.leaf & 15u;
+        for (var k = 0u; k < count; k++) {
+            let r = intersect_triangle(first + k, org, dir);
+            if r.x > 0.0 && r.x < hit.t {
+                hit = Hit(r.x, first + k, r.y, r.z);
             }
         }
-        // Pop the next node whose box the current hit has not ruled out.
-        loop {
-            if sp == 0u {
-                return hit;
-            }
-            sp -= 1u;
-            node_index = stack[sp];
-            let n = bvh_nodes[node_index];
-            if box_entry(n.lo, n.hi, org, inv_dir, hit.t) < 1.0e38 {
-                break;
-            }
+        if any_hit && hit.tri != NO_HIT {
+            break;
         }
+        i = node.miss;
     }
     return hit;
 }

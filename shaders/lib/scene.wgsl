@@ -3,13 +3,13 @@
 // kernel that traces rays.
 
 struct BvhNode {
-    // Interior: `a` is the index of the second child (the first is the next
-    // node), `b` is 0x80000000 | split axis. Leaf: `a` is the first triangle,
-    // `b` the triangle count (never 0).
     lo: vec3<f32>,
-    a: u32,
+    // Next node when this one is missed or finished; END after the last.
+    miss: u32,
     hi: vec3<f32>,
-    b: u32,
+    // 0 for an interior node (its first child is the next node), else
+    // first_triangle << 4 | count.
+    leaf: u32,
 }
 
 struct TriShading {

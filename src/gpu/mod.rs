@@ -122,7 +122,9 @@ unsafe extern "system" fn debug_callback(
     let message = if data.is_null() || (*data).p_message.is_null() {
         String::from("(no message)")
     } else {
-        CStr::from_ptr((*data).p_message).to_string_lossy().into_owned()
+        CStr::from_ptr((*data).p_message)
+            .to_string_lossy()
+            .into_owned()
     };
     if severity.contains(vk::DebugUtilsMessageSeverityFlagsEXT::ERROR) {
         log.errors.fetch_add(1, Ordering::SeqCst);
@@ -165,7 +167,11 @@ fn load_entry() -> Result<ash::Entry> {
 }
 
 fn c_chars(raw: &[std::ffi::c_char]) -> String {
-    let bytes: Vec<u8> = raw.iter().take_while(|&&c| c != 0).map(|&c| c as u8).collect();
+    let bytes: Vec<u8> = raw
+        .iter()
+        .take_while(|&&c| c != 0)
+        .map(|&c| c as u8)
+        .collect();
     String::from_utf8_lossy(&bytes).into_owned()
 }
 
@@ -210,12 +216,24 @@ fn describe(instance: &ash::Instance, pd: vk::PhysicalDevice, index: usize) -> D
         index,
         name: c_chars(&p.device_name),
         kind: kind_name(p.device_type),
-        driver: format!("{} {}", c_chars(&driver.driver_name), c_chars(&driver.driver_info)).trim().to_string(),
-        api: format!("{}.{}.{}", vk::api_version_major(v), vk::api_version_minor(v), vk::api_version_patch(v)),
+        driver: format!(
+            "{} {}",
+            c_chars(&driver.driver_name),
+            c_chars(&driver.driver_info)
+        )
+        .trim()
+        .to_string(),
+        api: format!(
+            "{}.{}.{}",
+            vk::api_version_major(v),
+            vk::api_version_minor(v),
+            vk::api_version_patch(v)
+        ),
         max_storage_buffer_range: p.limits.max_storage_buffer_range as u64,
         max_allocation: maint3.max_memory_allocation_size,
         device_local_heap,
-        max_workgroup_count: p.limits.max_compute_work_group_count[0].min(p.limits.max_compute_work_group_count[1]),
+        max_workgroup_count: p.limits.max_compute_work_group_count[0]
+            .min(p.limits.max_compute_work_group_count[1]),
         timestamps,
     }
 }
@@ -231,10 +249,15 @@ fn create_instance(entry: &ash::Entry, validation: bool) -> Result<ash::Instance
     if validation {
         // SAFETY: plain enumeration call.
         let available = unsafe { entry.enumerate_instance_layer_properties() }?;
-        if !available.iter().any(|l| c_chars(&l.layer_name) == "VK_LAYER_KHRONOS_validation") {
+        if !available
+            .iter()
+            .any(|l| c_chars(&l.layer_name) == "VK_LAYER_KHRONOS_validation")
+        {
             bail!("validation was requested but VK_LAYER_KHRONOS_validation is not installed (Debian: vulkan-validationlayers)");
         }
-        info = info.enabled_layer_names(&layers).enabled_extension_names(&extensions);
+        info = info
+            .enabled_layer_names(&layers)
+            .enabled_extension_names(&extensions);
     }
     // SAFETY: info and everything it points to outlive the call.
     unsafe { entry.create_instance(&info, None) }.context("vkCreateInstance failed")
@@ -246,7 +269,12 @@ pub fn list_devices() -> Result<Vec<DeviceInfo>> {
     let instance = create_instance(&entry, false)?;
     // SAFETY: the instance is valid until destroyed below.
     let pds = unsafe { instance.enumerate_physical_devices() };
-    let infos = pds.map(|pds| pds.iter().enumerate().map(|(i, &pd)| describe(&instance, pd, i)).collect());
+    let infos = pds.map(|pds| {
+        pds.iter()
+            .enumerate()
+            .map(|(i, &pd)| describe(&instance, pd, i))
+            .collect()
+    });
     // SAFETY: nothing created from the instance remains.
     unsafe { instance.destroy_instance(None) };
     Ok(infos?)
@@ -263,7 +291,8 @@ impl Gpu {
             let loader = ash::ext::debug_utils::Instance::new(&entry, &instance);
             let info = vk::DebugUtilsMessengerCreateInfoEXT::default()
                 .message_severity(
-                    vk::DebugUtilsMessageSeverityFlagsEXT::ERROR | vk::DebugUtilsMessageSeverityFlagsEXT::WARNING,
+                    vk::DebugUtilsMessageSeverityFlagsEXT::ERROR
+                        | vk::DebugUtilsMessageSeverityFlagsEXT::WARNING,
                 )
                 .message_type(
                     vk::DebugUtilsMessageTypeFlagsEXT::GENERAL
@@ -279,7 +308,8 @@ impl Gpu {
             None
         };
         // SAFETY: the instance is valid.
-        let pds = unsafe { instance.enumerate_physical_devices() }.context("cannot enumerate Vulkan devices")?;
+        let pds = unsafe { instance.enumerate_physical_devices() }
+            .context("cannot enumerate Vulkan devices")?;
         let mut candidates: Vec<(vk::PhysicalDevice, DeviceInfo, u32)> = pds
             .iter()
             .enumerate()
@@ -298,14 +328,19 @@ impl Gpu {
             let names: Vec<String> = candidates.iter().map(|c| c.1.name.clone()).collect();
             candidates.retain(|c| c.1.name.to_lowercase().contains(&w));
             if candidates.is_empty() {
-                bail!("no Vulkan device matches --device '{want}'; devices: {}", names.join(", "));
+                bail!(
+                    "no Vulkan device matches --device '{want}'; devices: {}",
+                    names.join(", ")
+                );
             }
         }
         candidates.sort_by_key(|c| (c.2, c.1.index));
         let (pd, info, _) = candidates.swap_remove(0);
         let (family, ts_bits) = compute_family(&instance, pd).expect("filtered above");
         let priorities = [1.0f32];
-        let queue_info = [vk::DeviceQueueCreateInfo::default().queue_family_index(family).queue_priorities(&priorities)];
+        let queue_info = [vk::DeviceQueueCreateInfo::default()
+            .queue_family_index(family)
+            .queue_priorities(&priorities)];
         let device_info = vk::DeviceCreateInfo::default().queue_create_infos(&queue_info);
         // SAFETY: pd belongs to the instance; create info is valid for the call.
         let device = unsafe { instance.create_device(pd, &device_info, None) }
@@ -326,7 +361,9 @@ impl Gpu {
         // SAFETY: as above.
         let fence = unsafe { device.create_fence(&vk::FenceCreateInfo::default(), None) }?;
         let query_pool = if ts_bits > 0 {
-            let qi = vk::QueryPoolCreateInfo::default().query_type(vk::QueryType::TIMESTAMP).query_count(2);
+            let qi = vk::QueryPoolCreateInfo::default()
+                .query_type(vk::QueryType::TIMESTAMP)
+                .query_count(2);
             // SAFETY: as above.
             Some(unsafe { device.create_query_pool(&qi, None) }?)
         } else {
@@ -362,7 +399,11 @@ impl Gpu {
 
     /// The validation layer's error messages so far.
     pub fn validation_messages(&self) -> Vec<String> {
-        self.log.messages.lock().map(|m| m.clone()).unwrap_or_default()
+        self.log
+            .messages
+            .lock()
+            .map(|m| m.clone())
+            .unwrap_or_default()
     }
 
     /// The most device memory pipecast's buffers held at once, in bytes.
@@ -371,8 +412,12 @@ impl Gpu {
     }
 
     fn memory_type(&self, bits: u32, want: vk::MemoryPropertyFlags) -> Option<u32> {
-        (0..self.memory.memory_type_count)
-            .find(|&i| bits & (1 << i) != 0 && self.memory.memory_types[i as usize].property_flags.contains(want))
+        (0..self.memory.memory_type_count).find(|&i| {
+            bits & (1 << i) != 0
+                && self.memory.memory_types[i as usize]
+                    .property_flags
+                    .contains(want)
+        })
     }
 
     /// A storage buffer of `size` bytes, zero-initialised, checked against
@@ -387,17 +432,31 @@ impl Gpu {
         }
         self.raw_buffer(
             size,
-            vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_SRC | vk::BufferUsageFlags::TRANSFER_DST,
+            vk::BufferUsageFlags::STORAGE_BUFFER
+                | vk::BufferUsageFlags::TRANSFER_SRC
+                | vk::BufferUsageFlags::TRANSFER_DST,
             true,
             what,
         )
     }
 
-    fn raw_buffer(&self, size: u64, usage: vk::BufferUsageFlags, device_local: bool, what: &str) -> Result<Buffer> {
+    fn raw_buffer(
+        &self,
+        size: u64,
+        usage: vk::BufferUsageFlags,
+        device_local: bool,
+        what: &str,
+    ) -> Result<Buffer> {
         if size > self.info.max_allocation {
-            bail!("{what} needs {size} bytes, more than this device's maxMemoryAllocationSize ({})", self.info.max_allocation);
+            bail!(
+                "{what} needs {size} bytes, more than this device's maxMemoryAllocationSize ({})",
+                self.info.max_allocation
+            );
         }
-        let info = vk::BufferCreateInfo::default().size(size).usage(usage).sharing_mode(vk::SharingMode::EXCLUSIVE);
+        let info = vk::BufferCreateInfo::default()
+            .size(size)
+            .usage(usage)
+            .sharing_mode(vk::SharingMode::EXCLUSIVE);
         // SAFETY: valid device and create info.
         let buffer = unsafe { self.device.create_buffer(&info, None) }?;
         // SAFETY: the buffer was just created on this device.
@@ -405,20 +464,26 @@ impl Gpu {
         let host = vk::MemoryPropertyFlags::HOST_VISIBLE | vk::MemoryPropertyFlags::HOST_COHERENT;
         let local = vk::MemoryPropertyFlags::DEVICE_LOCAL;
         let ty = if device_local {
-            self.memory_type(req.memory_type_bits, local | host).or_else(|| self.memory_type(req.memory_type_bits, local))
+            self.memory_type(req.memory_type_bits, local | host)
+                .or_else(|| self.memory_type(req.memory_type_bits, local))
         } else {
             self.memory_type(req.memory_type_bits, host)
         }
         .or_else(|| self.memory_type(req.memory_type_bits, vk::MemoryPropertyFlags::empty()))
         .ok_or_else(|| anyhow!("no memory type for {what}"))?;
-        let alloc = vk::MemoryAllocateInfo::default().allocation_size(req.size).memory_type_index(ty);
+        let alloc = vk::MemoryAllocateInfo::default()
+            .allocation_size(req.size)
+            .memory_type_index(ty);
         // SAFETY: valid allocate info.
         let memory = match unsafe { self.device.allocate_memory(&alloc, None) } {
             Ok(m) => m,
             Err(e) => {
                 // SAFETY: the buffer is unused.
                 unsafe { self.device.destroy_buffer(buffer, None) };
-                bail!("cannot allocate {} bytes of device memory for {what}: {e}", req.size);
+                bail!(
+                    "cannot allocate {} bytes of device memory for {what}: {e}",
+                    req.size
+                );
             }
         };
         // SAFETY: memory type matches the buffer's requirements; offset 0.
@@ -426,7 +491,10 @@ impl Gpu {
         let flags = self.memory.memory_types[ty as usize].property_flags;
         let mapped = if flags.contains(host) {
             // SAFETY: host-visible memory, mapped whole, once.
-            let p = unsafe { self.device.map_memory(memory, 0, vk::WHOLE_SIZE, vk::MemoryMapFlags::empty()) }? as *mut u8;
+            let p = unsafe {
+                self.device
+                    .map_memory(memory, 0, vk::WHOLE_SIZE, vk::MemoryMapFlags::empty())
+            }? as *mut u8;
             // SAFETY: the mapping covers `size` bytes.
             unsafe { std::ptr::write_bytes(p, 0, size as usize) };
             Some(p)
@@ -466,14 +534,24 @@ impl Gpu {
             unsafe { std::ptr::copy_nonoverlapping(data.as_ptr(), p, data.len()) };
             return Ok(());
         }
-        let staging = self.raw_buffer(data.len() as u64, vk::BufferUsageFlags::TRANSFER_SRC, false, "a staging buffer")?;
-        let p = staging.mapped.ok_or_else(|| anyhow!("staging memory is not host visible"))?;
+        let staging = self.raw_buffer(
+            data.len() as u64,
+            vk::BufferUsageFlags::TRANSFER_SRC,
+            false,
+            "a staging buffer",
+        )?;
+        let p = staging
+            .mapped
+            .ok_or_else(|| anyhow!("staging memory is not host visible"))?;
         // SAFETY: as above, for the staging mapping.
         unsafe { std::ptr::copy_nonoverlapping(data.as_ptr(), p, data.len()) };
         let region = vk::BufferCopy::default().size(data.len() as u64);
         let result = self.submit(|cb| {
             // SAFETY: both buffers are live and large enough.
-            unsafe { self.device.cmd_copy_buffer(cb, staging.buffer, b.buffer, &[region]) }
+            unsafe {
+                self.device
+                    .cmd_copy_buffer(cb, staging.buffer, b.buffer, &[region])
+            }
         });
         result.map(|_| ())
     }
@@ -486,11 +564,19 @@ impl Gpu {
             unsafe { std::ptr::copy_nonoverlapping(p, out.as_mut_ptr(), out.len()) };
             return Ok(out);
         }
-        let staging = self.raw_buffer(b.size, vk::BufferUsageFlags::TRANSFER_DST, false, "a staging buffer")?;
+        let staging = self.raw_buffer(
+            b.size,
+            vk::BufferUsageFlags::TRANSFER_DST,
+            false,
+            "a staging buffer",
+        )?;
         let region = vk::BufferCopy::default().size(b.size);
         let result = self.submit(|cb| {
             // SAFETY: both buffers are live and large enough.
-            unsafe { self.device.cmd_copy_buffer(cb, b.buffer, staging.buffer, &[region]) }
+            unsafe {
+                self.device
+                    .cmd_copy_buffer(cb, b.buffer, staging.buffer, &[region])
+            }
         });
         if let (Ok(_), Some(p)) = (&result, staging.mapped) {
             // SAFETY: the copy has completed (submit waits on its fence).
@@ -507,11 +593,18 @@ impl Gpu {
 
     /// A compute kernel with `bindings` storage buffers at bindings 0.. and
     /// `push_size` bytes of push constants.
-    pub fn kernel(&self, name: &str, spirv: &[u32], bindings: u32, push_size: u32) -> Result<Kernel> {
+    pub fn kernel(
+        &self,
+        name: &str,
+        spirv: &[u32],
+        bindings: u32,
+        push_size: u32,
+    ) -> Result<Kernel> {
         let d = &self.device;
         // SAFETY: every create call below gets valid infos that outlive it.
         unsafe {
-            let module = d.create_shader_module(&vk::ShaderModuleCreateInfo::default().code(spirv), None)?;
+            let module =
+                d.create_shader_module(&vk::ShaderModuleCreateInfo::default().code(spirv), None)?;
             let layout_bindings: Vec<_> = (0..bindings)
                 .map(|i| {
                     vk::DescriptorSetLayoutBinding::default()
@@ -525,7 +618,9 @@ impl Gpu {
                 &vk::DescriptorSetLayoutCreateInfo::default().bindings(&layout_bindings),
                 None,
             )?;
-            let ranges = [vk::PushConstantRange::default().stage_flags(vk::ShaderStageFlags::COMPUTE).size(push_size)];
+            let ranges = [vk::PushConstantRange::default()
+                .stage_flags(vk::ShaderStageFlags::COMPUTE)
+                .size(push_size)];
             let set_layouts = [set_layout];
             let mut layout_info = vk::PipelineLayoutCreateInfo::default().set_layouts(&set_layouts);
             if push_size > 0 {
@@ -536,29 +631,71 @@ impl Gpu {
                 .stage(vk::ShaderStageFlags::COMPUTE)
                 .module(module)
                 .name(c"main");
-            let info = [vk::ComputePipelineCreateInfo::default().stage(stage).layout(layout)];
+            let info = [vk::ComputePipelineCreateInfo::default()
+                .stage(stage)
+                .layout(layout)];
             let pipeline = d
                 .create_compute_pipelines(vk::PipelineCache::null(), &info, None)
                 .map_err(|(_, e)| anyhow!("cannot create the {name} pipeline: {e}"))?[0];
             d.destroy_shader_module(module, None);
-            let sizes = [vk::DescriptorPoolSize::default().ty(vk::DescriptorType::STORAGE_BUFFER).descriptor_count(bindings.max(1))];
-            let pool = d.create_descriptor_pool(&vk::DescriptorPoolCreateInfo::default().max_sets(1).pool_sizes(&sizes), None)?;
+            let sizes = [vk::DescriptorPoolSize::default()
+                .ty(vk::DescriptorType::STORAGE_BUFFER)
+                .descriptor_count(bindings.max(1))];
+            let pool = d.create_descriptor_pool(
+                &vk::DescriptorPoolCreateInfo::default()
+                    .max_sets(1)
+                    .pool_sizes(&sizes),
+                None,
+            )?;
             let set = d.allocate_descriptor_sets(
-                &vk::DescriptorSetAllocateInfo::default().descriptor_pool(pool).set_layouts(&set_layouts),
+                &vk::DescriptorSetAllocateInfo::default()
+                    .descriptor_pool(pool)
+                    .set_layouts(&set_layouts),
             )?[0];
-            Ok(Kernel { device: d.clone(), name: name.to_string(), pipeline, layout, set_layout, pool, set, bindings, push_size })
+            Ok(Kernel {
+                device: d.clone(),
+                name: name.to_string(),
+                pipeline,
+                layout,
+                set_layout,
+                pool,
+                set,
+                bindings,
+                push_size,
+            })
         }
     }
 
     /// Runs `invocations` invocations of `kernel` over `buffers` (in binding
     /// order) in one submission and waits for it. Returns the GPU time in
     /// seconds (wall time when the queue has no timestamps).
-    pub fn dispatch(&self, kernel: &Kernel, buffers: &[&Buffer], push: &[u8], invocations: u32) -> Result<f64> {
-        assert_eq!(buffers.len() as u32, kernel.bindings, "kernel {} binding count", kernel.name);
-        assert_eq!(push.len() as u32, kernel.push_size, "kernel {} push-constant size", kernel.name);
+    pub fn dispatch(
+        &self,
+        kernel: &Kernel,
+        buffers: &[&Buffer],
+        push: &[u8],
+        invocations: u32,
+    ) -> Result<f64> {
+        assert_eq!(
+            buffers.len() as u32,
+            kernel.bindings,
+            "kernel {} binding count",
+            kernel.name
+        );
+        assert_eq!(
+            push.len() as u32,
+            kernel.push_size,
+            "kernel {} push-constant size",
+            kernel.name
+        );
         let infos: Vec<[vk::DescriptorBufferInfo; 1]> = buffers
             .iter()
-            .map(|b| [vk::DescriptorBufferInfo::default().buffer(b.buffer).offset(0).range(b.size)])
+            .map(|b| {
+                [vk::DescriptorBufferInfo::default()
+                    .buffer(b.buffer)
+                    .offset(0)
+                    .range(b.size)]
+            })
             .collect();
         let writes: Vec<_> = infos
             .iter()
@@ -575,17 +712,35 @@ impl Gpu {
         unsafe { self.device.update_descriptor_sets(&writes, &[]) };
         let groups = invocations.div_ceil(WORKGROUP).max(1);
         let max = self.info.max_workgroup_count.max(1);
-        let (gx, gy) = if groups <= max { (groups, 1) } else { (max, groups.div_ceil(max)) };
+        let (gx, gy) = if groups <= max {
+            (groups, 1)
+        } else {
+            (max, groups.div_ceil(max))
+        };
         if gy > max {
             bail!("{invocations} invocations exceed this device's workgroup limits");
         }
         self.submit(|cb| {
             // SAFETY: recording into the command buffer submit() began.
             unsafe {
-                self.device.cmd_bind_pipeline(cb, vk::PipelineBindPoint::COMPUTE, kernel.pipeline);
-                self.device.cmd_bind_descriptor_sets(cb, vk::PipelineBindPoint::COMPUTE, kernel.layout, 0, &[kernel.set], &[]);
+                self.device
+                    .cmd_bind_pipeline(cb, vk::PipelineBindPoint::COMPUTE, kernel.pipeline);
+                self.device.cmd_bind_descriptor_sets(
+                    cb,
+                    vk::PipelineBindPoint::COMPUTE,
+                    kernel.layout,
+                    0,
+                    &[kernel.set],
+                    &[],
+                );
                 if !push.is_empty() {
-                    self.device.cmd_push_constants(cb, kernel.layout, vk::ShaderStageFlags::COMPUTE, 0, push);
+                    self.device.cmd_push_constants(
+                        cb,
+                        kernel.layout,
+                        vk::ShaderStageFlags::COMPUTE,
+                        0,
+                        push,
+                    );
                 }
                 self.device.cmd_dispatch(cb, gx, gy, 1);
             }
@@ -601,7 +756,11 @@ impl Gpu {
         let start = std::time::Instant::now();
         // SAFETY: the command buffer is idle (the previous submission was waited for).
         unsafe {
-            d.begin_command_buffer(cb, &vk::CommandBufferBeginInfo::default().flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT))?;
+            d.begin_command_buffer(
+                cb,
+                &vk::CommandBufferBeginInfo::default()
+                    .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT),
+            )?;
             if let Some(q) = self.query_pool {
                 d.cmd_reset_query_pool(cb, q, 0, 2);
                 d.cmd_write_timestamp(cb, vk::PipelineStageFlags::TOP_OF_PIPE, q, 0);
@@ -625,23 +784,31 @@ impl Gpu {
             d.end_command_buffer(cb)?;
             let cbs = [cb];
             let submit = [vk::SubmitInfo::default().command_buffers(&cbs)];
-            d.queue_submit(self.queue, &submit, self.fence).map_err(|e| device_error(e, "vkQueueSubmit"))?;
-            d.wait_for_fences(&[self.fence], true, u64::MAX).map_err(|e| device_error(e, "waiting for the GPU"))?;
+            d.queue_submit(self.queue, &submit, self.fence)
+                .map_err(|e| device_error(e, "vkQueueSubmit"))?;
+            d.wait_for_fences(&[self.fence], true, u64::MAX)
+                .map_err(|e| device_error(e, "waiting for the GPU"))?;
             d.reset_fences(&[self.fence])?;
             if let Some(q) = self.query_pool {
                 let mut ts = [0u64; 2];
-                d.get_query_pool_results(q, 0, &mut ts, vk::QueryResultFlags::TYPE_64 | vk::QueryResultFlags::WAIT)?;
+                d.get_query_pool_results(
+                    q,
+                    0,
+                    &mut ts,
+                    vk::QueryResultFlags::TYPE_64 | vk::QueryResultFlags::WAIT,
+                )?;
                 return Ok(ts[1].wrapping_sub(ts[0]) as f64 * self.timestamp_period * 1e-9);
             }
         }
         Ok(start.elapsed().as_secs_f64())
     }
-
 }
 
 fn device_error(e: vk::Result, what: &str) -> anyhow::Error {
     match e {
-        vk::Result::ERROR_DEVICE_LOST => anyhow!("{what}: the Vulkan device was lost (driver reset or crash)"),
+        vk::Result::ERROR_DEVICE_LOST => {
+            anyhow!("{what}: the Vulkan device was lost (driver reset or crash)")
+        }
         vk::Result::ERROR_OUT_OF_DEVICE_MEMORY => anyhow!("{what}: out of device memory"),
         vk::Result::ERROR_OUT_OF_HOST_MEMORY => anyhow!("{what}: out of host memory"),
         e => anyhow!("{what}: {e}"),
@@ -655,7 +822,8 @@ impl Drop for Kernel {
             self.device.destroy_pipeline(self.pipeline, None);
             self.device.destroy_pipeline_layout(self.layout, None);
             self.device.destroy_descriptor_pool(self.pool, None);
-            self.device.destroy_descriptor_set_layout(self.set_layout, None);
+            self.device
+                .destroy_descriptor_set_layout(self.set_layout, None);
         }
     }
 }

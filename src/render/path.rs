@@ -1,10 +1,11 @@
 //! The reference path tracer (`shaders/path_trace.wgsl` holds its estimator).
 //!
-//! Work is split into tiles (ranges of pixels whose film fits one binding)
-//! and sample batches (a fixed number of samples per dispatch, chosen from
-//! the image size alone so that a seed always gives the same image). Each
-//! dispatch returns per-pixel sums in f32; the host accumulates them in f64,
-//! so the mean stays exact to float rounding at any sample count.
+//! Each dispatch covers a tile (a range of pixels) and a batch of samples,
+//! one invocation per (pixel, sample), sized so that its film fits one
+//! binding and its work stays bounded. The film returns each sample's
+//! radiance; the host adds them in f64 in sample order, so the image is the
+//! same, bit for bit, whatever the batch size, and the mean stays exact to
+//! float rounding at any sample count.
 
 use super::gpu_scene::GpuScene;
 use super::{RenderSettings, RenderStats};
@@ -12,7 +13,7 @@ use crate::gpu::shader::{compile, KernelSource};
 use crate::gpu::Gpu;
 use crate::image::Image;
 use crate::scene::Camera;
-use anyhow::Result;
+use anyhow::{bail, Result};
 use bytemuck::{Pod, Zeroable};
 use std::time::Instant;
 
@@ -39,15 +40,19 @@ struct Params {
     _pad: u32,
 }
 
-/// Pixels per tile: the film tile (16 bytes a pixel) stays within 64 MiB.
-const TILE_PIXELS: u32 = 1 << 22;
+/// Most invocations in one dispatch: the film (16 bytes each) stays within 64 MiB.
+const MAX_INVOCATIONS: u64 = 1 << 22;
 /// Path segments aimed at per dispatch, bounding each submission's time.
 const SEGMENTS_PER_DISPATCH: u64 = 1 << 24;
 
-/// Samples per pixel in one dispatch for an image of `pixels` pixels.
-pub fn default_batch(pixels: u64, depth: u32, spp: u32) -> u32 {
-    let per_sample = pixels.min(TILE_PIXELS as u64) * depth as u64;
-    ((SEGMENTS_PER_DISPATCH / per_sample.max(1)) as u32).clamp(1, spp)
+/// (pixels per tile, samples per pixel per dispatch) for an image of
+/// `pixels` pixels; `batch` overrides the samples.
+pub fn schedule(pixels: u64, depth: u32, spp: u32, batch: Option<u32>) -> (u32, u32) {
+    let cap = (SEGMENTS_PER_DISPATCH / depth.max(1) as u64).clamp(1 << 12, MAX_INVOCATIONS);
+    let tile = pixels.min(cap);
+    let samples = batch.unwrap_or((cap / tile) as u32).clamp(1, spp);
+    let samples = samples.min((MAX_INVOCATIONS / tile) as u32).max(1);
+    (tile as u32, samples)
 }
 
 /// Camera vectors scaled for the kernel's film mapping.
@@ -56,7 +61,11 @@ fn camera_vectors(camera: &Camera, width: u32, height: u32) -> ([f32; 4], [f32; 
     let aspect = width as f32 / height as f32;
     let right = camera.forward.cross(camera.up).normalize() * tan_half * aspect;
     let up = camera.up * tan_half;
-    (right.extend(0.0).into(), up.extend(0.0).into(), camera.forward.extend(0.0).into())
+    (
+        right.extend(0.0).into(),
+        up.extend(0.0).into(),
+        camera.forward.extend(0.0).into(),
+    )
 }
 
 /// Renders `settings.spp` samples per pixel. `progress` is called after each
@@ -71,12 +80,16 @@ pub fn render(
     settings.validate()?;
     let start = Instant::now();
     let spirv = compile(KernelSource::PathTrace, &scene.features.overrides())?;
-    let kernel = gpu.kernel("path_trace", &spirv, 7, std::mem::size_of::<Params>() as u32)?;
+    let kernel = gpu.kernel(
+        "path_trace",
+        &spirv,
+        7,
+        std::mem::size_of::<Params>() as u32,
+    )?;
     let pixels = settings.width as u64 * settings.height as u64;
-    let tile = pixels.min(TILE_PIXELS as u64) as u32;
-    let film = gpu.buffer(tile as u64 * 16, "the film tile")?;
+    let (tile, batch) = schedule(pixels, settings.depth, settings.spp, settings.batch);
+    let film = gpu.buffer(tile as u64 * batch as u64 * 16, "the film")?;
     let counters = gpu.buffer(16, "the counters")?;
-    let batch = settings.batch.unwrap_or_else(|| default_batch(pixels, settings.depth, settings.spp)).min(settings.spp);
     let (right, up, forward) = camera_vectors(camera, settings.width, settings.height);
     let bg = settings.background;
     let mut params = Params {
@@ -111,16 +124,34 @@ pub fn render(
             params.sample_start = done;
             params.sample_count = count;
             gpu.upload(&counters, &[0u8; 16])?;
-            let buffers = [&scene.buffers[0], &scene.buffers[1], &scene.buffers[2], &scene.buffers[3], &scene.buffers[4], &film, &counters];
-            stats.gpu_seconds += gpu.dispatch(&kernel, &buffers, bytemuck::bytes_of(&params), n)?;
+            let buffers = [
+                &scene.buffers[0],
+                &scene.buffers[1],
+                &scene.buffers[2],
+                &scene.buffers[3],
+                &scene.buffers[4],
+                &film,
+                &counters,
+            ];
+            stats.gpu_seconds +=
+                gpu.dispatch(&kernel, &buffers, bytemuck::bytes_of(&params), n * count)?;
             stats.dispatches += 1;
-            let tile_sums: Vec<[f32; 4]> = gpu.download_as(&film)?;
-            for (acc, s) in sum[offset as usize..offset as usize + n as usize].iter_mut().zip(&tile_sums) {
-                for c in 0..3 {
-                    acc[c] += s[c] as f64;
+            let samples: Vec<[f32; 4]> = gpu.download_as(&film)?;
+            let tile_sum = &mut sum[offset as usize..offset as usize + n as usize];
+            for batch_samples in samples.chunks_exact(n as usize).take(count as usize) {
+                for (acc, s) in tile_sum.iter_mut().zip(batch_samples) {
+                    for c in 0..3 {
+                        acc[c] += s[c] as f64;
+                    }
                 }
             }
             let c: Vec<u32> = gpu.download_as(&counters)?;
+            if c[3] > 0 {
+                bail!(
+                    "{} path(s) came near the device's shader loop limit (llvmpipe silently ends loops after 65535 iterations); lower --depth or enable --rr",
+                    c[3]
+                );
+            }
             stats.nonfinite += c[0] as u64;
             stats.rays += c[1] as u64 | (c[2] as u64) << 32;
             offset += n as u64;

@@ -1,34 +1,44 @@
 //! Binned SAH bounding volume hierarchy, built on the CPU and flattened in
-//! depth-first order for `shaders/lib/bvh.wgsl` (first child next to its
-//! parent, second child by index).
+//! depth-first order with "miss" links for the stackless traversal of
+//! `shaders/lib/bvh.wgsl`: a node's first child is the next node, and its
+//! miss link is where traversal goes when its box is missed or its leaf is
+//! done (the next subtree in depth-first order). No traversal stack means no
+//! depth limit on the GPU and uniform control flow on SIMD CPUs (lavapipe).
 
 use super::Triangle;
 use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
 
 const BINS: usize = 16;
-/// Largest leaf the SAH may choose; deeper than `MAX_DEPTH` a leaf takes all.
-const MAX_LEAF: usize = 8;
-/// Must stay below the traversal stack (`BVH_STACK` in bvh.wgsl).
-pub const MAX_DEPTH: usize = 60;
-/// Marks an interior node in `GpuNode::b`.
-const INTERIOR: u32 = 0x8000_0000;
+/// Largest leaf (the count has 4 bits in `GpuNode::leaf`).
+pub const MAX_LEAF: usize = 8;
+/// Past this depth splits halve by count, which bounds the builder's recursion.
+const SAH_DEPTH: usize = 64;
+/// The miss link that ends traversal.
+pub const END: u32 = u32::MAX;
+/// Largest triangle index a leaf can address (28 bits).
+pub const MAX_TRIANGLES: usize = 1 << 28;
 
 /// One node as the GPU reads it (32 bytes).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Pod, Zeroable)]
 pub struct GpuNode {
     pub lo: [f32; 3],
-    /// Interior: index of the second child. Leaf: first triangle.
-    pub a: u32,
+    /// The node to visit next when this one is missed or done; `END` at the last.
+    pub miss: u32,
     pub hi: [f32; 3],
-    /// Interior: `INTERIOR | axis`. Leaf: triangle count.
-    pub b: u32,
+    /// 0 for an interior node; else `first_triangle << 4 | count`.
+    pub leaf: u32,
 }
 
 impl GpuNode {
     pub fn is_leaf(&self) -> bool {
-        self.b & INTERIOR == 0
+        self.leaf != 0
+    }
+
+    /// (first triangle, count) of a leaf.
+    pub fn triangles(&self) -> (u32, u32) {
+        (self.leaf >> 4, self.leaf & 15)
     }
 }
 
@@ -47,7 +57,10 @@ struct Aabb {
 }
 
 impl Aabb {
-    const EMPTY: Aabb = Aabb { lo: Vec3::splat(f32::INFINITY), hi: Vec3::splat(f32::NEG_INFINITY) };
+    const EMPTY: Aabb = Aabb {
+        lo: Vec3::splat(f32::INFINITY),
+        hi: Vec3::splat(f32::NEG_INFINITY),
+    };
 
     fn grow(&mut self, b: &Aabb) {
         self.lo = self.lo.min(b.lo);
@@ -70,11 +83,18 @@ struct Builder<'a> {
     centroids: &'a [Vec3],
     order: Vec<u32>,
     nodes: Vec<GpuNode>,
+    /// Second child of each interior node (0 for leaves), for linking.
+    second: Vec<u32>,
     depth: usize,
 }
 
 impl Bvh {
+    /// Builds the hierarchy; `triangles.len()` must not exceed `MAX_TRIANGLES`.
     pub fn build(triangles: &[Triangle]) -> Bvh {
+        assert!(
+            triangles.len() <= MAX_TRIANGLES,
+            "too many triangles for the BVH"
+        );
         let boxes: Vec<Aabb> = triangles
             .iter()
             .map(|t| {
@@ -89,12 +109,18 @@ impl Bvh {
             centroids: &centroids,
             order: (0..triangles.len() as u32).collect(),
             nodes: Vec::with_capacity(2 * triangles.len().div_ceil(2)),
+            second: Vec::with_capacity(2 * triangles.len().div_ceil(2)),
             depth: 0,
         };
         if !triangles.is_empty() {
             builder.node(0, triangles.len(), 1);
+            builder.link();
         }
-        Bvh { nodes: builder.nodes, order: builder.order, depth: builder.depth }
+        Bvh {
+            nodes: builder.nodes,
+            order: builder.order,
+            depth: builder.depth,
+        }
     }
 }
 
@@ -109,36 +135,72 @@ impl Builder<'_> {
             cbounds.grow_point(self.centroids[i as usize]);
         }
         let index = self.nodes.len();
-        self.nodes.push(GpuNode { lo: bounds.lo.into(), a: start as u32, hi: bounds.hi.into(), b: (end - start) as u32 });
         let n = end - start;
-        if n == 1 || depth >= MAX_DEPTH {
+        let leaf = (start as u32) << 4 | n as u32;
+        self.nodes.push(GpuNode {
+            lo: bounds.lo.into(),
+            miss: END,
+            hi: bounds.hi.into(),
+            leaf,
+        });
+        self.second.push(0);
+        if n == 1 {
             return;
         }
-        let split = self.best_split(start, end, &bounds, &cbounds);
-        let (axis, mid) = match split {
+        let split = if depth < SAH_DEPTH {
+            self.best_split(start, end, &bounds, &cbounds)
+        } else {
+            None
+        };
+        let mid = match split {
             Some(s) => s,
             None if n <= MAX_LEAF => return,
             None => {
-                // No spatial split separates the centroids: halve by count.
+                // No bin boundary separates the centroids (or the tree is
+                // already deep): halve by count along the widest axis.
                 let axis = (cbounds.hi - cbounds.lo).max_position();
-                (axis, start + n / 2)
+                let centroids = self.centroids;
+                self.order[start..end].select_nth_unstable_by(n / 2, |&a, &b| {
+                    centroids[a as usize][axis].total_cmp(&centroids[b as usize][axis])
+                });
+                start + n / 2
             }
         };
         self.node(start, mid, depth + 1);
         let second = self.nodes.len() as u32;
         self.node(mid, end, depth + 1);
-        self.nodes[index].a = second;
-        self.nodes[index].b = INTERIOR | axis as u32;
+        self.nodes[index].leaf = 0;
+        self.second[index] = second;
     }
 
-    /// The cheapest binned SAH split as (axis, partition point), or None when
+    /// Sets every miss link: a first child misses to its sibling, a second
+    /// child to its parent's miss target.
+    fn link(&mut self) {
+        let mut todo = vec![(0u32, END)];
+        while let Some((i, miss)) = todo.pop() {
+            self.nodes[i as usize].miss = miss;
+            if !self.nodes[i as usize].is_leaf() {
+                let second = self.second[i as usize];
+                todo.push((i + 1, second));
+                todo.push((second, miss));
+            }
+        }
+    }
+
+    /// The partition point of the cheapest binned SAH split, or None when
     /// a leaf is cheaper (and allowed) or no bin boundary separates anything.
-    fn best_split(&mut self, start: usize, end: usize, bounds: &Aabb, cbounds: &Aabb) -> Option<(usize, usize)> {
+    fn best_split(
+        &mut self,
+        start: usize,
+        end: usize,
+        bounds: &Aabb,
+        cbounds: &Aabb,
+    ) -> Option<usize> {
         let n = end - start;
         let extent = cbounds.hi - cbounds.lo;
         let mut best: Option<(f32, usize, usize)> = None;
         for axis in 0..3 {
-            if !(extent[axis] > 0.0) {
+            if extent[axis] <= 0.0 || extent[axis].is_nan() {
                 continue;
             }
             let scale = BINS as f32 / extent[axis];
@@ -188,6 +250,6 @@ impl Builder<'_> {
                 mid += 1;
             }
         }
-        Some((axis, start + mid))
+        Some(start + mid)
     }
 }

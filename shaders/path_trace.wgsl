@@ -187,8 +187,13 @@ fn radiance(org0: vec3<f32>, dir0: vec3<f32>, rng: ptr<function, Rng>) -> vec3<f
             beta /= q;
         }
         let u_lobe = rng_next(rng);
+        // A specular direction on the wrong side of the geometric surface
+        // (possible with shading normals) ends the path, as in Mitsuba.
         if HAS_MIRROR && u_lobe < m.lobes.x {
             dir = reflect(dir, sp.ns);
+            if dot(dir, sp.ng) <= 0.0 {
+                break;
+            }
             beta *= m.base_color.xyz;
             org = offset_origin(sp.p, sp.ng, params.scene_eps);
             bsdf_pdf = 0.0;
@@ -199,9 +204,15 @@ fn radiance(org0: vec3<f32>, dir0: vec3<f32>, rng: ptr<function, Rng>) -> vec3<f
             let f = fresnel_dielectric(cos_i, eta);
             if rng_next(rng) < f.x {
                 dir = reflect(dir, sp.ns);
+                if dot(dir, sp.ng) <= 0.0 {
+                    break;
+                }
                 org = offset_origin(sp.p, sp.ng, params.scene_eps);
             } else {
                 dir = normalize(dir / eta + (cos_i / eta - f.y) * sp.ns);
+                if dot(dir, sp.ng) >= 0.0 {
+                    break;
+                }
                 // Radiance is compressed into the denser medium's solid angle.
                 beta *= m.base_color.xyz / (eta * eta);
                 org = offset_origin(sp.p, -sp.ng, params.scene_eps);

@@ -49,6 +49,8 @@ pub struct GpuScene {
     pub emitter_count: u32,
     /// Scene-relative part of the ray offset (see `offset_origin`).
     pub scene_eps: f32,
+    /// `order[i]` is the scene triangle at GPU position `i`.
+    pub order: Vec<u32>,
     pub triangles: usize,
     pub bvh_nodes: usize,
     pub bvh_depth: usize,
@@ -141,6 +143,7 @@ impl GpuScene {
             emitter_count,
             scene_eps: extent * 1e-6,
             triangles: bvh.order.len(),
+            order: bvh.order,
             bvh_nodes: bvh.nodes.len(),
             bvh_depth: bvh.depth,
             bvh_seconds,

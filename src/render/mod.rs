@@ -3,6 +3,7 @@
 
 pub mod gpu_scene;
 pub mod path;
+pub mod probe;
 
 use crate::scene::Scene;
 use anyhow::{bail, Result};

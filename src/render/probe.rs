@@ -1,0 +1,65 @@
+//! Closest-hit queries on the GPU (`shaders/bvh_probe.wgsl`): the traversal
+//! the renderers use, exposed for cross-checking against a CPU intersector.
+
+use super::gpu_scene::GpuScene;
+use crate::gpu::shader::{compile, KernelSource};
+use crate::gpu::Gpu;
+use anyhow::Result;
+use glam::Vec3;
+
+/// A ray with its largest hit distance.
+#[derive(Clone, Copy, Debug)]
+pub struct ProbeRay {
+    pub origin: Vec3,
+    pub dir: Vec3,
+    pub t_max: f32,
+}
+
+/// The closest hit: the scene's triangle index and barycentrics.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ProbeHit {
+    pub t: f32,
+    pub triangle: u32,
+    pub u: f32,
+    pub v: f32,
+}
+
+/// Closest hits of `rays`; None where a ray hits nothing before its t_max.
+pub fn closest_hits(
+    gpu: &Gpu,
+    scene: &GpuScene,
+    rays: &[ProbeRay],
+) -> Result<Vec<Option<ProbeHit>>> {
+    let spirv = compile(KernelSource::BvhProbe, &[])?;
+    let kernel = gpu.kernel("bvh_probe", &spirv, 7, 0)?;
+    let packed: Vec<[f32; 8]> = rays
+        .iter()
+        .map(|r| {
+            [
+                r.origin.x, r.origin.y, r.origin.z, 0.0, r.dir.x, r.dir.y, r.dir.z, r.t_max,
+            ]
+        })
+        .collect();
+    let ray_buf = gpu.buffer_with(&packed, "the probe rays")?;
+    let hit_buf = gpu.buffer(rays.len() as u64 * 16, "the probe hits")?;
+    let b = &scene.buffers;
+    gpu.dispatch(
+        &kernel,
+        &[&b[0], &b[1], &b[2], &b[3], &b[4], &ray_buf, &hit_buf],
+        &[],
+        rays.len() as u32,
+    )?;
+    let hits: Vec<[u32; 4]> = gpu.download_as(&hit_buf)?;
+    Ok(hits
+        .iter()
+        .take(rays.len())
+        .map(|h| {
+            (h[1] != u32::MAX).then(|| ProbeHit {
+                t: f32::from_bits(h[0]),
+                triangle: scene.order[h[1] as usize],
+                u: f32::from_bits(h[2]),
+                v: f32::from_bits(h[3]),
+            })
+        })
+        .collect())
+}

@@ -1,0 +1,131 @@
+//! Scenes with known answers: the closed furnace, and specular objects in a
+//! uniform background.
+
+mod common;
+use common::*;
+use glam::Vec3;
+use pipecast::image::Image;
+use pipecast::scene::{Material, Scene};
+
+/// Per-channel image mean and the largest relative deviation of a pixel.
+fn check_uniform(img: &Image, expect: f64, mean_tol: f64, pixel_tol: f64, what: &str) {
+    let m = img.mean();
+    for c in 0..3 {
+        assert!(
+            (m[c] - expect).abs() <= mean_tol * expect,
+            "{what}: channel {c} mean {} vs exact {expect}",
+            m[c]
+        );
+    }
+    let worst = img
+        .pixels
+        .iter()
+        .flat_map(|p| p.iter())
+        .map(|&v| (v as f64 - expect).abs() / expect)
+        .fold(0.0, f64::max);
+    assert!(
+        worst <= pixel_tol,
+        "{what}: a pixel is {worst:.4} off (relative) the exact {expect}"
+    );
+}
+
+#[test]
+fn closed_furnace_matches_the_geometric_series() {
+    for (albedo, depth) in [(0.5f32, 1u32), (0.5, 2), (0.5, 8), (0.8, 5), (0.0, 4)] {
+        let (img, stats) = render(&furnace(1.0, albedo), &settings(16, 64, depth));
+        let exact = furnace_value(1.0, albedo as f64, depth);
+        check_uniform(
+            &img,
+            exact,
+            0.005,
+            0.06,
+            &format!("albedo {albedo}, depth {depth}"),
+        );
+        assert_eq!(stats.nonfinite, 0);
+    }
+}
+
+#[test]
+fn closed_furnace_with_russian_roulette_stays_unbiased() {
+    let mut s = settings(16, 256, 12);
+    s.russian_roulette = Some(2);
+    let (img, _) = render(&furnace(1.0, 0.7), &s);
+    check_uniform(
+        &img,
+        furnace_value(1.0, 0.7, 12),
+        0.01,
+        0.25,
+        "roulette from segment 2",
+    );
+}
+
+fn in_background(material: Material, smooth: bool, spp: u32, depth: u32) -> Image {
+    let scene = Scene {
+        triangles: sphere(Vec3::ZERO, 1.0, 48, 96, smooth, 0),
+        materials: vec![material],
+        camera: camera(Vec3::new(0.0, 0.3, 3.0), Vec3::ZERO, 50.0),
+        warnings: vec![],
+    };
+    let mut s = settings(24, spp, depth);
+    s.background = Vec3::splat(0.75);
+    render(&scene, &s).0
+}
+
+#[test]
+fn perfect_mirror_in_a_uniform_background_renders_the_background() {
+    let mut mirror = Material::diffuse("mirror", Vec3::ONE);
+    mirror.w_diffuse = 0.0;
+    mirror.w_mirror = 1.0;
+    // A convex mirror reflects each camera ray once: exact at any depth >= 2.
+    check_uniform(
+        &in_background(mirror.clone(), false, 4, 2),
+        0.75,
+        1e-5,
+        1e-5,
+        "flat-shaded mirror sphere",
+    );
+    // Smooth shading normals can send a reflection below the geometric
+    // surface; such paths end (as in Mitsuba), a loss only at grazing angles.
+    check_uniform(
+        &in_background(mirror, true, 16, 8),
+        0.75,
+        1e-3,
+        0.07,
+        "smooth mirror sphere",
+    );
+}
+
+#[test]
+fn glass_sphere_in_a_uniform_background_renders_the_background() {
+    for ior in [1.01f32, 1.5, 2.4] {
+        let mut glass = Material::diffuse("glass", Vec3::ONE);
+        glass.w_diffuse = 0.0;
+        glass.w_glass = 1.0;
+        glass.ior = ior;
+        // Paths still inside after the last segment are lost: with smooth
+        // normals (a sphere) almost none are at depth 64.
+        check_uniform(
+            &in_background(glass.clone(), true, 64, 64),
+            0.75,
+            3e-4,
+            0.05,
+            &format!("glass, IOR {ior}"),
+        );
+        // A faceted sphere traps some light by internal reflection, so the
+        // image brightens towards the background as the depth grows.
+        let means: Vec<f64> = [4, 16, 64]
+            .iter()
+            .map(|&d| in_background(glass.clone(), false, 16, d).mean()[0])
+            .collect();
+        assert!(
+            means[0] < means[1] && means[1] < means[2] && means[2] <= 0.75 + 1e-6,
+            "faceted glass, IOR {ior}: {means:?}"
+        );
+    }
+}
+
+#[test]
+fn depth_one_sees_emitters_only() {
+    let (img, _) = render(&furnace(2.0, 0.9), &settings(8, 4, 1));
+    check_uniform(&img, 2.0, 1e-6, 1e-6, "depth 1");
+}

@@ -1,0 +1,228 @@
+//! The GPU's BVH traversal agrees hit for hit with a brute-force CPU
+//! intersector, on random and degenerate triangles.
+
+mod common;
+use common::*;
+use glam::Vec3;
+use pipecast::render::gpu_scene::GpuScene;
+use pipecast::render::probe::{closest_hits, ProbeHit, ProbeRay};
+use pipecast::scene::{Material, Scene, Triangle};
+
+/// A small deterministic generator (SplitMix64), so the test needs no crate.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> f32 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 40) as f32 / (1u64 << 24) as f32
+    }
+
+    fn vec(&mut self, lo: f32, hi: f32) -> Vec3 {
+        Vec3::new(self.next(), self.next(), self.next()) * (hi - lo) + Vec3::splat(lo)
+    }
+
+    fn dir(&mut self) -> Vec3 {
+        loop {
+            let v = self.vec(-1.0, 1.0);
+            if v.length_squared() > 1e-3 && v.length_squared() <= 1.0 {
+                return v.normalize();
+            }
+        }
+    }
+}
+
+/// The same Moller-Trumbore test as `shaders/lib/bvh.wgsl`, in f32.
+fn intersect(t: &Triangle, o: Vec3, d: Vec3) -> Option<(f32, f32, f32)> {
+    let e1 = t.p[1] - t.p[0];
+    let e2 = t.p[2] - t.p[0];
+    let pv = d.cross(e2);
+    let det = e1.dot(pv);
+    let inv = 1.0 / det;
+    let tv = o - t.p[0];
+    let u = tv.dot(pv) * inv;
+    let qv = tv.cross(e1);
+    let v = d.dot(qv) * inv;
+    let dist = e2.dot(qv) * inv;
+    (det != 0.0 && u >= 0.0 && v >= 0.0 && u + v <= 1.0 && dist > 0.0).then_some((dist, u, v))
+}
+
+fn brute_force(tris: &[Triangle], r: &ProbeRay) -> Option<ProbeHit> {
+    let mut best: Option<ProbeHit> = None;
+    for (i, t) in tris.iter().enumerate() {
+        if let Some((dist, u, v)) = intersect(t, r.origin, r.dir) {
+            if dist < r.t_max && best.is_none_or(|b| dist < b.t) {
+                best = Some(ProbeHit {
+                    t: dist,
+                    triangle: i as u32,
+                    u,
+                    v,
+                });
+            }
+        }
+    }
+    best
+}
+
+/// How close a hit lies to its triangle's edges, in barycentric units.
+fn edge_margin(h: &ProbeHit) -> f32 {
+    h.u.min(h.v).min(1.0 - h.u - h.v)
+}
+
+fn triangles(rng: &mut Rng) -> Vec<Triangle> {
+    let mut out = Vec::new();
+    let mut add = |p: [Vec3; 3]| {
+        let n = (p[1] - p[0]).cross(p[2] - p[0]).normalize_or(Vec3::Z);
+        out.push(Triangle {
+            p,
+            n: [n; 3],
+            material: 0,
+        });
+    };
+    for _ in 0..3000 {
+        let c = rng.vec(-1.0, 1.0);
+        let s = 0.02 + 0.3 * rng.next();
+        add([c + rng.vec(-s, s), c + rng.vec(-s, s), c + rng.vec(-s, s)]);
+    }
+    for _ in 0..100 {
+        let a = rng.vec(-1.0, 1.0);
+        let b = rng.vec(-1.0, 1.0);
+        add([a, a, b]); // repeated vertex: zero area
+        add([a, 0.5 * (a + b), b]); // collinear: zero area
+        add([a, b, b + rng.vec(-1e-6, 1e-6)]); // sliver
+        add([a, a + rng.vec(-1e-4, 1e-4), a + rng.dir() * 2.0]); // needle
+    }
+    // Coincident (z-fighting) pairs and one huge triangle.
+    for _ in 0..50 {
+        let c = rng.vec(-1.0, 1.0);
+        let p = [c, c + rng.vec(-0.2, 0.2), c + rng.vec(-0.2, 0.2)];
+        add(p);
+        add(p);
+    }
+    add([
+        Vec3::new(-1e4, -3.0, -1e4),
+        Vec3::new(1e4, -3.0, -1e4),
+        Vec3::new(0.0, -3.0, 1e4),
+    ]);
+    out
+}
+
+fn rays(rng: &mut Rng) -> Vec<ProbeRay> {
+    let mut out = Vec::new();
+    for i in 0..20000 {
+        let origin = rng.vec(-2.0, 2.0);
+        let mut dir = rng.dir();
+        if i % 10 == 0 {
+            // Axis-aligned directions exercise the zero-component slab test.
+            dir = [Vec3::X, -Vec3::Y, Vec3::Z, -Vec3::X][i / 10 % 4];
+        }
+        let t_max = if i % 3 == 0 {
+            0.5 + rng.next()
+        } else {
+            f32::MAX
+        };
+        out.push(ProbeRay { origin, dir, t_max });
+    }
+    out
+}
+
+#[test]
+fn gpu_traversal_matches_brute_force() {
+    let mut rng = Rng(7);
+    let tris = triangles(&mut rng);
+    let rays = rays(&mut rng);
+    let scene = Scene {
+        triangles: tris.clone(),
+        materials: vec![Material::diffuse("m", Vec3::ONE)],
+        camera: camera(Vec3::Z, Vec3::ZERO, 40.0),
+        warnings: vec![],
+    };
+    let gpu = gpu();
+    let gs = GpuScene::upload(&gpu, &scene).unwrap();
+    let hits = closest_hits(&gpu, &gs, &rays).unwrap();
+    let (mut same, mut ties, mut edges, mut total_hits) = (0, 0, 0, 0);
+    for (r, gpu_hit) in rays.iter().zip(&hits) {
+        let cpu_hit = brute_force(&tris, r);
+        total_hits += cpu_hit.is_some() as usize;
+        match (gpu_hit, &cpu_hit) {
+            (None, None) => same += 1,
+            (Some(g), Some(c)) if g.triangle == c.triangle => {
+                assert!(
+                    (g.t - c.t).abs() <= 1e-5 * c.t.max(1.0),
+                    "{r:?}: t {} vs {}",
+                    g.t,
+                    c.t
+                );
+                same += 1;
+            }
+            (Some(g), Some(c)) if (g.t - c.t).abs() <= 1e-5 * c.t.max(1.0) => ties += 1,
+            (g, c) => {
+                let near_edge =
+                    |h: &Option<ProbeHit>| h.as_ref().is_some_and(|h| edge_margin(h) < 1e-4);
+                assert!(
+                    near_edge(g) || near_edge(c),
+                    "{r:?}: GPU {g:?} vs CPU {c:?}"
+                );
+                edges += 1;
+            }
+        }
+    }
+    drop(gs);
+    assert_clean(&gpu);
+    assert!(
+        total_hits > 5000,
+        "the test must exercise hits ({total_hits})"
+    );
+    assert!(edges <= rays.len() / 1000, "{edges} disagreements on edges");
+    eprintln!("{same} identical, {ties} ties, {edges} edge cases, {total_hits} hits");
+}
+
+#[test]
+fn single_triangle_and_empty_misses() {
+    let tri = Triangle {
+        p: [
+            Vec3::new(-1.0, -1.0, 0.0),
+            Vec3::new(1.0, -1.0, 0.0),
+            Vec3::new(0.0, 1.0, 0.0),
+        ],
+        n: [Vec3::Z; 3],
+        material: 0,
+    };
+    let scene = Scene {
+        triangles: vec![tri],
+        materials: vec![Material::diffuse("m", Vec3::ONE)],
+        camera: camera(Vec3::Z, Vec3::ZERO, 40.0),
+        warnings: vec![],
+    };
+    let gpu = gpu();
+    let gs = GpuScene::upload(&gpu, &scene).unwrap();
+    let rays = [
+        ProbeRay {
+            origin: Vec3::new(0.0, 0.0, 2.0),
+            dir: -Vec3::Z,
+            t_max: f32::MAX,
+        },
+        ProbeRay {
+            origin: Vec3::new(0.0, 0.0, 2.0),
+            dir: Vec3::Z,
+            t_max: f32::MAX,
+        },
+        ProbeRay {
+            origin: Vec3::new(0.0, 0.0, 2.0),
+            dir: -Vec3::Z,
+            t_max: 1.5,
+        },
+        ProbeRay {
+            origin: Vec3::new(5.0, 0.0, 2.0),
+            dir: -Vec3::Z,
+            t_max: f32::MAX,
+        },
+    ];
+    let hits = closest_hits(&gpu, &gs, &rays).unwrap();
+    assert!((hits[0].unwrap().t - 2.0).abs() < 1e-6);
+    assert_eq!(&hits[1..], &[None, None, None]);
+    drop(gs);
+    assert_clean(&gpu);
+}

@@ -8,7 +8,7 @@ perspective camera. Usage (from the repository root):
 
     pip install mitsuba==3.9.1
     python3 scripts/mitsuba_reference.py scenes/cornell-box.gltf \
-        tests/data/cornell-box-mitsuba-64.exr --size 64 --spp 16384 --depth 8
+        tests/data/cornell-box-mitsuba-64.exr --size 64 --spp 32768 --depth 8
 
 The committed reference was made with exactly this command (scalar_rgb
 variant, which needs no LLVM).

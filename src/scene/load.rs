@@ -53,8 +53,9 @@ pub fn load_slice(
     base: Option<&Path>,
     camera: Option<usize>,
 ) -> Result<Scene> {
-    let gltf = gltf::Gltf::from_slice(bytes)
+    let gltf = gltf::Gltf::from_slice_without_validation(bytes)
         .map_err(|e| anyhow!("{name}: not a valid glTF 2.0 file: {e}"))?;
+    validate(&gltf.document, name)?;
     let doc = gltf.document;
     let buffers = gltf::import_buffers(&doc, base, gltf.blob)
         .map_err(|e| anyhow!("{name}: cannot load its buffers: {e}"))?;
@@ -114,6 +115,32 @@ pub fn load_slice(
         .map(|w| format!("{name}: {w}"))
         .collect();
     Ok(scene)
+}
+
+/// The gltf crate's validation (index ranges, required fields), except that
+/// POSITION accessors may lack min/max: pipecast computes bounds itself.
+fn validate(doc: &gltf::Document, name: &str) -> Result<()> {
+    use gltf::json::validation::{Error, Validate};
+    let root = doc.as_json();
+    let mut errors = Vec::new();
+    root.validate(root, gltf::json::Path::new, &mut |path, error| {
+        let p = path().to_string();
+        let bounds = p.ends_with(".min") || p.ends_with(".max");
+        if !(bounds && matches!(error, Error::Missing)) {
+            errors.push(format!("{p}: {error}"));
+        }
+    });
+    match errors.first() {
+        None => Ok(()),
+        Some(first) => bail!(
+            "{name}: not a valid glTF 2.0 file: {first}{}",
+            if errors.len() > 1 {
+                format!(" (and {} more problems)", errors.len() - 1)
+            } else {
+                String::new()
+            }
+        ),
+    }
 }
 
 struct Loader<'a> {

@@ -1,0 +1,289 @@
+//! The command line with good and bad input: bad input gets one clear line
+//! naming the file and the problem, a non-zero exit, and no output file.
+
+mod common;
+use common::{glb, triangle_gltf};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+struct Run {
+    ok: bool,
+    stderr: String,
+}
+
+fn dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("pipecast-cli-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn pipecast(dir: &Path, args: &[&str]) -> Run {
+    let out = Command::new(env!("CARGO_BIN_EXE_pipecast"))
+        .args(args)
+        .current_dir(dir)
+        .env("PIPECAST_VALIDATION", "1")
+        .output()
+        .expect("run pipecast");
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(!stderr.contains("panicked"), "pipecast panicked: {stderr}");
+    Run {
+        ok: out.status.success(),
+        stderr,
+    }
+}
+
+/// Renders `scene` tiny and expects a one-line error containing `needles`, and no files.
+fn expect_error(dir: &Path, scene: &str, extra: &[&str], needles: &[&str]) {
+    let mut args = vec![
+        "render", scene, "--width", "8", "--height", "8", "--spp", "1", "-o", "out.exr", "-q",
+    ];
+    args.extend_from_slice(extra);
+    let r = pipecast(dir, &args);
+    assert!(!r.ok, "expected failure for {scene} {extra:?}");
+    let errors: Vec<&str> = r.stderr.lines().filter(|l| l.contains("error:")).collect();
+    assert_eq!(errors.len(), 1, "one error line expected: {}", r.stderr);
+    for n in needles {
+        assert!(
+            errors[0].contains(n),
+            "error for {scene} {extra:?} should mention '{n}': {}",
+            errors[0]
+        );
+    }
+    assert!(
+        !dir.join("out.exr").exists() && !dir.join("out.png").exists(),
+        "no output after an error"
+    );
+    let leftovers: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .flatten()
+        .filter(|e| e.path().to_string_lossy().contains(".partial"))
+        .collect();
+    assert!(leftovers.is_empty(), "partial files left: {leftovers:?}");
+}
+
+const TRI: [[f32; 3]; 3] = [[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [0.0, 1.0, 0.0]];
+
+#[test]
+fn missing_and_malformed_files() {
+    let d = dir("files");
+    expect_error(
+        &d,
+        "nonexistent.gltf",
+        &[],
+        &["nonexistent.gltf", "cannot read"],
+    );
+    std::fs::write(d.join("text.gltf"), "this is not JSON").unwrap();
+    expect_error(&d, "text.gltf", &[], &["text.gltf", "not a valid glTF"]);
+    let (json, bin) = triangle_gltf(&TRI, [1.0, 1.0, 1.0]);
+    let full = glb(&json, &bin);
+    std::fs::write(d.join("cut.glb"), &full[..full.len() - 20]).unwrap();
+    expect_error(&d, "cut.glb", &[], &["cut.glb"]);
+    // External buffers: missing, then shorter than declared.
+    let mut ext = json.clone();
+    ext["buffers"][0]["uri"] = "mesh.bin".into();
+    std::fs::write(d.join("external.gltf"), ext.to_string()).unwrap();
+    expect_error(&d, "external.gltf", &[], &["external.gltf", "buffer"]);
+    std::fs::write(d.join("mesh.bin"), &bin[..bin.len() / 2]).unwrap();
+    expect_error(&d, "external.gltf", &[], &["external.gltf", "buffer"]);
+    std::fs::write(d.join("mesh.bin"), &bin).unwrap();
+    let ok = pipecast(
+        &d,
+        &[
+            "render",
+            "external.gltf",
+            "--width",
+            "8",
+            "--height",
+            "8",
+            "--spp",
+            "1",
+            "-o",
+            "ext.exr",
+            "-q",
+        ],
+    );
+    assert!(ok.ok, "a complete external buffer renders: {}", ok.stderr);
+}
+
+#[test]
+fn bad_geometry() {
+    let d = dir("geometry");
+    let (json, bin) = triangle_gltf(
+        &[[f32::NAN, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+        [1.0; 3],
+    );
+    std::fs::write(d.join("nan.glb"), glb(&json, &bin)).unwrap();
+    expect_error(&d, "nan.glb", &[], &["nan.glb", "non-finite"]);
+    let (json, bin) = triangle_gltf(
+        &[[f32::INFINITY, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+        [1.0; 3],
+    );
+    std::fs::write(d.join("inf.glb"), glb(&json, &bin)).unwrap();
+    expect_error(&d, "inf.glb", &[], &["inf.glb", "non-finite"]);
+    let (json, bin) = triangle_gltf(&[[0.0; 3], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]], [1.0; 3]);
+    std::fs::write(d.join("flat.glb"), glb(&json, &bin)).unwrap();
+    expect_error(&d, "flat.glb", &[], &["flat.glb", "no triangles"]);
+    // An index past the vertices.
+    let (mut json, mut bin) = triangle_gltf(&TRI, [1.0; 3]);
+    let offset = bin.len();
+    for i in [0u32, 1, 7] {
+        bin.extend_from_slice(&i.to_le_bytes());
+    }
+    json["bufferViews"]
+        .as_array_mut()
+        .unwrap()
+        .push(serde_json::json!({"buffer": 0, "byteOffset": offset, "byteLength": 12}));
+    json["accessors"].as_array_mut().unwrap().push(
+        serde_json::json!({"bufferView": 1, "componentType": 5125, "count": 3, "type": "SCALAR"}),
+    );
+    json["meshes"][0]["primitives"][0]["indices"] = 1.into();
+    json["buffers"][0]["byteLength"] = bin.len().into();
+    std::fs::write(d.join("index.glb"), glb(&json, &bin)).unwrap();
+    expect_error(&d, "index.glb", &[], &["index.glb", "out of range"]);
+    // An accessor that runs past its view.
+    let (mut json, bin) = triangle_gltf(&TRI, [1.0; 3]);
+    json["accessors"][0]["count"] = 300.into();
+    std::fs::write(d.join("overrun.glb"), glb(&json, &bin)).unwrap();
+    expect_error(&d, "overrun.glb", &[], &["overrun.glb"]);
+}
+
+#[test]
+fn warnings_still_render() {
+    let d = dir("warnings");
+    // One good triangle and one of zero area.
+    let mut tris = TRI.to_vec();
+    tris.extend_from_slice(&[[0.0; 3], [1.0, 1.0, 1.0], [2.0, 2.0, 2.0]]);
+    let (json, bin) = triangle_gltf(&tris, [1.0; 3]);
+    std::fs::write(d.join("degenerate.glb"), glb(&json, &bin)).unwrap();
+    let r = pipecast(
+        &d,
+        &[
+            "render",
+            "degenerate.glb",
+            "--width",
+            "8",
+            "--height",
+            "8",
+            "--spp",
+            "1",
+            "-o",
+            "a.exr",
+            "-q",
+        ],
+    );
+    assert!(r.ok && r.stderr.contains("zero-area"), "{}", r.stderr);
+    assert!(d.join("a.exr").exists() && d.join("a.png").exists());
+    // No emitters: a warning, and only the background lights the image.
+    let (json, bin) = triangle_gltf(&TRI, [0.0; 3]);
+    std::fs::write(d.join("dark.glb"), glb(&json, &bin)).unwrap();
+    let r = pipecast(
+        &d,
+        &[
+            "render",
+            "dark.glb",
+            "--width",
+            "8",
+            "--height",
+            "8",
+            "--spp",
+            "4",
+            "--background",
+            "0.5,0.5,0.5",
+            "-o",
+            "b.exr",
+            "-q",
+        ],
+    );
+    assert!(r.ok && r.stderr.contains("no emissive"), "{}", r.stderr);
+    let img = pipecast::image::read_exr(&d.join("b.exr")).unwrap();
+    // Corner pixels miss the triangle and see the background exactly.
+    assert_eq!(img.at(0, 0), [0.5; 3]);
+}
+
+#[test]
+fn impossible_flags() {
+    let d = dir("flags");
+    for (flags, needle) in [
+        (&["--spp", "0"][..], "--spp"),
+        (&["--depth", "0"], "--depth"),
+        (&["--depth", "100000"], "--depth"),
+        (&["--width", "0"], "size"),
+        (&["--width", "1000000"], "size"),
+        (&["--batch", "0"], "--batch"),
+        (&["--exposure", "nan"], "--exposure"),
+        (&["-o", "no-such-folder/x.exr"], "no-such-folder"),
+        (&["-o", "picture.jpg"], ".exr"),
+        (&["--camera", "3"], "--camera"),
+        (&["--device", "no-such-gpu"], "no-such-gpu"),
+    ] {
+        let mut args = vec!["render", "--height", "8", "-q"];
+        args.extend_from_slice(flags);
+        if !flags.contains(&"-o") {
+            args.extend_from_slice(&["-o", "out.exr"]);
+        }
+        let r = pipecast(&d, &args);
+        assert!(!r.ok, "{flags:?} should fail");
+        let line = r
+            .stderr
+            .lines()
+            .find(|l| l.contains("error:"))
+            .unwrap_or_else(|| panic!("{flags:?}: no error line: {}", r.stderr));
+        assert!(
+            line.contains(needle),
+            "{flags:?}: error should mention {needle}: {line}"
+        );
+        assert!(!d.join("out.exr").exists());
+    }
+    // clap rejects malformed values itself (exit code 2).
+    for flags in [
+        &["--background", "1,2"][..],
+        &["--background", "-1,0,0"],
+        &["--spp", "many"],
+    ] {
+        let mut args = vec!["render", "-q"];
+        args.extend_from_slice(flags);
+        assert!(!pipecast(&d, &args).ok, "{flags:?} should fail");
+    }
+}
+
+#[test]
+fn default_render_writes_exr_with_metadata_and_png() {
+    let d = dir("default");
+    let r = pipecast(
+        &d,
+        &[
+            "render", "--width", "16", "--height", "16", "--spp", "2", "--seed", "5",
+        ],
+    );
+    assert!(r.ok, "{}", r.stderr);
+    assert!(
+        r.stderr.contains("Mrays/s"),
+        "closing summary: {}",
+        r.stderr
+    );
+    let img = pipecast::image::read_exr(&d.join("render.exr")).unwrap();
+    assert_eq!((img.width, img.height), (16, 16));
+    let png = std::fs::read(d.join("render.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    let exr = std::fs::read(d.join("render.exr")).unwrap();
+    let text = String::from_utf8_lossy(&exr);
+    for key in [
+        "pipecast:method",
+        "pipecast:spp",
+        "pipecast:depth",
+        "pipecast:seed",
+        "pipecast:render_seconds",
+        "pipecast:device",
+    ] {
+        assert!(text.contains(key), "EXR metadata lacks {key}");
+    }
+    let devices = Command::new(env!("CARGO_BIN_EXE_pipecast"))
+        .arg("devices")
+        .output()
+        .unwrap();
+    assert!(
+        devices.status.success()
+            && String::from_utf8_lossy(&devices.stdout).contains("maxStorageBufferRange")
+    );
+}

@@ -10,11 +10,10 @@ use pipecast::scene::{Material, Scene};
 /// Per-channel image mean and the largest relative deviation of a pixel.
 fn check_uniform(img: &Image, expect: f64, mean_tol: f64, pixel_tol: f64, what: &str) {
     let m = img.mean();
-    for c in 0..3 {
+    for (c, mc) in m.iter().enumerate() {
         assert!(
-            (m[c] - expect).abs() <= mean_tol * expect,
-            "{what}: channel {c} mean {} vs exact {expect}",
-            m[c]
+            (mc - expect).abs() <= mean_tol * expect,
+            "{what}: channel {c} mean {mc} vs exact {expect}"
         );
     }
     let worst = img

@@ -128,3 +128,47 @@ fn depth_one_sees_emitters_only() {
     let (img, _) = render(&furnace(2.0, 0.9), &settings(8, 4, 1));
     check_uniform(&img, 2.0, 1e-6, 1e-6, "depth 1");
 }
+
+/// Each face of the furnace split into an n x n grid: 12 n^2 triangles.
+fn subdivided_furnace(n: u32) -> Scene {
+    let mut scene = furnace(1.0, 0.5);
+    let mut tris = Vec::with_capacity(12 * (n * n) as usize);
+    for t in scene.triangles.chunks_exact(2) {
+        // Each face is two triangles sharing the diagonal a-c.
+        let shared: Vec<Vec3> = t[0]
+            .p
+            .iter()
+            .filter(|p| t[1].p.contains(p))
+            .copied()
+            .collect();
+        let b = *t[0].p.iter().find(|p| !t[1].p.contains(p)).unwrap();
+        let d = *t[1].p.iter().find(|p| !t[0].p.contains(p)).unwrap();
+        let (a, c) = (shared[0], shared[1]);
+        let at = |i: u32, j: u32| {
+            let (u, v) = (i as f32 / n as f32, j as f32 / n as f32);
+            a.lerp(b, u).lerp(d.lerp(c, u), v)
+        };
+        for i in 0..n {
+            for j in 0..n {
+                let q = common::quad(at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1), 0);
+                tris.extend(q.iter().map(common::facing_origin));
+            }
+        }
+    }
+    scene.triangles = tris;
+    scene
+}
+
+#[test]
+fn two_million_triangle_furnace_stays_exact() {
+    let scene = subdivided_furnace(409);
+    assert!(scene.triangles.len() >= 2_000_000);
+    let (img, _) = render(&scene, &settings(16, 16, 4));
+    check_uniform(
+        &img,
+        furnace_value(1.0, 0.5, 4),
+        0.01,
+        0.2,
+        "2M-triangle furnace",
+    );
+}

@@ -115,24 +115,22 @@ pub fn inward_cube(h: f32, material: u32) -> Vec<Triangle> {
             material,
         ), // right, -x
     ];
-    // Orient every face towards the centre.
-    faces
-        .iter()
-        .flatten()
-        .map(|t| {
-            let n = (t.p[1] - t.p[0]).cross(t.p[2] - t.p[0]);
-            if n.dot(-t.centroid()) < 0.0 {
-                let n = -n.normalize();
-                Triangle {
-                    p: [t.p[0], t.p[2], t.p[1]],
-                    n: [n; 3],
-                    material,
-                }
-            } else {
-                *t
-            }
-        })
-        .collect()
+    faces.iter().flatten().map(facing_origin).collect()
+}
+
+/// The triangle, re-wound (normals too) so that its front faces the origin.
+pub fn facing_origin(t: &Triangle) -> Triangle {
+    let n = (t.p[1] - t.p[0]).cross(t.p[2] - t.p[0]);
+    if n.dot(-t.centroid()) < 0.0 {
+        let n = -n.normalize();
+        Triangle {
+            p: [t.p[0], t.p[2], t.p[1]],
+            n: [n; 3],
+            material: t.material,
+        }
+    } else {
+        *t
+    }
 }
 
 /// A UV sphere facing outwards, with exact vertex normals when `smooth`

@@ -1,8 +1,9 @@
 // Unidirectional path tracer: one invocation per (pixel, sample), writing
 // that sample's radiance to the film. One path per invocation also keeps each
 // invocation's loop iterations far below llvmpipe's per-invocation limit of
-// 65535 (past which it silently ends loops); `counters[3]` reports any
-// invocation that came near it.
+// 65535 (past which it silently ends loops); a flag reports any invocation
+// that came near it. No atomics: each invocation's counts travel with its
+// film entry, and the host adds them up.
 //
 // Estimator (light depth D = most segments per path, camera ray included,
 // as Mitsuba's max_depth): for segments k = 1..D the path x0 (camera),
@@ -50,14 +51,12 @@ struct Params {
 
 var<immediate> params: Params;
 
-@group(0) @binding(5) var<storage, read_write> film: array<vec4<f32>>;
-@group(0) @binding(6) var<storage, read_write> counters: array<atomic<u32>>;
+// Per invocation: the radiance (f32 bits) and, in w, the rays it traced
+// (low 24 bits) with the flags below.
+@group(0) @binding(5) var<storage, read_write> film: array<vec4<u32>>;
 
-// counters: [0] non-finite samples dropped, [1] rays traced (low word),
-// [2] carries into the high word, [3] invocations near the loop limit.
-const COUNTER_NONFINITE: u32 = 0u;
-const COUNTER_RAYS: u32 = 1u;
-const COUNTER_LOOP_LIMIT: u32 = 3u;
+const FLAG_NONFINITE: u32 = 0x40000000u;
+const FLAG_LOOP_LIMIT: u32 = 0x80000000u;
 const LOOP_GUARD: u32 = 60000u;
 
 var<private> rays_traced: u32;
@@ -77,11 +76,11 @@ struct SurfacePoint {
 
 fn surface_point(hit: Hit, org: vec3<f32>, dir: vec3<f32>) -> SurfacePoint {
     let p0 = tri_verts[3u * hit.tri].xyz;
-    let p1 = tri_verts[3u * hit.tri + 1u].xyz;
-    let p2 = tri_verts[3u * hit.tri + 2u].xyz;
+    let e1 = tri_verts[3u * hit.tri + 1u].xyz;
+    let e2 = tri_verts[3u * hit.tri + 2u].xyz;
     let sh = tri_shading[hit.tri];
     let w = 1.0 - hit.u - hit.v;
-    var ng = normalize(cross(p1 - p0, p2 - p0));
+    var ng = normalize(cross(e1, e2));
     var ns = normalize(w * sh.n0.xyz + hit.u * sh.n1.xyz + hit.v * sh.n2.xyz);
     if dot(ns, ng) < 0.0 {
         ns = -ns;
@@ -91,7 +90,7 @@ fn surface_point(hit: Hit, org: vec3<f32>, dir: vec3<f32>) -> SurfacePoint {
         ng = -ng;
         ns = -ns;
     }
-    let p = w * p0 + hit.u * p1 + hit.v * p2;
+    let p = p0 + hit.u * e1 + hit.v * e2;
     return SurfacePoint(p, ng, ns, front, bitcast<u32>(sh.n0.w), sh.n1.w);
 }
 
@@ -120,10 +119,10 @@ fn sample_direct(sp: SurfacePoint, rng: ptr<function, Rng>) -> vec3<f32> {
     let e = emitters[pick_emitter(rng_next(rng))];
     let b = sample_triangle(rng_next(rng), rng_next(rng));
     let q0 = tri_verts[3u * e.tri].xyz;
-    let q1 = tri_verts[3u * e.tri + 1u].xyz;
-    let q2 = tri_verts[3u * e.tri + 2u].xyz;
-    let y = (1.0 - b.x - b.y) * q0 + b.x * q1 + b.y * q2;
-    let nl = normalize(cross(q1 - q0, q2 - q0));
+    let f1 = tri_verts[3u * e.tri + 1u].xyz;
+    let f2 = tri_verts[3u * e.tri + 2u].xyz;
+    let y = q0 + b.x * f1 + b.y * f2;
+    let nl = normalize(cross(f1, f2));
     let sh = tri_shading[e.tri];
     let m = materials[bitcast<u32>(sh.n0.w)];
     let org = offset_origin(sp.p, sp.ng, params.scene_eps);
@@ -257,16 +256,13 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let dir = normalize(params.cam_forward.xyz + fx * params.cam_right.xyz + fy * params.cam_up.xyz);
     var l = radiance(params.cam_origin.xyz, dir, &rng);
     // Non-finite samples are counted and dropped, never accumulated.
+    var w = min(rays_traced, 0xffffffu);
     if !all(abs(l) <= vec3<f32>(3.0e38)) {
-        atomicAdd(&counters[COUNTER_NONFINITE], 1u);
+        w |= FLAG_NONFINITE;
         l = vec3<f32>(0.0);
     }
-    film[index] = vec4<f32>(l, 0.0);
-    let before = atomicAdd(&counters[COUNTER_RAYS], rays_traced);
-    if before + rays_traced < before {
-        atomicAdd(&counters[COUNTER_RAYS + 1u], 1u);
-    }
     if loop_iterations > LOOP_GUARD {
-        atomicAdd(&counters[COUNTER_LOOP_LIMIT], 1u);
+        w |= FLAG_LOOP_LIMIT;
     }
+    film[index] = vec4<u32>(bitcast<vec3<u32>>(l), w);
 }

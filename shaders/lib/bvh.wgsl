@@ -26,8 +26,8 @@ fn box_hit(lo: vec3<f32>, hi: vec3<f32>, org: vec3<f32>, inv_dir: vec3<f32>, t_m
 // Moller-Trumbore; x = t (or a negative value when missed), y, z = barycentrics.
 fn intersect_triangle(tri: u32, org: vec3<f32>, dir: vec3<f32>) -> vec3<f32> {
     let p0 = tri_verts[3u * tri].xyz;
-    let e1 = tri_verts[3u * tri + 1u].xyz - p0;
-    let e2 = tri_verts[3u * tri + 2u].xyz - p0;
+    let e1 = tri_verts[3u * tri + 1u].xyz;
+    let e2 = tri_verts[3u * tri + 2u].xyz;
     let pv = cross(dir, e2);
     let det = dot(e1, pv);
     let inv_det = 1.0 / det;
@@ -47,23 +47,42 @@ fn safe_inverse(d: vec3<f32>) -> vec3<f32> {
 
 // Closest hit with t in (0, t_max). `any_hit` stops at the first hit found.
 // Adds the nodes it visits to `steps`.
+//
+// "While-while" traversal (Aila and Laine 2009): the inner loop steps
+// through nodes until this ray reaches a leaf whose box it enters, so on a
+// SIMD device (lavapipe runs 8 invocations in lockstep) the triangle tests
+// run once for all lanes together instead of at every step for any lane.
 fn trace(org: vec3<f32>, dir: vec3<f32>, t_max: f32, any_hit: bool, steps: ptr<private, u32>) -> Hit {
     var hit = Hit(t_max, NO_HIT, 0.0, 0.0);
     let inv_dir = safe_inverse(dir);
     var i = 0u;
-    while i != END {
-        let node = bvh_nodes[i];
-        *steps += 1u;
-        if !box_hit(node.lo, node.hi, org, inv_dir, hit.t) {
-            i = node.miss;
-            continue;
+    var leaf = 0u;
+    loop {
+        // Find the next leaf this ray enters.
+        while i != END {
+            // Two vec4 loads: lavapipe fetches each load lane by lane, so
+            // fewer, wider loads are much cheaper than the struct's four.
+            let lo_miss = bvh_nodes[2u * i];
+            let hi_leaf = bvh_nodes[2u * i + 1u];
+            let miss = bitcast<u32>(lo_miss.w);
+            let node_leaf = bitcast<u32>(hi_leaf.w);
+            *steps += 1u;
+            if !box_hit(lo_miss.xyz, hi_leaf.xyz, org, inv_dir, hit.t) {
+                i = miss;
+            } else if node_leaf == 0u {
+                i += 1u;
+            } else {
+                leaf = node_leaf;
+                i = miss;
+                break;
+            }
         }
-        if node.leaf == 0u {
-            i += 1u;
-            continue;
+        if leaf == 0u {
+            break;
         }
-        let first = node.leaf >> 4u;
-        let count = node.leaf & 15u;
+        let first = leaf >> 4u;
+        let count = leaf & 15u;
+        leaf = 0u;
         for (var k = 0u; k < count; k++) {
             let r = intersect_triangle(first + k, org, dir);
             if r.x > 0.0 && r.x < hit.t {
@@ -73,7 +92,6 @@ fn trace(org: vec3<f32>, dir: vec3<f32>, t_max: f32, any_hit: bool, steps: ptr<p
         if any_hit && hit.tri != NO_HIT {
             break;
         }
-        i = node.miss;
     }
     return hit;
 }

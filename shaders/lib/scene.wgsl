@@ -2,15 +2,6 @@
 // data, BVH nodes, materials and the emitter table. Bindings 0..4 of every
 // kernel that traces rays.
 
-struct BvhNode {
-    lo: vec3<f32>,
-    // Next node when this one is missed or finished; END after the last.
-    miss: u32,
-    hi: vec3<f32>,
-    // 0 for an interior node (its first child is the next node), else
-    // first_triangle << 4 | count.
-    leaf: u32,
-}
 
 struct TriShading {
     // Vertex normals; n0.w holds the material index (bits), n1.w the
@@ -36,8 +27,13 @@ struct Emitter {
     cdf: f32,
 }
 
+// Per triangle: p0, e1 = p1 - p0, e2 = p2 - p0 (xyz).
 @group(0) @binding(0) var<storage, read> tri_verts: array<vec4<f32>>;
 @group(0) @binding(1) var<storage, read> tri_shading: array<TriShading>;
-@group(0) @binding(2) var<storage, read> bvh_nodes: array<BvhNode>;
+// Two vec4 per node (src/scene/bvh.rs, GpuNode): (lo.xyz, miss bits) and
+// (hi.xyz, leaf bits). `miss` is the next node when this one is missed or
+// finished (END after the last); `leaf` is 0 for an interior node (its
+// first child is the next node), else first_triangle << 4 | count.
+@group(0) @binding(2) var<storage, read> bvh_nodes: array<vec4<f32>>;
 @group(0) @binding(3) var<storage, read> materials: array<Material>;
 @group(0) @binding(4) var<storage, read> emitters: array<Emitter>;

@@ -1,5 +1,6 @@
 //! A scene's GPU buffers (bindings 0..4 of `shaders/lib/scene.wgsl`): the
-//! triangles in BVH order, their shading data, nodes, materials, emitters.
+//! triangles in BVH order (as p0, e1, e2), their shading data, nodes,
+//! materials, emitters.
 
 use crate::gpu::{Buffer, Gpu};
 use crate::scene::bvh::Bvh;
@@ -73,7 +74,8 @@ impl GpuScene {
         for (slot, &t) in bvh.order.iter().enumerate() {
             let tri = &scene.triangles[t as usize];
             let m = &scene.materials[tri.material as usize];
-            for p in tri.p {
+            let [p0, p1, p2] = tri.p;
+            for p in [p0, p1 - p0, p2 - p0] {
                 verts.push([p.x, p.y, p.z, 0.0]);
             }
             let w = [f32::from_bits(tri.material), 0.0, 0.0];

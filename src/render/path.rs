@@ -40,6 +40,11 @@ struct Params {
     _pad: u32,
 }
 
+/// The `w` word of a film entry (path_trace.wgsl): rays traced and flags.
+const RAYS_MASK: u32 = 0x00ff_ffff;
+const FLAG_NONFINITE: u32 = 0x4000_0000;
+const FLAG_LOOP_LIMIT: u32 = 0x8000_0000;
+
 /// Most invocations in one dispatch: the film (16 bytes each) stays within 64 MiB.
 const MAX_INVOCATIONS: u64 = 1 << 22;
 /// Path segments aimed at per dispatch, bounding each submission's time.
@@ -83,13 +88,12 @@ pub fn render(
     let kernel = gpu.kernel(
         "path_trace",
         &spirv,
-        7,
+        6,
         std::mem::size_of::<Params>() as u32,
     )?;
     let pixels = settings.width as u64 * settings.height as u64;
     let (tile, batch) = schedule(pixels, settings.depth, settings.spp, settings.batch);
     let film = gpu.buffer(tile as u64 * batch as u64 * 16, "the film")?;
-    let counters = gpu.buffer(16, "the counters")?;
     let (right, up, forward) = camera_vectors(camera, settings.width, settings.height);
     let bg = settings.background;
     let mut params = Params {
@@ -123,37 +127,29 @@ pub fn render(
             params.pixel_count = n;
             params.sample_start = done;
             params.sample_count = count;
-            gpu.upload(&counters, &[0u8; 16])?;
-            let buffers = [
-                &scene.buffers[0],
-                &scene.buffers[1],
-                &scene.buffers[2],
-                &scene.buffers[3],
-                &scene.buffers[4],
-                &film,
-                &counters,
-            ];
+            let [b0, b1, b2, b3, b4] = &scene.buffers;
+            let buffers = [b0, b1, b2, b3, b4, &film];
             stats.gpu_seconds +=
                 gpu.dispatch(&kernel, &buffers, bytemuck::bytes_of(&params), n * count)?;
             stats.dispatches += 1;
-            let samples: Vec<[f32; 4]> = gpu.download_as(&film)?;
+            let samples: Vec<[u32; 4]> = gpu.download_as(&film)?;
             let tile_sum = &mut sum[offset as usize..offset as usize + n as usize];
+            let mut near_loop_limit = 0u64;
             for batch_samples in samples.chunks_exact(n as usize).take(count as usize) {
                 for (acc, s) in tile_sum.iter_mut().zip(batch_samples) {
                     for c in 0..3 {
-                        acc[c] += s[c] as f64;
+                        acc[c] += f32::from_bits(s[c]) as f64;
                     }
+                    stats.rays += (s[3] & RAYS_MASK) as u64;
+                    stats.nonfinite += (s[3] & FLAG_NONFINITE != 0) as u64;
+                    near_loop_limit += (s[3] & FLAG_LOOP_LIMIT != 0) as u64;
                 }
             }
-            let c: Vec<u32> = gpu.download_as(&counters)?;
-            if c[3] > 0 {
+            if near_loop_limit > 0 {
                 bail!(
-                    "{} path(s) came near the device's shader loop limit (llvmpipe silently ends loops after 65535 iterations); lower --depth or enable --rr",
-                    c[3]
+                    "{near_loop_limit} path(s) came near the device's shader loop limit (llvmpipe silently ends loops after 65535 iterations); lower --depth or enable --rr"
                 );
             }
-            stats.nonfinite += c[0] as u64;
-            stats.rays += c[1] as u64 | (c[2] as u64) << 32;
             offset += n as u64;
         }
         done += count;

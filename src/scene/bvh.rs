@@ -11,7 +11,7 @@ use glam::Vec3;
 
 const BINS: usize = 16;
 /// Largest leaf (the count has 4 bits in `GpuNode::leaf`).
-pub const MAX_LEAF: usize = 8;
+pub const MAX_LEAF: usize = 4;
 /// Past this depth splits halve by count, which bounds the builder's recursion.
 const SAH_DEPTH: usize = 64;
 /// The miss link that ends traversal.

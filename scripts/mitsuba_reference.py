@@ -2,15 +2,19 @@
 """Renders a pipecast glTF scene with Mitsuba 3, an independent renderer, to
 make the reference image that tests/reference.rs compares against.
 
-Only what pipecast's Cornell box uses is translated: triangle meshes with
-Lambertian (two-sided) reflectance, one-sided area emitters, and the first
-perspective camera. Usage (from the repository root):
+Only what pipecast's bundled scenes use is translated, with pipecast's
+material mapping: triangle meshes (with their vertex normals) that are
+Lambertian (two-sided), perfect mirrors (metallicFactor 1) or smooth glass
+(KHR_materials_transmission 1, KHR_materials_ior), one-sided area emitters,
+and a translated perspective camera. Usage (from the repository root):
 
     pip install mitsuba==3.9.1
     python3 scripts/mitsuba_reference.py scenes/cornell-box.gltf \
         tests/data/cornell-box-mitsuba-64.exr --size 64 --spp 32768 --depth 8
+    python3 scripts/mitsuba_reference.py scenes/mirror-glass.gltf \
+        tests/data/mirror-glass-mitsuba-64.exr --size 64 --spp 65536 --depth 8
 
-The committed reference was made with exactly this command (scalar_rgb
+The committed references were made with exactly these commands (scalar_rgb
 variant, which needs no LLVM).
 """
 import argparse
@@ -76,21 +80,38 @@ def main():
             continue
         for p, prim in enumerate(doc["meshes"][node["mesh"]]["primitives"]):
             pos = accessor(doc, blob, prim["attributes"]["POSITION"])
+            nor = accessor(doc, blob, prim["attributes"]["NORMAL"]) if "NORMAL" in prim["attributes"] else None
             idx = accessor(doc, blob, prim["indices"])
             ply = tmp / f"mesh{n}_{p}.ply"
-            lines = ["ply", "format ascii 1.0", f"element vertex {len(pos)}",
-                     "property float x", "property float y", "property float z",
+            props = ["property float x", "property float y", "property float z"]
+            if nor:
+                props += ["property float nx", "property float ny", "property float nz"]
+            lines = ["ply", "format ascii 1.0", f"element vertex {len(pos)}", *props,
                      f"element face {len(idx) // 3}", "property list uchar int vertex_indices", "end_header"]
-            lines += [f"{x + offset[0]} {y + offset[1]} {z + offset[2]}" for x, y, z in pos]
+            for i, (x, y, z) in enumerate(pos):
+                v = f"{x + offset[0]} {y + offset[1]} {z + offset[2]}"
+                lines.append(v + (" {} {} {}".format(*nor[i]) if nor else ""))
             lines += [f"3 {idx[i]} {idx[i + 1]} {idx[i + 2]}" for i in range(0, len(idx), 3)]
             ply.write_text("\n".join(lines) + "\n")
             mat = doc["materials"][prim["material"]]
-            color = mat["pbrMetallicRoughness"]["baseColorFactor"][:3]
-            shape = {"type": "ply", "filename": str(ply), "face_normals": True,
-                     "bsdf": {"type": "twosided", "bsdf": {"type": "diffuse",
-                                                         "reflectance": {"type": "rgb", "value": color}}}}
+            pbr = mat["pbrMetallicRoughness"]
+            color = pbr["baseColorFactor"][:3]
+            ext = mat.get("extensions", {})
+            transmission = ext.get("KHR_materials_transmission", {}).get("transmissionFactor", 0.0)
+            if pbr.get("metallicFactor", 1.0) == 1.0:
+                bsdf = {"type": "conductor", "material": "none",
+                        "specular_reflectance": {"type": "rgb", "value": color}}
+            elif transmission == 1.0:
+                bsdf = {"type": "dielectric", "int_ior": ext.get("KHR_materials_ior", {}).get("ior", 1.5),
+                        "ext_ior": 1.0, "specular_transmittance": {"type": "rgb", "value": color}}
+            elif pbr.get("metallicFactor", 1.0) == 0.0 and transmission == 0.0:
+                bsdf = {"type": "twosided", "bsdf": {"type": "diffuse",
+                                                    "reflectance": {"type": "rgb", "value": color}}}
+            else:
+                raise SystemExit(f"material {mat.get('name')}: lobe mixtures are not translated")
+            shape = {"type": "ply", "filename": str(ply), "face_normals": nor is None, "bsdf": bsdf}
             emissive = mat.get("emissiveFactor", [0, 0, 0])
-            strength = mat.get("extensions", {}).get("KHR_materials_emissive_strength", {}).get("emissiveStrength", 1.0)
+            strength = ext.get("KHR_materials_emissive_strength", {}).get("emissiveStrength", 1.0)
             if max(emissive) > 0:
                 shape["emitter"] = {"type": "area", "radiance": {"type": "rgb",
                                                                  "value": [c * strength for c in emissive]}}

@@ -172,3 +172,10 @@ fn two_million_triangle_furnace_stays_exact() {
         "2M-triangle furnace",
     );
 }
+
+#[test]
+fn furnace_stays_exact_at_65536_spp() {
+    // Accumulation in f64 on the host: no drift at high sample counts.
+    let (img, _) = render(&furnace(1.0, 0.5), &settings(4, 65536, 2));
+    check_uniform(&img, furnace_value(1.0, 0.5, 2), 2e-3, 5e-3, "65536 spp");
+}

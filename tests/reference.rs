@@ -26,33 +26,31 @@ fn blocks(img: &Image, b: u32) -> Vec<[f64; 3]> {
     out
 }
 
-#[test]
-fn cornell_box_matches_mitsuba() {
-    let reference = read_exr(Path::new(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/data/cornell-box-mitsuba-64.exr"
-    )))
-    .unwrap();
-    let scene = load_scene(None, None).unwrap();
-    let (img, stats) = render(&scene, &settings(64, 1024, 8));
-    assert_eq!(stats.nonfinite, 0);
+fn reference(name: &str) -> Image {
+    read_exr(
+        &Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/data")
+            .join(name),
+    )
+    .unwrap()
+}
+
+/// Per-channel image means within `mean_tol` and `b` x `b` block means
+/// within `block_tol` (relative) of the reference; returns the per-pixel
+/// relative differences of the channel sums, sorted.
+fn compare(img: &Image, reference: &Image, mean_tol: f64, b: u32, block_tol: f64) -> Vec<f64> {
     let (m, r) = (img.mean(), reference.mean());
     for c in 0..3 {
         assert!(
-            (m[c] - r[c]).abs() <= 0.005 * r[c],
+            (m[c] - r[c]).abs() <= mean_tol * r[c],
             "channel {c}: mean {} vs Mitsuba {}",
             m[c],
             r[c]
         );
     }
-    // 8x8 blocks hold 65536 of our samples each: within 3% of Mitsuba's.
-    for (i, (a, b)) in blocks(&img, 8)
-        .iter()
-        .zip(blocks(&reference, 8))
-        .enumerate()
-    {
+    for (i, (a, b)) in blocks(img, b).iter().zip(blocks(reference, b)).enumerate() {
         for c in 0..3 {
-            let tol = 0.03 * b[c] + 1e-4;
+            let tol = block_tol * b[c] + 1e-4;
             assert!(
                 (a[c] - b[c]).abs() <= tol,
                 "block {i} channel {c}: {} vs Mitsuba {}",
@@ -61,17 +59,62 @@ fn cornell_box_matches_mitsuba() {
             );
         }
     }
+    let mut rel: Vec<f64> = img
+        .pixels
+        .iter()
+        .zip(&reference.pixels)
+        .map(|(p, q)| {
+            let (a, b) = (p.iter().sum::<f32>() as f64, q.iter().sum::<f32>() as f64);
+            (a - b).abs() / b.max(0.05)
+        })
+        .collect();
+    rel.sort_by(f64::total_cmp);
+    rel
+}
+
+#[test]
+fn cornell_box_matches_mitsuba() {
+    let scene = load_scene(None, None).unwrap();
+    let (img, stats) = render(&scene, &settings(64, 1024, 8));
+    assert_eq!(stats.nonfinite, 0);
+    // 8x8 blocks hold 65536 of our samples each: within 3% of Mitsuba's.
+    let rel = compare(
+        &img,
+        &reference("cornell-box-mitsuba-64.exr"),
+        0.005,
+        8,
+        0.03,
+    );
     // Per pixel (1024 samples): the relative RMS difference stays at the noise level.
-    let mut worst = 0.0f64;
-    let mut sq = 0.0f64;
-    for (p, q) in img.pixels.iter().zip(&reference.pixels) {
-        let (a, b) = (p.iter().sum::<f32>() as f64, q.iter().sum::<f32>() as f64);
-        let rel = (a - b).abs() / b.max(0.05);
-        worst = worst.max(rel);
-        sq += rel * rel;
-    }
-    let rms = (sq / img.pixels.len() as f64).sqrt();
+    let rms = (rel.iter().map(|r| r * r).sum::<f64>() / rel.len() as f64).sqrt();
+    let worst = rel[rel.len() - 1];
     eprintln!("relative RMS per-pixel difference {rms:.4}, worst {worst:.4}");
     assert!(rms < 0.06, "per-pixel relative RMS difference {rms}");
     assert!(worst < 0.5, "a pixel differs by {worst} (relative)");
+}
+
+#[test]
+fn mirror_and_glass_match_mitsuba() {
+    let scene = load_scene(
+        Some(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/mirror-glass.gltf")),
+        None,
+    )
+    .unwrap();
+    let (img, stats) = render(&scene, &settings(64, 512, 8));
+    assert_eq!(stats.nonfinite, 0);
+    // Caustics make single pixels noisy (fireflies), so blocks of 16x16
+    // pixels and the median pixel carry the per-pixel comparison.
+    let rel = compare(
+        &img,
+        &reference("mirror-glass-mitsuba-64.exr"),
+        0.01,
+        16,
+        0.03,
+    );
+    let median = rel[rel.len() / 2];
+    eprintln!("median relative per-pixel difference {median:.4}");
+    assert!(
+        median < 0.05,
+        "median per-pixel relative difference {median}"
+    );
 }

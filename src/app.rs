@@ -64,34 +64,17 @@ pub fn validation_requested() -> bool {
 pub fn load_scene(path: Option<&Path>, camera: Option<usize>) -> Result<Scene> {
     match path {
         Some(p) => load::load_file(p, camera),
-        None => load::load_slice(
-            crate::DEFAULT_SCENE,
-            crate::DEFAULT_SCENE_NAME,
-            None,
-            camera,
-        ),
+        None => load::load_slice(crate::DEFAULT_SCENE, crate::DEFAULT_SCENE_NAME, None, camera),
     }
 }
 
 fn check_output(path: &Path, ext: &str, flag: &str) -> Result<()> {
-    if path
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(|e| e.to_ascii_lowercase())
-        != Some(ext.into())
-    {
-        bail!(
-            "{flag} {}: the file name must end in .{ext}",
-            path.display()
-        );
+    if path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()) != Some(ext.into()) {
+        bail!("{flag} {}: the file name must end in .{ext}", path.display());
     }
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         if !dir.is_dir() {
-            bail!(
-                "{flag} {}: the folder {} does not exist",
-                path.display(),
-                dir.display()
-            );
+            bail!("{flag} {}: the folder {} does not exist", path.display(), dir.display());
         }
     }
     Ok(())
@@ -100,15 +83,7 @@ fn check_output(path: &Path, ext: &str, flag: &str) -> Result<()> {
 /// Renders `job`, writes its files, and returns the summary line.
 pub fn render(job: &RenderJob) -> Result<String> {
     check_output(&job.exr, "exr", "-o")?;
-    let png = if job.no_png {
-        None
-    } else {
-        Some(
-            job.png
-                .clone()
-                .unwrap_or_else(|| job.exr.with_extension("png")),
-        )
-    };
+    let png = if job.no_png { None } else { Some(job.png.clone().unwrap_or_else(|| job.exr.with_extension("png"))) };
     if let Some(p) = &png {
         check_output(p, "png", "--png")?;
     }
@@ -131,83 +106,46 @@ pub fn render(job: &RenderJob) -> Result<String> {
         batch: job.batch,
     };
     settings.validate()?;
-    let gpu = Gpu::new(&GpuOptions {
-        device: job.device.clone(),
-        validation: validation_requested(),
-    })?;
+    let gpu = Gpu::new(&GpuOptions { device: job.device.clone(), validation: validation_requested() })?;
     let gpu_scene = GpuScene::upload(&gpu, &scene)?;
     if !job.quiet {
         eprintln!(
             "pipecast: {} triangles, BVH of {} nodes (depth {}) built in {:.3} s; device {}",
-            gpu_scene.triangles,
-            gpu_scene.bvh_nodes,
-            gpu_scene.bvh_depth,
-            gpu_scene.bvh_seconds,
-            gpu.info.name
+            gpu_scene.triangles, gpu_scene.bvh_nodes, gpu_scene.bvh_depth, gpu_scene.bvh_seconds, gpu.info.name
         );
     }
-    let bar = if job.quiet {
-        indicatif::ProgressBar::hidden()
-    } else {
-        indicatif::ProgressBar::new(settings.spp as u64)
-    };
+    let bar =
+        if job.quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(settings.spp as u64) };
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} spp  {msg}  ETA {eta}")
-            .expect("static template"),
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} spp  {msg}  ETA {eta}").expect("static template"),
     );
     let t0 = std::time::Instant::now();
     let (image, stats) = path::render(&gpu, &gpu_scene, &scene.camera, &settings, |done, rays| {
         bar.set_position(done as u64);
-        bar.set_message(format!(
-            "{:.1} Mrays/s",
-            rays as f64 / t0.elapsed().as_secs_f64().max(1e-9) / 1e6
-        ));
+        bar.set_message(format!("{:.1} Mrays/s", rays as f64 / t0.elapsed().as_secs_f64().max(1e-9) / 1e6));
     })?;
     bar.finish_and_clear();
     if gpu.validation_errors() > 0 {
-        bail!(
-            "Vulkan validation reported {} error(s); no output written",
-            gpu.validation_errors()
-        );
+        bail!("Vulkan validation reported {} error(s); no output written", gpu.validation_errors());
     }
     if stats.nonfinite > 0 {
-        eprintln!(
-            "pipecast: warning: {} non-finite sample(s) were dropped",
-            stats.nonfinite
-        );
+        eprintln!("pipecast: warning: {} non-finite sample(s) were dropped", stats.nonfinite);
     }
-    let scene_name = job
-        .scene
-        .as_ref()
-        .map(|p| p.display().to_string())
-        .unwrap_or_else(|| crate::DEFAULT_SCENE_NAME.into());
+    let scene_name =
+        job.scene.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| crate::DEFAULT_SCENE_NAME.into());
     let metadata = vec![
         ("method".to_string(), "path".to_string()),
         ("scene".into(), scene_name),
         ("spp".into(), settings.spp.to_string()),
         ("depth".into(), settings.depth.to_string()),
         ("seed".into(), settings.seed.to_string()),
-        (
-            "russian_roulette".into(),
-            settings
-                .russian_roulette
-                .map_or("off".into(), |d| format!("from segment {d}")),
-        ),
-        (
-            "background".into(),
-            format!(
-                "{},{},{}",
-                job.background.x, job.background.y, job.background.z
-            ),
-        ),
+        ("russian_roulette".into(), settings.russian_roulette.map_or("off".into(), |d| format!("from segment {d}"))),
+        ("background".into(), format!("{},{},{}", job.background.x, job.background.y, job.background.z)),
         ("render_seconds".into(), format!("{:.6}", stats.seconds)),
         ("gpu_seconds".into(), format!("{:.6}", stats.gpu_seconds)),
         ("rays".into(), stats.rays.to_string()),
         ("nonfinite_samples".into(), stats.nonfinite.to_string()),
-        (
-            "device".into(),
-            format!("{} ({})", gpu.info.name, gpu.info.driver),
-        ),
+        ("device".into(), format!("{} ({})", gpu.info.name, gpu.info.driver)),
         ("version".into(), env!("CARGO_PKG_VERSION").into()),
     ];
     write_exr(&job.exr, &image, &metadata)?;

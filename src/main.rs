@@ -8,11 +8,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(
-    name = "pipecast",
-    version,
-    about = "Headless GPU-compute global illumination on Vulkan"
-)]
+#[command(name = "pipecast", version, about = "Headless GPU-compute global illumination on Vulkan")]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
@@ -78,11 +74,8 @@ struct RenderArgs {
 }
 
 fn parse_rgb(s: &str) -> Result<Vec3, String> {
-    let v: Vec<f32> = s
-        .split(',')
-        .map(|x| x.trim().parse::<f32>())
-        .collect::<Result<_, _>>()
-        .map_err(|e| format!("'{s}': {e}"))?;
+    let v: Vec<f32> =
+        s.split(',').map(|x| x.trim().parse::<f32>()).collect::<Result<_, _>>().map_err(|e| format!("'{s}': {e}"))?;
     match v[..] {
         [r, g, b] if v.iter().all(|x| x.is_finite() && *x >= 0.0) => Ok(Vec3::new(r, g, b)),
         [_, _, _] => Err(format!("'{s}': components must be finite and non-negative")),

@@ -11,21 +11,11 @@ use pipecast::scene::{Material, Scene};
 fn check_uniform(img: &Image, expect: f64, mean_tol: f64, pixel_tol: f64, what: &str) {
     let m = img.mean();
     for (c, mc) in m.iter().enumerate() {
-        assert!(
-            (mc - expect).abs() <= mean_tol * expect,
-            "{what}: channel {c} mean {mc} vs exact {expect}"
-        );
+        assert!((mc - expect).abs() <= mean_tol * expect, "{what}: channel {c} mean {mc} vs exact {expect}");
     }
-    let worst = img
-        .pixels
-        .iter()
-        .flat_map(|p| p.iter())
-        .map(|&v| (v as f64 - expect).abs() / expect)
-        .fold(0.0, f64::max);
-    assert!(
-        worst <= pixel_tol,
-        "{what}: a pixel is {worst:.4} off (relative) the exact {expect}"
-    );
+    let worst =
+        img.pixels.iter().flat_map(|p| p.iter()).map(|&v| (v as f64 - expect).abs() / expect).fold(0.0, f64::max);
+    assert!(worst <= pixel_tol, "{what}: a pixel is {worst:.4} off (relative) the exact {expect}");
 }
 
 #[test]
@@ -33,13 +23,7 @@ fn closed_furnace_matches_the_geometric_series() {
     for (albedo, depth) in [(0.5f32, 1u32), (0.5, 2), (0.5, 8), (0.8, 5), (0.0, 4)] {
         let (img, stats) = render(&furnace(1.0, albedo), &settings(16, 64, depth));
         let exact = furnace_value(1.0, albedo as f64, depth);
-        check_uniform(
-            &img,
-            exact,
-            0.005,
-            0.06,
-            &format!("albedo {albedo}, depth {depth}"),
-        );
+        check_uniform(&img, exact, 0.005, 0.06, &format!("albedo {albedo}, depth {depth}"));
         assert_eq!(stats.nonfinite, 0);
     }
 }
@@ -49,13 +33,7 @@ fn closed_furnace_with_russian_roulette_stays_unbiased() {
     let mut s = settings(16, 256, 12);
     s.russian_roulette = Some(2);
     let (img, _) = render(&furnace(1.0, 0.7), &s);
-    check_uniform(
-        &img,
-        furnace_value(1.0, 0.7, 12),
-        0.01,
-        0.25,
-        "roulette from segment 2",
-    );
+    check_uniform(&img, furnace_value(1.0, 0.7, 12), 0.01, 0.25, "roulette from segment 2");
 }
 
 fn in_background(material: Material, smooth: bool, spp: u32, depth: u32) -> Image {
@@ -76,22 +54,10 @@ fn perfect_mirror_in_a_uniform_background_renders_the_background() {
     mirror.w_diffuse = 0.0;
     mirror.w_mirror = 1.0;
     // A convex mirror reflects each camera ray once: exact at any depth >= 2.
-    check_uniform(
-        &in_background(mirror.clone(), false, 4, 2),
-        0.75,
-        1e-5,
-        1e-5,
-        "flat-shaded mirror sphere",
-    );
+    check_uniform(&in_background(mirror.clone(), false, 4, 2), 0.75, 1e-5, 1e-5, "flat-shaded mirror sphere");
     // Smooth shading normals can send a reflection below the geometric
     // surface; such paths end (as in Mitsuba), a loss only at grazing angles.
-    check_uniform(
-        &in_background(mirror, true, 16, 8),
-        0.75,
-        1e-3,
-        0.07,
-        "smooth mirror sphere",
-    );
+    check_uniform(&in_background(mirror, true, 16, 8), 0.75, 1e-3, 0.07, "smooth mirror sphere");
 }
 
 #[test]
@@ -103,19 +69,11 @@ fn glass_sphere_in_a_uniform_background_renders_the_background() {
         glass.ior = ior;
         // Paths still inside after the last segment are lost: with smooth
         // normals (a sphere) almost none are at depth 64.
-        check_uniform(
-            &in_background(glass.clone(), true, 64, 64),
-            0.75,
-            3e-4,
-            0.05,
-            &format!("glass, IOR {ior}"),
-        );
+        check_uniform(&in_background(glass.clone(), true, 64, 64), 0.75, 3e-4, 0.05, &format!("glass, IOR {ior}"));
         // A faceted sphere traps some light by internal reflection, so the
         // image brightens towards the background as the depth grows.
-        let means: Vec<f64> = [4, 16, 64]
-            .iter()
-            .map(|&d| in_background(glass.clone(), false, 16, d).mean()[0])
-            .collect();
+        let means: Vec<f64> =
+            [4, 16, 64].iter().map(|&d| in_background(glass.clone(), false, 16, d).mean()[0]).collect();
         assert!(
             means[0] < means[1] && means[1] < means[2] && means[2] <= 0.75 + 1e-6,
             "faceted glass, IOR {ior}: {means:?}"
@@ -135,12 +93,7 @@ fn subdivided_furnace(n: u32) -> Scene {
     let mut tris = Vec::with_capacity(12 * (n * n) as usize);
     for t in scene.triangles.chunks_exact(2) {
         // Each face is two triangles sharing the diagonal a-c.
-        let shared: Vec<Vec3> = t[0]
-            .p
-            .iter()
-            .filter(|p| t[1].p.contains(p))
-            .copied()
-            .collect();
+        let shared: Vec<Vec3> = t[0].p.iter().filter(|p| t[1].p.contains(p)).copied().collect();
         let b = *t[0].p.iter().find(|p| !t[1].p.contains(p)).unwrap();
         let d = *t[1].p.iter().find(|p| !t[0].p.contains(p)).unwrap();
         let (a, c) = (shared[0], shared[1]);
@@ -164,13 +117,7 @@ fn two_million_triangle_furnace_stays_exact() {
     let scene = subdivided_furnace(409);
     assert!(scene.triangles.len() >= 2_000_000);
     let (img, _) = render(&scene, &settings(16, 16, 4));
-    check_uniform(
-        &img,
-        furnace_value(1.0, 0.5, 4),
-        0.01,
-        0.2,
-        "2M-triangle furnace",
-    );
+    check_uniform(&img, furnace_value(1.0, 0.5, 4), 0.01, 0.2, "2M-triangle furnace");
 }
 
 #[test]

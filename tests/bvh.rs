@@ -54,12 +54,7 @@ fn brute_force(tris: &[Triangle], r: &ProbeRay) -> Option<ProbeHit> {
     for (i, t) in tris.iter().enumerate() {
         if let Some((dist, u, v)) = intersect(t, r.origin, r.dir) {
             if dist < r.t_max && best.is_none_or(|b| dist < b.t) {
-                best = Some(ProbeHit {
-                    t: dist,
-                    triangle: i as u32,
-                    u,
-                    v,
-                });
+                best = Some(ProbeHit { t: dist, triangle: i as u32, u, v });
             }
         }
     }
@@ -75,11 +70,7 @@ fn triangles(rng: &mut Rng) -> Vec<Triangle> {
     let mut out = Vec::new();
     let mut add = |p: [Vec3; 3]| {
         let n = (p[1] - p[0]).cross(p[2] - p[0]).normalize_or(Vec3::Z);
-        out.push(Triangle {
-            p,
-            n: [n; 3],
-            material: 0,
-        });
+        out.push(Triangle { p, n: [n; 3], material: 0 });
     };
     for _ in 0..3000 {
         let c = rng.vec(-1.0, 1.0);
@@ -101,11 +92,7 @@ fn triangles(rng: &mut Rng) -> Vec<Triangle> {
         add(p);
         add(p);
     }
-    add([
-        Vec3::new(-1e4, -3.0, -1e4),
-        Vec3::new(1e4, -3.0, -1e4),
-        Vec3::new(0.0, -3.0, 1e4),
-    ]);
+    add([Vec3::new(-1e4, -3.0, -1e4), Vec3::new(1e4, -3.0, -1e4), Vec3::new(0.0, -3.0, 1e4)]);
     out
 }
 
@@ -118,11 +105,7 @@ fn rays(rng: &mut Rng) -> Vec<ProbeRay> {
             // Axis-aligned directions exercise the zero-component slab test.
             dir = [Vec3::X, -Vec3::Y, Vec3::Z, -Vec3::X][i / 10 % 4];
         }
-        let t_max = if i % 3 == 0 {
-            0.5 + rng.next()
-        } else {
-            f32::MAX
-        };
+        let t_max = if i % 3 == 0 { 0.5 + rng.next() } else { f32::MAX };
         out.push(ProbeRay { origin, dir, t_max });
     }
     out
@@ -149,32 +132,20 @@ fn gpu_traversal_matches_brute_force() {
         match (gpu_hit, &cpu_hit) {
             (None, None) => same += 1,
             (Some(g), Some(c)) if g.triangle == c.triangle => {
-                assert!(
-                    (g.t - c.t).abs() <= 1e-5 * c.t.max(1.0),
-                    "{r:?}: t {} vs {}",
-                    g.t,
-                    c.t
-                );
+                assert!((g.t - c.t).abs() <= 1e-5 * c.t.max(1.0), "{r:?}: t {} vs {}", g.t, c.t);
                 same += 1;
             }
             (Some(g), Some(c)) if (g.t - c.t).abs() <= 1e-5 * c.t.max(1.0) => ties += 1,
             (g, c) => {
-                let near_edge =
-                    |h: &Option<ProbeHit>| h.as_ref().is_some_and(|h| edge_margin(h) < 1e-4);
-                assert!(
-                    near_edge(g) || near_edge(c),
-                    "{r:?}: GPU {g:?} vs CPU {c:?}"
-                );
+                let near_edge = |h: &Option<ProbeHit>| h.as_ref().is_some_and(|h| edge_margin(h) < 1e-4);
+                assert!(near_edge(g) || near_edge(c), "{r:?}: GPU {g:?} vs CPU {c:?}");
                 edges += 1;
             }
         }
     }
     drop(gs);
     assert_clean(&gpu);
-    assert!(
-        total_hits > 5000,
-        "the test must exercise hits ({total_hits})"
-    );
+    assert!(total_hits > 5000, "the test must exercise hits ({total_hits})");
     assert!(edges <= rays.len() / 1000, "{edges} disagreements on edges");
     eprintln!("{same} identical, {ties} ties, {edges} edge cases, {total_hits} hits");
 }
@@ -182,11 +153,7 @@ fn gpu_traversal_matches_brute_force() {
 #[test]
 fn single_triangle_and_empty_misses() {
     let tri = Triangle {
-        p: [
-            Vec3::new(-1.0, -1.0, 0.0),
-            Vec3::new(1.0, -1.0, 0.0),
-            Vec3::new(0.0, 1.0, 0.0),
-        ],
+        p: [Vec3::new(-1.0, -1.0, 0.0), Vec3::new(1.0, -1.0, 0.0), Vec3::new(0.0, 1.0, 0.0)],
         n: [Vec3::Z; 3],
         material: 0,
     };
@@ -199,26 +166,10 @@ fn single_triangle_and_empty_misses() {
     let gpu = gpu();
     let gs = GpuScene::upload(&gpu, &scene).unwrap();
     let rays = [
-        ProbeRay {
-            origin: Vec3::new(0.0, 0.0, 2.0),
-            dir: -Vec3::Z,
-            t_max: f32::MAX,
-        },
-        ProbeRay {
-            origin: Vec3::new(0.0, 0.0, 2.0),
-            dir: Vec3::Z,
-            t_max: f32::MAX,
-        },
-        ProbeRay {
-            origin: Vec3::new(0.0, 0.0, 2.0),
-            dir: -Vec3::Z,
-            t_max: 1.5,
-        },
-        ProbeRay {
-            origin: Vec3::new(5.0, 0.0, 2.0),
-            dir: -Vec3::Z,
-            t_max: f32::MAX,
-        },
+        ProbeRay { origin: Vec3::new(0.0, 0.0, 2.0), dir: -Vec3::Z, t_max: f32::MAX },
+        ProbeRay { origin: Vec3::new(0.0, 0.0, 2.0), dir: Vec3::Z, t_max: f32::MAX },
+        ProbeRay { origin: Vec3::new(0.0, 0.0, 2.0), dir: -Vec3::Z, t_max: 1.5 },
+        ProbeRay { origin: Vec3::new(5.0, 0.0, 2.0), dir: -Vec3::Z, t_max: f32::MAX },
     ];
     let hits = closest_hits(&gpu, &gs, &rays).unwrap();
     assert!((hits[0].unwrap().t - 2.0).abs() < 1e-6);

@@ -27,38 +27,23 @@ fn pipecast(dir: &Path, args: &[&str]) -> Run {
         .expect("run pipecast");
     let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
     assert!(!stderr.contains("panicked"), "pipecast panicked: {stderr}");
-    Run {
-        ok: out.status.success(),
-        stderr,
-    }
+    Run { ok: out.status.success(), stderr }
 }
 
 /// Renders `scene` tiny and expects a one-line error containing `needles`, and no files.
 fn expect_error(dir: &Path, scene: &str, extra: &[&str], needles: &[&str]) {
-    let mut args = vec![
-        "render", scene, "--width", "8", "--height", "8", "--spp", "1", "-o", "out.exr", "-q",
-    ];
+    let mut args = vec!["render", scene, "--width", "8", "--height", "8", "--spp", "1", "-o", "out.exr", "-q"];
     args.extend_from_slice(extra);
     let r = pipecast(dir, &args);
     assert!(!r.ok, "expected failure for {scene} {extra:?}");
     let errors: Vec<&str> = r.stderr.lines().filter(|l| l.contains("error:")).collect();
     assert_eq!(errors.len(), 1, "one error line expected: {}", r.stderr);
     for n in needles {
-        assert!(
-            errors[0].contains(n),
-            "error for {scene} {extra:?} should mention '{n}': {}",
-            errors[0]
-        );
+        assert!(errors[0].contains(n), "error for {scene} {extra:?} should mention '{n}': {}", errors[0]);
     }
-    assert!(
-        !dir.join("out.exr").exists() && !dir.join("out.png").exists(),
-        "no output after an error"
-    );
-    let leftovers: Vec<_> = std::fs::read_dir(dir)
-        .unwrap()
-        .flatten()
-        .filter(|e| e.path().to_string_lossy().contains(".partial"))
-        .collect();
+    assert!(!dir.join("out.exr").exists() && !dir.join("out.png").exists(), "no output after an error");
+    let leftovers: Vec<_> =
+        std::fs::read_dir(dir).unwrap().flatten().filter(|e| e.path().to_string_lossy().contains(".partial")).collect();
     assert!(leftovers.is_empty(), "partial files left: {leftovers:?}");
 }
 
@@ -67,12 +52,7 @@ const TRI: [[f32; 3]; 3] = [[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [0.0, 1.0, 0.0]
 #[test]
 fn missing_and_malformed_files() {
     let d = dir("files");
-    expect_error(
-        &d,
-        "nonexistent.gltf",
-        &[],
-        &["nonexistent.gltf", "cannot read"],
-    );
+    expect_error(&d, "nonexistent.gltf", &[], &["nonexistent.gltf", "cannot read"]);
     std::fs::write(d.join("text.gltf"), "this is not JSON").unwrap();
     expect_error(&d, "text.gltf", &[], &["text.gltf", "not a valid glTF"]);
     let (json, bin) = triangle_gltf(&TRI, [1.0, 1.0, 1.0]);
@@ -89,19 +69,7 @@ fn missing_and_malformed_files() {
     std::fs::write(d.join("mesh.bin"), &bin).unwrap();
     let ok = pipecast(
         &d,
-        &[
-            "render",
-            "external.gltf",
-            "--width",
-            "8",
-            "--height",
-            "8",
-            "--spp",
-            "1",
-            "-o",
-            "ext.exr",
-            "-q",
-        ],
+        &["render", "external.gltf", "--width", "8", "--height", "8", "--spp", "1", "-o", "ext.exr", "-q"],
     );
     assert!(ok.ok, "a complete external buffer renders: {}", ok.stderr);
 }
@@ -109,16 +77,10 @@ fn missing_and_malformed_files() {
 #[test]
 fn bad_geometry() {
     let d = dir("geometry");
-    let (json, bin) = triangle_gltf(
-        &[[f32::NAN, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
-        [1.0; 3],
-    );
+    let (json, bin) = triangle_gltf(&[[f32::NAN, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], [1.0; 3]);
     std::fs::write(d.join("nan.glb"), glb(&json, &bin)).unwrap();
     expect_error(&d, "nan.glb", &[], &["nan.glb", "non-finite"]);
-    let (json, bin) = triangle_gltf(
-        &[[f32::INFINITY, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
-        [1.0; 3],
-    );
+    let (json, bin) = triangle_gltf(&[[f32::INFINITY, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], [1.0; 3]);
     std::fs::write(d.join("inf.glb"), glb(&json, &bin)).unwrap();
     expect_error(&d, "inf.glb", &[], &["inf.glb", "non-finite"]);
     let (json, bin) = triangle_gltf(&[[0.0; 3], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]], [1.0; 3]);
@@ -134,9 +96,10 @@ fn bad_geometry() {
         .as_array_mut()
         .unwrap()
         .push(serde_json::json!({"buffer": 0, "byteOffset": offset, "byteLength": 12}));
-    json["accessors"].as_array_mut().unwrap().push(
-        serde_json::json!({"bufferView": 1, "componentType": 5125, "count": 3, "type": "SCALAR"}),
-    );
+    json["accessors"]
+        .as_array_mut()
+        .unwrap()
+        .push(serde_json::json!({"bufferView": 1, "componentType": 5125, "count": 3, "type": "SCALAR"}));
     json["meshes"][0]["primitives"][0]["indices"] = 1.into();
     json["buffers"][0]["byteLength"] = bin.len().into();
     std::fs::write(d.join("index.glb"), glb(&json, &bin)).unwrap();
@@ -156,22 +119,8 @@ fn warnings_still_render() {
     tris.extend_from_slice(&[[0.0; 3], [1.0, 1.0, 1.0], [2.0, 2.0, 2.0]]);
     let (json, bin) = triangle_gltf(&tris, [1.0; 3]);
     std::fs::write(d.join("degenerate.glb"), glb(&json, &bin)).unwrap();
-    let r = pipecast(
-        &d,
-        &[
-            "render",
-            "degenerate.glb",
-            "--width",
-            "8",
-            "--height",
-            "8",
-            "--spp",
-            "1",
-            "-o",
-            "a.exr",
-            "-q",
-        ],
-    );
+    let r =
+        pipecast(&d, &["render", "degenerate.glb", "--width", "8", "--height", "8", "--spp", "1", "-o", "a.exr", "-q"]);
     assert!(r.ok && r.stderr.contains("zero-area"), "{}", r.stderr);
     assert!(d.join("a.exr").exists() && d.join("a.png").exists());
     // No emitters: a warning, and only the background lights the image.
@@ -229,18 +178,11 @@ fn impossible_flags() {
             .lines()
             .find(|l| l.contains("error:"))
             .unwrap_or_else(|| panic!("{flags:?}: no error line: {}", r.stderr));
-        assert!(
-            line.contains(needle),
-            "{flags:?}: error should mention {needle}: {line}"
-        );
+        assert!(line.contains(needle), "{flags:?}: error should mention {needle}: {line}");
         assert!(!d.join("out.exr").exists());
     }
     // clap rejects malformed values itself (exit code 2).
-    for flags in [
-        &["--background", "1,2"][..],
-        &["--background", "-1,0,0"],
-        &["--spp", "many"],
-    ] {
+    for flags in [&["--background", "1,2"][..], &["--background", "-1,0,0"], &["--spp", "many"]] {
         let mut args = vec!["render", "-q"];
         args.extend_from_slice(flags);
         assert!(!pipecast(&d, &args).ok, "{flags:?} should fail");
@@ -250,18 +192,9 @@ fn impossible_flags() {
 #[test]
 fn default_render_writes_exr_with_metadata_and_png() {
     let d = dir("default");
-    let r = pipecast(
-        &d,
-        &[
-            "render", "--width", "16", "--height", "16", "--spp", "2", "--seed", "5",
-        ],
-    );
+    let r = pipecast(&d, &["render", "--width", "16", "--height", "16", "--spp", "2", "--seed", "5"]);
     assert!(r.ok, "{}", r.stderr);
-    assert!(
-        r.stderr.contains("Mrays/s"),
-        "closing summary: {}",
-        r.stderr
-    );
+    assert!(r.stderr.contains("Mrays/s"), "closing summary: {}", r.stderr);
     let img = pipecast::image::read_exr(&d.join("render.exr")).unwrap();
     assert_eq!((img.width, img.height), (16, 16));
     let png = std::fs::read(d.join("render.png")).unwrap();
@@ -278,12 +211,6 @@ fn default_render_writes_exr_with_metadata_and_png() {
     ] {
         assert!(text.contains(key), "EXR metadata lacks {key}");
     }
-    let devices = Command::new(env!("CARGO_BIN_EXE_pipecast"))
-        .arg("devices")
-        .output()
-        .unwrap();
-    assert!(
-        devices.status.success()
-            && String::from_utf8_lossy(&devices.stdout).contains("maxStorageBufferRange")
-    );
+    let devices = Command::new(env!("CARGO_BIN_EXE_pipecast")).arg("devices").output().unwrap();
+    assert!(devices.status.success() && String::from_utf8_lossy(&devices.stdout).contains("maxStorageBufferRange"));
 }

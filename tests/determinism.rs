@@ -19,21 +19,9 @@ fn same_seed_is_bit_identical_and_batches_do_not_matter() {
     // Samples are summed on the host in sample order, so this is exact too.
     assert_eq!(a.pixels, c.pixels, "batch size 1 vs 8");
     s.batch = Some(3);
-    assert_eq!(
-        a.pixels,
-        render(&scene, &s).0.pixels,
-        "batch size 3 (a partial last batch)"
-    );
+    assert_eq!(a.pixels, render(&scene, &s).0.pixels, "batch size 3 (a partial last batch)");
     s.seed = 2;
     let (d, _) = render(&scene, &s);
-    let differing = a
-        .pixels
-        .iter()
-        .zip(&d.pixels)
-        .filter(|(p, q)| p != q)
-        .count();
-    assert!(
-        differing > a.pixels.len() / 2,
-        "another seed changed only {differing} pixels"
-    );
+    let differing = a.pixels.iter().zip(&d.pixels).filter(|(p, q)| p != q).count();
+    assert!(differing > a.pixels.len() / 2, "another seed changed only {differing} pixels");
 }

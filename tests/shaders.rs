@@ -11,12 +11,7 @@ fn every_kernel_and_variant_compiles() {
         let variants: Vec<Vec<(&str, f64)>> = if kernel == KernelSource::PathTrace {
             (0..8)
                 .map(|bits| {
-                    SceneFeatures {
-                        mirror: bits & 1 != 0,
-                        glass: bits & 2 != 0,
-                        emitters: bits & 4 != 0,
-                    }
-                    .overrides()
+                    SceneFeatures { mirror: bits & 1 != 0, glass: bits & 2 != 0, emitters: bits & 4 != 0 }.overrides()
                 })
                 .collect()
         } else {
@@ -33,20 +28,9 @@ fn every_kernel_and_variant_compiles() {
 fn specialisation_bakes_the_scene_features_in() {
     // naga folds each override into a constant (the driver's compiler then
     // drops the dead branch), so variants differ in their SPIR-V.
-    let all = compile(
-        KernelSource::PathTrace,
-        &SceneFeatures {
-            mirror: true,
-            glass: true,
-            emitters: true,
-        }
-        .overrides(),
-    )
-    .unwrap();
-    let lean = compile(
-        KernelSource::PathTrace,
-        &SceneFeatures::default().overrides(),
-    )
-    .unwrap();
+    let all =
+        compile(KernelSource::PathTrace, &SceneFeatures { mirror: true, glass: true, emitters: true }.overrides())
+            .unwrap();
+    let lean = compile(KernelSource::PathTrace, &SceneFeatures::default().overrides()).unwrap();
     assert_ne!(lean, all);
 }

@@ -122,9 +122,7 @@ unsafe extern "system" fn debug_callback(
     let message = if data.is_null() || (*data).p_message.is_null() {
         String::from("(no message)")
     } else {
-        CStr::from_ptr((*data).p_message)
-            .to_string_lossy()
-            .into_owned()
+        CStr::from_ptr((*data).p_message).to_string_lossy().into_owned()
     };
     if severity.contains(vk::DebugUtilsMessageSeverityFlagsEXT::ERROR) {
         log.errors.fetch_add(1, Ordering::SeqCst);
@@ -167,11 +165,7 @@ fn load_entry() -> Result<ash::Entry> {
 }
 
 fn c_chars(raw: &[std::ffi::c_char]) -> String {
-    let bytes: Vec<u8> = raw
-        .iter()
-        .take_while(|&&c| c != 0)
-        .map(|&c| c as u8)
-        .collect();
+    let bytes: Vec<u8> = raw.iter().take_while(|&&c| c != 0).map(|&c| c as u8).collect();
     String::from_utf8_lossy(&bytes).into_owned()
 }
 
@@ -216,24 +210,12 @@ fn describe(instance: &ash::Instance, pd: vk::PhysicalDevice, index: usize) -> D
         index,
         name: c_chars(&p.device_name),
         kind: kind_name(p.device_type),
-        driver: format!(
-            "{} {}",
-            c_chars(&driver.driver_name),
-            c_chars(&driver.driver_info)
-        )
-        .trim()
-        .to_string(),
-        api: format!(
-            "{}.{}.{}",
-            vk::api_version_major(v),
-            vk::api_version_minor(v),
-            vk::api_version_patch(v)
-        ),
+        driver: format!("{} {}", c_chars(&driver.driver_name), c_chars(&driver.driver_info)).trim().to_string(),
+        api: format!("{}.{}.{}", vk::api_version_major(v), vk::api_version_minor(v), vk::api_version_patch(v)),
         max_storage_buffer_range: p.limits.max_storage_buffer_range as u64,
         max_allocation: maint3.max_memory_allocation_size,
         device_local_heap,
-        max_workgroup_count: p.limits.max_compute_work_group_count[0]
-            .min(p.limits.max_compute_work_group_count[1]),
+        max_workgroup_count: p.limits.max_compute_work_group_count[0].min(p.limits.max_compute_work_group_count[1]),
         timestamps,
     }
 }
@@ -249,15 +231,10 @@ fn create_instance(entry: &ash::Entry, validation: bool) -> Result<ash::Instance
     if validation {
         // SAFETY: plain enumeration call.
         let available = unsafe { entry.enumerate_instance_layer_properties() }?;
-        if !available
-            .iter()
-            .any(|l| c_chars(&l.layer_name) == "VK_LAYER_KHRONOS_validation")
-        {
+        if !available.iter().any(|l| c_chars(&l.layer_name) == "VK_LAYER_KHRONOS_validation") {
             bail!("validation was requested but VK_LAYER_KHRONOS_validation is not installed (Debian: vulkan-validationlayers)");
         }
-        info = info
-            .enabled_layer_names(&layers)
-            .enabled_extension_names(&extensions);
+        info = info.enabled_layer_names(&layers).enabled_extension_names(&extensions);
     }
     // SAFETY: info and everything it points to outlive the call.
     unsafe { entry.create_instance(&info, None) }.context("vkCreateInstance failed")
@@ -269,12 +246,7 @@ pub fn list_devices() -> Result<Vec<DeviceInfo>> {
     let instance = create_instance(&entry, false)?;
     // SAFETY: the instance is valid until destroyed below.
     let pds = unsafe { instance.enumerate_physical_devices() };
-    let infos = pds.map(|pds| {
-        pds.iter()
-            .enumerate()
-            .map(|(i, &pd)| describe(&instance, pd, i))
-            .collect()
-    });
+    let infos = pds.map(|pds| pds.iter().enumerate().map(|(i, &pd)| describe(&instance, pd, i)).collect());
     // SAFETY: nothing created from the instance remains.
     unsafe { instance.destroy_instance(None) };
     Ok(infos?)
@@ -291,8 +263,7 @@ impl Gpu {
             let loader = ash::ext::debug_utils::Instance::new(&entry, &instance);
             let info = vk::DebugUtilsMessengerCreateInfoEXT::default()
                 .message_severity(
-                    vk::DebugUtilsMessageSeverityFlagsEXT::ERROR
-                        | vk::DebugUtilsMessageSeverityFlagsEXT::WARNING,
+                    vk::DebugUtilsMessageSeverityFlagsEXT::ERROR | vk::DebugUtilsMessageSeverityFlagsEXT::WARNING,
                 )
                 .message_type(
                     vk::DebugUtilsMessageTypeFlagsEXT::GENERAL
@@ -308,8 +279,7 @@ impl Gpu {
             None
         };
         // SAFETY: the instance is valid.
-        let pds = unsafe { instance.enumerate_physical_devices() }
-            .context("cannot enumerate Vulkan devices")?;
+        let pds = unsafe { instance.enumerate_physical_devices() }.context("cannot enumerate Vulkan devices")?;
         let mut candidates: Vec<(vk::PhysicalDevice, DeviceInfo, u32)> = pds
             .iter()
             .enumerate()
@@ -328,19 +298,15 @@ impl Gpu {
             let names: Vec<String> = candidates.iter().map(|c| c.1.name.clone()).collect();
             candidates.retain(|c| c.1.name.to_lowercase().contains(&w));
             if candidates.is_empty() {
-                bail!(
-                    "no Vulkan device matches --device '{want}'; devices: {}",
-                    names.join(", ")
-                );
+                bail!("no Vulkan device matches --device '{want}'; devices: {}", names.join(", "));
             }
         }
         candidates.sort_by_key(|c| (c.2, c.1.index));
         let (pd, info, _) = candidates.swap_remove(0);
         let (family, ts_bits) = compute_family(&instance, pd).expect("filtered above");
         let priorities = [1.0f32];
-        let queue_info = [vk::DeviceQueueCreateInfo::default()
-            .queue_family_index(family)
-            .queue_priorities(&priorities)];
+        let queue_info =
+            [vk::DeviceQueueCreateInfo::default().queue_family_index(family).queue_priorities(&priorities)];
         let device_info = vk::DeviceCreateInfo::default().queue_create_infos(&queue_info);
         // SAFETY: pd belongs to the instance; create info is valid for the call.
         let device = unsafe { instance.create_device(pd, &device_info, None) }
@@ -361,9 +327,7 @@ impl Gpu {
         // SAFETY: as above.
         let fence = unsafe { device.create_fence(&vk::FenceCreateInfo::default(), None) }?;
         let query_pool = if ts_bits > 0 {
-            let qi = vk::QueryPoolCreateInfo::default()
-                .query_type(vk::QueryType::TIMESTAMP)
-                .query_count(2);
+            let qi = vk::QueryPoolCreateInfo::default().query_type(vk::QueryType::TIMESTAMP).query_count(2);
             // SAFETY: as above.
             Some(unsafe { device.create_query_pool(&qi, None) }?)
         } else {
@@ -399,11 +363,7 @@ impl Gpu {
 
     /// The validation layer's error messages so far.
     pub fn validation_messages(&self) -> Vec<String> {
-        self.log
-            .messages
-            .lock()
-            .map(|m| m.clone())
-            .unwrap_or_default()
+        self.log.messages.lock().map(|m| m.clone()).unwrap_or_default()
     }
 
     /// The most device memory pipecast's buffers held at once, in bytes.
@@ -412,12 +372,8 @@ impl Gpu {
     }
 
     fn memory_type(&self, bits: u32, want: vk::MemoryPropertyFlags) -> Option<u32> {
-        (0..self.memory.memory_type_count).find(|&i| {
-            bits & (1 << i) != 0
-                && self.memory.memory_types[i as usize]
-                    .property_flags
-                    .contains(want)
-        })
+        (0..self.memory.memory_type_count)
+            .find(|&i| bits & (1 << i) != 0 && self.memory.memory_types[i as usize].property_flags.contains(want))
     }
 
     /// A storage buffer of `size` bytes, zero-initialised, checked against
@@ -440,23 +396,14 @@ impl Gpu {
         )
     }
 
-    fn raw_buffer(
-        &self,
-        size: u64,
-        usage: vk::BufferUsageFlags,
-        device_local: bool,
-        what: &str,
-    ) -> Result<Buffer> {
+    fn raw_buffer(&self, size: u64, usage: vk::BufferUsageFlags, device_local: bool, what: &str) -> Result<Buffer> {
         if size > self.info.max_allocation {
             bail!(
                 "{what} needs {size} bytes, more than this device's maxMemoryAllocationSize ({})",
                 self.info.max_allocation
             );
         }
-        let info = vk::BufferCreateInfo::default()
-            .size(size)
-            .usage(usage)
-            .sharing_mode(vk::SharingMode::EXCLUSIVE);
+        let info = vk::BufferCreateInfo::default().size(size).usage(usage).sharing_mode(vk::SharingMode::EXCLUSIVE);
         // SAFETY: valid device and create info.
         let buffer = unsafe { self.device.create_buffer(&info, None) }?;
         // SAFETY: the buffer was just created on this device.
@@ -471,19 +418,14 @@ impl Gpu {
         }
         .or_else(|| self.memory_type(req.memory_type_bits, vk::MemoryPropertyFlags::empty()))
         .ok_or_else(|| anyhow!("no memory type for {what}"))?;
-        let alloc = vk::MemoryAllocateInfo::default()
-            .allocation_size(req.size)
-            .memory_type_index(ty);
+        let alloc = vk::MemoryAllocateInfo::default().allocation_size(req.size).memory_type_index(ty);
         // SAFETY: valid allocate info.
         let memory = match unsafe { self.device.allocate_memory(&alloc, None) } {
             Ok(m) => m,
             Err(e) => {
                 // SAFETY: the buffer is unused.
                 unsafe { self.device.destroy_buffer(buffer, None) };
-                bail!(
-                    "cannot allocate {} bytes of device memory for {what}: {e}",
-                    req.size
-                );
+                bail!("cannot allocate {} bytes of device memory for {what}: {e}", req.size);
             }
         };
         // SAFETY: memory type matches the buffer's requirements; offset 0.
@@ -491,10 +433,8 @@ impl Gpu {
         let flags = self.memory.memory_types[ty as usize].property_flags;
         let mapped = if flags.contains(host) {
             // SAFETY: host-visible memory, mapped whole, once.
-            let p = unsafe {
-                self.device
-                    .map_memory(memory, 0, vk::WHOLE_SIZE, vk::MemoryMapFlags::empty())
-            }? as *mut u8;
+            let p =
+                unsafe { self.device.map_memory(memory, 0, vk::WHOLE_SIZE, vk::MemoryMapFlags::empty()) }? as *mut u8;
             // SAFETY: the mapping covers `size` bytes.
             unsafe { std::ptr::write_bytes(p, 0, size as usize) };
             Some(p)
@@ -534,24 +474,15 @@ impl Gpu {
             unsafe { std::ptr::copy_nonoverlapping(data.as_ptr(), p, data.len()) };
             return Ok(());
         }
-        let staging = self.raw_buffer(
-            data.len() as u64,
-            vk::BufferUsageFlags::TRANSFER_SRC,
-            false,
-            "a staging buffer",
-        )?;
-        let p = staging
-            .mapped
-            .ok_or_else(|| anyhow!("staging memory is not host visible"))?;
+        let staging =
+            self.raw_buffer(data.len() as u64, vk::BufferUsageFlags::TRANSFER_SRC, false, "a staging buffer")?;
+        let p = staging.mapped.ok_or_else(|| anyhow!("staging memory is not host visible"))?;
         // SAFETY: as above, for the staging mapping.
         unsafe { std::ptr::copy_nonoverlapping(data.as_ptr(), p, data.len()) };
         let region = vk::BufferCopy::default().size(data.len() as u64);
         let result = self.submit(|cb| {
             // SAFETY: both buffers are live and large enough.
-            unsafe {
-                self.device
-                    .cmd_copy_buffer(cb, staging.buffer, b.buffer, &[region])
-            }
+            unsafe { self.device.cmd_copy_buffer(cb, staging.buffer, b.buffer, &[region]) }
         });
         result.map(|_| ())
     }
@@ -564,19 +495,11 @@ impl Gpu {
             unsafe { std::ptr::copy_nonoverlapping(p, out.as_mut_ptr(), out.len()) };
             return Ok(out);
         }
-        let staging = self.raw_buffer(
-            b.size,
-            vk::BufferUsageFlags::TRANSFER_DST,
-            false,
-            "a staging buffer",
-        )?;
+        let staging = self.raw_buffer(b.size, vk::BufferUsageFlags::TRANSFER_DST, false, "a staging buffer")?;
         let region = vk::BufferCopy::default().size(b.size);
         let result = self.submit(|cb| {
             // SAFETY: both buffers are live and large enough.
-            unsafe {
-                self.device
-                    .cmd_copy_buffer(cb, b.buffer, staging.buffer, &[region])
-            }
+            unsafe { self.device.cmd_copy_buffer(cb, b.buffer, staging.buffer, &[region]) }
         });
         if let (Ok(_), Some(p)) = (&result, staging.mapped) {
             // SAFETY: the copy has completed (submit waits on its fence).
@@ -593,18 +516,11 @@ impl Gpu {
 
     /// A compute kernel with `bindings` storage buffers at bindings 0.. and
     /// `push_size` bytes of push constants.
-    pub fn kernel(
-        &self,
-        name: &str,
-        spirv: &[u32],
-        bindings: u32,
-        push_size: u32,
-    ) -> Result<Kernel> {
+    pub fn kernel(&self, name: &str, spirv: &[u32], bindings: u32, push_size: u32) -> Result<Kernel> {
         let d = &self.device;
         // SAFETY: every create call below gets valid infos that outlive it.
         unsafe {
-            let module =
-                d.create_shader_module(&vk::ShaderModuleCreateInfo::default().code(spirv), None)?;
+            let module = d.create_shader_module(&vk::ShaderModuleCreateInfo::default().code(spirv), None)?;
             let layout_bindings: Vec<_> = (0..bindings)
                 .map(|i| {
                     vk::DescriptorSetLayoutBinding::default()
@@ -618,9 +534,7 @@ impl Gpu {
                 &vk::DescriptorSetLayoutCreateInfo::default().bindings(&layout_bindings),
                 None,
             )?;
-            let ranges = [vk::PushConstantRange::default()
-                .stage_flags(vk::ShaderStageFlags::COMPUTE)
-                .size(push_size)];
+            let ranges = [vk::PushConstantRange::default().stage_flags(vk::ShaderStageFlags::COMPUTE).size(push_size)];
             let set_layouts = [set_layout];
             let mut layout_info = vk::PipelineLayoutCreateInfo::default().set_layouts(&set_layouts);
             if push_size > 0 {
@@ -631,9 +545,7 @@ impl Gpu {
                 .stage(vk::ShaderStageFlags::COMPUTE)
                 .module(module)
                 .name(c"main");
-            let info = [vk::ComputePipelineCreateInfo::default()
-                .stage(stage)
-                .layout(layout)];
+            let info = [vk::ComputePipelineCreateInfo::default().stage(stage).layout(layout)];
             let pipeline = d
                 .create_compute_pipelines(vk::PipelineCache::null(), &info, None)
                 .map_err(|(_, e)| anyhow!("cannot create the {name} pipeline: {e}"))?[0];
@@ -642,15 +554,11 @@ impl Gpu {
                 .ty(vk::DescriptorType::STORAGE_BUFFER)
                 .descriptor_count(bindings.max(1))];
             let pool = d.create_descriptor_pool(
-                &vk::DescriptorPoolCreateInfo::default()
-                    .max_sets(1)
-                    .pool_sizes(&sizes),
+                &vk::DescriptorPoolCreateInfo::default().max_sets(1).pool_sizes(&sizes),
                 None,
             )?;
             let set = d.allocate_descriptor_sets(
-                &vk::DescriptorSetAllocateInfo::default()
-                    .descriptor_pool(pool)
-                    .set_layouts(&set_layouts),
+                &vk::DescriptorSetAllocateInfo::default().descriptor_pool(pool).set_layouts(&set_layouts),
             )?[0];
             Ok(Kernel {
                 device: d.clone(),
@@ -669,33 +577,12 @@ impl Gpu {
     /// Runs `invocations` invocations of `kernel` over `buffers` (in binding
     /// order) in one submission and waits for it. Returns the GPU time in
     /// seconds (wall time when the queue has no timestamps).
-    pub fn dispatch(
-        &self,
-        kernel: &Kernel,
-        buffers: &[&Buffer],
-        push: &[u8],
-        invocations: u32,
-    ) -> Result<f64> {
-        assert_eq!(
-            buffers.len() as u32,
-            kernel.bindings,
-            "kernel {} binding count",
-            kernel.name
-        );
-        assert_eq!(
-            push.len() as u32,
-            kernel.push_size,
-            "kernel {} push-constant size",
-            kernel.name
-        );
+    pub fn dispatch(&self, kernel: &Kernel, buffers: &[&Buffer], push: &[u8], invocations: u32) -> Result<f64> {
+        assert_eq!(buffers.len() as u32, kernel.bindings, "kernel {} binding count", kernel.name);
+        assert_eq!(push.len() as u32, kernel.push_size, "kernel {} push-constant size", kernel.name);
         let infos: Vec<[vk::DescriptorBufferInfo; 1]> = buffers
             .iter()
-            .map(|b| {
-                [vk::DescriptorBufferInfo::default()
-                    .buffer(b.buffer)
-                    .offset(0)
-                    .range(b.size)]
-            })
+            .map(|b| [vk::DescriptorBufferInfo::default().buffer(b.buffer).offset(0).range(b.size)])
             .collect();
         let writes: Vec<_> = infos
             .iter()
@@ -712,19 +599,14 @@ impl Gpu {
         unsafe { self.device.update_descriptor_sets(&writes, &[]) };
         let groups = invocations.div_ceil(WORKGROUP).max(1);
         let max = self.info.max_workgroup_count.max(1);
-        let (gx, gy) = if groups <= max {
-            (groups, 1)
-        } else {
-            (max, groups.div_ceil(max))
-        };
+        let (gx, gy) = if groups <= max { (groups, 1) } else { (max, groups.div_ceil(max)) };
         if gy > max {
             bail!("{invocations} invocations exceed this device's workgroup limits");
         }
         self.submit(|cb| {
             // SAFETY: recording into the command buffer submit() began.
             unsafe {
-                self.device
-                    .cmd_bind_pipeline(cb, vk::PipelineBindPoint::COMPUTE, kernel.pipeline);
+                self.device.cmd_bind_pipeline(cb, vk::PipelineBindPoint::COMPUTE, kernel.pipeline);
                 self.device.cmd_bind_descriptor_sets(
                     cb,
                     vk::PipelineBindPoint::COMPUTE,
@@ -734,13 +616,7 @@ impl Gpu {
                     &[],
                 );
                 if !push.is_empty() {
-                    self.device.cmd_push_constants(
-                        cb,
-                        kernel.layout,
-                        vk::ShaderStageFlags::COMPUTE,
-                        0,
-                        push,
-                    );
+                    self.device.cmd_push_constants(cb, kernel.layout, vk::ShaderStageFlags::COMPUTE, 0, push);
                 }
                 self.device.cmd_dispatch(cb, gx, gy, 1);
             }
@@ -758,8 +634,7 @@ impl Gpu {
         unsafe {
             d.begin_command_buffer(
                 cb,
-                &vk::CommandBufferBeginInfo::default()
-                    .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT),
+                &vk::CommandBufferBeginInfo::default().flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT),
             )?;
             if let Some(q) = self.query_pool {
                 d.cmd_reset_query_pool(cb, q, 0, 2);
@@ -784,19 +659,12 @@ impl Gpu {
             d.end_command_buffer(cb)?;
             let cbs = [cb];
             let submit = [vk::SubmitInfo::default().command_buffers(&cbs)];
-            d.queue_submit(self.queue, &submit, self.fence)
-                .map_err(|e| device_error(e, "vkQueueSubmit"))?;
-            d.wait_for_fences(&[self.fence], true, u64::MAX)
-                .map_err(|e| device_error(e, "waiting for the GPU"))?;
+            d.queue_submit(self.queue, &submit, self.fence).map_err(|e| device_error(e, "vkQueueSubmit"))?;
+            d.wait_for_fences(&[self.fence], true, u64::MAX).map_err(|e| device_error(e, "waiting for the GPU"))?;
             d.reset_fences(&[self.fence])?;
             if let Some(q) = self.query_pool {
                 let mut ts = [0u64; 2];
-                d.get_query_pool_results(
-                    q,
-                    0,
-                    &mut ts,
-                    vk::QueryResultFlags::TYPE_64 | vk::QueryResultFlags::WAIT,
-                )?;
+                d.get_query_pool_results(q, 0, &mut ts, vk::QueryResultFlags::TYPE_64 | vk::QueryResultFlags::WAIT)?;
                 return Ok(ts[1].wrapping_sub(ts[0]) as f64 * self.timestamp_period * 1e-9);
             }
         }
@@ -822,8 +690,7 @@ impl Drop for Kernel {
             self.device.destroy_pipeline(self.pipeline, None);
             self.device.destroy_pipeline_layout(self.layout, None);
             self.device.destroy_descriptor_pool(self.pool, None);
-            self.device
-                .destroy_descriptor_set_layout(self.set_layout, None);
+            self.device.destroy_descriptor_set_layout(self.set_layout, None);
         }
     }
 }

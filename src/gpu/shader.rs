@@ -6,15 +6,9 @@ use anyhow::{anyhow, Result};
 
 /// Shared WGSL pieces, in dependency order.
 const LIB: &[(&str, &str)] = &[
-    (
-        "lib/scene.wgsl",
-        include_str!("../../shaders/lib/scene.wgsl"),
-    ),
+    ("lib/scene.wgsl", include_str!("../../shaders/lib/scene.wgsl")),
     ("lib/rng.wgsl", include_str!("../../shaders/lib/rng.wgsl")),
-    (
-        "lib/sampling.wgsl",
-        include_str!("../../shaders/lib/sampling.wgsl"),
-    ),
+    ("lib/sampling.wgsl", include_str!("../../shaders/lib/sampling.wgsl")),
     ("lib/bvh.wgsl", include_str!("../../shaders/lib/bvh.wgsl")),
 ];
 
@@ -56,24 +50,13 @@ impl KernelSource {
 /// Compiles `kernel` with `overrides` (name, value) to validated SPIR-V.
 pub fn compile(kernel: KernelSource, overrides: &[(&str, f64)]) -> Result<Vec<u32>> {
     let source = kernel.source();
-    let module = naga::front::wgsl::parse_str(&source).map_err(|e| {
-        anyhow!(
-            "WGSL error in {}:\n{}",
-            kernel.file(),
-            e.emit_to_string(&source)
-        )
-    })?;
-    let mut validator = naga::valid::Validator::new(
-        naga::valid::ValidationFlags::all(),
-        naga::valid::Capabilities::IMMEDIATES,
-    );
-    let info = validator.validate(&module).map_err(|e| {
-        anyhow!(
-            "WGSL validation error in {}:\n{}",
-            kernel.file(),
-            e.emit_to_string(&source)
-        )
-    })?;
+    let module = naga::front::wgsl::parse_str(&source)
+        .map_err(|e| anyhow!("WGSL error in {}:\n{}", kernel.file(), e.emit_to_string(&source)))?;
+    let mut validator =
+        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::IMMEDIATES);
+    let info = validator
+        .validate(&module)
+        .map_err(|e| anyhow!("WGSL validation error in {}:\n{}", kernel.file(), e.emit_to_string(&source)))?;
     let mut constants = naga::back::PipelineConstants::default();
     for (name, value) in overrides {
         constants.insert((*name).to_string(), *value);
@@ -92,10 +75,8 @@ pub fn compile(kernel: KernelSource, overrides: &[(&str, f64)]) -> Result<Vec<u3
         flags: naga::back::spv::WriterFlags::empty(),
         ..Default::default()
     };
-    let pipeline = naga::back::spv::PipelineOptions {
-        shader_stage: naga::ShaderStage::Compute,
-        entry_point: "main".into(),
-    };
+    let pipeline =
+        naga::back::spv::PipelineOptions { shader_stage: naga::ShaderStage::Compute, entry_point: "main".into() };
     naga::back::spv::write_vec(&module, &info, &options, Some(&pipeline))
         .map_err(|e| anyhow!("SPIR-V generation failed for {}: {e}", kernel.file()))
 }

@@ -13,11 +13,7 @@ pub struct Image {
 
 impl Image {
     pub fn new(width: u32, height: u32) -> Image {
-        Image {
-            width,
-            height,
-            pixels: vec![[0.0; 3]; width as usize * height as usize],
-        }
+        Image { width, height, pixels: vec![[0.0; 3]; width as usize * height as usize] }
     }
 
     pub fn at(&self, x: u32, y: u32) -> [f32; 3] {
@@ -46,10 +42,7 @@ pub fn write_exr(path: &Path, image: &Image, metadata: &[(String, String)]) -> R
     let pixels = &image.pixels;
     let layer = Layer::new(
         (w, image.height as usize),
-        LayerAttributes {
-            software_name: Some(Text::from("pipecast")),
-            ..LayerAttributes::default()
-        },
+        LayerAttributes { software_name: Some(Text::from("pipecast")), ..LayerAttributes::default() },
         Encoding::SMALL_LOSSLESS,
         SpecificChannels::rgb(|pos: Vec2<usize>| {
             let p = pixels[pos.y() * w + pos.x()];
@@ -58,18 +51,13 @@ pub fn write_exr(path: &Path, image: &Image, metadata: &[(String, String)]) -> R
     );
     let mut out = exr::image::Image::from_layer(layer);
     for (k, v) in metadata {
-        let key = Text::new_or_none(format!("pipecast:{k}"))
-            .ok_or_else(|| anyhow!("metadata key {k} is not EXR text"))?;
-        let value =
-            Text::new_or_none(v.as_str()).unwrap_or_else(|| Text::from("(not representable)"));
-        out.attributes
-            .other
-            .insert(key, AttributeValue::Text(value));
+        let key =
+            Text::new_or_none(format!("pipecast:{k}")).ok_or_else(|| anyhow!("metadata key {k} is not EXR text"))?;
+        let value = Text::new_or_none(v.as_str()).unwrap_or_else(|| Text::from("(not representable)"));
+        out.attributes.other.insert(key, AttributeValue::Text(value));
     }
     let tmp = tmp_name(path);
-    out.write()
-        .to_file(&tmp)
-        .map_err(|e| anyhow!("{}: cannot write EXR: {e}", path.display()))?;
+    out.write().to_file(&tmp).map_err(|e| anyhow!("{}: cannot write EXR: {e}", path.display()))?;
     std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot write", path.display()))
 }
 
@@ -100,11 +88,7 @@ fn srgb(v: f32) -> f32 {
 /// 8-bit sRGB pixels after scaling by 2^exposure and clamping.
 pub fn tonemap(image: &Image, exposure: f32) -> Vec<u8> {
     let scale = 2f32.powf(exposure);
-    image
-        .pixels
-        .iter()
-        .flat_map(|p| p.map(|v| (srgb((v * scale).clamp(0.0, 1.0)) * 255.0 + 0.5) as u8))
-        .collect()
+    image.pixels.iter().flat_map(|p| p.map(|v| (srgb((v * scale).clamp(0.0, 1.0)) * 255.0 + 0.5) as u8)).collect()
 }
 
 /// Writes an 8-bit sRGB PNG preview: exposure in stops, then the sRGB curve.
@@ -137,19 +121,11 @@ fn tmp_name(path: &Path) -> std::path::PathBuf {
 /// The thesis's L2 RGB error: the square root of the summed squared
 /// per-channel differences over all pixels.
 pub fn l2_rgb(a: &Image, b: &Image) -> f64 {
-    assert_eq!(
-        (a.width, a.height),
-        (b.width, b.height),
-        "l2_rgb needs images of one size"
-    );
+    assert_eq!((a.width, a.height), (b.width, b.height), "l2_rgb needs images of one size");
     a.pixels
         .iter()
         .zip(&b.pixels)
-        .map(|(p, q)| {
-            (0..3)
-                .map(|c| (p[c] as f64 - q[c] as f64).powi(2))
-                .sum::<f64>()
-        })
+        .map(|(p, q)| (0..3).map(|c| (p[c] as f64 - q[c] as f64).powi(2)).sum::<f64>())
         .sum::<f64>()
         .sqrt()
 }

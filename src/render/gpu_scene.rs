@@ -36,11 +36,7 @@ pub struct SceneFeatures {
 impl SceneFeatures {
     pub fn overrides(&self) -> Vec<(&'static str, f64)> {
         let b = |v: bool| if v { 1.0 } else { 0.0 };
-        vec![
-            ("HAS_MIRROR", b(self.mirror)),
-            ("HAS_GLASS", b(self.glass)),
-            ("HAS_EMITTERS", b(self.emitters)),
-        ]
+        vec![("HAS_MIRROR", b(self.mirror)), ("HAS_GLASS", b(self.glass)), ("HAS_EMITTERS", b(self.emitters))]
     }
 }
 
@@ -64,9 +60,7 @@ impl GpuScene {
         let bvh = Bvh::build(&scene.triangles);
         let bvh_seconds = start.elapsed().as_secs_f64();
         let (lo, hi) = scene.bounds();
-        let extent = (hi - lo)
-            .max_element()
-            .max(lo.abs().max(hi.abs()).max_element() * 1e-3);
+        let extent = (hi - lo).max_element().max(lo.abs().max(hi.abs()).max_element() * 1e-3);
         let mut verts: Vec<[f32; 4]> = Vec::with_capacity(3 * bvh.order.len());
         let mut shading: Vec<[f32; 4]> = Vec::with_capacity(3 * bvh.order.len());
         let mut emitters: Vec<GpuEmitter> = Vec::new();
@@ -86,10 +80,7 @@ impl GpuScene {
                 let sides = if m.double_sided { 2.0 } else { 1.0 };
                 let lum = m.emission.dot(Vec3::new(0.2126, 0.7152, 0.0722)) as f64;
                 powers.push(tri.area() as f64 * lum * sides);
-                emitters.push(GpuEmitter {
-                    tri: slot as u32,
-                    cdf: 0.0,
-                });
+                emitters.push(GpuEmitter { tri: slot as u32, cdf: 0.0 });
             }
         }
         let total: f64 = powers.iter().sum();
@@ -108,20 +99,12 @@ impl GpuScene {
             .iter()
             .map(|m| GpuMaterial {
                 base_color: [m.base_color.x, m.base_color.y, m.base_color.z, m.w_diffuse],
-                emission: [
-                    m.emission.x,
-                    m.emission.y,
-                    m.emission.z,
-                    if m.double_sided { 1.0 } else { 0.0 },
-                ],
+                emission: [m.emission.x, m.emission.y, m.emission.z, if m.double_sided { 1.0 } else { 0.0 }],
                 lobes: [m.w_mirror, m.w_glass, m.ior, 0.0],
             })
             .collect();
         let used = |f: fn(&crate::scene::Material) -> bool| {
-            scene
-                .triangles
-                .iter()
-                .any(|t| f(&scene.materials[t.material as usize]))
+            scene.triangles.iter().any(|t| f(&scene.materials[t.material as usize]))
         };
         let features = SceneFeatures {
             mirror: used(|m| m.w_mirror > 0.0),

@@ -40,11 +40,7 @@ impl RenderSettings {
             bail!("--depth must be between 1 and {MAX_DEPTH} (light depth: segments per path, camera ray included)");
         }
         if self.width == 0 || self.height == 0 || self.width > MAX_SIDE || self.height > MAX_SIDE {
-            bail!(
-                "image size {}x{} is out of range (1 to {MAX_SIDE} per side)",
-                self.width,
-                self.height
-            );
+            bail!("image size {}x{} is out of range (1 to {MAX_SIDE} per side)", self.width, self.height);
         }
         if !(self.background.is_finite() && self.background.min_element() >= 0.0) {
             bail!("--background must be three finite non-negative numbers");

@@ -66,11 +66,7 @@ fn camera_vectors(camera: &Camera, width: u32, height: u32) -> ([f32; 4], [f32; 
     let aspect = width as f32 / height as f32;
     let right = camera.forward.cross(camera.up).normalize() * tan_half * aspect;
     let up = camera.up * tan_half;
-    (
-        right.extend(0.0).into(),
-        up.extend(0.0).into(),
-        camera.forward.extend(0.0).into(),
-    )
+    (right.extend(0.0).into(), up.extend(0.0).into(), camera.forward.extend(0.0).into())
 }
 
 /// Renders `settings.spp` samples per pixel. `progress` is called after each
@@ -85,12 +81,7 @@ pub fn render(
     settings.validate()?;
     let start = Instant::now();
     let spirv = compile(KernelSource::PathTrace, &scene.features.overrides())?;
-    let kernel = gpu.kernel(
-        "path_trace",
-        &spirv,
-        6,
-        std::mem::size_of::<Params>() as u32,
-    )?;
+    let kernel = gpu.kernel("path_trace", &spirv, 6, std::mem::size_of::<Params>() as u32)?;
     let pixels = settings.width as u64 * settings.height as u64;
     let (tile, batch) = schedule(pixels, settings.depth, settings.spp, settings.batch);
     let film = gpu.buffer(tile as u64 * batch as u64 * 16, "the film")?;
@@ -129,8 +120,7 @@ pub fn render(
             params.sample_count = count;
             let [b0, b1, b2, b3, b4] = &scene.buffers;
             let buffers = [b0, b1, b2, b3, b4, &film];
-            stats.gpu_seconds +=
-                gpu.dispatch(&kernel, &buffers, bytemuck::bytes_of(&params), n * count)?;
+            stats.gpu_seconds += gpu.dispatch(&kernel, &buffers, bytemuck::bytes_of(&params), n * count)?;
             stats.dispatches += 1;
             let samples: Vec<[u32; 4]> = gpu.download_as(&film)?;
             let tile_sum = &mut sum[offset as usize..offset as usize + n as usize];

@@ -57,10 +57,7 @@ struct Aabb {
 }
 
 impl Aabb {
-    const EMPTY: Aabb = Aabb {
-        lo: Vec3::splat(f32::INFINITY),
-        hi: Vec3::splat(f32::NEG_INFINITY),
-    };
+    const EMPTY: Aabb = Aabb { lo: Vec3::splat(f32::INFINITY), hi: Vec3::splat(f32::NEG_INFINITY) };
 
     fn grow(&mut self, b: &Aabb) {
         self.lo = self.lo.min(b.lo);
@@ -91,10 +88,7 @@ struct Builder<'a> {
 impl Bvh {
     /// Builds the hierarchy; `triangles.len()` must not exceed `MAX_TRIANGLES`.
     pub fn build(triangles: &[Triangle]) -> Bvh {
-        assert!(
-            triangles.len() <= MAX_TRIANGLES,
-            "too many triangles for the BVH"
-        );
+        assert!(triangles.len() <= MAX_TRIANGLES, "too many triangles for the BVH");
         let boxes: Vec<Aabb> = triangles
             .iter()
             .map(|t| {
@@ -116,11 +110,7 @@ impl Bvh {
             builder.node(0, triangles.len(), 1);
             builder.link();
         }
-        Bvh {
-            nodes: builder.nodes,
-            order: builder.order,
-            depth: builder.depth,
-        }
+        Bvh { nodes: builder.nodes, order: builder.order, depth: builder.depth }
     }
 }
 
@@ -137,21 +127,12 @@ impl Builder<'_> {
         let index = self.nodes.len();
         let n = end - start;
         let leaf = (start as u32) << 4 | n as u32;
-        self.nodes.push(GpuNode {
-            lo: bounds.lo.into(),
-            miss: END,
-            hi: bounds.hi.into(),
-            leaf,
-        });
+        self.nodes.push(GpuNode { lo: bounds.lo.into(), miss: END, hi: bounds.hi.into(), leaf });
         self.second.push(0);
         if n == 1 {
             return;
         }
-        let split = if depth < SAH_DEPTH {
-            self.best_split(start, end, &bounds, &cbounds)
-        } else {
-            None
-        };
+        let split = if depth < SAH_DEPTH { self.best_split(start, end, &bounds, &cbounds) } else { None };
         let mid = match split {
             Some(s) => s,
             None if n <= MAX_LEAF => return,
@@ -189,13 +170,7 @@ impl Builder<'_> {
 
     /// The partition point of the cheapest binned SAH split, or None when
     /// a leaf is cheaper (and allowed) or no bin boundary separates anything.
-    fn best_split(
-        &mut self,
-        start: usize,
-        end: usize,
-        bounds: &Aabb,
-        cbounds: &Aabb,
-    ) -> Option<usize> {
+    fn best_split(&mut self, start: usize, end: usize, bounds: &Aabb, cbounds: &Aabb) -> Option<usize> {
         let n = end - start;
         let extent = cbounds.hi - cbounds.lo;
         let mut best: Option<(f32, usize, usize)> = None;

@@ -21,12 +21,8 @@ use std::collections::BTreeSet;
 use std::path::Path;
 
 /// Extensions that pipecast models (or whose default meaning it models).
-const MODELLED: &[&str] = &[
-    "KHR_materials_emissive_strength",
-    "KHR_materials_transmission",
-    "KHR_materials_ior",
-    "KHR_materials_specular",
-];
+const MODELLED: &[&str] =
+    &["KHR_materials_emissive_strength", "KHR_materials_transmission", "KHR_materials_ior", "KHR_materials_specular"];
 
 /// Deepest node hierarchy accepted; deeper is taken as a malformed file.
 const MAX_NODE_DEPTH: usize = 256;
@@ -36,38 +32,21 @@ const MAX_NODE_DEPTH: usize = 256;
 pub fn load_file(path: &Path, camera: Option<usize>) -> Result<Scene> {
     let name = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|e| anyhow!("{name}: cannot read the file: {e}"))?;
-    let base = path.parent().map(|p| {
-        if p.as_os_str().is_empty() {
-            Path::new(".")
-        } else {
-            p
-        }
-    });
+    let base = path.parent().map(|p| if p.as_os_str().is_empty() { Path::new(".") } else { p });
     load_slice(&bytes, &name, base, camera)
 }
 
 /// Loads a scene from memory; external buffers resolve against `base`.
-pub fn load_slice(
-    bytes: &[u8],
-    name: &str,
-    base: Option<&Path>,
-    camera: Option<usize>,
-) -> Result<Scene> {
+pub fn load_slice(bytes: &[u8], name: &str, base: Option<&Path>, camera: Option<usize>) -> Result<Scene> {
     let gltf = gltf::Gltf::from_slice_without_validation(bytes)
         .map_err(|e| anyhow!("{name}: not a valid glTF 2.0 file: {e}"))?;
     validate(&gltf.document, name)?;
     let doc = gltf.document;
-    let buffers = gltf::import_buffers(&doc, base, gltf.blob)
-        .map_err(|e| anyhow!("{name}: cannot load its buffers: {e}"))?;
+    let buffers =
+        gltf::import_buffers(&doc, base, gltf.blob).map_err(|e| anyhow!("{name}: cannot load its buffers: {e}"))?;
     let buffers: Vec<&[u8]> = buffers.iter().map(|b| &b[..]).collect();
-    let mut loader = Loader {
-        name,
-        doc: &doc,
-        buffers,
-        warnings: BTreeSet::new(),
-        cameras: Vec::new(),
-        triangles: Vec::new(),
-    };
+    let mut loader =
+        Loader { name, doc: &doc, buffers, warnings: BTreeSet::new(), cameras: Vec::new(), triangles: Vec::new() };
     loader.check_extensions();
     let materials = loader.materials();
     let default_material = materials.len() as u32;
@@ -90,30 +69,17 @@ pub fn load_slice(
     let (lo, hi) = scene.bounds();
     scene.camera = match camera {
         Some(i) => *loader.cameras.get(i).ok_or_else(|| {
-            anyhow!(
-                "{name}: --camera {i} asked for, but the scene has {} perspective camera(s)",
-                loader.cameras.len()
-            )
+            anyhow!("{name}: --camera {i} asked for, but the scene has {} perspective camera(s)", loader.cameras.len())
         })?,
-        None => loader
-            .cameras
-            .first()
-            .copied()
-            .unwrap_or_else(|| Camera::framing(lo, hi)),
+        None => loader.cameras.first().copied().unwrap_or_else(|| Camera::framing(lo, hi)),
     };
     if scene.triangles.is_empty() {
         bail!("{name}: the scene has no triangles to render");
     }
     if !scene.has_emitters() {
-        loader
-            .warnings
-            .insert("the scene has no emissive surfaces: only the background lights it".into());
+        loader.warnings.insert("the scene has no emissive surfaces: only the background lights it".into());
     }
-    scene.warnings = loader
-        .warnings
-        .into_iter()
-        .map(|w| format!("{name}: {w}"))
-        .collect();
+    scene.warnings = loader.warnings.into_iter().map(|w| format!("{name}: {w}")).collect();
     Ok(scene)
 }
 
@@ -134,11 +100,7 @@ fn validate(doc: &gltf::Document, name: &str) -> Result<()> {
         None => Ok(()),
         Some(first) => bail!(
             "{name}: not a valid glTF 2.0 file: {first}{}",
-            if errors.len() > 1 {
-                format!(" (and {} more problems)", errors.len() - 1)
-            } else {
-                String::new()
-            }
+            if errors.len() > 1 { format!(" (and {} more problems)", errors.len() - 1) } else { String::new() }
         ),
     }
 }
@@ -156,34 +118,24 @@ impl<'a> Loader<'a> {
     fn check_extensions(&mut self) {
         for ext in self.doc.extensions_used() {
             if ext == "KHR_lights_punctual" {
-                self.warnings.insert(
-                    "punctual lights (KHR_lights_punctual) are not modelled and are ignored".into(),
-                );
+                self.warnings.insert("punctual lights (KHR_lights_punctual) are not modelled and are ignored".into());
             } else if !MODELLED.contains(&ext) {
-                self.warnings
-                    .insert(format!("extension {ext} is not modelled and is ignored"));
+                self.warnings.insert(format!("extension {ext} is not modelled and is ignored"));
             }
         }
         if self.doc.textures().next().is_some() {
-            self.warnings
-                .insert("textures are not modelled: materials use their constant factors".into());
+            self.warnings.insert("textures are not modelled: materials use their constant factors".into());
         }
     }
 
     fn materials(&mut self) -> Vec<Material> {
         let mut out = Vec::new();
         for m in self.doc.materials() {
-            let name = m
-                .name()
-                .map(String::from)
-                .unwrap_or_else(|| format!("material {}", m.index().unwrap_or(0)));
+            let name = m.name().map(String::from).unwrap_or_else(|| format!("material {}", m.index().unwrap_or(0)));
             let pbr = m.pbr_metallic_roughness();
             let c = pbr.base_color_factor();
             let metallic = pbr.metallic_factor().clamp(0.0, 1.0);
-            let transmission = m
-                .transmission()
-                .map_or(0.0, |t| t.transmission_factor())
-                .clamp(0.0, 1.0);
+            let transmission = m.transmission().map_or(0.0, |t| t.transmission_factor()).clamp(0.0, 1.0);
             let strength = m.emissive_strength().unwrap_or(1.0).max(0.0);
             let emission = Vec3::from(m.emissive_factor()).max(Vec3::ZERO) * strength;
             let w_mirror = metallic;
@@ -203,25 +155,16 @@ impl<'a> Loader<'a> {
             }
             let mut ior = m.ior().unwrap_or(1.5);
             if !(ior.is_finite() && ior >= 1.0) {
-                self.warnings.insert(format!(
-                    "material '{name}': IOR {ior} is out of range; using 1.5"
-                ));
+                self.warnings.insert(format!("material '{name}': IOR {ior} is out of range; using 1.5"));
                 ior = 1.5;
             }
             let base_color = Vec3::new(c[0], c[1], c[2]);
-            let base_color = if base_color.is_finite() {
-                base_color.clamp(Vec3::ZERO, Vec3::ONE)
-            } else {
-                Vec3::splat(0.8)
-            };
+            let base_color =
+                if base_color.is_finite() { base_color.clamp(Vec3::ZERO, Vec3::ONE) } else { Vec3::splat(0.8) };
             out.push(Material {
                 name,
                 base_color,
-                emission: if emission.is_finite() {
-                    emission
-                } else {
-                    Vec3::ZERO
-                },
+                emission: if emission.is_finite() { emission } else { Vec3::ZERO },
                 double_sided: m.double_sided(),
                 w_diffuse: (1.0 - w_mirror - w_glass).max(0.0),
                 w_mirror,
@@ -249,11 +192,7 @@ impl<'a> Loader<'a> {
         let local = Mat4::from_cols_array_2d(&node.transform().matrix());
         let world = parent * local;
         if !world.is_finite() {
-            bail!(
-                "{}: node {} has a non-finite transform",
-                self.name,
-                node.index()
-            );
+            bail!("{}: node {} has a non-finite transform", self.name, node.index());
         }
         if let Some(cam) = node.camera() {
             match cam.projection() {
@@ -263,28 +202,15 @@ impl<'a> Loader<'a> {
                     let up_raw = world.transform_vector3(Vec3::Y);
                     let up = (up_raw - forward * up_raw.dot(forward)).normalize_or_zero();
                     let yfov = p.yfov();
-                    if forward == Vec3::ZERO
-                        || up == Vec3::ZERO
-                        || !(yfov > 0.0 && yfov < std::f32::consts::PI)
-                    {
-                        self.warnings.insert(format!(
-                            "camera node {} is degenerate and is skipped",
-                            node.index()
-                        ));
+                    if forward == Vec3::ZERO || up == Vec3::ZERO || !(yfov > 0.0 && yfov < std::f32::consts::PI) {
+                        self.warnings.insert(format!("camera node {} is degenerate and is skipped", node.index()));
                     } else {
                         let aspect = p.aspect_ratio().filter(|a| a.is_finite() && *a > 0.0);
-                        self.cameras.push(Camera {
-                            origin,
-                            forward,
-                            up,
-                            yfov,
-                            aspect,
-                        });
+                        self.cameras.push(Camera { origin, forward, up, yfov, aspect });
                     }
                 }
                 gltf::camera::Projection::Orthographic(_) => {
-                    self.warnings
-                        .insert("orthographic cameras are not supported and are skipped".into());
+                    self.warnings.insert("orthographic cameras are not supported and are skipped".into());
                 }
             }
         }
@@ -300,40 +226,26 @@ impl<'a> Loader<'a> {
     }
 
     fn mesh(&mut self, mesh: &gltf::Mesh, world: Mat4, default_material: u32) -> Result<()> {
-        let mesh_name = mesh
-            .name()
-            .map(|n| format!("'{n}'"))
-            .unwrap_or_else(|| format!("{}", mesh.index()));
+        let mesh_name = mesh.name().map(|n| format!("'{n}'")).unwrap_or_else(|| format!("{}", mesh.index()));
         let normal_matrix = Mat3::from_mat4(world).inverse().transpose();
         let flip = Mat3::from_mat4(world).determinant() < 0.0;
         for prim in mesh.primitives() {
             use gltf::mesh::Mode;
             let mode = prim.mode();
-            if matches!(
-                mode,
-                Mode::Points | Mode::Lines | Mode::LineLoop | Mode::LineStrip
-            ) {
-                self.warnings.insert(format!(
-                    "mesh {mesh_name}: {mode:?} primitives are not rendered"
-                ));
+            if matches!(mode, Mode::Points | Mode::Lines | Mode::LineLoop | Mode::LineStrip) {
+                self.warnings.insert(format!("mesh {mesh_name}: {mode:?} primitives are not rendered"));
                 continue;
             }
             let what = format!("mesh {mesh_name} positions");
-            let pos_acc = prim.get(&gltf::Semantic::Positions).ok_or_else(|| {
-                anyhow!(
-                    "{}: mesh {mesh_name} has a primitive without POSITION",
-                    self.name
-                )
-            })?;
+            let pos_acc = prim
+                .get(&gltf::Semantic::Positions)
+                .ok_or_else(|| anyhow!("{}: mesh {mesh_name} has a primitive without POSITION", self.name))?;
             let positions = self.read_vec3(&pos_acc, &what)?;
             let normals = match prim.get(&gltf::Semantic::Normals) {
                 Some(a) => {
                     let n = self.read_vec3(&a, &format!("mesh {mesh_name} normals"))?;
                     if n.len() != positions.len() {
-                        bail!(
-                            "{}: mesh {mesh_name}: NORMAL and POSITION counts differ",
-                            self.name
-                        );
+                        bail!("{}: mesh {mesh_name}: NORMAL and POSITION counts differ", self.name);
                     }
                     Some(n)
                 }
@@ -344,17 +256,10 @@ impl<'a> Loader<'a> {
                 None => (0..positions.len() as u32).collect(),
             };
             if let Some(&bad) = indices.iter().find(|&&i| i as usize >= positions.len()) {
-                bail!(
-                    "{}: mesh {mesh_name}: index {bad} is out of range ({} vertices)",
-                    self.name,
-                    positions.len()
-                );
+                bail!("{}: mesh {mesh_name}: index {bad} is out of range ({} vertices)", self.name, positions.len());
             }
             let corners: Vec<[u32; 3]> = match mode {
-                Mode::Triangles => indices
-                    .chunks_exact(3)
-                    .map(|c| [c[0], c[1], c[2]])
-                    .collect(),
+                Mode::Triangles => indices.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
                 Mode::TriangleStrip => (2..indices.len())
                     .map(|i| {
                         if i % 2 == 0 {
@@ -364,23 +269,12 @@ impl<'a> Loader<'a> {
                         }
                     })
                     .collect(),
-                _ => (2..indices.len())
-                    .map(|i| [indices[0], indices[i - 1], indices[i]])
-                    .collect(),
+                _ => (2..indices.len()).map(|i| [indices[0], indices[i - 1], indices[i]]).collect(),
             };
-            let material = prim
-                .material()
-                .index()
-                .map_or(default_material, |i| i as u32);
-            let world_pos: Vec<Vec3> = positions
-                .iter()
-                .map(|&p| world.transform_point3(p))
-                .collect();
+            let material = prim.material().index().map_or(default_material, |i| i as u32);
+            let world_pos: Vec<Vec3> = positions.iter().map(|&p| world.transform_point3(p)).collect();
             if world_pos.iter().any(|p| !p.is_finite()) {
-                bail!(
-                    "{}: mesh {mesh_name} has non-finite (NaN or infinite) vertex positions",
-                    self.name
-                );
+                bail!("{}: mesh {mesh_name} has non-finite (NaN or infinite) vertex positions", self.name);
             }
             let mut degenerate = 0usize;
             for c in corners {
@@ -409,9 +303,7 @@ impl<'a> Loader<'a> {
                 self.triangles.push(Triangle { p, n, material });
             }
             if degenerate > 0 {
-                self.warnings.insert(format!(
-                    "mesh {mesh_name}: {degenerate} zero-area triangle(s) skipped"
-                ));
+                self.warnings.insert(format!("mesh {mesh_name}: {degenerate} zero-area triangle(s) skipped"));
             }
         }
         Ok(())
@@ -419,17 +311,11 @@ impl<'a> Loader<'a> {
 
     /// The bytes of an accessor: (data, stride, element size, count), checked
     /// against its buffer view and buffer.
-    fn accessor_bytes(
-        &self,
-        acc: &gltf::Accessor,
-        what: &str,
-    ) -> Result<(&'a [u8], usize, usize, usize)> {
+    fn accessor_bytes(&self, acc: &gltf::Accessor, what: &str) -> Result<(&'a [u8], usize, usize, usize)> {
         if acc.sparse().is_some() {
             bail!("{}: {what}: sparse accessors are not supported", self.name);
         }
-        let view = acc
-            .view()
-            .ok_or_else(|| anyhow!("{}: {what}: accessor has no buffer view", self.name))?;
+        let view = acc.view().ok_or_else(|| anyhow!("{}: {what}: accessor has no buffer view", self.name))?;
         let buffer = self.buffers[view.buffer().index()];
         let elem = acc.size();
         let stride = view.stride().unwrap_or(elem);
@@ -437,19 +323,13 @@ impl<'a> Loader<'a> {
         let view_end = view.offset().checked_add(view.length());
         let view_bytes = match view_end {
             Some(end) if end <= buffer.len() => &buffer[view.offset()..end],
-            _ => bail!(
-                "{}: {what}: buffer view {} lies outside its buffer",
-                self.name,
-                view.index()
-            ),
+            _ => bail!("{}: {what}: buffer view {} lies outside its buffer", self.name, view.index()),
         };
         if count == 0 {
             return Ok((&view_bytes[..0], stride, elem, 0));
         }
-        let need = (count - 1)
-            .checked_mul(stride)
-            .and_then(|x| x.checked_add(elem))
-            .and_then(|x| x.checked_add(acc.offset()));
+        let need =
+            (count - 1).checked_mul(stride).and_then(|x| x.checked_add(elem)).and_then(|x| x.checked_add(acc.offset()));
         match need {
             Some(n) if n <= view_bytes.len() && stride >= elem => {
                 Ok((&view_bytes[acc.offset()..], stride, elem, count))
@@ -464,20 +344,13 @@ impl<'a> Loader<'a> {
 
     fn read_vec3(&self, acc: &gltf::Accessor, what: &str) -> Result<Vec<Vec3>> {
         if acc.data_type() != DataType::F32 || acc.dimensions() != Dimensions::Vec3 {
-            bail!(
-                "{}: {what}: expected float VEC3, found {:?} {:?}",
-                self.name,
-                acc.data_type(),
-                acc.dimensions()
-            );
+            bail!("{}: {what}: expected float VEC3, found {:?} {:?}", self.name, acc.data_type(), acc.dimensions());
         }
         let (data, stride, _, count) = self.accessor_bytes(acc, what)?;
         Ok((0..count)
             .map(|i| {
                 let o = i * stride;
-                let f = |k: usize| {
-                    f32::from_le_bytes(data[o + 4 * k..o + 4 * k + 4].try_into().expect("4 bytes"))
-                };
+                let f = |k: usize| f32::from_le_bytes(data[o + 4 * k..o + 4 * k + 4].try_into().expect("4 bytes"));
                 Vec3::new(f(0), f(1), f(2))
             })
             .collect())
@@ -485,11 +358,7 @@ impl<'a> Loader<'a> {
 
     fn read_indices(&self, acc: &gltf::Accessor, what: &str) -> Result<Vec<u32>> {
         if acc.dimensions() != Dimensions::Scalar {
-            bail!(
-                "{}: {what}: expected SCALAR indices, found {:?}",
-                self.name,
-                acc.dimensions()
-            );
+            bail!("{}: {what}: expected SCALAR indices, found {:?}", self.name, acc.dimensions());
         }
         let (data, stride, _, count) = self.accessor_bytes(acc, what)?;
         let read: fn(&[u8]) -> u32 = match acc.data_type() {

@@ -52,9 +52,7 @@ pub struct Triangle {
 
 impl Triangle {
     pub fn area(&self) -> f32 {
-        0.5 * (self.p[1] - self.p[0])
-            .cross(self.p[2] - self.p[0])
-            .length()
+        0.5 * (self.p[1] - self.p[0]).cross(self.p[2] - self.p[0]).length()
     }
 
     pub fn centroid(&self) -> Vec3 {
@@ -81,13 +79,7 @@ impl Camera {
         let radius = (0.5 * (hi - lo).length()).max(f32::MIN_POSITIVE);
         let yfov = 45f32.to_radians();
         let distance = radius / (0.5 * yfov).sin();
-        Camera {
-            origin: center + Vec3::Z * distance,
-            forward: -Vec3::Z,
-            up: Vec3::Y,
-            yfov,
-            aspect: None,
-        }
+        Camera { origin: center + Vec3::Z * distance, forward: -Vec3::Z, up: Vec3::Y, yfov, aspect: None }
     }
 }
 
@@ -120,8 +112,6 @@ impl Scene {
     }
 
     pub fn has_emitters(&self) -> bool {
-        self.triangles
-            .iter()
-            .any(|t| self.materials[t.material as usize].is_emitter())
+        self.triangles.iter().any(|t| self.materials[t.material as usize].is_emitter())
     }
 }

@@ -12,20 +12,11 @@ use pipecast::scene::{Camera, Material, Scene, Triangle};
 /// A device with the Khronos validation layer on; every test that uses it
 /// ends with `assert_clean`.
 pub fn gpu() -> Gpu {
-    Gpu::new(&GpuOptions {
-        device: None,
-        validation: true,
-    })
-    .expect("a Vulkan device with VK_LAYER_KHRONOS_validation")
+    Gpu::new(&GpuOptions { device: None, validation: true }).expect("a Vulkan device with VK_LAYER_KHRONOS_validation")
 }
 
 pub fn assert_clean(gpu: &Gpu) {
-    assert_eq!(
-        gpu.validation_errors(),
-        0,
-        "validation errors: {:#?}",
-        gpu.validation_messages()
-    );
+    assert_eq!(gpu.validation_errors(), 0, "validation errors: {:#?}", gpu.validation_messages());
 }
 
 pub fn settings(size: u32, spp: u32, depth: u32) -> RenderSettings {
@@ -54,66 +45,19 @@ pub fn render(scene: &Scene, s: &RenderSettings) -> (Image, RenderStats) {
 /// Two triangles a-b-c, a-c-d, front face counter-clockwise.
 pub fn quad(a: Vec3, b: Vec3, c: Vec3, d: Vec3, material: u32) -> [Triangle; 2] {
     let n = (b - a).cross(c - a).normalize();
-    [
-        Triangle {
-            p: [a, b, c],
-            n: [n; 3],
-            material,
-        },
-        Triangle {
-            p: [a, c, d],
-            n: [n; 3],
-            material,
-        },
-    ]
+    [Triangle { p: [a, b, c], n: [n; 3], material }, Triangle { p: [a, c, d], n: [n; 3], material }]
 }
 
 /// The six faces of the cube [-h, h]^3, facing inwards.
 pub fn inward_cube(h: f32, material: u32) -> Vec<Triangle> {
     let v = |x: f32, y: f32, z: f32| Vec3::new(x, y, z) * h;
     let faces = [
-        quad(
-            v(-1., -1., -1.),
-            v(1., -1., -1.),
-            v(1., -1., 1.),
-            v(-1., -1., 1.),
-            material,
-        ), // floor, up
-        quad(
-            v(-1., 1., 1.),
-            v(1., 1., 1.),
-            v(1., 1., -1.),
-            v(-1., 1., -1.),
-            material,
-        ), // ceiling, down
-        quad(
-            v(-1., -1., -1.),
-            v(-1., 1., -1.),
-            v(1., 1., -1.),
-            v(1., -1., -1.),
-            material,
-        ), // back, +z
-        quad(
-            v(-1., -1., 1.),
-            v(1., -1., 1.),
-            v(1., 1., 1.),
-            v(-1., 1., 1.),
-            material,
-        ), // front, -z
-        quad(
-            v(-1., -1., 1.),
-            v(-1., 1., 1.),
-            v(-1., 1., -1.),
-            v(-1., -1., -1.),
-            material,
-        ), // left, +x
-        quad(
-            v(1., -1., -1.),
-            v(1., 1., -1.),
-            v(1., 1., 1.),
-            v(1., -1., 1.),
-            material,
-        ), // right, -x
+        quad(v(-1., -1., -1.), v(1., -1., -1.), v(1., -1., 1.), v(-1., -1., 1.), material), // floor, up
+        quad(v(-1., 1., 1.), v(1., 1., 1.), v(1., 1., -1.), v(-1., 1., -1.), material),     // ceiling, down
+        quad(v(-1., -1., -1.), v(-1., 1., -1.), v(1., 1., -1.), v(1., -1., -1.), material), // back, +z
+        quad(v(-1., -1., 1.), v(1., -1., 1.), v(1., 1., 1.), v(-1., 1., 1.), material),     // front, -z
+        quad(v(-1., -1., 1.), v(-1., 1., 1.), v(-1., 1., -1.), v(-1., -1., -1.), material), // left, +x
+        quad(v(1., -1., -1.), v(1., 1., -1.), v(1., 1., 1.), v(1., -1., 1.), material),     // right, -x
     ];
     faces.iter().flatten().map(facing_origin).collect()
 }
@@ -123,11 +67,7 @@ pub fn facing_origin(t: &Triangle) -> Triangle {
     let n = (t.p[1] - t.p[0]).cross(t.p[2] - t.p[0]);
     if n.dot(-t.centroid()) < 0.0 {
         let n = -n.normalize();
-        Triangle {
-            p: [t.p[0], t.p[2], t.p[1]],
-            n: [n; 3],
-            material: t.material,
-        }
+        Triangle { p: [t.p[0], t.p[2], t.p[1]], n: [n; 3], material: t.material }
     } else {
         *t
     }
@@ -135,14 +75,7 @@ pub fn facing_origin(t: &Triangle) -> Triangle {
 
 /// A UV sphere facing outwards, with exact vertex normals when `smooth`
 /// (else flat: an exactly convex polyhedron).
-pub fn sphere(
-    center: Vec3,
-    radius: f32,
-    rings: u32,
-    segments: u32,
-    smooth: bool,
-    material: u32,
-) -> Vec<Triangle> {
+pub fn sphere(center: Vec3, radius: f32, rings: u32, segments: u32, smooth: bool, material: u32) -> Vec<Triangle> {
     let point = |i: u32, j: u32| {
         let th = std::f32::consts::PI * i as f32 / rings as f32;
         let ph = 2.0 * std::f32::consts::PI * j as f32 / segments as f32;
@@ -151,12 +84,7 @@ pub fn sphere(
     let mut out = Vec::new();
     for i in 0..rings {
         for j in 0..segments {
-            let (a, b, c, d) = (
-                point(i, j),
-                point(i + 1, j),
-                point(i + 1, j + 1),
-                point(i, j + 1),
-            );
+            let (a, b, c, d) = (point(i, j), point(i + 1, j), point(i + 1, j + 1), point(i, j + 1));
             for tri in [[a, b, c], [a, c, d]] {
                 let p = tri.map(|n| center + n * radius);
                 let face = (p[1] - p[0]).cross(p[2] - p[0]);
@@ -174,13 +102,7 @@ pub fn sphere(
 pub fn camera(origin: Vec3, target: Vec3, yfov_deg: f32) -> Camera {
     let forward = (target - origin).normalize();
     let up = (Vec3::Y - forward * Vec3::Y.dot(forward)).normalize();
-    Camera {
-        origin,
-        forward,
-        up,
-        yfov: yfov_deg.to_radians(),
-        aspect: None,
-    }
+    Camera { origin, forward, up, yfov: yfov_deg.to_radians(), aspect: None }
 }
 
 /// The closed furnace: a camera inside a cube whose walls all emit `le`

@@ -145,6 +145,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
         ("gpu_seconds".into(), format!("{:.6}", stats.gpu_seconds)),
         ("rays".into(), stats.rays.to_string()),
         ("nonfinite_samples".into(), stats.nonfinite.to_string()),
+        ("peak_device_bytes".into(), stats.peak_memory.to_string()),
         ("device".into(), format!("{} ({})", gpu.info.name, gpu.info.driver)),
         ("version".into(), env!("CARGO_PKG_VERSION").into()),
     ];
@@ -155,7 +156,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
         outputs += &format!(", {}", p.display());
     }
     Ok(format!(
-        "pipecast: {}x{}, {} spp, depth {} in {:.2} s ({:.4} s/spp, {:.1} Mrays/s, GPU {:.2} s) -> {}",
+        "pipecast: {}x{}, {} spp, depth {} in {:.2} s ({:.4} s/spp, {:.1} Mrays/s, GPU {:.2} s, {} MiB device memory) -> {}",
         width,
         height,
         settings.spp,
@@ -164,6 +165,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
         stats.seconds / settings.spp as f64,
         stats.rays as f64 / stats.seconds / 1e6,
         stats.gpu_seconds,
+        stats.peak_memory.div_ceil(1 << 20),
         outputs
     ))
 }

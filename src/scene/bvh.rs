@@ -12,6 +12,8 @@ use glam::Vec3;
 const BINS: usize = 16;
 /// Largest leaf (the count has 4 bits in `GpuNode::leaf`).
 pub const MAX_LEAF: usize = 4;
+/// Cost of visiting a node relative to one triangle test (SAH).
+const TRAVERSAL_COST: f32 = 1.0;
 /// Past this depth splits halve by count, which bounds the builder's recursion.
 const SAH_DEPTH: usize = 64;
 /// The miss link that ends traversal.
@@ -209,8 +211,11 @@ impl Builder<'_> {
             }
         }
         let (cost, axis, bin) = best?;
+        // SAH in units of one triangle test: a split costs a node visit
+        // (TRAVERSAL_COST) plus its children's tests, weighted by area.
         let leaf_cost = bounds.half_area() * n as f32;
-        if n <= MAX_LEAF && cost >= leaf_cost {
+        let split_cost = bounds.half_area() * TRAVERSAL_COST + cost;
+        if n <= MAX_LEAF && split_cost >= leaf_cost {
             return None;
         }
         let scale = BINS as f32 / extent[axis];

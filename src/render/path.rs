@@ -46,7 +46,7 @@ const FLAG_NONFINITE: u32 = 0x4000_0000;
 const FLAG_LOOP_LIMIT: u32 = 0x8000_0000;
 
 /// Most invocations in one dispatch: the film (16 bytes each) stays within 64 MiB.
-const MAX_INVOCATIONS: u64 = 1 << 22;
+const MAX_INVOCATIONS: u64 = 1 << 20;
 /// Path segments aimed at per dispatch, bounding each submission's time.
 const SEGMENTS_PER_DISPATCH: u64 = 1 << 24;
 

@@ -4,6 +4,7 @@
 Each scene is one self-contained .gltf (its buffer embedded as a data URI),
 so the default scene can live inside the binary. Run from the repository
 root: python3 scripts/make_scenes.py
+(`--dense-sphere OUT.gltf` writes the 2-million-triangle measurement scene.)
 """
 import base64
 import json
@@ -195,7 +196,22 @@ def mirror_glass(path):
     g.write(path)
 
 
+def dense_sphere(path):
+    """The Cornell room around a sphere of 2,002,012 triangles: the
+    2-million-triangle measurement of docs/performance.md (64 MB, not
+    committed)."""
+    g = Gltf()
+    white = cornell_room(g)
+    g.mesh("dense sphere", *sphere([0.0, -0.45, 0.0], 0.5, rings=1001, segments=1001), white)
+    g.write(path)
+
+
 if __name__ == "__main__":
-    root = Path(__file__).resolve().parent.parent / "scenes"
-    cornell_box(root / "cornell-box.gltf")
-    mirror_glass(root / "mirror-glass.gltf")
+    import sys
+
+    if len(sys.argv) == 3 and sys.argv[1] == "--dense-sphere":
+        dense_sphere(sys.argv[2])
+    else:
+        root = Path(__file__).resolve().parent.parent / "scenes"
+        cornell_box(root / "cornell-box.gltf")
+        mirror_glass(root / "mirror-glass.gltf")

@@ -88,6 +88,16 @@ pub fn load_slice(bytes: &[u8], name: &str, base: Option<&Path>, camera: Option<
 fn validate(doc: &gltf::Document, name: &str) -> Result<()> {
     use gltf::json::validation::{Error, Validate};
     let root = doc.as_json();
+    // gltf-json's own validation indexes the POSITION accessor unchecked
+    // (and panics when it is out of range), so check attribute indices first.
+    for (m, mesh) in root.meshes.iter().enumerate() {
+        for (p, prim) in mesh.primitives.iter().enumerate() {
+            let indices = prim.attributes.values().chain(prim.indices.iter());
+            if let Some(bad) = indices.map(|a| a.value()).find(|&a| a >= root.accessors.len()) {
+                bail!("{name}: not a valid glTF 2.0 file: meshes[{m}].primitives[{p}] names accessor {bad}, which does not exist");
+            }
+        }
+    }
     let mut errors = Vec::new();
     root.validate(root, gltf::json::Path::new, &mut |path, error| {
         let p = path().to_string();

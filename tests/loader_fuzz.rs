@@ -1,0 +1,88 @@
+//! The glTF loader survives corrupted input: thousands of mutations of
+//! valid files (bit flips, truncations, byte overwrites, changed and
+//! spliced JSON numbers) load or fail with an error naming the file, never
+//! a panic.
+
+mod common;
+use common::{glb, triangle_gltf};
+use pipecast::scene::load::load_slice;
+
+struct Rng(u64);
+
+impl Rng {
+    fn below(&mut self, n: usize) -> usize {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        (self.0 % n.max(1) as u64) as usize
+    }
+}
+
+fn mutate(rng: &mut Rng, input: &[u8]) -> Vec<u8> {
+    let mut v = input.to_vec();
+    match rng.below(5) {
+        0 => {
+            for _ in 0..1 + rng.below(8) {
+                let i = rng.below(v.len());
+                v[i] ^= 1 << rng.below(8);
+            }
+        }
+        1 => v.truncate(rng.below(v.len())),
+        2 => {
+            let i = rng.below(v.len());
+            let junk = [0u8, 0xff, b'9', b'-', b'"', b'{', b']'];
+            for k in 0..1 + rng.below(4) {
+                if i + k < v.len() {
+                    v[i + k] = junk[rng.below(junk.len())];
+                }
+            }
+        }
+        3 => {
+            // Change one digit: other indices, counts, offsets and strides.
+            let digits: Vec<usize> = (0..v.len()).filter(|&i| v[i].is_ascii_digit()).collect();
+            if let Some(&i) = digits.get(rng.below(digits.len())) {
+                v[i] = b'0' + rng.below(10) as u8;
+            }
+        }
+        _ => {
+            // Replace a digit with a huge or negative number.
+            let digits: Vec<usize> = (0..v.len()).filter(|&i| v[i].is_ascii_digit()).collect();
+            if let Some(&i) = digits.get(rng.below(digits.len())) {
+                let big: &[u8] = [&b"4294967295"[..], b"-1", b"99999999999999999999", b"1e38"][rng.below(4)];
+                v.splice(i..i + 1, big.iter().copied());
+            }
+        }
+    }
+    v
+}
+
+/// Loads a mutated file; true when it loaded.
+fn check(name: &str, bytes: &[u8]) -> bool {
+    let result = std::panic::catch_unwind(|| load_slice(bytes, name, None, None));
+    match result {
+        Err(_) => panic!("the loader panicked on a mutation of {name}"),
+        Ok(Err(e)) => {
+            assert!(e.to_string().contains(name), "error without the file name: {e}");
+            false
+        }
+        Ok(Ok(_)) => true,
+    }
+}
+
+#[test]
+fn thousands_of_mutations_never_panic() {
+    let (json, bin) = triangle_gltf(&[[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [0.0, 1.0, 0.0]], [1.0; 3]);
+    let binary = glb(&json, &bin);
+    let text = pipecast::DEFAULT_SCENE;
+    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+    let mut loaded = 0;
+    for i in 0..20000 {
+        loaded += check("fuzz.glb", &mutate(&mut rng, &binary)) as usize;
+        if i % 3 == 0 {
+            loaded += check("fuzz.gltf", &mutate(&mut rng, text)) as usize;
+        }
+    }
+    // Many mutations hit only geometry bytes and still load: the loader's
+    // deeper checks ran on those too.
+    assert!(loaded > 1000 && loaded < 25000, "{loaded} of 26667 mutations loaded");
+}

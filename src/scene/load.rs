@@ -1,5 +1,9 @@
 //! glTF 2.0 (`.gltf`, `.glb`) to `Scene`.
 //!
+//! World positions are computed in f64 and stored relative to the centre of
+//! the scene's bounds, so a scene placed far from the origin by its node
+//! transforms keeps the precision of its vertex data.
+//!
 //! Accessors are read by this module, not by the gltf crate's readers, so
 //! that every offset, stride and index is checked against the buffer it
 //! points into: a malformed file is an error naming the file, never a panic,
@@ -15,7 +19,7 @@
 
 use super::{Camera, Material, Scene, Triangle};
 use anyhow::{anyhow, bail, Result};
-use glam::{Mat3, Mat4, Vec3};
+use glam::{DMat4, DVec3, Vec3};
 use gltf::accessor::{DataType, Dimensions};
 use std::collections::BTreeSet;
 use std::path::Path;
@@ -56,22 +60,24 @@ pub fn load_slice(bytes: &[u8], name: &str, base: Option<&Path>, camera: Option<
     };
     let mut path = Vec::new();
     for node in roots {
-        loader.visit(node, Mat4::IDENTITY, &mut path, default_material)?;
+        loader.visit(node, DMat4::IDENTITY, &mut path, default_material)?;
     }
     let mut materials = materials;
     materials.push(Material::diffuse("(default)", Vec3::splat(0.8)));
-    let mut scene = Scene {
-        triangles: std::mem::take(&mut loader.triangles),
-        materials,
-        camera: Camera::framing(Vec3::ZERO, Vec3::ONE),
-        warnings: Vec::new(),
-    };
+    let center = loader.center();
+    let triangles = loader.rebase(center);
+    for (cam, origin) in &mut loader.cameras {
+        cam.origin = (*origin - center).as_vec3();
+    }
+    let cameras: Vec<Camera> = loader.cameras.iter().map(|c| c.0).collect();
+    let mut scene =
+        Scene { triangles, materials, camera: Camera::framing(Vec3::ZERO, Vec3::ONE), warnings: Vec::new() };
     let (lo, hi) = scene.bounds();
     scene.camera = match camera {
-        Some(i) => *loader.cameras.get(i).ok_or_else(|| {
-            anyhow!("{name}: --camera {i} asked for, but the scene has {} perspective camera(s)", loader.cameras.len())
+        Some(i) => *cameras.get(i).ok_or_else(|| {
+            anyhow!("{name}: --camera {i} asked for, but the scene has {} perspective camera(s)", cameras.len())
         })?,
-        None => loader.cameras.first().copied().unwrap_or_else(|| Camera::framing(lo, hi)),
+        None => cameras.first().copied().unwrap_or_else(|| Camera::framing(lo, hi)),
     };
     if scene.triangles.is_empty() {
         bail!("{name}: the scene has no triangles to render");
@@ -120,11 +126,49 @@ struct Loader<'a> {
     doc: &'a gltf::Document,
     buffers: Vec<&'a [u8]>,
     warnings: BTreeSet<String>,
-    cameras: Vec<Camera>,
-    triangles: Vec<Triangle>,
+    /// Each camera with its world-space origin in f64.
+    cameras: Vec<(Camera, DVec3)>,
+    /// World-space corners in f64, unit vertex normals, material.
+    triangles: Vec<([DVec3; 3], [Vec3; 3], u32)>,
 }
 
 impl<'a> Loader<'a> {
+    /// The centre of the triangles' bounds.
+    fn center(&self) -> DVec3 {
+        let mut lo = DVec3::splat(f64::INFINITY);
+        let mut hi = DVec3::splat(f64::NEG_INFINITY);
+        for (p, _, _) in &self.triangles {
+            for q in p {
+                lo = lo.min(*q);
+                hi = hi.max(*q);
+            }
+        }
+        if self.triangles.is_empty() {
+            DVec3::ZERO
+        } else {
+            0.5 * (lo + hi)
+        }
+    }
+
+    /// The triangles in f32, relative to `center`; those whose area
+    /// vanishes in single precision are dropped with a warning.
+    fn rebase(&mut self, center: DVec3) -> Vec<Triangle> {
+        let mut out = Vec::with_capacity(self.triangles.len());
+        let mut collapsed = 0usize;
+        for (p, n, material) in &self.triangles {
+            let p = p.map(|q| (q - center).as_vec3());
+            if (p[1] - p[0]).cross(p[2] - p[0]).length_squared() > 0.0 {
+                out.push(Triangle { p, n: *n, material: *material });
+            } else {
+                collapsed += 1;
+            }
+        }
+        if collapsed > 0 {
+            self.warnings.insert(format!("{collapsed} triangle(s) have zero area in single precision and are skipped"));
+        }
+        out
+    }
+
     fn check_extensions(&mut self) {
         for ext in self.doc.extensions_used() {
             if ext == "KHR_lights_punctual" {
@@ -188,7 +232,7 @@ impl<'a> Loader<'a> {
     fn visit(
         &mut self,
         node: gltf::Node<'a>,
-        parent: Mat4,
+        parent: DMat4,
         path: &mut Vec<usize>,
         default_material: u32,
     ) -> Result<()> {
@@ -199,7 +243,7 @@ impl<'a> Loader<'a> {
                 node.index()
             );
         }
-        let local = Mat4::from_cols_array_2d(&node.transform().matrix());
+        let local = DMat4::from_cols_array_2d(&node.transform().matrix().map(|c| c.map(f64::from)));
         let world = parent * local;
         if !world.is_finite() {
             bail!("{}: node {} has a non-finite transform", self.name, node.index());
@@ -207,16 +251,16 @@ impl<'a> Loader<'a> {
         if let Some(cam) = node.camera() {
             match cam.projection() {
                 gltf::camera::Projection::Perspective(p) => {
-                    let origin = world.transform_point3(Vec3::ZERO);
-                    let forward = world.transform_vector3(-Vec3::Z).normalize_or_zero();
-                    let up_raw = world.transform_vector3(Vec3::Y);
+                    let origin = world.transform_point3(DVec3::ZERO);
+                    let forward = world.transform_vector3(-DVec3::Z).normalize_or_zero().as_vec3();
+                    let up_raw = world.transform_vector3(DVec3::Y).as_vec3();
                     let up = (up_raw - forward * up_raw.dot(forward)).normalize_or_zero();
                     let yfov = p.yfov();
                     if forward == Vec3::ZERO || up == Vec3::ZERO || !(yfov > 0.0 && yfov < std::f32::consts::PI) {
                         self.warnings.insert(format!("camera node {} is degenerate and is skipped", node.index()));
                     } else {
                         let aspect = p.aspect_ratio().filter(|a| a.is_finite() && *a > 0.0);
-                        self.cameras.push(Camera { origin, forward, up, yfov, aspect });
+                        self.cameras.push((Camera { origin: Vec3::ZERO, forward, up, yfov, aspect }, origin));
                     }
                 }
                 gltf::camera::Projection::Orthographic(_) => {
@@ -235,10 +279,11 @@ impl<'a> Loader<'a> {
         Ok(())
     }
 
-    fn mesh(&mut self, mesh: &gltf::Mesh, world: Mat4, default_material: u32) -> Result<()> {
+    fn mesh(&mut self, mesh: &gltf::Mesh, world: DMat4, default_material: u32) -> Result<()> {
         let mesh_name = mesh.name().map(|n| format!("'{n}'")).unwrap_or_else(|| format!("{}", mesh.index()));
-        let normal_matrix = Mat3::from_mat4(world).inverse().transpose();
-        let flip = Mat3::from_mat4(world).determinant() < 0.0;
+        let linear = glam::DMat3::from_mat4(world);
+        let normal_matrix = linear.inverse().transpose().as_mat3();
+        let flip = linear.determinant() < 0.0;
         for prim in mesh.primitives() {
             use gltf::mesh::Mode;
             let mode = prim.mode();
@@ -282,7 +327,7 @@ impl<'a> Loader<'a> {
                 _ => (2..indices.len()).map(|i| [indices[0], indices[i - 1], indices[i]]).collect(),
             };
             let material = prim.material().index().map_or(default_material, |i| i as u32);
-            let world_pos: Vec<Vec3> = positions.iter().map(|&p| world.transform_point3(p)).collect();
+            let world_pos: Vec<DVec3> = positions.iter().map(|&p| world.transform_point3(p.as_dvec3())).collect();
             if world_pos.iter().any(|p| !p.is_finite()) {
                 bail!("{}: mesh {mesh_name} has non-finite (NaN or infinite) vertex positions", self.name);
             }
@@ -294,7 +339,7 @@ impl<'a> Loader<'a> {
                     degenerate += 1;
                     continue;
                 }
-                let face_n = face.normalize();
+                let face_n = face.normalize().as_vec3();
                 let mut n = match &normals {
                     Some(ns) => c.map(|i| {
                         let v = (normal_matrix * ns[i as usize]).normalize_or_zero();
@@ -310,7 +355,7 @@ impl<'a> Loader<'a> {
                     p.swap(1, 2);
                     n.swap(1, 2);
                 }
-                self.triangles.push(Triangle { p, n, material });
+                self.triangles.push((p, n, material));
             }
             if degenerate > 0 {
                 self.warnings.insert(format!("mesh {mesh_name}: {degenerate} zero-area triangle(s) skipped"));

@@ -1,0 +1,40 @@
+//! The Cornell box rendered at scales from 1e-6 to 1e6, and far from the
+//! origin, gives the same image: ray offsets are relative to the scene, and
+//! world positions are rebased in f64 before they become f32.
+
+mod common;
+use common::*;
+use pipecast::image::l2_rgb;
+use pipecast::scene::load::load_slice;
+
+/// The default scene under one more root node with this scale and translation.
+fn transformed(scale: f64, translation: f64) -> Vec<u8> {
+    let mut doc: serde_json::Value = serde_json::from_slice(pipecast::DEFAULT_SCENE).unwrap();
+    let roots = doc["scenes"][0]["nodes"].clone();
+    let nodes = doc["nodes"].as_array_mut().unwrap();
+    nodes.push(serde_json::json!({
+        "children": roots,
+        "scale": [scale, scale, scale],
+        "translation": [translation, -translation, translation],
+    }));
+    let root = nodes.len() - 1;
+    doc["scenes"][0]["nodes"] = serde_json::json!([root]);
+    doc.to_string().into_bytes()
+}
+
+#[test]
+fn scale_and_translation_do_not_change_the_image() {
+    let s = settings(32, 32, 8);
+    let base = load_slice(pipecast::DEFAULT_SCENE, "base", None, None).unwrap();
+    let (reference, _) = render(&base, &s);
+    let rms = |img: &pipecast::image::Image| l2_rgb(img, &reference) / (reference.pixels.len() as f64).sqrt();
+    for (scale, translation) in [(1e-6, 0.0), (1e-3, 0.0), (1e3, 0.0), (1e6, 0.0), (1.0, 1e5), (1e-3, 1e5), (1e6, 1e9)]
+    {
+        let scene = load_slice(&transformed(scale, translation), "moved", None, None).unwrap();
+        let (img, stats) = render(&scene, &s);
+        assert_eq!(stats.nonfinite, 0);
+        // The same random numbers drive both renders; only rounding differs.
+        let d = rms(&img);
+        assert!(d < 0.005, "scale {scale}, translation {translation}: RMS difference {d}");
+    }
+}

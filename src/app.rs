@@ -33,29 +33,6 @@ pub struct RenderJob {
     pub quiet: bool,
 }
 
-impl Default for RenderJob {
-    fn default() -> Self {
-        RenderJob {
-            scene: None,
-            camera: None,
-            spp: 64,
-            depth: 8,
-            width: None,
-            height: None,
-            seed: 0,
-            background: Vec3::ZERO,
-            russian_roulette: None,
-            batch: None,
-            exr: PathBuf::from("render.exr"),
-            png: None,
-            no_png: false,
-            exposure: 0.0,
-            device: None,
-            quiet: false,
-        }
-    }
-}
-
 /// `PIPECAST_VALIDATION=1` turns on the Khronos validation layer.
 pub fn validation_requested() -> bool {
     std::env::var("PIPECAST_VALIDATION").is_ok_and(|v| !v.is_empty() && v != "0")

@@ -71,12 +71,6 @@ impl Drop for Buffer {
     }
 }
 
-impl Buffer {
-    pub fn size(&self) -> u64 {
-        self.size
-    }
-}
-
 /// A compute pipeline with its binding layout and one reusable descriptor
 /// set. Freed when dropped; drop every kernel before its `Gpu`.
 pub struct Kernel {
@@ -188,7 +182,8 @@ fn compute_family(instance: &ash::Instance, pd: vk::PhysicalDevice) -> Option<(u
 
 fn describe(instance: &ash::Instance, pd: vk::PhysicalDevice, index: usize) -> DeviceInfo {
     let mut driver = vk::PhysicalDeviceDriverProperties::default();
-    let mut props2 = vk::PhysicalDeviceProperties2::default().push_next(&mut driver);
+    let mut maint3 = vk::PhysicalDeviceMaintenance3Properties::default();
+    let mut props2 = vk::PhysicalDeviceProperties2::default().push_next(&mut driver).push_next(&mut maint3);
     // SAFETY: pd is a handle enumerated from this instance; the chain is valid.
     unsafe { instance.get_physical_device_properties2(pd, &mut props2) };
     let p = props2.properties;
@@ -200,10 +195,6 @@ fn describe(instance: &ash::Instance, pd: vk::PhysicalDevice, index: usize) -> D
         .map(|h| h.size)
         .max()
         .unwrap_or(0);
-    let mut maint3 = vk::PhysicalDeviceMaintenance3Properties::default();
-    let mut props2b = vk::PhysicalDeviceProperties2::default().push_next(&mut maint3);
-    // SAFETY: as above.
-    unsafe { instance.get_physical_device_properties2(pd, &mut props2b) };
     let timestamps = compute_family(instance, pd).is_some_and(|f| f.1 > 0);
     let v = p.api_version;
     DeviceInfo {

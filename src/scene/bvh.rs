@@ -37,11 +37,6 @@ impl GpuNode {
     pub fn is_leaf(&self) -> bool {
         self.leaf != 0
     }
-
-    /// (first triangle, count) of a leaf.
-    pub fn triangles(&self) -> (u32, u32) {
-        (self.leaf >> 4, self.leaf & 15)
-    }
 }
 
 /// A built hierarchy: nodes, and the triangle order its leaves index.

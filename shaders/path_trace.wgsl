@@ -94,8 +94,9 @@ fn surface_point(hit: Hit, org: vec3<f32>, dir: vec3<f32>) -> SurfacePoint {
     return SurfacePoint(p, ng, ns, front, bitcast<u32>(sh.n0.w), sh.n1.w);
 }
 
-fn emitted(m: Material, front: bool) -> vec3<f32> {
-    return select(vec3<f32>(0.0), m.emission.xyz, front || m.emission.w > 0.5);
+// `emission` is a material's emission field (rgb radiance, w = two-sided).
+fn emitted(emission: vec4<f32>, front: bool) -> vec3<f32> {
+    return select(vec3<f32>(0.0), emission.xyz, front || emission.w > 0.5);
 }
 
 // Chooses an emitter triangle by its cumulative table.
@@ -123,8 +124,9 @@ fn sample_direct(sp: SurfacePoint, rng: ptr<function, Rng>) -> vec3<f32> {
     let f2 = tri_verts[3u * e.tri + 2u].xyz;
     let y = q0 + b.x * f1 + b.y * f2;
     let nl = normalize(cross(f1, f2));
-    let sh = tri_shading[e.tri];
-    let m = materials[bitcast<u32>(sh.n0.w)];
+    // Only the fields needed: each load is a loop over the lanes on lavapipe.
+    let emission = materials[bitcast<u32>(tri_shading[e.tri].n0.w)].emission;
+    let emitter_pdf_area = tri_shading[e.tri].n1.w;
     let org = offset_origin(sp.p, sp.ng, params.scene_eps);
     let to_light = y - org;
     let dist2 = dot(to_light, to_light);
@@ -132,7 +134,7 @@ fn sample_direct(sp: SurfacePoint, rng: ptr<function, Rng>) -> vec3<f32> {
     let wi = to_light / dist;
     let cos_x = dot(sp.ns, wi);
     let cos_l = dot(nl, -wi);
-    let le = emitted(m, cos_l > 0.0);
+    let le = emitted(emission, cos_l > 0.0);
     if cos_x <= 0.0 || dot(sp.ng, wi) <= 0.0 || cos_l == 0.0 || all(le == vec3<f32>(0.0)) {
         return vec3<f32>(0.0);
     }
@@ -143,7 +145,7 @@ fn sample_direct(sp: SurfacePoint, rng: ptr<function, Rng>) -> vec3<f32> {
     if trace(org, wi, t_max, true, &loop_iterations).tri != NO_HIT {
         return vec3<f32>(0.0);
     }
-    let pdf_light = sh.n1.w * dist2 / abs(cos_l);
+    let pdf_light = emitter_pdf_area * dist2 / abs(cos_l);
     let pdf_bsdf = cos_x * INV_PI;
     return le * (INV_PI * cos_x / pdf_light) * power_heuristic(pdf_light, pdf_bsdf);
 }
@@ -165,7 +167,7 @@ fn radiance(org0: vec3<f32>, dir0: vec3<f32>, rng: ptr<function, Rng>) -> vec3<f
         }
         let sp = surface_point(hit, org, dir);
         let m = materials[sp.material];
-        let le = emitted(m, sp.front);
+        let le = emitted(m.emission, sp.front);
         if any(le != vec3<f32>(0.0)) {
             var w = 1.0;
             if HAS_EMITTERS && bsdf_pdf > 0.0 && sp.emitter_pdf_area > 0.0 {

@@ -47,6 +47,17 @@ struct ValidationLog {
     messages: Mutex<Vec<String>>,
 }
 
+/// Where a buffer's memory should live.
+#[derive(Clone, Copy)]
+enum Placement {
+    /// Read and written by kernels; uploaded once.
+    Device,
+    /// Written by kernels, read by the host after each dispatch.
+    Readback,
+    /// A host-side copy for transfers to and from device-only memory.
+    Staging,
+}
+
 /// A storage buffer and its memory.
 /// Freed when dropped; drop every buffer before its `Gpu`.
 pub struct Buffer {
@@ -367,9 +378,20 @@ impl Gpu {
             .find(|&i| bits & (1 << i) != 0 && self.memory.memory_types[i as usize].property_flags.contains(want))
     }
 
-    /// A storage buffer of `size` bytes, zero-initialised, checked against
-    /// the device's binding and allocation limits.
+    /// A storage buffer of `size` bytes in device memory, zero-initialised,
+    /// checked against the device's binding and allocation limits.
     pub fn buffer(&self, size: u64, what: &str) -> Result<Buffer> {
+        self.storage_buffer(size, Placement::Device, what)
+    }
+
+    /// A storage buffer that the host reads after every dispatch: host-cached
+    /// memory where the device has it, so reads are neither uncached nor
+    /// staged through a copy.
+    pub fn readback_buffer(&self, size: u64, what: &str) -> Result<Buffer> {
+        self.storage_buffer(size, Placement::Readback, what)
+    }
+
+    fn storage_buffer(&self, size: u64, placement: Placement, what: &str) -> Result<Buffer> {
         let size = size.max(16);
         if size > self.info.max_storage_buffer_range {
             bail!(
@@ -382,12 +404,12 @@ impl Gpu {
             vk::BufferUsageFlags::STORAGE_BUFFER
                 | vk::BufferUsageFlags::TRANSFER_SRC
                 | vk::BufferUsageFlags::TRANSFER_DST,
-            true,
+            placement,
             what,
         )
     }
 
-    fn raw_buffer(&self, size: u64, usage: vk::BufferUsageFlags, device_local: bool, what: &str) -> Result<Buffer> {
+    fn raw_buffer(&self, size: u64, usage: vk::BufferUsageFlags, placement: Placement, what: &str) -> Result<Buffer> {
         if size > self.info.max_allocation {
             bail!(
                 "{what} needs {size} bytes, more than this device's maxMemoryAllocationSize ({})",
@@ -401,14 +423,17 @@ impl Gpu {
         let req = unsafe { self.device.get_buffer_memory_requirements(buffer) };
         let host = vk::MemoryPropertyFlags::HOST_VISIBLE | vk::MemoryPropertyFlags::HOST_COHERENT;
         let local = vk::MemoryPropertyFlags::DEVICE_LOCAL;
-        let ty = if device_local {
-            self.memory_type(req.memory_type_bits, local | host)
-                .or_else(|| self.memory_type(req.memory_type_bits, local))
-        } else {
-            self.memory_type(req.memory_type_bits, host)
-        }
-        .or_else(|| self.memory_type(req.memory_type_bits, vk::MemoryPropertyFlags::empty()))
-        .ok_or_else(|| anyhow!("no memory type for {what}"))?;
+        let cached = host | vk::MemoryPropertyFlags::HOST_CACHED;
+        let preferences: &[vk::MemoryPropertyFlags] = match placement {
+            Placement::Device => &[local | host, local],
+            Placement::Readback => &[cached, host],
+            Placement::Staging => &[host],
+        };
+        let ty = preferences
+            .iter()
+            .find_map(|&want| self.memory_type(req.memory_type_bits, want))
+            .or_else(|| self.memory_type(req.memory_type_bits, vk::MemoryPropertyFlags::empty()))
+            .ok_or_else(|| anyhow!("no memory type for {what}"))?;
         let alloc = vk::MemoryAllocateInfo::default().allocation_size(req.size).memory_type_index(ty);
         // SAFETY: valid allocate info.
         let memory = match unsafe { self.device.allocate_memory(&alloc, None) } {
@@ -465,8 +490,12 @@ impl Gpu {
             unsafe { std::ptr::copy_nonoverlapping(data.as_ptr(), p, data.len()) };
             return Ok(());
         }
-        let staging =
-            self.raw_buffer(data.len() as u64, vk::BufferUsageFlags::TRANSFER_SRC, false, "a staging buffer")?;
+        let staging = self.raw_buffer(
+            data.len() as u64,
+            vk::BufferUsageFlags::TRANSFER_SRC,
+            Placement::Staging,
+            "a staging buffer",
+        )?;
         let p = staging.mapped.ok_or_else(|| anyhow!("staging memory is not host visible"))?;
         // SAFETY: as above, for the staging mapping.
         unsafe { std::ptr::copy_nonoverlapping(data.as_ptr(), p, data.len()) };
@@ -486,7 +515,8 @@ impl Gpu {
             unsafe { std::ptr::copy_nonoverlapping(p, out.as_mut_ptr(), out.len()) };
             return Ok(out);
         }
-        let staging = self.raw_buffer(b.size, vk::BufferUsageFlags::TRANSFER_DST, false, "a staging buffer")?;
+        let staging =
+            self.raw_buffer(b.size, vk::BufferUsageFlags::TRANSFER_DST, Placement::Staging, "a staging buffer")?;
         let region = vk::BufferCopy::default().size(b.size);
         let result = self.submit(|cb| {
             // SAFETY: both buffers are live and large enough.

@@ -84,7 +84,7 @@ pub fn render(
     let kernel = gpu.kernel("path_trace", &spirv, 6, std::mem::size_of::<Params>() as u32)?;
     let pixels = settings.width as u64 * settings.height as u64;
     let (tile, batch) = schedule(pixels, settings.depth, settings.spp, settings.batch);
-    let film = gpu.buffer(tile as u64 * batch as u64 * 16, "the film")?;
+    let film = gpu.readback_buffer(tile as u64 * batch as u64 * 16, "the film")?;
     let (right, up, forward) = camera_vectors(camera, settings.width, settings.height);
     let bg = settings.background;
     let mut params = Params {

@@ -31,7 +31,7 @@ pub fn closest_hits(gpu: &Gpu, scene: &GpuScene, rays: &[ProbeRay]) -> Result<Ve
     let packed: Vec<[f32; 8]> =
         rays.iter().map(|r| [r.origin.x, r.origin.y, r.origin.z, 0.0, r.dir.x, r.dir.y, r.dir.z, r.t_max]).collect();
     let ray_buf = gpu.buffer_with(&packed, "the probe rays")?;
-    let hit_buf = gpu.buffer(rays.len() as u64 * 16, "the probe hits")?;
+    let hit_buf = gpu.readback_buffer(rays.len() as u64 * 16, "the probe hits")?;
     let b = &scene.buffers;
     gpu.dispatch(&kernel, &[&b[0], &b[1], &b[2], &b[3], &b[4], &ray_buf, &hit_buf], &[], rays.len() as u32)?;
     let hits: Vec<[u32; 4]> = gpu.download_as(&hit_buf)?;

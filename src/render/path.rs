@@ -45,7 +45,7 @@ const RAYS_MASK: u32 = 0x00ff_ffff;
 const FLAG_NONFINITE: u32 = 0x4000_0000;
 const FLAG_LOOP_LIMIT: u32 = 0x8000_0000;
 
-/// Most invocations in one dispatch: the film (16 bytes each) stays within 64 MiB.
+/// Most invocations in one dispatch: the film (16 bytes each) stays within 16 MiB.
 const MAX_INVOCATIONS: u64 = 1 << 20;
 /// Path segments aimed at per dispatch, bounding each submission's time.
 const SEGMENTS_PER_DISPATCH: u64 = 1 << 24;

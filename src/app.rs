@@ -2,7 +2,7 @@
 //! list devices.
 
 use crate::gpu::{Gpu, GpuOptions};
-use crate::image::{write_exr, write_png};
+use crate::image::{read_exr, write_exr, write_png, Errors, Image};
 use crate::render::gpu_scene::GpuScene;
 use crate::render::{path, RenderSettings};
 use crate::scene::{load, Scene};
@@ -31,6 +31,8 @@ pub struct RenderJob {
     pub exposure: f32,
     pub device: Option<String>,
     pub quiet: bool,
+    /// An EXR of the same size to measure the render's error against.
+    pub reference: Option<PathBuf>,
 }
 
 /// `PIPECAST_VALIDATION=1` turns on the Khronos validation layer.
@@ -83,6 +85,16 @@ pub fn render(job: &RenderJob) -> Result<String> {
         batch: job.batch,
     };
     settings.validate()?;
+    let reference = match &job.reference {
+        Some(path) => {
+            let r = read_exr(path)?;
+            if (r.width, r.height) != (width, height) {
+                bail!("--reference {}: it is {}x{}, the render {width}x{height}", path.display(), r.width, r.height);
+            }
+            Some(r)
+        }
+        None => None,
+    };
     let gpu = Gpu::new(&GpuOptions { device: job.device.clone(), validation: validation_requested() })?;
     let gpu_scene = GpuScene::upload(&gpu, &scene)?;
     if !job.quiet {
@@ -108,9 +120,10 @@ pub fn render(job: &RenderJob) -> Result<String> {
     if stats.nonfinite > 0 {
         eprintln!("pipecast: warning: {} non-finite sample(s) were dropped", stats.nonfinite);
     }
+    let errors = reference.as_ref().map(|r| Errors::between(&image, r)).transpose()?;
     let scene_name =
         job.scene.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| crate::DEFAULT_SCENE_NAME.into());
-    let metadata = vec![
+    let mut metadata = vec![
         ("method".to_string(), "path".to_string()),
         ("scene".into(), scene_name),
         ("spp".into(), settings.spp.to_string()),
@@ -126,13 +139,17 @@ pub fn render(job: &RenderJob) -> Result<String> {
         ("device".into(), format!("{} ({})", gpu.info.name, gpu.info.driver)),
         ("version".into(), env!("CARGO_PKG_VERSION").into()),
     ];
+    if let (Some(e), Some(path)) = (&errors, &job.reference) {
+        metadata.push(("reference".into(), path.display().to_string()));
+        metadata.extend(e.named().iter().map(|(k, v)| (format!("error_{k}"), format!("{v:.6e}"))));
+    }
     write_exr(&job.exr, &image, &metadata)?;
     let mut outputs = job.exr.display().to_string();
     if let Some(p) = &png {
         write_png(p, &image, job.exposure)?;
         outputs += &format!(", {}", p.display());
     }
-    Ok(format!(
+    let mut summary = format!(
         "pipecast: {}x{}, {} spp, depth {} in {:.2} s ({:.4} s/spp, {:.1} Mrays/s, GPU {:.2} s, {} MiB device memory) -> {}",
         width,
         height,
@@ -144,7 +161,28 @@ pub fn render(job: &RenderJob) -> Result<String> {
         stats.gpu_seconds,
         stats.peak_memory.div_ceil(1 << 20),
         outputs
-    ))
+    );
+    if let Some(e) = errors {
+        summary += &format!("\n{}", format_errors(&e));
+    }
+    Ok(summary)
+}
+
+fn format_errors(e: &Errors) -> String {
+    let parts: Vec<String> = e.named().iter().map(|(k, v)| format!("{k} {v:.6e}")).collect();
+    format!("pipecast: error against the reference: {}", parts.join(", "))
+}
+
+/// `pipecast compare IMAGE REFERENCE`: the error metrics of one EXR against another.
+pub fn compare(image: &Path, reference: &Path) -> Result<String> {
+    let (a, b): (Image, Image) = (read_exr(image)?, read_exr(reference)?);
+    let e = Errors::between(&a, &b)
+        .map_err(|err| anyhow::anyhow!("{} vs {}: {err}", image.display(), reference.display()))?;
+    let mut out = format!("{} vs {} ({}x{})\n", image.display(), reference.display(), a.width, a.height);
+    for (k, v) in e.named() {
+        out += &format!("{k:>8}  {v:.6e}\n");
+    }
+    Ok(out)
 }
 
 /// `pipecast devices`: one block per Vulkan device.

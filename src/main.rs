@@ -20,6 +20,13 @@ enum Command {
     Render(RenderArgs),
     /// List Vulkan devices and their key limits.
     Devices,
+    /// Print the error metrics (the thesis's L1/L2, RMSE, relative MSE) of an EXR against a reference EXR.
+    Compare {
+        /// The image to measure.
+        image: PathBuf,
+        /// The reference (for example a high-spp render).
+        reference: PathBuf,
+    },
 }
 
 #[derive(clap::Args)]
@@ -71,6 +78,9 @@ struct RenderArgs {
     /// Print nothing but warnings and errors.
     #[arg(short, long)]
     quiet: bool,
+    /// Measure the render's error against this EXR (same size) and report it.
+    #[arg(long, value_name = "EXR")]
+    reference: Option<PathBuf>,
 }
 
 fn parse_rgb(s: &str) -> Result<Vec3, String> {
@@ -88,6 +98,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Some(Command::Devices) => app::devices().map(|s| print!("{s}")),
+        Some(Command::Compare { image, reference }) => app::compare(&image, &reference).map(|s| print!("{s}")),
         Some(Command::Render(a)) => render(a),
         None => render(RenderArgs::parse_from(["render"])),
     };
@@ -129,6 +140,7 @@ fn render(a: RenderArgs) -> anyhow::Result<()> {
         exposure: a.exposure,
         device: a.device,
         quiet: a.quiet,
+        reference: a.reference,
     };
     let summary = app::render(&job)?;
     if !job.quiet {

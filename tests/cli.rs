@@ -211,6 +211,23 @@ fn default_render_writes_exr_with_metadata_and_png() {
     ] {
         assert!(text.contains(key), "EXR metadata lacks {key}");
     }
+    // The render against itself has no error; a size mismatch is one clear line.
+    let same = Command::new(env!("CARGO_BIN_EXE_pipecast"))
+        .args(["compare", "render.exr", "render.exr"])
+        .current_dir(&d)
+        .output()
+        .unwrap();
+    assert!(same.status.success() && String::from_utf8_lossy(&same.stdout).contains("l2_rgb  0.000000e0"));
+    let r =
+        pipecast(&d, &["render", "--width", "8", "--spp", "1", "-o", "small.exr", "--reference", "render.exr", "-q"]);
+    assert!(!r.ok && r.stderr.contains("--reference render.exr") && !d.join("small.exr").exists(), "{}", r.stderr);
+    let r = pipecast(
+        &d,
+        &["render", "--width", "16", "--height", "16", "--spp", "1", "-o", "b.exr", "--reference", "render.exr"],
+    );
+    assert!(r.ok && r.stderr.contains("error against the reference: l1_gray"), "{}", r.stderr);
+    let exr = String::from_utf8_lossy(&std::fs::read(d.join("b.exr")).unwrap()).into_owned();
+    assert!(exr.contains("pipecast:error_l2_rgb"));
     let devices = Command::new(env!("CARGO_BIN_EXE_pipecast")).arg("devices").output().unwrap();
     assert!(devices.status.success() && String::from_utf8_lossy(&devices.stdout).contains("maxStorageBufferRange"));
 }

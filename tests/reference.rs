@@ -5,7 +5,7 @@
 mod common;
 use common::*;
 use pipecast::app::load_scene;
-use pipecast::image::{read_exr, Image};
+use pipecast::image::{read_exr, Errors, Image};
 use std::path::Path;
 
 /// Mean of each `b` x `b` block, per channel.
@@ -86,4 +86,29 @@ fn mirror_and_glass_match_mitsuba() {
     // The noise alone puts the median near 0.065 at 512 spp; a flipped or
     // shifted image would be far above this bound.
     assert!(median < 0.1, "median per-pixel relative difference {median}");
+}
+
+#[test]
+fn error_against_mitsuba_falls_as_one_over_spp() {
+    // L2 is a sum of squared errors: the variance part falls as 1/spp, so
+    // 16x the samples should cut it by close to 16x while the bias is nil.
+    let scene = load_scene(None, None).unwrap();
+    let reference = reference("cornell-box-mitsuba-64.exr");
+    let l2 = |spp| Errors::between(&render(&scene, &settings(64, spp, 8)).0, &reference).unwrap().l2_rgb;
+    let (coarse, fine) = (l2(16), l2(256));
+    assert!(fine < coarse / 10.0, "L2 RGB at 16 spp {coarse}, at 256 spp {fine}");
+}
+
+#[test]
+fn error_metrics_follow_their_definitions() {
+    let reference = Image { width: 2, height: 1, pixels: vec![[1.0, 1.0, 1.0], [0.0, 0.0, 0.0]] };
+    let image = Image { width: 2, height: 1, pixels: vec![[1.5, 1.0, 1.0], [0.0, 0.0, -2.0]] };
+    let e = Errors::between(&image, &reference).unwrap();
+    assert!((e.l1_rgb - 2.5).abs() < 1e-12 && (e.l2_rgb - 4.25).abs() < 1e-12);
+    let gray = 0.2126 * 0.5 + 0.0722 * 2.0;
+    assert!((e.l1_gray - gray).abs() < 1e-9, "{}", e.l1_gray);
+    assert!((e.l2_gray - (0.2126f64 * 0.5).powi(2) - (0.0722f64 * 2.0).powi(2)).abs() < 1e-9);
+    assert!((e.rmse - (4.25f64 / 6.0).sqrt()).abs() < 1e-12);
+    assert!((e.rel_mse - (0.25 / 1.01 + 4.0 / 0.01) / 6.0).abs() < 1e-9);
+    assert!(Errors::between(&image, &Image::new(1, 1)).is_err());
 }

@@ -4,7 +4,7 @@
 
 mod common;
 use common::*;
-use pipecast::image::l2_rgb;
+use pipecast::image::Errors;
 use pipecast::scene::load::load_slice;
 
 /// The default scene under one more root node with this scale and translation.
@@ -27,7 +27,7 @@ fn scale_and_translation_do_not_change_the_image() {
     let s = settings(32, 32, 8);
     let base = load_slice(pipecast::DEFAULT_SCENE, "base", None, None).unwrap();
     let (reference, _) = render(&base, &s);
-    let rms = |img: &pipecast::image::Image| l2_rgb(img, &reference) / (reference.pixels.len() as f64).sqrt();
+    let rms = |img: &pipecast::image::Image| Errors::between(img, &reference).unwrap().rmse;
     for (scale, translation) in [(1e-6, 0.0), (1e-3, 0.0), (1e3, 0.0), (1e6, 0.0), (1.0, 1e5), (1e-3, 1e5), (1e6, 1e9)]
     {
         let scene = load_slice(&transformed(scale, translation), "moved", None, None).unwrap();
@@ -35,6 +35,6 @@ fn scale_and_translation_do_not_change_the_image() {
         assert_eq!(stats.nonfinite, 0);
         // The same random numbers drive both renders; only rounding differs.
         let d = rms(&img);
-        assert!(d < 0.005, "scale {scale}, translation {translation}: RMS difference {d}");
+        assert!(d < 0.003, "scale {scale}, translation {translation}: RMS difference {d}");
     }
 }

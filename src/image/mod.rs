@@ -118,14 +118,65 @@ fn tmp_name(path: &Path) -> std::path::PathBuf {
     s.into()
 }
 
-/// The thesis's L2 RGB error: the square root of the summed squared
-/// per-channel differences over all pixels.
-pub fn l2_rgb(a: &Image, b: &Image) -> f64 {
-    assert_eq!((a.width, a.height), (b.width, b.height), "l2_rgb needs images of one size");
-    a.pixels
-        .iter()
-        .zip(&b.pixels)
-        .map(|(p, q)| (0..3).map(|c| (p[c] as f64 - q[c] as f64).powi(2)).sum::<f64>())
-        .sum::<f64>()
-        .sqrt()
+/// Errors of an image against a reference, as the thesis defines them
+/// (sums over pixels, no square root or mean: Ricks 2010, section 4.1) plus
+/// two normalised ones. Grayscale is Rec. 709 luminance of linear RGB.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Errors {
+    /// Sum over pixels of |gray(a) - gray(b)|.
+    pub l1_gray: f64,
+    /// Sum over pixels of (gray(a) - gray(b))^2.
+    pub l2_gray: f64,
+    /// Sum over pixels and channels of |a - b|.
+    pub l1_rgb: f64,
+    /// Sum over pixels and channels of (a - b)^2: the thesis's headline metric.
+    pub l2_rgb: f64,
+    /// Root mean square difference per channel.
+    pub rmse: f64,
+    /// Mean over pixels and channels of (a - b)^2 / (b^2 + 0.01).
+    pub rel_mse: f64,
+}
+
+impl Errors {
+    /// `image` against `reference`; both must have the same size.
+    pub fn between(image: &Image, reference: &Image) -> Result<Errors> {
+        if (image.width, image.height) != (reference.width, reference.height) {
+            bail!(
+                "the images differ in size ({}x{} vs a {}x{} reference)",
+                image.width,
+                image.height,
+                reference.width,
+                reference.height
+            );
+        }
+        let gray = |p: &[f32; 3]| 0.2126 * p[0] as f64 + 0.7152 * p[1] as f64 + 0.0722 * p[2] as f64;
+        let mut e = Errors { l1_gray: 0.0, l2_gray: 0.0, l1_rgb: 0.0, l2_rgb: 0.0, rmse: 0.0, rel_mse: 0.0 };
+        for (a, b) in image.pixels.iter().zip(&reference.pixels) {
+            let dg = gray(a) - gray(b);
+            e.l1_gray += dg.abs();
+            e.l2_gray += dg * dg;
+            for c in 0..3 {
+                let d = a[c] as f64 - b[c] as f64;
+                e.l1_rgb += d.abs();
+                e.l2_rgb += d * d;
+                e.rel_mse += d * d / ((b[c] as f64).powi(2) + 0.01);
+            }
+        }
+        let n = 3.0 * image.pixels.len().max(1) as f64;
+        e.rmse = (e.l2_rgb / n).sqrt();
+        e.rel_mse /= n;
+        Ok(e)
+    }
+
+    /// (name, value) pairs, for printing and EXR metadata.
+    pub fn named(&self) -> [(&'static str, f64); 6] {
+        [
+            ("l1_gray", self.l1_gray),
+            ("l2_gray", self.l2_gray),
+            ("l1_rgb", self.l1_rgb),
+            ("l2_rgb", self.l2_rgb),
+            ("rmse", self.rmse),
+            ("rel_mse", self.rel_mse),
+        ]
+    }
 }

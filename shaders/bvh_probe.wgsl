@@ -7,9 +7,9 @@ struct ProbeRay {
     dir: vec4<f32>,
 }
 
-@group(0) @binding(5) var<storage, read> probe_rays: array<ProbeRay>;
+@group(0) @binding(8) var<storage, read> probe_rays: array<ProbeRay>;
 // Per ray: (t, triangle, u, v) as bits; triangle = 0xffffffff on a miss.
-@group(0) @binding(6) var<storage, read_write> probe_hits: array<vec4<u32>>;
+@group(0) @binding(9) var<storage, read_write> probe_hits: array<vec4<u32>>;
 
 var<private> steps: u32;
 

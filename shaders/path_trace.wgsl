@@ -53,7 +53,7 @@ var<immediate> params: Params;
 
 // Per invocation: the radiance (f32 bits) and, in w, the rays it traced
 // (low 24 bits) with the flags below.
-@group(0) @binding(5) var<storage, read_write> film: array<vec4<u32>>;
+@group(0) @binding(8) var<storage, read_write> film: array<vec4<u32>>;
 
 const FLAG_NONFINITE: u32 = 0x40000000u;
 const FLAG_LOOP_LIMIT: u32 = 0x80000000u;
@@ -75,13 +75,15 @@ struct SurfacePoint {
 }
 
 fn surface_point(hit: Hit, org: vec3<f32>, dir: vec3<f32>) -> SurfacePoint {
-    let p0 = tri_verts[3u * hit.tri].xyz;
-    let e1 = tri_verts[3u * hit.tri + 1u].xyz;
-    let e2 = tri_verts[3u * hit.tri + 2u].xyz;
-    let sh = tri_shading[hit.tri];
+    let p0 = tri_vert(3u * hit.tri).xyz;
+    let e1 = tri_vert(3u * hit.tri + 1u).xyz;
+    let e2 = tri_vert(3u * hit.tri + 2u).xyz;
+    let n0 = tri_shading(3u * hit.tri);
+    let n1 = tri_shading(3u * hit.tri + 1u);
+    let n2 = tri_shading(3u * hit.tri + 2u);
     let w = 1.0 - hit.u - hit.v;
     var ng = normalize(cross(e1, e2));
-    var ns = normalize(w * sh.n0.xyz + hit.u * sh.n1.xyz + hit.v * sh.n2.xyz);
+    var ns = normalize(w * n0.xyz + hit.u * n1.xyz + hit.v * n2.xyz);
     if dot(ns, ng) < 0.0 {
         ns = -ns;
     }
@@ -91,7 +93,7 @@ fn surface_point(hit: Hit, org: vec3<f32>, dir: vec3<f32>) -> SurfacePoint {
         ns = -ns;
     }
     let p = p0 + hit.u * e1 + hit.v * e2;
-    return SurfacePoint(p, ng, ns, front, bitcast<u32>(sh.n0.w), sh.n1.w);
+    return SurfacePoint(p, ng, ns, front, bitcast<u32>(n0.w), n1.w);
 }
 
 // `emission` is a material's emission field (rgb radiance, w = two-sided).
@@ -119,14 +121,14 @@ fn pick_emitter(u: f32) -> u32 {
 fn sample_direct(sp: SurfacePoint, rng: ptr<function, Rng>) -> vec3<f32> {
     let e = emitters[pick_emitter(rng_next(rng))];
     let b = sample_triangle(rng_next(rng), rng_next(rng));
-    let q0 = tri_verts[3u * e.tri].xyz;
-    let f1 = tri_verts[3u * e.tri + 1u].xyz;
-    let f2 = tri_verts[3u * e.tri + 2u].xyz;
+    let q0 = tri_vert(3u * e.tri).xyz;
+    let f1 = tri_vert(3u * e.tri + 1u).xyz;
+    let f2 = tri_vert(3u * e.tri + 2u).xyz;
     let y = q0 + b.x * f1 + b.y * f2;
     let nl = normalize(cross(f1, f2));
     // Only the fields needed: each load is a loop over the lanes on lavapipe.
-    let emission = materials[bitcast<u32>(tri_shading[e.tri].n0.w)].emission;
-    let emitter_pdf_area = tri_shading[e.tri].n1.w;
+    let emission = materials[bitcast<u32>(tri_shading(3u * e.tri).w)].emission;
+    let emitter_pdf_area = tri_shading(3u * e.tri + 1u).w;
     let org = offset_origin(sp.p, sp.ng, params.scene_eps);
     let to_light = y - org;
     let dist2 = dot(to_light, to_light);

@@ -177,3 +177,23 @@ fn single_triangle_and_empty_misses() {
     drop(gs);
     assert_clean(&gpu);
 }
+
+#[test]
+fn arrays_split_over_two_bindings_give_the_same_image() {
+    // A 1 KiB binding limit forces the vertex, shading and node arrays of
+    // the Cornell box into two bindings each.
+    let scene = pipecast::app::load_scene(None, None).unwrap();
+    let s = settings(16, 4, 6);
+    let gpu = gpu();
+    let whole = GpuScene::upload(&gpu, &scene).unwrap();
+    let split = GpuScene::upload_with_binding_limit(&gpu, &scene, 1024).unwrap();
+    assert!(whole.features.splits.iter().all(|s| s.is_none()));
+    assert!(split.features.splits.iter().all(|s| s.is_some()), "{:?}", split.features.splits);
+    let render = |gs: &GpuScene| pipecast::render::path::render(&gpu, gs, &scene.camera, &s, |_, _| {}).unwrap().0;
+    assert_eq!(render(&whole).pixels, render(&split).pixels);
+    // More than two bindings' worth is a clear error.
+    let err = GpuScene::upload_with_binding_limit(&gpu, &scene, 256).err().expect("too small a limit");
+    assert!(err.to_string().contains("maxStorageBufferRange"), "{err}");
+    drop((whole, split));
+    assert_clean(&gpu);
+}

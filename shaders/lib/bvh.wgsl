@@ -25,9 +25,9 @@ fn box_hit(lo: vec3<f32>, hi: vec3<f32>, org: vec3<f32>, inv_dir: vec3<f32>, t_m
 
 // Moller-Trumbore; x = t (or a negative value when missed), y, z = barycentrics.
 fn intersect_triangle(tri: u32, org: vec3<f32>, dir: vec3<f32>) -> vec3<f32> {
-    let p0 = tri_verts[3u * tri].xyz;
-    let e1 = tri_verts[3u * tri + 1u].xyz;
-    let e2 = tri_verts[3u * tri + 2u].xyz;
+    let p0 = tri_vert(3u * tri).xyz;
+    let e1 = tri_vert(3u * tri + 1u).xyz;
+    let e2 = tri_vert(3u * tri + 2u).xyz;
     let pv = cross(dir, e2);
     let det = dot(e1, pv);
     let inv_det = 1.0 / det;
@@ -62,8 +62,8 @@ fn trace(org: vec3<f32>, dir: vec3<f32>, t_max: f32, any_hit: bool, steps: ptr<p
         while i != END {
             // Two vec4 loads: lavapipe fetches each load lane by lane, so
             // fewer, wider loads are much cheaper than the struct's four.
-            let lo_miss = bvh_nodes[2u * i];
-            let hi_leaf = bvh_nodes[2u * i + 1u];
+            let lo_miss = bvh_node(2u * i);
+            let hi_leaf = bvh_node(2u * i + 1u);
             let miss = bitcast<u32>(lo_miss.w);
             let node_leaf = bitcast<u32>(hi_leaf.w);
             *steps += 1u;

@@ -1,16 +1,7 @@
 // Scene data shared by every kernel: triangles in BVH order, their shading
-// data, BVH nodes, materials and the emitter table. Bindings 0..4 of every
-// kernel that traces rays.
+// data, BVH nodes, materials and the emitter table. Bindings 0..7 of every
+// kernel that traces rays (src/render/gpu_scene.rs).
 
-
-struct TriShading {
-    // Vertex normals; n0.w holds the material index (bits), n1.w the
-    // emitter sampling density per unit area (p(select) / area, 0 when the
-    // triangle is not in the emitter table).
-    n0: vec4<f32>,
-    n1: vec4<f32>,
-    n2: vec4<f32>,
-}
 
 struct Material {
     // rgb: baseColorFactor; w: diffuse lobe weight.
@@ -27,13 +18,51 @@ struct Emitter {
     cdf: f32,
 }
 
-// Per triangle: p0, e1 = p1 - p0, e2 = p2 - p0 (xyz).
-@group(0) @binding(0) var<storage, read> tri_verts: array<vec4<f32>>;
-@group(0) @binding(1) var<storage, read> tri_shading: array<TriShading>;
-// Two vec4 per node (src/scene/bvh.rs, GpuNode): (lo.xyz, miss bits) and
+// Arrays that can outgrow one binding (maxStorageBufferRange: 128 MiB on
+// lavapipe) come in two halves; SPLIT_* says whether the second is in use and
+// *_SPLIT is the index of its first element. A scene that fits one binding
+// is specialised with SPLIT_* = false, which folds the test away.
+override SPLIT_VERTS: bool = false;
+override VERTS_SPLIT: u32 = 0u;
+override SPLIT_SHADING: bool = false;
+override SHADING_SPLIT: u32 = 0u;
+override SPLIT_NODES: bool = false;
+override NODES_SPLIT: u32 = 0u;
+
+// Per triangle, three entries: p0, e1 = p1 - p0, e2 = p2 - p0 (xyz).
+@group(0) @binding(0) var<storage, read> tri_verts_a: array<vec4<f32>>;
+@group(0) @binding(1) var<storage, read> tri_verts_b: array<vec4<f32>>;
+// Per triangle, three entries: the vertex normals (xyz); w of the first
+// holds the material index (bits), w of the second the emitter sampling
+// density per unit area (p(select) / area, 0 when not in the emitter table).
+@group(0) @binding(2) var<storage, read> tri_shading_a: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read> tri_shading_b: array<vec4<f32>>;
+// Two entries per node (src/scene/bvh.rs, GpuNode): (lo.xyz, miss bits) and
 // (hi.xyz, leaf bits). `miss` is the next node when this one is missed or
 // finished (END after the last); `leaf` is 0 for an interior node (its
 // first child is the next node), else first_triangle << 4 | count.
-@group(0) @binding(2) var<storage, read> bvh_nodes: array<vec4<f32>>;
-@group(0) @binding(3) var<storage, read> materials: array<Material>;
-@group(0) @binding(4) var<storage, read> emitters: array<Emitter>;
+@group(0) @binding(4) var<storage, read> bvh_nodes_a: array<vec4<f32>>;
+@group(0) @binding(5) var<storage, read> bvh_nodes_b: array<vec4<f32>>;
+@group(0) @binding(6) var<storage, read> materials: array<Material>;
+@group(0) @binding(7) var<storage, read> emitters: array<Emitter>;
+
+fn tri_vert(i: u32) -> vec4<f32> {
+    if SPLIT_VERTS && i >= VERTS_SPLIT {
+        return tri_verts_b[i - VERTS_SPLIT];
+    }
+    return tri_verts_a[i];
+}
+
+fn tri_shading(i: u32) -> vec4<f32> {
+    if SPLIT_SHADING && i >= SHADING_SPLIT {
+        return tri_shading_b[i - SHADING_SPLIT];
+    }
+    return tri_shading_a[i];
+}
+
+fn bvh_node(i: u32) -> vec4<f32> {
+    if SPLIT_NODES && i >= NODES_SPLIT {
+        return bvh_nodes_b[i - NODES_SPLIT];
+    }
+    return bvh_nodes_a[i];
+}

@@ -5,7 +5,7 @@
 use crate::gpu::{Buffer, Gpu};
 use crate::scene::bvh::Bvh;
 use crate::scene::Scene;
-use anyhow::Result;
+use anyhow::{bail, Result};
 use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
 use std::time::Instant;
@@ -31,17 +31,55 @@ pub struct SceneFeatures {
     pub mirror: bool,
     pub glass: bool,
     pub emitters: bool,
+    /// Where the vertex, shading and node arrays continue in their second
+    /// binding (in vec4 entries), for arrays larger than one binding.
+    pub splits: [Option<u32>; 3],
 }
 
 impl SceneFeatures {
+    /// Every override of a shading kernel (path_trace.wgsl).
     pub fn overrides(&self) -> Vec<(&'static str, f64)> {
         let b = |v: bool| if v { 1.0 } else { 0.0 };
-        vec![("HAS_MIRROR", b(self.mirror)), ("HAS_GLASS", b(self.glass)), ("HAS_EMITTERS", b(self.emitters))]
+        let mut o =
+            vec![("HAS_MIRROR", b(self.mirror)), ("HAS_GLASS", b(self.glass)), ("HAS_EMITTERS", b(self.emitters))];
+        o.extend(self.layout_overrides());
+        o
+    }
+
+    /// The overrides of shaders/lib/scene.wgsl alone: which arrays are split.
+    pub fn layout_overrides(&self) -> Vec<(&'static str, f64)> {
+        let names =
+            [("SPLIT_VERTS", "VERTS_SPLIT"), ("SPLIT_SHADING", "SHADING_SPLIT"), ("SPLIT_NODES", "NODES_SPLIT")];
+        let mut o = Vec::new();
+        for ((flag, at), split) in names.iter().zip(self.splits) {
+            o.push((*flag, if split.is_some() { 1.0 } else { 0.0 }));
+            o.push((*at, split.unwrap_or(0) as f64));
+        }
+        o
     }
 }
 
+/// An array of vec4 entries in one binding, or two when it is larger than
+/// `limit` bytes: (first binding, second binding, index where the second starts).
+fn split_upload(gpu: &Gpu, data: &[[f32; 4]], limit: u64, what: &str) -> Result<(Buffer, Buffer, Option<u32>)> {
+    let per_binding = (limit / 16) as usize;
+    if data.len() <= per_binding {
+        return Ok((gpu.buffer_with(data, what)?, gpu.buffer(16, "an unused binding")?, None));
+    }
+    if data.len() > 2 * per_binding {
+        bail!(
+            "{what} need {} bytes, more than two bindings of this device's maxStorageBufferRange ({limit} bytes) hold",
+            data.len() * 16
+        );
+    }
+    let (a, b) = data.split_at(per_binding);
+    Ok((gpu.buffer_with(a, what)?, gpu.buffer_with(b, what)?, Some(per_binding as u32)))
+}
+
 pub struct GpuScene {
-    pub buffers: [Buffer; 5],
+    /// Bindings 0..7 of shaders/lib/scene.wgsl: vertices, shading and nodes
+    /// (two bindings each), materials, emitters.
+    pub buffers: [Buffer; 8],
     pub features: SceneFeatures,
     pub emitter_count: u32,
     /// Scene-relative part of the ray offset (see `offset_origin`).
@@ -56,6 +94,12 @@ pub struct GpuScene {
 
 impl GpuScene {
     pub fn upload(gpu: &Gpu, scene: &Scene) -> Result<GpuScene> {
+        Self::upload_with_binding_limit(gpu, scene, gpu.info.max_storage_buffer_range)
+    }
+
+    /// As `upload`, splitting arrays larger than `limit` bytes over two
+    /// bindings (tests force a small limit to exercise the split).
+    pub fn upload_with_binding_limit(gpu: &Gpu, scene: &Scene, limit: u64) -> Result<GpuScene> {
         let start = Instant::now();
         let bvh = Bvh::build(&scene.triangles);
         let bvh_seconds = start.elapsed().as_secs_f64();
@@ -106,19 +150,27 @@ impl GpuScene {
         let used = |f: fn(&crate::scene::Material) -> bool| {
             scene.triangles.iter().any(|t| f(&scene.materials[t.material as usize]))
         };
+        let nodes: &[[f32; 4]] = bytemuck::cast_slice(&bvh.nodes);
+        let (verts_a, verts_b, verts_split) = split_upload(gpu, &verts, limit, "the triangle vertices")?;
+        let (shading_a, shading_b, shading_split) = split_upload(gpu, &shading, limit, "the triangle shading data")?;
+        let (nodes_a, nodes_b, nodes_split) = split_upload(gpu, nodes, limit, "the BVH nodes")?;
         let features = SceneFeatures {
             mirror: used(|m| m.w_mirror > 0.0),
             glass: used(|m| m.w_glass > 0.0),
             emitters: !emitters.is_empty(),
+            splits: [verts_split, shading_split, nodes_split],
         };
         let emitter_count = emitters.len() as u32;
         if emitters.is_empty() {
             emitters.push(GpuEmitter { tri: 0, cdf: 1.0 });
         }
         let buffers = [
-            gpu.buffer_with(&verts, "the triangle vertices")?,
-            gpu.buffer_with(&shading, "the triangle shading data")?,
-            gpu.buffer_with(&bvh.nodes, "the BVH")?,
+            verts_a,
+            verts_b,
+            shading_a,
+            shading_b,
+            nodes_a,
+            nodes_b,
             gpu.buffer_with(&materials, "the materials")?,
             gpu.buffer_with(&emitters, "the emitter table")?,
         ];

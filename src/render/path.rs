@@ -81,7 +81,7 @@ pub fn render(
     settings.validate()?;
     let start = Instant::now();
     let spirv = compile(KernelSource::PathTrace, &scene.features.overrides())?;
-    let kernel = gpu.kernel("path_trace", &spirv, 6, std::mem::size_of::<Params>() as u32)?;
+    let kernel = gpu.kernel("path_trace", &spirv, 9, std::mem::size_of::<Params>() as u32)?;
     let pixels = settings.width as u64 * settings.height as u64;
     let (tile, batch) = schedule(pixels, settings.depth, settings.spp, settings.batch);
     let film = gpu.readback_buffer(tile as u64 * batch as u64 * 16, "the film")?;
@@ -118,8 +118,8 @@ pub fn render(
             params.pixel_count = n;
             params.sample_start = done;
             params.sample_count = count;
-            let [b0, b1, b2, b3, b4] = &scene.buffers;
-            let buffers = [b0, b1, b2, b3, b4, &film];
+            let [b0, b1, b2, b3, b4, b5, b6, b7] = &scene.buffers;
+            let buffers = [b0, b1, b2, b3, b4, b5, b6, b7, &film];
             stats.gpu_seconds += gpu.dispatch(&kernel, &buffers, bytemuck::bytes_of(&params), n * count)?;
             stats.dispatches += 1;
             let samples: Vec<[u32; 4]> = gpu.download_as(&film)?;

@@ -26,14 +26,15 @@ pub struct ProbeHit {
 
 /// Closest hits of `rays`; None where a ray hits nothing before its t_max.
 pub fn closest_hits(gpu: &Gpu, scene: &GpuScene, rays: &[ProbeRay]) -> Result<Vec<Option<ProbeHit>>> {
-    let spirv = compile(KernelSource::BvhProbe, &[])?;
-    let kernel = gpu.kernel("bvh_probe", &spirv, 7, 0)?;
+    let spirv = compile(KernelSource::BvhProbe, &scene.features.layout_overrides())?;
+    let kernel = gpu.kernel("bvh_probe", &spirv, 10, 0)?;
     let packed: Vec<[f32; 8]> =
         rays.iter().map(|r| [r.origin.x, r.origin.y, r.origin.z, 0.0, r.dir.x, r.dir.y, r.dir.z, r.t_max]).collect();
     let ray_buf = gpu.buffer_with(&packed, "the probe rays")?;
     let hit_buf = gpu.readback_buffer(rays.len() as u64 * 16, "the probe hits")?;
     let b = &scene.buffers;
-    gpu.dispatch(&kernel, &[&b[0], &b[1], &b[2], &b[3], &b[4], &ray_buf, &hit_buf], &[], rays.len() as u32)?;
+    let bindings = [&b[0], &b[1], &b[2], &b[3], &b[4], &b[5], &b[6], &b[7], &ray_buf, &hit_buf];
+    gpu.dispatch(&kernel, &bindings, &[], rays.len() as u32)?;
     let hits: Vec<[u32; 4]> = gpu.download_as(&hit_buf)?;
     Ok(hits
         .iter()

@@ -19,7 +19,10 @@
 // light, and each further unit one more bounce. Escaping rays collect the
 // constant background radiance (with MIS weight 1: it is never light-sampled).
 // Specular (mirror, glass) vertices get no next-event sample and pass the
-// emission that their ray reaches with weight 1.
+// emission that their ray reaches with weight 1; a specular direction below
+// the geometric surface (possible with shading normals) ends the path.
+// Russian roulette (off unless rr_depth > 0), from segment rr_depth on,
+// continues with probability q = min(max(beta), 0.95) and divides beta by q.
 
 override HAS_MIRROR: bool = true;
 override HAS_GLASS: bool = true;

@@ -160,6 +160,7 @@ fn impossible_flags() {
         (&["--width", "0"], "size"),
         (&["--width", "1000000"], "size"),
         (&["--batch", "0"], "--batch"),
+        (&["--rr", "0"], "--rr"),
         (&["--exposure", "nan"], "--exposure"),
         (&["-o", "no-such-folder/x.exr"], "no-such-folder"),
         (&["-o", "picture.jpg"], ".exr"),

@@ -45,6 +45,9 @@ impl RenderSettings {
         if !(self.background.is_finite() && self.background.min_element() >= 0.0) {
             bail!("--background must be three finite non-negative numbers");
         }
+        if self.russian_roulette == Some(0) {
+            bail!("--rr must be at least 1 (the first segment at which paths may end)");
+        }
         if self.batch == Some(0) {
             bail!("--batch must be at least 1");
         }

@@ -159,6 +159,7 @@ fn impossible_flags() {
         (&["--depth", "100000"], "--depth"),
         (&["--width", "0"], "size"),
         (&["--width", "1000000"], "size"),
+        (&["--width", "20000", "--height", "20000"], "pixels"),
         (&["--batch", "0"], "--batch"),
         (&["--rr", "0"], "--rr"),
         (&["--exposure", "nan"], "--exposure"),
@@ -167,7 +168,10 @@ fn impossible_flags() {
         (&["--camera", "3"], "--camera"),
         (&["--device", "no-such-gpu"], "no-such-gpu"),
     ] {
-        let mut args = vec!["render", "--height", "8", "-q"];
+        let mut args = vec!["render", "-q"];
+        if !flags.contains(&"--height") {
+            args.extend_from_slice(&["--height", "8"]);
+        }
         args.extend_from_slice(flags);
         if !flags.contains(&"-o") {
             args.extend_from_slice(&["-o", "out.exr"]);

@@ -28,6 +28,9 @@ pub struct RenderSettings {
 
 /// Largest image side accepted.
 pub const MAX_SIDE: u32 = 65536;
+/// Most pixels in one image: the host keeps 24 bytes of f64 sums per
+/// pixel, 6 GiB at this size.
+pub const MAX_PIXELS: u64 = 1 << 28;
 /// Largest light depth accepted.
 pub const MAX_DEPTH: u32 = 1024;
 
@@ -41,6 +44,14 @@ impl RenderSettings {
         }
         if self.width == 0 || self.height == 0 || self.width > MAX_SIDE || self.height > MAX_SIDE {
             bail!("image size {}x{} is out of range (1 to {MAX_SIDE} per side)", self.width, self.height);
+        }
+        let pixels = self.width as u64 * self.height as u64;
+        if pixels > MAX_PIXELS {
+            bail!(
+                "image size {}x{} is {pixels} pixels, more than the {MAX_PIXELS} pipecast renders",
+                self.width,
+                self.height
+            );
         }
         if !(self.background.is_finite() && self.background.min_element() >= 0.0) {
             bail!("--background must be three finite non-negative numbers");

@@ -106,7 +106,11 @@ pub fn render(
         scene_eps: scene.scene_eps,
         _pad: 0,
     };
-    let mut sum = vec![[0.0f64; 3]; pixels as usize];
+    let mut sum: Vec<[f64; 3]> = Vec::new();
+    sum.try_reserve_exact(pixels as usize).map_err(|_| {
+        anyhow::anyhow!("cannot allocate the {} MiB accumulator for {pixels} pixels", pixels * 24 >> 20)
+    })?;
+    sum.resize(pixels as usize, [0.0; 3]);
     let mut stats = RenderStats::default();
     let mut done = 0u32;
     while done < settings.spp {

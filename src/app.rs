@@ -31,6 +31,8 @@ pub struct RenderJob {
     pub exposure: f32,
     pub device: Option<String>,
     pub quiet: bool,
+    /// Print the render's statistics.
+    pub stats: bool,
     /// An EXR of the same size to measure the render's error against.
     pub reference: Option<PathBuf>,
 }
@@ -134,6 +136,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
         ("render_seconds".into(), format!("{:.6}", stats.seconds)),
         ("gpu_seconds".into(), format!("{:.6}", stats.gpu_seconds)),
         ("rays".into(), stats.rays.to_string()),
+        ("dispatches".into(), stats.dispatches.to_string()),
         ("nonfinite_samples".into(), stats.nonfinite.to_string()),
         ("peak_device_bytes".into(), stats.peak_memory.to_string()),
         ("device".into(), format!("{} ({})", gpu.info.name, gpu.info.driver)),
@@ -150,7 +153,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
         outputs += &format!(", {}", p.display());
     }
     let mut summary = format!(
-        "pipecast: {}x{}, {} spp, depth {} in {:.2} s ({:.4} s/spp, {:.1} Mrays/s, GPU {:.2} s, {} MiB device memory) -> {}",
+        "pipecast: {}x{}, {} spp, depth {} in {:.2} s ({:.4} s/spp, {:.1} Mrays/s, GPU {:.2} s, {:.1} MiB device memory) -> {}",
         width,
         height,
         settings.spp,
@@ -159,11 +162,35 @@ pub fn render(job: &RenderJob) -> Result<String> {
         stats.seconds / settings.spp as f64,
         stats.rays as f64 / stats.seconds / 1e6,
         stats.gpu_seconds,
-        stats.peak_memory.div_ceil(1 << 20),
+        stats.peak_memory as f64 / (1 << 20) as f64,
         outputs
     );
     if let Some(e) = errors {
         summary += &format!("\n{}", format_errors(&e));
+    }
+    if job.stats {
+        let f = gpu_scene.features;
+        let emitters = gpu_scene.emitter_count;
+        summary += &format!(
+            "\npipecast: statistics\n  scene: {} triangles ({emitters} emissive), BVH of {} nodes, depth {}, built in {:.3} s\n  kernel: path_trace for mirror {}, glass {}, emitters {}; compiled in {:.3} s (lavapipe compiles further at the first dispatch)\n  dispatches: {} of {} pixels x {} samples\n  rays: {} ({:.2} per sample: path segments and shadow rays)\n  GPU time: {:.3} s of {:.3} s\n  non-finite samples dropped: {}\n  peak device memory: {:.1} MiB",
+            gpu_scene.triangles,
+            gpu_scene.bvh_nodes,
+            gpu_scene.bvh_depth,
+            gpu_scene.bvh_seconds,
+            f.mirror,
+            f.glass,
+            f.emitters,
+            stats.compile_seconds,
+            stats.dispatches,
+            stats.tile_pixels,
+            stats.samples_per_dispatch,
+            stats.rays,
+            stats.rays as f64 / (width as f64 * height as f64 * settings.spp as f64),
+            stats.gpu_seconds,
+            stats.seconds,
+            stats.nonfinite,
+            stats.peak_memory as f64 / (1 << 20) as f64,
+        );
     }
     Ok(summary)
 }

@@ -78,6 +78,9 @@ struct RenderArgs {
     /// Print nothing but warnings and errors.
     #[arg(short, long)]
     quiet: bool,
+    /// Print the render's statistics (scene, kernel, dispatches, rays, GPU time, memory).
+    #[arg(long)]
+    stats: bool,
     /// Measure the render's error against this EXR (same size) and report it.
     #[arg(long, value_name = "EXR")]
     reference: Option<PathBuf>,
@@ -141,6 +144,7 @@ fn render(a: RenderArgs) -> anyhow::Result<()> {
         device: a.device,
         quiet: a.quiet,
         reference: a.reference,
+        stats: a.stats,
     };
     let summary = app::render(&job)?;
     if !job.quiet {

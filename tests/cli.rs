@@ -197,9 +197,12 @@ fn impossible_flags() {
 #[test]
 fn default_render_writes_exr_with_metadata_and_png() {
     let d = dir("default");
-    let r = pipecast(&d, &["render", "--width", "16", "--height", "16", "--spp", "2", "--seed", "5"]);
+    let r = pipecast(&d, &["render", "--width", "16", "--height", "16", "--spp", "2", "--seed", "5", "--stats"]);
     assert!(r.ok, "{}", r.stderr);
     assert!(r.stderr.contains("Mrays/s"), "closing summary: {}", r.stderr);
+    for line in ["statistics", "BVH of", "dispatches: 1 of 256 pixels x 2 samples", "rays:", "peak device memory"] {
+        assert!(r.stderr.contains(line), "--stats lacks '{line}': {}", r.stderr);
+    }
     let img = pipecast::image::read_exr(&d.join("render.exr")).unwrap();
     assert_eq!((img.width, img.height), (16, 16));
     let png = std::fs::read(d.join("render.png")).unwrap();

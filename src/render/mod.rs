@@ -88,5 +88,10 @@ pub struct RenderStats {
     /// Samples dropped for being NaN or infinite.
     pub nonfinite: u64,
     pub dispatches: u32,
+    /// Pixels and samples per pixel of one dispatch.
+    pub tile_pixels: u32,
+    pub samples_per_dispatch: u32,
+    /// WGSL to SPIR-V and pipeline creation.
+    pub compile_seconds: f64,
     pub peak_memory: u64,
 }

@@ -111,7 +111,12 @@ pub fn render(
         anyhow::anyhow!("cannot allocate the {} MiB accumulator for {pixels} pixels", pixels * 24 >> 20)
     })?;
     sum.resize(pixels as usize, [0.0; 3]);
-    let mut stats = RenderStats::default();
+    let mut stats = RenderStats {
+        tile_pixels: tile,
+        samples_per_dispatch: batch,
+        compile_seconds: start.elapsed().as_secs_f64(),
+        ..RenderStats::default()
+    };
     let mut done = 0u32;
     while done < settings.spp {
         let count = batch.min(settings.spp - done);

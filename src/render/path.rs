@@ -108,7 +108,7 @@ pub fn render(
     };
     let mut sum: Vec<[f64; 3]> = Vec::new();
     sum.try_reserve_exact(pixels as usize).map_err(|_| {
-        anyhow::anyhow!("cannot allocate the {} MiB accumulator for {pixels} pixels", pixels * 24 >> 20)
+        anyhow::anyhow!("cannot allocate the {} MiB accumulator for {pixels} pixels", (pixels * 24) >> 20)
     })?;
     sum.resize(pixels as usize, [0.0; 3]);
     let mut stats = RenderStats {

@@ -197,3 +197,17 @@ fn arrays_split_over_two_bindings_give_the_same_image() {
     drop((whole, split));
     assert_clean(&gpu);
 }
+
+#[test]
+fn parallel_build_gives_the_sequential_tree() {
+    let mut rng = Rng(11);
+    let mut tris = Vec::new();
+    while tris.len() < 200_000 {
+        tris.extend(triangles(&mut rng));
+    }
+    let one = pipecast::scene::bvh::Bvh::build_on(&tris, 1);
+    let four = pipecast::scene::bvh::Bvh::build_on(&tris, 4);
+    assert_eq!(one.order, four.order);
+    assert_eq!(bytemuck::cast_slice::<_, u8>(&one.nodes), bytemuck::cast_slice::<_, u8>(&four.nodes));
+    assert_eq!(one.depth, four.depth);
+}

@@ -72,19 +72,34 @@ impl Aabb {
     }
 }
 
+/// Builds the subtree over `order` (the triangles at positions `base..` of
+/// the final order); node indices are local until merged into the parent.
 struct Builder<'a> {
     boxes: &'a [Aabb],
     centroids: &'a [Vec3],
-    order: Vec<u32>,
+    order: &'a mut [u32],
+    base: usize,
     nodes: Vec<GpuNode>,
     /// Second child of each interior node (0 for leaves), for linking.
     second: Vec<u32>,
     depth: usize,
+    /// Levels at which the two children may still be built on two threads.
+    parallel_levels: u32,
 }
 
+/// Subtrees smaller than this are built on the calling thread.
+const PARALLEL_MIN: usize = 1 << 16;
+
 impl Bvh {
-    /// Builds the hierarchy; `triangles.len()` must not exceed `MAX_TRIANGLES`.
+    /// Builds the hierarchy on every core; `triangles.len()` must not
+    /// exceed `MAX_TRIANGLES`.
     pub fn build(triangles: &[Triangle]) -> Bvh {
+        Self::build_on(triangles, std::thread::available_parallelism().map_or(1, |n| n.get()))
+    }
+
+    /// Builds the hierarchy on up to `threads` threads (the tree does not
+    /// depend on how many).
+    pub fn build_on(triangles: &[Triangle], threads: usize) -> Bvh {
         assert!(triangles.len() <= MAX_TRIANGLES, "too many triangles for the BVH");
         let boxes: Vec<Aabb> = triangles
             .iter()
@@ -95,23 +110,38 @@ impl Bvh {
             })
             .collect();
         let centroids: Vec<Vec3> = boxes.iter().map(|b| 0.5 * (b.lo + b.hi)).collect();
-        let mut builder = Builder {
-            boxes: &boxes,
-            centroids: &centroids,
-            order: (0..triangles.len() as u32).collect(),
-            nodes: Vec::with_capacity(2 * triangles.len().div_ceil(2)),
-            second: Vec::with_capacity(2 * triangles.len().div_ceil(2)),
-            depth: 0,
-        };
+        let mut order: Vec<u32> = (0..triangles.len() as u32).collect();
+        let mut builder = Builder::new(&boxes, &centroids, &mut order, 0, threads.max(1).ilog2());
         if !triangles.is_empty() {
             builder.node(0, triangles.len(), 1);
             builder.link();
         }
-        Bvh { nodes: builder.nodes, order: builder.order, depth: builder.depth }
+        let (nodes, depth) = (builder.nodes, builder.depth);
+        Bvh { nodes, order, depth }
     }
 }
 
-impl Builder<'_> {
+impl<'a> Builder<'a> {
+    fn new(
+        boxes: &'a [Aabb],
+        centroids: &'a [Vec3],
+        order: &'a mut [u32],
+        base: usize,
+        parallel_levels: u32,
+    ) -> Builder<'a> {
+        let capacity = 2 * order.len().div_ceil(2);
+        Builder {
+            boxes,
+            centroids,
+            order,
+            base,
+            nodes: Vec::with_capacity(capacity),
+            second: Vec::with_capacity(capacity),
+            depth: 0,
+            parallel_levels,
+        }
+    }
+
     fn node(&mut self, start: usize, end: usize, depth: usize) {
         self.depth = self.depth.max(depth);
         let items = &self.order[start..end];
@@ -123,7 +153,7 @@ impl Builder<'_> {
         }
         let index = self.nodes.len();
         let n = end - start;
-        let leaf = (start as u32) << 4 | n as u32;
+        let leaf = ((self.base + start) as u32) << 4 | n as u32;
         self.nodes.push(GpuNode { lo: bounds.lo.into(), miss: END, hi: bounds.hi.into(), leaf });
         self.second.push(0);
         if n == 1 {
@@ -144,11 +174,47 @@ impl Builder<'_> {
                 start + n / 2
             }
         };
-        self.node(start, mid, depth + 1);
-        let second = self.nodes.len() as u32;
-        self.node(mid, end, depth + 1);
+        let second = if self.parallel_levels > 0 && n >= PARALLEL_MIN {
+            self.children_in_parallel(start, mid, end, depth)
+        } else {
+            self.node(start, mid, depth + 1);
+            let second = self.nodes.len() as u32;
+            self.node(mid, end, depth + 1);
+            second
+        };
         self.nodes[index].leaf = 0;
         self.second[index] = second;
+    }
+
+    /// Builds the children over [start, mid) and [mid, end) on two threads
+    /// and appends them (the same tree as building them in turn); returns
+    /// the index of the second child.
+    fn children_in_parallel(&mut self, start: usize, mid: usize, end: usize, depth: usize) -> u32 {
+        let (boxes, centroids, levels) = (self.boxes, self.centroids, self.parallel_levels - 1);
+        let (left, right) = self.order[start..end].split_at_mut(mid - start);
+        let (base_l, base_r) = (self.base + start, self.base + mid);
+        let build = |order: &mut [u32], base: usize| {
+            let len = order.len();
+            let mut b = Builder::new(boxes, centroids, order, base, levels);
+            b.node(0, len, depth + 1);
+            (b.nodes, b.second, b.depth)
+        };
+        let (l, r) = std::thread::scope(|scope| {
+            let l = scope.spawn(|| build(left, base_l));
+            let r = build(right, base_r);
+            (l.join().expect("BVH builder thread"), r)
+        });
+        let mut second = 0;
+        for (k, (nodes, seconds, child_depth)) in [l, r].into_iter().enumerate() {
+            let offset = self.nodes.len() as u32;
+            if k == 1 {
+                second = offset;
+            }
+            self.nodes.extend(nodes);
+            self.second.extend(seconds.into_iter().map(|s| if s == 0 { 0 } else { s + offset }));
+            self.depth = self.depth.max(child_depth);
+        }
+        second
     }
 
     /// Sets every miss link: a first child misses to its sibling, a second

@@ -97,7 +97,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
         }
         None => None,
     };
-    let gpu = Gpu::new(&GpuOptions { device: job.device.clone(), validation: validation_requested() })?;
+    let gpu = Gpu::new(&GpuOptions { device: job.device.clone(), validation: validation_requested(), staged: false })?;
     let gpu_scene = GpuScene::upload(&gpu, &scene)?;
     if !job.quiet {
         eprintln!(

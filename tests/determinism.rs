@@ -25,3 +25,22 @@ fn same_seed_is_bit_identical_and_batches_do_not_matter() {
     let differing = a.pixels.iter().zip(&d.pixels).filter(|(p, q)| p != q).count();
     assert!(differing > a.pixels.len() / 2, "another seed changed only {differing} pixels");
 }
+
+#[test]
+fn staged_transfers_give_the_same_image() {
+    // Discrete GPUs copy through staging buffers; lavapipe's memory is all
+    // host visible, so force that path and compare.
+    use pipecast::gpu::{Gpu, GpuOptions};
+    use pipecast::render::gpu_scene::GpuScene;
+    let scene = load_scene(None, None).unwrap();
+    let s = settings(24, 4, 5);
+    let image = |staged| {
+        let gpu = Gpu::new(&GpuOptions { validation: true, staged, ..GpuOptions::default() }).unwrap();
+        let gs = GpuScene::upload(&gpu, &scene).unwrap();
+        let img = pipecast::render::path::render(&gpu, &gs, &scene.camera, &s, |_, _| {}).unwrap().0;
+        drop(gs);
+        assert_clean(&gpu);
+        img
+    };
+    assert_eq!(image(false).pixels, image(true).pixels);
+}

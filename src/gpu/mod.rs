@@ -38,6 +38,10 @@ pub struct GpuOptions {
     pub device: Option<String>,
     /// Enable `VK_LAYER_KHRONOS_validation` and count its errors.
     pub validation: bool,
+    /// Treat device buffers as not host visible, so uploads and readbacks
+    /// go through staging copies as on a discrete GPU (for testing that
+    /// path on devices whose memory is all host visible).
+    pub staged: bool,
 }
 
 /// What the validation layer reported.
@@ -113,6 +117,7 @@ pub struct Gpu {
     pub info: DeviceInfo,
     live_bytes: Arc<AtomicU64>,
     peak_bytes: AtomicU64,
+    staged: bool,
 }
 
 const VALIDATION_LAYER: &CStr = c"VK_LAYER_KHRONOS_validation";
@@ -355,6 +360,7 @@ impl Gpu {
             info,
             live_bytes: Arc::new(AtomicU64::new(0)),
             peak_bytes: AtomicU64::new(0),
+            staged: options.staged,
         })
     }
 
@@ -447,7 +453,8 @@ impl Gpu {
         // SAFETY: memory type matches the buffer's requirements; offset 0.
         unsafe { self.device.bind_buffer_memory(buffer, memory, 0) }?;
         let flags = self.memory.memory_types[ty as usize].property_flags;
-        let mapped = if flags.contains(host) {
+        let staged = self.staged && matches!(placement, Placement::Device | Placement::Readback);
+        let mapped = if flags.contains(host) && !staged {
             // SAFETY: host-visible memory, mapped whole, once.
             let p =
                 unsafe { self.device.map_memory(memory, 0, vk::WHOLE_SIZE, vk::MemoryMapFlags::empty()) }? as *mut u8;

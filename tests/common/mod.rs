@@ -12,7 +12,8 @@ use pipecast::scene::{Camera, Material, Scene, Triangle};
 /// A device with the Khronos validation layer on; every test that uses it
 /// ends with `assert_clean`.
 pub fn gpu() -> Gpu {
-    Gpu::new(&GpuOptions { device: None, validation: true }).expect("a Vulkan device with VK_LAYER_KHRONOS_validation")
+    Gpu::new(&GpuOptions { validation: true, ..GpuOptions::default() })
+        .expect("a Vulkan device with VK_LAYER_KHRONOS_validation")
 }
 
 pub fn assert_clean(gpu: &Gpu) {

@@ -72,6 +72,16 @@ fn missing_and_malformed_files() {
         &["render", "external.gltf", "--width", "8", "--height", "8", "--spp", "1", "-o", "ext.exr", "-q"],
     );
     assert!(ok.ok, "a complete external buffer renders: {}", ok.stderr);
+    // Percent-encoded file names are decoded; malformed escapes are an error.
+    std::fs::write(d.join("my mesh.bin"), &bin).unwrap();
+    ext["buffers"][0]["uri"] = "my%20mesh.bin".into();
+    std::fs::write(d.join("spaced.gltf"), ext.to_string()).unwrap();
+    let ok =
+        pipecast(&d, &["render", "spaced.gltf", "--width", "8", "--height", "8", "--spp", "1", "-o", "sp.exr", "-q"]);
+    assert!(ok.ok, "{}", ok.stderr);
+    ext["buffers"][0]["uri"] = "bad%FFname.bin".into();
+    std::fs::write(d.join("badname.gltf"), ext.to_string()).unwrap();
+    expect_error(&d, "badname.gltf", &[], &["badname.gltf", "malformed URI"]);
 }
 
 #[test]

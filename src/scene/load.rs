@@ -46,8 +46,7 @@ pub fn load_slice(bytes: &[u8], name: &str, base: Option<&Path>, camera: Option<
         .map_err(|e| anyhow!("{name}: not a valid glTF 2.0 file: {e}"))?;
     validate(&gltf.document, name)?;
     let doc = gltf.document;
-    let buffers =
-        gltf::import_buffers(&doc, base, gltf.blob).map_err(|e| anyhow!("{name}: cannot load its buffers: {e}"))?;
+    let buffers = load_buffers(&doc, base, gltf.blob, name)?;
     let buffers: Vec<&[u8]> = buffers.iter().map(|b| &b[..]).collect();
     let mut loader =
         Loader { name, doc: &doc, buffers, warnings: BTreeSet::new(), cameras: Vec::new(), triangles: Vec::new() };
@@ -87,6 +86,69 @@ pub fn load_slice(bytes: &[u8], name: &str, base: Option<&Path>, camera: Option<
     }
     scene.warnings = loader.warnings.into_iter().map(|w| format!("{name}: {w}")).collect();
     Ok(scene)
+}
+
+/// Every buffer of the document: the GLB's BIN chunk, a base64 data URI,
+/// or a file relative to `base`, at least as long as it declares.
+fn load_buffers(
+    doc: &gltf::Document,
+    base: Option<&Path>,
+    mut blob: Option<Vec<u8>>,
+    name: &str,
+) -> Result<Vec<Vec<u8>>> {
+    let mut out = Vec::new();
+    for buffer in doc.buffers() {
+        let i = buffer.index();
+        let data = match buffer.source() {
+            gltf::buffer::Source::Bin => blob
+                .take()
+                .ok_or_else(|| anyhow!("{name}: buffer {i} refers to a GLB BIN chunk the file does not have"))?,
+            gltf::buffer::Source::Uri(uri) => {
+                if let Some(rest) = uri.strip_prefix("data:") {
+                    let (_, payload) = rest
+                        .split_once(";base64,")
+                        .ok_or_else(|| anyhow!("{name}: buffer {i}: only base64 data URIs are supported"))?;
+                    use base64::Engine as _;
+                    base64::engine::general_purpose::STANDARD
+                        .decode(payload)
+                        .map_err(|e| anyhow!("{name}: buffer {i}: invalid base64 data: {e}"))?
+                } else {
+                    let relative =
+                        percent_decode(uri.strip_prefix("file://").or(uri.strip_prefix("file:")).unwrap_or(uri))
+                            .ok_or_else(|| anyhow!("{name}: buffer {i}: malformed URI '{uri}'"))?;
+                    let base = base.ok_or_else(|| {
+                        anyhow!("{name}: buffer {i} refers to the external file '{relative}', which an embedded scene cannot have")
+                    })?;
+                    let path = base.join(&relative);
+                    std::fs::read(&path)
+                        .map_err(|e| anyhow!("{name}: cannot read its buffer {}: {e}", path.display()))?
+                }
+            }
+        };
+        if data.len() < buffer.length() {
+            bail!("{name}: buffer {i} holds {} bytes but declares {}", data.len(), buffer.length());
+        }
+        out.push(data);
+    }
+    Ok(out)
+}
+
+/// Decodes %XX escapes of a URI path; None when malformed or not UTF-8.
+fn percent_decode(uri: &str) -> Option<String> {
+    let bytes = uri.as_bytes();
+    let mut out = Vec::with_capacity(bytes.len());
+    let mut i = 0;
+    while i < bytes.len() {
+        if bytes[i] == b'%' {
+            let hex = std::str::from_utf8(bytes.get(i + 1..i + 3)?).ok()?;
+            out.push(u8::from_str_radix(hex, 16).ok()?);
+            i += 3;
+        } else {
+            out.push(bytes[i]);
+            i += 1;
+        }
+    }
+    String::from_utf8(out).ok()
 }
 
 /// The gltf crate's validation (index ranges, required fields), except that

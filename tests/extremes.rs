@@ -1,0 +1,102 @@
+//! The path tracer at the extremes: deep paths, blinding and faint lights,
+//! planted non-finite values, degenerate cameras and geometry.
+
+mod common;
+use common::*;
+use glam::Vec3;
+use pipecast::app::load_scene;
+use pipecast::image::tonemap;
+use pipecast::scene::{Material, Scene, Triangle};
+
+#[test]
+fn deep_furnace_with_albedo_099_stays_on_its_value() {
+    // 64 segments: sum of 0.99^k for k < 64, about 47.4.
+    let exact = furnace_value(1.0, 0.99, 64);
+    for rr in [None, Some(4)] {
+        let mut s = settings(8, 256, 64);
+        s.russian_roulette = rr;
+        let (img, stats) = render(&furnace(1.0, 0.99), &s);
+        let m = img.mean()[0];
+        assert!((m - exact).abs() < 0.01 * exact, "roulette {rr:?}: {m} vs {exact}");
+        assert_eq!(stats.nonfinite, 0);
+    }
+}
+
+#[test]
+fn emitter_strength_from_1e_minus_6_to_1e8_gives_the_same_tone_mapped_image() {
+    let base = load_scene(None, None).unwrap();
+    let s = settings(32, 16, 8);
+    let reference = tonemap(&render(&base, &s).0, 0.0);
+    for (scale, ev) in [(1e-6f32, 6.0 * 10f32.log2()), (1e8, -8.0 * 10f32.log2())] {
+        let mut scene = base.clone();
+        scene.materials.iter_mut().for_each(|m| m.emission *= scale);
+        let (img, stats) = render(&scene, &s);
+        assert_eq!(stats.nonfinite, 0);
+        assert!(img.pixels.iter().flatten().all(|v| v.is_finite()));
+        let toned = tonemap(&img, ev);
+        let off = reference.iter().zip(&toned).filter(|(a, b)| a.abs_diff(**b) > 1).count();
+        assert!(
+            off <= reference.len() / 1000,
+            "scale {scale}: {off} of {} 8-bit values differ by more than 1",
+            reference.len()
+        );
+    }
+}
+
+#[test]
+fn a_planted_nan_is_counted_and_contained() {
+    // One emitter radiates NaN: every sample that sees it is dropped and
+    // counted; no pixel becomes NaN.
+    let mut scene = load_scene(None, None).unwrap();
+    let light = scene.materials.iter().position(|m| m.is_emitter()).unwrap();
+    scene.materials[light].emission = Vec3::new(f32::NAN, 1.0, 1.0);
+    let (img, stats) = render(&scene, &settings(16, 4, 4));
+    assert!(stats.nonfinite > 0);
+    assert!(img.pixels.iter().flatten().all(|v| v.is_finite()));
+}
+
+fn one_triangle(p: [Vec3; 3], camera_at: Vec3, look_at: Vec3) -> Scene {
+    let n = (p[1] - p[0]).cross(p[2] - p[0]).normalize();
+    let mut m = Material::diffuse("lit", Vec3::splat(0.5));
+    m.emission = Vec3::ONE;
+    m.double_sided = true;
+    Scene {
+        triangles: vec![Triangle { p, n: [n; 3], material: 0 }],
+        materials: vec![m],
+        camera: camera(camera_at, look_at, 60.0),
+        warnings: vec![],
+    }
+}
+
+#[test]
+fn degenerate_views_and_geometry_render_finite_images() {
+    let tri = [Vec3::new(-1.0, -1.0, 0.0), Vec3::new(1.0, -1.0, 0.0), Vec3::new(0.0, 1.0, 0.0)];
+    let huge = [Vec3::new(-1e7, -1e7, 0.0), Vec3::new(1e7, -1e7, 0.0), Vec3::new(0.0, 1e7, 0.0)];
+    let cases = [
+        ("camera exactly on the surface", one_triangle(tri, Vec3::new(0.0, -0.5, 0.0), Vec3::new(0.0, -0.5, -1.0))),
+        ("grazing view along the plane", one_triangle(tri, Vec3::new(0.0, -3.0, 1e-4), Vec3::new(0.0, 1.0, 0.0))),
+        ("one huge triangle", one_triangle(huge, Vec3::new(0.0, 0.0, 2.0), Vec3::ZERO)),
+        ("camera inside a closed box", furnace(1.0, 0.5)),
+    ];
+    for (what, scene) in cases {
+        let (img, stats) = render(&scene, &settings(16, 4, 4));
+        assert_eq!(stats.nonfinite, 0, "{what}");
+        assert!(img.pixels.iter().flatten().all(|v| v.is_finite() && *v >= 0.0), "{what}");
+    }
+    // Facing the huge emitter head-on, every pixel sees its front: Le = 1 at
+    // depth 1.
+    let (img, _) = render(&one_triangle(huge, Vec3::new(0.0, 0.0, 2.0), Vec3::ZERO), &settings(8, 1, 1));
+    assert!(img.pixels.iter().flatten().all(|&v| v == 1.0));
+}
+
+#[test]
+fn one_pixel_and_extreme_aspect_ratios() {
+    let scene = load_scene(None, None).unwrap();
+    for (w, h) in [(1, 1), (1024, 1), (1, 1024)] {
+        let mut s = settings(1, 4, 4);
+        (s.width, s.height) = (w, h);
+        let (img, _) = render(&scene, &s);
+        assert_eq!(img.pixels.len(), (w * h) as usize);
+        assert!(img.pixels.iter().flatten().all(|v| v.is_finite()));
+    }
+}

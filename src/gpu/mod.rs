@@ -476,7 +476,11 @@ impl Gpu {
             mapped,
         };
         if mapped.is_none() {
-            self.upload(&b, &vec![0u8; size as usize])?;
+            self.submit(|cb| {
+                // SAFETY: the buffer is live and was created with TRANSFER_DST
+                // wherever it is not host visible.
+                unsafe { self.device.cmd_fill_buffer(cb, b.buffer, 0, vk::WHOLE_SIZE, 0) }
+            })?;
         }
         Ok(b)
     }
@@ -514,32 +518,27 @@ impl Gpu {
         result.map(|_| ())
     }
 
-    /// Reads the whole of `b`.
-    pub fn download(&self, b: &Buffer) -> Result<Vec<u8>> {
-        let mut out = vec![0u8; b.size as usize];
+    /// Reads the whole of `b` as a vector of `T` (one copy, through a
+    /// staging buffer when `b` is not host visible).
+    pub fn download_as<T: bytemuck::Pod>(&self, b: &Buffer) -> Result<Vec<T>> {
+        let mut out = vec![T::zeroed(); b.size as usize / std::mem::size_of::<T>()];
+        let bytes: &mut [u8] = bytemuck::cast_slice_mut(&mut out);
         if let Some(p) = b.mapped {
-            // SAFETY: the mapping covers b.size bytes and the GPU is idle.
-            unsafe { std::ptr::copy_nonoverlapping(p, out.as_mut_ptr(), out.len()) };
+            // SAFETY: the mapping covers b.size >= bytes.len() bytes and the GPU is idle.
+            unsafe { std::ptr::copy_nonoverlapping(p, bytes.as_mut_ptr(), bytes.len()) };
             return Ok(out);
         }
         let staging =
             self.raw_buffer(b.size, vk::BufferUsageFlags::TRANSFER_DST, Placement::Staging, "a staging buffer")?;
         let region = vk::BufferCopy::default().size(b.size);
-        let result = self.submit(|cb| {
+        self.submit(|cb| {
             // SAFETY: both buffers are live and large enough.
             unsafe { self.device.cmd_copy_buffer(cb, b.buffer, staging.buffer, &[region]) }
-        });
-        if let (Ok(_), Some(p)) = (&result, staging.mapped) {
-            // SAFETY: the copy has completed (submit waits on its fence).
-            unsafe { std::ptr::copy_nonoverlapping(p, out.as_mut_ptr(), out.len()) };
-        }
-        result.map(|_| out)
-    }
-
-    /// Reads `b` as a vector of `T`.
-    pub fn download_as<T: bytemuck::Pod>(&self, b: &Buffer) -> Result<Vec<T>> {
-        let bytes = self.download(b)?;
-        Ok(bytemuck::pod_collect_to_vec(&bytes))
+        })?;
+        let p = staging.mapped.ok_or_else(|| anyhow!("staging memory is not host visible"))?;
+        // SAFETY: the copy has completed (submit waits on its fence).
+        unsafe { std::ptr::copy_nonoverlapping(p, bytes.as_mut_ptr(), bytes.len()) };
+        Ok(out)
     }
 
     /// A compute kernel with `bindings` storage buffers at bindings 0.. and

@@ -52,7 +52,3 @@ fn offset_origin(p: vec3<f32>, n: vec3<f32>, scene_eps: f32) -> vec3<f32> {
     let m = max(max(abs(p.x), abs(p.y)), abs(p.z));
     return p + n * (m * 2.0e-6 + scene_eps);
 }
-
-fn luminance(c: vec3<f32>) -> f32 {
-    return dot(c, vec3<f32>(0.2126, 0.7152, 0.0722));
-}

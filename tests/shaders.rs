@@ -19,9 +19,14 @@ fn variants() -> Vec<SceneFeatures> {
 #[test]
 fn every_kernel_and_variant_compiles() {
     for kernel in KernelSource::ALL {
-        for features in variants() {
-            let overrides =
-                if kernel == KernelSource::PathTrace { features.overrides() } else { features.layout_overrides() };
+        let sets: Vec<Vec<(&str, f64)>> = if kernel.steps() > 0 {
+            (0..kernel.steps()).map(|step| vec![("STEP", step as f64)]).collect()
+        } else if kernel.traces() {
+            variants().iter().map(|f| f.overrides()).collect()
+        } else {
+            variants().iter().map(|f| f.layout_overrides()).collect()
+        };
+        for overrides in sets {
             let spirv = compile(kernel, &overrides).unwrap_or_else(|e| panic!("{}: {e}", kernel.file()));
             assert_eq!(spirv[0], 0x0723_0203, "SPIR-V magic");
         }

@@ -75,6 +75,13 @@ pub struct Buffer {
     mapped: Option<*mut u8>,
 }
 
+impl Buffer {
+    /// Size in bytes, as requested.
+    pub fn size(&self) -> u64 {
+        self.size
+    }
+}
+
 impl Drop for Buffer {
     fn drop(&mut self) {
         // SAFETY: every submission is waited for, so the GPU no longer uses the buffer.
@@ -476,13 +483,18 @@ impl Gpu {
             mapped,
         };
         if mapped.is_none() {
-            self.submit(|cb| {
-                // SAFETY: the buffer is live and was created with TRANSFER_DST
-                // wherever it is not host visible.
-                unsafe { self.device.cmd_fill_buffer(cb, b.buffer, 0, vk::WHOLE_SIZE, 0) }
-            })?;
+            self.zero(&b)?;
         }
         Ok(b)
+    }
+
+    /// Sets every byte of `b` to zero on the device.
+    pub fn zero(&self, b: &Buffer) -> Result<()> {
+        self.submit(|cb| {
+            // SAFETY: the buffer is live and was created with TRANSFER_DST.
+            unsafe { self.device.cmd_fill_buffer(cb, b.buffer, 0, vk::WHOLE_SIZE, 0) }
+        })?;
+        Ok(())
     }
 
     /// A storage buffer holding `data`.

@@ -4,28 +4,43 @@
 
 use anyhow::{anyhow, Result};
 
-/// Shared WGSL pieces, in dependency order.
-const LIB: &[(&str, &str)] = &[
-    ("lib/scene.wgsl", include_str!("../../shaders/lib/scene.wgsl")),
-    ("lib/rng.wgsl", include_str!("../../shaders/lib/rng.wgsl")),
-    ("lib/sampling.wgsl", include_str!("../../shaders/lib/sampling.wgsl")),
-    ("lib/bvh.wgsl", include_str!("../../shaders/lib/bvh.wgsl")),
-];
+/// Shared WGSL pieces.
+const SCENE: (&str, &str) = ("lib/scene.wgsl", include_str!("../../shaders/lib/scene.wgsl"));
+const RNG: (&str, &str) = ("lib/rng.wgsl", include_str!("../../shaders/lib/rng.wgsl"));
+const SAMPLING: (&str, &str) = ("lib/sampling.wgsl", include_str!("../../shaders/lib/sampling.wgsl"));
+const BVH: (&str, &str) = ("lib/bvh.wgsl", include_str!("../../shaders/lib/bvh.wgsl"));
+const SHADING: (&str, &str) = ("lib/shading.wgsl", include_str!("../../shaders/lib/shading.wgsl"));
+const HASH: (&str, &str) = ("lib/hash.wgsl", include_str!("../../shaders/lib/hash.wgsl"));
 
 /// Every compute kernel pipecast ships.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum KernelSource {
     PathTrace,
     BvhProbe,
+    PipeTrace,
+    RadixSort,
+    PipeSweep,
+    PipeHash,
 }
 
 impl KernelSource {
-    pub const ALL: [KernelSource; 2] = [KernelSource::PathTrace, KernelSource::BvhProbe];
+    pub const ALL: [KernelSource; 6] = [
+        KernelSource::PathTrace,
+        KernelSource::BvhProbe,
+        KernelSource::PipeTrace,
+        KernelSource::RadixSort,
+        KernelSource::PipeSweep,
+        KernelSource::PipeHash,
+    ];
 
     pub fn file(self) -> &'static str {
         match self {
             KernelSource::PathTrace => "path_trace.wgsl",
             KernelSource::BvhProbe => "bvh_probe.wgsl",
+            KernelSource::PipeTrace => "pipe_trace.wgsl",
+            KernelSource::RadixSort => "radix_sort.wgsl",
+            KernelSource::PipeSweep => "pipe_sweep.wgsl",
+            KernelSource::PipeHash => "pipe_hash.wgsl",
         }
     }
 
@@ -33,13 +48,44 @@ impl KernelSource {
         match self {
             KernelSource::PathTrace => include_str!("../../shaders/path_trace.wgsl"),
             KernelSource::BvhProbe => include_str!("../../shaders/bvh_probe.wgsl"),
+            KernelSource::PipeTrace => include_str!("../../shaders/pipe_trace.wgsl"),
+            KernelSource::RadixSort => include_str!("../../shaders/radix_sort.wgsl"),
+            KernelSource::PipeSweep => include_str!("../../shaders/pipe_sweep.wgsl"),
+            KernelSource::PipeHash => include_str!("../../shaders/pipe_hash.wgsl"),
+        }
+    }
+
+    /// How many values the kernel's `STEP` override takes (each one a
+    /// kernel of its own); 0 for kernels without one.
+    pub fn steps(self) -> u32 {
+        match self {
+            KernelSource::RadixSort => 6,
+            KernelSource::PipeSweep => 3,
+            KernelSource::PipeHash => 2,
+            _ => 0,
+        }
+    }
+
+    /// True for kernels that read the scene and take `SceneFeatures` overrides.
+    pub fn traces(self) -> bool {
+        matches!(self, KernelSource::PathTrace | KernelSource::PipeTrace)
+    }
+
+    /// The library pieces the kernel uses, in dependency order.
+    fn libraries(self) -> &'static [(&'static str, &'static str)] {
+        match self {
+            KernelSource::PathTrace => &[SCENE, RNG, SAMPLING, BVH, SHADING],
+            KernelSource::BvhProbe => &[SCENE, SAMPLING, BVH],
+            KernelSource::PipeTrace => &[SCENE, RNG, SAMPLING, BVH, SHADING, HASH],
+            KernelSource::RadixSort | KernelSource::PipeSweep => &[],
+            KernelSource::PipeHash => &[RNG, HASH],
         }
     }
 
     /// The full WGSL module: library pieces, then the kernel.
     pub fn source(self) -> String {
         let mut s = String::new();
-        for (name, text) in LIB {
+        for (name, text) in self.libraries() {
             s.push_str(&format!("// ---- {name}\n{text}\n"));
         }
         s.push_str(&format!("// ---- {}\n{}", self.file(), self.text()));

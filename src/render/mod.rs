@@ -1,6 +1,7 @@
 //! The renderers. `path` is the unbiased reference path tracer; both it and
 //! later algorithms read the scene through `GpuScene`.
 
+pub mod film;
 pub mod gpu_scene;
 pub mod path;
 pub mod probe;

@@ -1,0 +1,41 @@
+// The joint hash table: open addressing with linear probing, keys inserted
+// with atomic compare-and-swap. A key is a joint's full identity (never a
+// lossy hash of it) and 0 marks an empty slot, so two cells can never share a
+// slot. Kernels that include this declare `table` (array<atomic<u32>>) and
+// `status` (array<atomic<u32>>, indices below).
+
+const EMPTY_KEY: u32 = 0u;
+const NO_SLOT: u32 = 0xffffffffu;
+
+// Counters of `status`, written with integer atomics (order-independent).
+const STATUS_TABLE_FULL: u32 = 0u;
+const STATUS_LONGEST_PROBE: u32 = 1u;
+const STATUS_LONGEST_RUN: u32 = 2u;
+
+// The slot holding `key` (inserting it if new), or NO_SLOT when `max_probe`
+// slots from its home are all taken by other keys: the caller then reports a
+// full table, which the host grows, never merging or dropping a joint.
+// `mask` is the table size minus one (a power of two).
+fn insert_key(key: u32, mask: u32, max_probe: u32, steps: ptr<private, u32>) -> u32 {
+    var slot = pcg_hash(key) & mask;
+    var probe = 0u;
+    // Each iteration either advances the probe or retries a spurious failure
+    // of the weak exchange; the bound keeps a pathological table finite.
+    for (var attempt = 0u; attempt < 2u * max_probe + 8u; attempt++) {
+        *steps += 1u;
+        let r = atomicCompareExchangeWeak(&table[slot], EMPTY_KEY, key);
+        if r.exchanged || r.old_value == key {
+            atomicMax(&status[STATUS_LONGEST_PROBE], probe + 1u);
+            return slot;
+        }
+        if r.old_value != EMPTY_KEY {
+            probe += 1u;
+            if probe >= max_probe {
+                break;
+            }
+            slot = (slot + 1u) & mask;
+        }
+    }
+    atomicAdd(&status[STATUS_TABLE_FULL], 1u);
+    return NO_SLOT;
+}

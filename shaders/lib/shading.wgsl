@@ -1,0 +1,216 @@
+// Shading shared by the path tracer and pipe casting's tracing pass: the
+// camera, surface points, next-event estimation and BSDF lobe sampling, so
+// that both algorithms trace the same paths for the same seed. The
+// estimator that combines them is documented in path_trace.wgsl.
+
+override HAS_MIRROR: bool = true;
+override HAS_GLASS: bool = true;
+override HAS_EMITTERS: bool = true;
+
+struct Params {
+    cam_origin: vec4<f32>,
+    // Scaled so that a pixel's film position (sx, sy) in [-1, 1] maps to the
+    // direction forward + sx * right + sy * up.
+    cam_right: vec4<f32>,
+    cam_up: vec4<f32>,
+    cam_forward: vec4<f32>,
+    background: vec4<f32>,
+    width: u32,
+    height: u32,
+    // This dispatch covers pixels [pixel_offset, pixel_offset + pixel_count)
+    // and samples [sample_start, sample_start + sample_count).
+    pixel_offset: u32,
+    pixel_count: u32,
+    sample_start: u32,
+    sample_count: u32,
+    seed: u32,
+    max_depth: u32,
+    emitter_count: u32,
+    // First segment at which Russian roulette may end a path; 0 = never.
+    rr_depth: u32,
+    scene_eps: f32,
+}
+
+var<immediate> params: Params;
+
+const FLAG_NONFINITE: u32 = 0x40000000u;
+const FLAG_LOOP_LIMIT: u32 = 0x80000000u;
+const LOOP_GUARD: u32 = 60000u;
+
+var<private> rays_traced: u32;
+// Loop iterations this invocation ran (BVH steps and path segments).
+var<private> loop_iterations: u32;
+
+struct SurfacePoint {
+    p: vec3<f32>,
+    // Geometric and shading normals, both on the side the ray came from.
+    ng: vec3<f32>,
+    ns: vec3<f32>,
+    // True when the ray hit the triangle's front face.
+    front: bool,
+    material: u32,
+    emitter_pdf_area: f32,
+}
+
+fn surface_point(hit: Hit, org: vec3<f32>, dir: vec3<f32>) -> SurfacePoint {
+    let p0 = tri_vert(3u * hit.tri).xyz;
+    let e1 = tri_vert(3u * hit.tri + 1u).xyz;
+    let e2 = tri_vert(3u * hit.tri + 2u).xyz;
+    let n0 = tri_shading(3u * hit.tri);
+    let n1 = tri_shading(3u * hit.tri + 1u);
+    let n2 = tri_shading(3u * hit.tri + 2u);
+    let w = 1.0 - hit.u - hit.v;
+    var ng = normalize(cross(e1, e2));
+    var ns = normalize(w * n0.xyz + hit.u * n1.xyz + hit.v * n2.xyz);
+    if dot(ns, ng) < 0.0 {
+        ns = -ns;
+    }
+    let front = dot(dir, ng) < 0.0;
+    if !front {
+        ng = -ng;
+        ns = -ns;
+    }
+    let p = p0 + hit.u * e1 + hit.v * e2;
+    return SurfacePoint(p, ng, ns, front, bitcast<u32>(n0.w), n1.w);
+}
+
+// `emission` is a material's emission field (rgb radiance, w = two-sided).
+fn emitted(emission: vec4<f32>, front: bool) -> vec3<f32> {
+    return select(vec3<f32>(0.0), emission.xyz, front || emission.w > 0.5);
+}
+
+// Chooses an emitter triangle by its cumulative table.
+fn pick_emitter(u: f32) -> u32 {
+    var lo = 0u;
+    var hi = params.emitter_count - 1u;
+    while lo < hi {
+        let mid = (lo + hi) / 2u;
+        if emitters[mid].cdf <= u {
+            lo = mid + 1u;
+        } else {
+            hi = mid;
+        }
+    }
+    return lo;
+}
+
+// Next-event estimation from a diffuse point: the radiance arriving from one
+// emitter sample times the BRDF's cosine term and MIS weight, per albedo.
+fn sample_direct(sp: SurfacePoint, rng: ptr<function, Rng>) -> vec3<f32> {
+    let e = emitters[pick_emitter(rng_next(rng))];
+    let b = sample_triangle(rng_next(rng), rng_next(rng));
+    let q0 = tri_vert(3u * e.tri).xyz;
+    let f1 = tri_vert(3u * e.tri + 1u).xyz;
+    let f2 = tri_vert(3u * e.tri + 2u).xyz;
+    let y = q0 + b.x * f1 + b.y * f2;
+    let nl = normalize(cross(f1, f2));
+    // Only the fields needed: each load is a loop over the lanes on lavapipe.
+    let emission = materials[bitcast<u32>(tri_shading(3u * e.tri).w)].emission;
+    let emitter_pdf_area = tri_shading(3u * e.tri + 1u).w;
+    let org = offset_origin(sp.p, sp.ng, params.scene_eps);
+    let to_light = y - org;
+    let dist2 = dot(to_light, to_light);
+    let dist = sqrt(dist2);
+    let wi = to_light / dist;
+    let cos_x = dot(sp.ns, wi);
+    let cos_l = dot(nl, -wi);
+    let le = emitted(emission, cos_l > 0.0);
+    if cos_x <= 0.0 || dot(sp.ng, wi) <= 0.0 || cos_l == 0.0 || all(le == vec3<f32>(0.0)) {
+        return vec3<f32>(0.0);
+    }
+    // Stop short of the emitter by the same relative margin as the origin.
+    let y_off = offset_origin(y, select(-nl, nl, cos_l > 0.0), params.scene_eps);
+    let t_max = length(y_off - org);
+    rays_traced += 1u;
+    if trace(org, wi, t_max, true, &loop_iterations).tri != NO_HIT {
+        return vec3<f32>(0.0);
+    }
+    let pdf_light = emitter_pdf_area * dist2 / abs(cos_l);
+    let pdf_bsdf = cos_x * INV_PI;
+    return le * (INV_PI * cos_x / pdf_light) * power_heuristic(pdf_light, pdf_bsdf);
+}
+
+// The camera ray through a uniform point of pixel `pixel` (box filter); y
+// grows downwards. Consumes two random numbers.
+fn camera_ray(pixel: u32, rng: ptr<function, Rng>) -> vec3<f32> {
+    let px = pixel % params.width;
+    let py = pixel / params.width;
+    let fx = (f32(px) + rng_next(rng)) / f32(params.width) * 2.0 - 1.0;
+    let fy = 1.0 - (f32(py) + rng_next(rng)) / f32(params.height) * 2.0;
+    return normalize(params.cam_forward.xyz + fx * params.cam_right.xyz + fy * params.cam_up.xyz);
+}
+
+// The MIS weight of emission `le` reached by a BSDF-sampled ray (solid-angle
+// pdf `bsdf_pdf`, 0 after a specular event) against next-event estimation.
+fn emission_weight(sp: SurfacePoint, hit: Hit, dir: vec3<f32>, bsdf_pdf: f32) -> f32 {
+    if HAS_EMITTERS && bsdf_pdf > 0.0 && sp.emitter_pdf_area > 0.0 {
+        let cos_l = abs(dot(sp.ng, dir));
+        let pdf_light = sp.emitter_pdf_area * hit.t * hit.t / cos_l;
+        return power_heuristic(bsdf_pdf, pdf_light);
+    }
+    return 1.0;
+}
+
+// Russian roulette at segment `segment`: the survival probability, or 1 when
+// roulette is off there; the caller ends the path when rng >= q.
+fn survival(segment: u32, beta: vec3<f32>) -> f32 {
+    if params.rr_depth != 0u && segment >= params.rr_depth {
+        return min(max(beta.x, max(beta.y, beta.z)), 0.95);
+    }
+    return 1.0;
+}
+
+const LOBE_DIFFUSE: u32 = 0u;
+const LOBE_MIRROR: u32 = 1u;
+const LOBE_GLASS: u32 = 2u;
+
+// One lobe, chosen with probability equal to its weight.
+fn choose_lobe(m: Material, u: f32) -> u32 {
+    if HAS_MIRROR && u < m.lobes.x {
+        return LOBE_MIRROR;
+    }
+    if HAS_GLASS && u < m.lobes.x + m.lobes.y {
+        return LOBE_GLASS;
+    }
+    return LOBE_DIFFUSE;
+}
+
+// A sampled continuation: direction, origin, throughput factor (f cos / pdf
+// divided by the lobe's selection probability = the lobe's reflectance) and
+// solid-angle pdf (0 for specular). `ok` is false when the path ends here.
+struct Bounce {
+    dir: vec3<f32>,
+    org: vec3<f32>,
+    weight: vec3<f32>,
+    pdf: f32,
+    ok: bool,
+}
+
+// Samples `lobe` at `sp` for a ray arriving along `dir`. A direction on the
+// wrong side of the geometric surface (possible with shading normals) ends
+// the path, as in Mitsuba.
+fn bounce(sp: SurfacePoint, m: Material, lobe: u32, dir: vec3<f32>, rng: ptr<function, Rng>) -> Bounce {
+    let up = offset_origin(sp.p, sp.ng, params.scene_eps);
+    if lobe == LOBE_MIRROR {
+        let r = reflect(dir, sp.ns);
+        return Bounce(r, up, m.base_color.xyz, 0.0, dot(r, sp.ng) > 0.0);
+    }
+    if lobe == LOBE_GLASS {
+        // Relative IOR eta = eta_t / eta_i of the side the ray enters.
+        let eta = select(1.0 / m.lobes.z, m.lobes.z, sp.front);
+        let cos_i = dot(-dir, sp.ns);
+        let f = fresnel_dielectric(cos_i, eta);
+        if rng_next(rng) < f.x {
+            let r = reflect(dir, sp.ns);
+            return Bounce(r, up, vec3<f32>(1.0), 0.0, dot(r, sp.ng) > 0.0);
+        }
+        let t = normalize(dir / eta + (cos_i / eta - f.y) * sp.ns);
+        // Radiance is compressed into the denser medium's solid angle.
+        let down = offset_origin(sp.p, -sp.ng, params.scene_eps);
+        return Bounce(t, down, m.base_color.xyz / (eta * eta), 0.0, dot(t, sp.ng) < 0.0);
+    }
+    // Diffuse: albedo = f * cos / pdf for cosine sampling.
+    let d = sample_cosine(sp.ns, rng_next(rng), rng_next(rng));
+    let cos_o = dot(d, sp.ns);
+    return Bounce(d, up, m.base_color.xyz, cos_o * INV_PI, dot(d, sp.ng) > 0.0 && cos_o > 0.0);
+}

@@ -1,0 +1,113 @@
+//! What the tracing kernels share on the host side: their push constants
+//! (`Params` of shaders/lib/shading.wgsl) and the film, whose per-sample
+//! entries the host adds up in f64 in sample order, so an image is the same,
+//! bit for bit, whatever the batch size, and its mean stays exact to float
+//! rounding at any sample count.
+
+use super::gpu_scene::GpuScene;
+use super::{RenderSettings, RenderStats};
+use crate::image::Image;
+use crate::scene::Camera;
+use anyhow::{anyhow, bail, Result};
+use bytemuck::{Pod, Zeroable};
+
+/// Push constants of the tracing kernels (`Params`), 128 bytes.
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+pub struct Params {
+    cam_origin: [f32; 4],
+    cam_right: [f32; 4],
+    cam_up: [f32; 4],
+    cam_forward: [f32; 4],
+    background: [f32; 4],
+    width: u32,
+    height: u32,
+    pub pixel_offset: u32,
+    pub pixel_count: u32,
+    pub sample_start: u32,
+    pub sample_count: u32,
+    seed: u32,
+    max_depth: u32,
+    emitter_count: u32,
+    rr_depth: u32,
+    scene_eps: f32,
+    _pad: u32,
+}
+
+impl Params {
+    pub fn new(scene: &GpuScene, camera: &Camera, settings: &RenderSettings) -> Params {
+        let tan_half = (0.5 * camera.yfov).tan();
+        let aspect = settings.width as f32 / settings.height as f32;
+        let right = camera.forward.cross(camera.up).normalize() * tan_half * aspect;
+        let up = camera.up * tan_half;
+        let bg = settings.background;
+        Params {
+            cam_origin: camera.origin.extend(0.0).into(),
+            cam_right: right.extend(0.0).into(),
+            cam_up: up.extend(0.0).into(),
+            cam_forward: camera.forward.extend(0.0).into(),
+            background: [bg.x, bg.y, bg.z, 0.0],
+            width: settings.width,
+            height: settings.height,
+            pixel_offset: 0,
+            pixel_count: 0,
+            sample_start: 0,
+            sample_count: 0,
+            seed: settings.seed,
+            max_depth: settings.depth,
+            emitter_count: scene.emitter_count,
+            rr_depth: settings.russian_roulette.unwrap_or(0),
+            scene_eps: scene.scene_eps,
+            _pad: 0,
+        }
+    }
+}
+
+/// The `w` word of a film entry: rays traced and flags (lib/shading.wgsl).
+const RAYS_MASK: u32 = 0x00ff_ffff;
+const FLAG_NONFINITE: u32 = 0x4000_0000;
+const FLAG_LOOP_LIMIT: u32 = 0x8000_0000;
+
+/// Per-pixel f64 sums of film samples.
+pub struct Accumulator {
+    sum: Vec<[f64; 3]>,
+}
+
+impl Accumulator {
+    pub fn new(pixels: u64) -> Result<Accumulator> {
+        let mut sum: Vec<[f64; 3]> = Vec::new();
+        sum.try_reserve_exact(pixels as usize)
+            .map_err(|_| anyhow!("cannot allocate the {} MiB accumulator for {pixels} pixels", (pixels * 24) >> 20))?;
+        sum.resize(pixels as usize, [0.0; 3]);
+        Ok(Accumulator { sum })
+    }
+
+    /// Adds a dispatch's film: `count` rows of samples, each of the `n`
+    /// pixels from `offset`, counting rays and dropped samples into `stats`.
+    pub fn add(&mut self, film: &[[u32; 4]], offset: u64, n: u32, count: u32, stats: &mut RenderStats) -> Result<()> {
+        let tile = &mut self.sum[offset as usize..offset as usize + n as usize];
+        let mut near_loop_limit = 0u64;
+        for row in film.chunks_exact(n as usize).take(count as usize) {
+            for (acc, s) in tile.iter_mut().zip(row) {
+                for c in 0..3 {
+                    acc[c] += f32::from_bits(s[c]) as f64;
+                }
+                stats.rays += (s[3] & RAYS_MASK) as u64;
+                stats.nonfinite += (s[3] & FLAG_NONFINITE != 0) as u64;
+                near_loop_limit += (s[3] & FLAG_LOOP_LIMIT != 0) as u64;
+            }
+        }
+        if near_loop_limit > 0 {
+            bail!(
+                "{near_loop_limit} path(s) came near the device's shader loop limit (llvmpipe silently ends loops after 65535 iterations); lower --depth or enable --rr"
+            );
+        }
+        Ok(())
+    }
+
+    /// The mean of `spp` samples per pixel.
+    pub fn image(&self, width: u32, height: u32, spp: u32) -> Image {
+        let inv = 1.0 / spp as f64;
+        Image { width, height, pixels: self.sum.iter().map(|s| s.map(|v| (v * inv) as f32)).collect() }
+    }
+}

@@ -50,15 +50,19 @@ var<immediate> sw: SweepParams;
 @group(0) @binding(7) var<storage, read> pixel_records: array<vec4<u32>>;
 @group(0) @binding(8) var<storage, read_write> film: array<vec4<u32>>;
 @group(0) @binding(9) var<storage, read_write> status: array<atomic<u32>>;
+// RESOLVE: per path, how many light paths its estimate averages over (the
+// thesis's paths represented by the graph; w of the joint values counts
+// them: P_0(j) = N_j, P_d(j) = N_j + sum_r P_(d-1)(dest_r)).
+@group(0) @binding(10) var<storage, read_write> represented: array<f32>;
 
 const STATUS_LONGEST_RUN: u32 = 2u;
 
-// The joint value at `j`, 0 for no joint.
-fn joint_value(j: u32) -> vec3<f32> {
+// The previous level's value at `j` (w: paths represented), 0 for no joint.
+fn joint_value(j: u32) -> vec4<f32> {
     if j == NO_JOINT {
-        return vec3<f32>(0.0);
+        return vec4<f32>(0.0);
     }
-    return l_prev[j].xyz;
+    return l_prev[j];
 }
 
 // This pass's records of the run `r`.
@@ -93,28 +97,30 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         if p.y > p.x {
             joint_d[i] = jd;
         }
-        l_cur[i] = vec4<f32>(mean(jd.xyz, n), 0.0);
+        l_cur[i] = vec4<f32>(mean(jd.xyz, n), f32(n));
     } else if STEP == STEP_SWEEP {
         let p = pass_range(ranges[i]);
         var s = joint_s[i];
-        var sum = vec3<f32>(0.0);
+        var sum = vec4<f32>(0.0);
         for (var k = p.x; k < p.y; k++) {
             let r = 2u * order[k];
-            let dest = vertex_records[r].w;
-            sum += bitcast<vec3<f32>>(vertex_records[r + 1u].xyz) * joint_value(dest);
+            let v = joint_value(vertex_records[r].w);
+            sum += vec4<f32>(bitcast<vec3<f32>>(vertex_records[r + 1u].xyz) * v.xyz, v.w);
         }
         if p.y > p.x {
-            s = vec4<f32>(s.xyz + sum, 0.0);
+            s += sum;
             joint_s[i] = s;
         }
         let jd = joint_d[i];
-        l_cur[i] = vec4<f32>(mean(jd.xyz + s.xyz, bitcast<u32>(jd.w)), 0.0);
+        let n = bitcast<u32>(jd.w);
+        l_cur[i] = vec4<f32>(mean(jd.xyz + s.xyz, n), min(f32(n) + s.w, 3.0e38));
     } else {
         let a = pixel_records[2u * i];
         let b = pixel_records[2u * i + 1u];
         let j1 = a.w;
         var l = bitcast<vec3<f32>>(a.xyz);
         let t0 = bitcast<vec3<f32>>(b.xyz);
+        var paths = 1.0;
         if sw.gather != 0u {
             // The first vertex's own record, then joints from x_2 on.
             if (b.w & FLAG_FIRST_RECORD) != 0u {
@@ -122,13 +128,18 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
                 let v = vertex_records[r];
                 var below = bitcast<vec3<f32>>(v.xyz);
                 if sw.levels >= 2u {
-                    below += bitcast<vec3<f32>>(vertex_records[r + 1u].xyz) * joint_value(v.w);
+                    let next = joint_value(v.w);
+                    below += bitcast<vec3<f32>>(vertex_records[r + 1u].xyz) * next.xyz;
+                    paths += next.w;
                 }
                 l += t0 * below;
             }
         } else if sw.levels >= 1u && j1 != NO_JOINT {
-            l += t0 * l_cur[j1].xyz;
+            let v = l_cur[j1];
+            l += t0 * v.xyz;
+            paths = max(v.w, 1.0);
         }
+        represented[i] = paths;
         var w = b.w & RAYS_AND_LOOP_FLAG;
         if (b.w & FLAG_NONFINITE) != 0u || !all(abs(l) <= vec3<f32>(3.0e38)) {
             w |= FLAG_NONFINITE;

@@ -104,6 +104,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     var t0 = vec3<f32>(0.0);
     var e0 = vec3<f32>(0.0);
     var finite_path = true;
+    var edges = 0u;
     var bsdf_pdf = 0.0;
     for (var segment = 1u; segment <= params.max_depth; segment++) {
         loop_iterations += 1u;
@@ -141,6 +142,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
                 t0 = t;
                 j1 = j;
             } else {
+                edges += 1u;
                 let r = 2u * (first_record + vertices - 1u);
                 vertex_records[r] = vec4<u32>(bitcast<vec3<u32>>(acc), j);
                 vertex_records[r + 1u] = vec4<u32>(bitcast<vec3<u32>>(t), 0u);
@@ -202,6 +204,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     }
     if used > 0u {
         w |= FLAG_FIRST_RECORD;
+        atomicAdd(&status[STATUS_RECORDS], used);
+        atomicAdd(&status[STATUS_EDGES], edges);
     }
     if loop_iterations > LOOP_GUARD {
         w |= FLAG_LOOP_LIMIT;

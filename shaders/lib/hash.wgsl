@@ -11,6 +11,9 @@ const NO_SLOT: u32 = 0xffffffffu;
 const STATUS_TABLE_FULL: u32 = 0u;
 const STATUS_LONGEST_PROBE: u32 = 1u;
 const STATUS_LONGEST_RUN: u32 = 2u;
+const STATUS_JOINTS: u32 = 3u;
+const STATUS_RECORDS: u32 = 4u;
+const STATUS_EDGES: u32 = 5u;
 
 // The slot holding `key` (inserting it if new), or NO_SLOT when `max_probe`
 // slots from its home are all taken by other keys: the caller then reports a
@@ -24,6 +27,9 @@ fn insert_key(key: u32, mask: u32, max_probe: u32, steps: ptr<private, u32>) -> 
     for (var attempt = 0u; attempt < 2u * max_probe + 8u; attempt++) {
         *steps += 1u;
         let r = atomicCompareExchangeWeak(&table[slot], EMPTY_KEY, key);
+        if r.exchanged {
+            atomicAdd(&status[STATUS_JOINTS], 1u);
+        }
         if r.exchanged || r.old_value == key {
             atomicMax(&status[STATUS_LONGEST_PROBE], probe + 1u);
             return slot;

@@ -90,6 +90,11 @@ pub struct GpuScene {
     pub bvh_nodes: usize,
     pub bvh_depth: usize,
     pub bvh_seconds: f64,
+    /// Bounds of the triangles (in the coordinates the GPU sees).
+    pub bounds: (Vec3, Vec3),
+    /// Total surface area and total triangle perimeter.
+    pub area: f64,
+    pub perimeter: f64,
 }
 
 impl GpuScene {
@@ -184,6 +189,13 @@ impl GpuScene {
             bvh_nodes: bvh.nodes.len(),
             bvh_depth: bvh.depth,
             bvh_seconds,
+            bounds: (lo, hi),
+            area: scene.triangles.iter().map(|t| t.area() as f64).sum(),
+            perimeter: scene
+                .triangles
+                .iter()
+                .map(|t| (0..3).map(|i| (t.p[(i + 1) % 3] - t.p[i]).length() as f64).sum::<f64>())
+                .sum(),
         })
     }
 }

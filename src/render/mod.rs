@@ -1,9 +1,11 @@
-//! The renderers. `path` is the unbiased reference path tracer; both it and
-//! later algorithms read the scene through `GpuScene`.
+//! The renderers: `path`, the unbiased reference path tracer, and `pipe`,
+//! pipe casting. Both read the scene through `GpuScene` and return their
+//! samples through `film`.
 
 pub mod film;
 pub mod gpu_scene;
 pub mod path;
+pub mod pipe;
 pub mod probe;
 
 use crate::scene::Scene;
@@ -95,4 +97,6 @@ pub struct RenderStats {
     /// WGSL to SPIR-V and pipeline creation.
     pub compile_seconds: f64,
     pub peak_memory: u64,
+    /// Pipe casting's graph figures (None for the path tracer).
+    pub pipe: Option<pipe::PipeStats>,
 }

@@ -6,6 +6,7 @@ use glam::Vec3;
 use pipecast::gpu::{Gpu, GpuOptions};
 use pipecast::image::Image;
 use pipecast::render::gpu_scene::GpuScene;
+use pipecast::render::pipe::{self, PipeSettings};
 use pipecast::render::{path, RenderSettings, RenderStats};
 use pipecast::scene::{Camera, Material, Scene, Triangle};
 
@@ -41,6 +42,21 @@ pub fn render(scene: &Scene, s: &RenderSettings) -> (Image, RenderStats) {
     drop(gs);
     assert_clean(&gpu);
     out
+}
+
+/// Renders `scene` with pipe casting on a fresh validated device.
+pub fn render_pipe(scene: &Scene, s: &RenderSettings, p: &PipeSettings) -> (Image, RenderStats) {
+    let gpu = gpu();
+    let gs = GpuScene::upload(&gpu, scene).expect("upload");
+    let out = pipe::render(&gpu, &gs, &scene.camera, s, p, |_, _| {}).expect("pipe render");
+    drop(gs);
+    assert_clean(&gpu);
+    out
+}
+
+/// The bundled Cornell box.
+pub fn cornell() -> Scene {
+    pipecast::scene::load::load_slice(pipecast::DEFAULT_SCENE, pipecast::DEFAULT_SCENE_NAME, None, None).unwrap()
 }
 
 /// Two triangles a-b-c, a-c-d, front face counter-clockwise.

@@ -1,0 +1,657 @@
+//! Pipe casting (Ricks 2010, chapters 4 and 5): the path tracer's paths,
+//! recorded at joints of a spatial hash and reused through depth-ordered
+//! sweeps. docs/pipe-casting.md gives the estimator; the kernels are
+//! `pipe_trace.wgsl` (graph building), `radix_sort.wgsl` (records grouped
+//! by joint), `pipe_sweep.wgsl` (sweeps and resolve) and `pipe_hash.wgsl`
+//! (table growth).
+//!
+//! A render is a sequence of batches of camera samples, each as large as the
+//! memory budget and the device's binding limits allow. Joints persist
+//! across batches (their record counts, sums of D, and per level the sums of
+//! T L(dest) with the values of the batch that recorded them); each batch
+//! inserts, sorts, sweeps every level and resolves its own samples. So the
+//! first batches see noisier joint values than the last (a lag that fades as
+//! batches accumulate); one batch means none.
+
+use super::film::{Accumulator, Params};
+use super::gpu_scene::GpuScene;
+use super::{RenderSettings, RenderStats};
+use crate::gpu::shader::{compile, KernelSource};
+use crate::gpu::{Buffer, Gpu, Kernel};
+use crate::image::Image;
+use crate::scene::Camera;
+use anyhow::{bail, Result};
+use bytemuck::{Pod, Zeroable};
+use std::time::Instant;
+
+/// How vertices map to joints.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Grid {
+    /// Cells per axis of the cube around the scene's bounds.
+    Cells(u32),
+    /// Every vertex a joint of its own: no sharing, the path tracer's image.
+    PerVertex,
+}
+
+/// The thesis's joint grid: 256 cells per axis.
+pub const DEFAULT_GRID: u32 = 256;
+/// Default device-memory budget.
+pub const DEFAULT_MEMORY: u64 = 1 << 30;
+
+#[derive(Clone, Debug)]
+pub struct PipeSettings {
+    pub grid: Grid,
+    /// Split cells by the normal's dominant axis and sign (6 joints a cell).
+    pub joint_normals: bool,
+    /// Resolve pixels from their first vertex's own record (final gather).
+    pub gather: bool,
+    /// Device memory the render may use, scene included.
+    pub memory: u64,
+    /// Table slots to start from (rounded up to a power of two); None sizes
+    /// the table from the scene's surface.
+    pub initial_slots: Option<u32>,
+}
+
+impl Default for PipeSettings {
+    fn default() -> PipeSettings {
+        PipeSettings {
+            grid: Grid::Cells(DEFAULT_GRID),
+            joint_normals: true,
+            gather: false,
+            memory: DEFAULT_MEMORY,
+            initial_slots: None,
+        }
+    }
+}
+
+impl PipeSettings {
+    fn normal_buckets(&self) -> u32 {
+        if self.joint_normals {
+            6
+        } else {
+            1
+        }
+    }
+
+    /// The finest grid 32-bit joint keys address: 1 + cells^3 * buckets < 2^32.
+    pub fn max_grid(&self) -> u32 {
+        let cells = (u32::MAX - 1) as f64 / self.normal_buckets() as f64;
+        let mut g = cells.cbrt() as u64;
+        while (g + 1).pow(3) * (self.normal_buckets() as u64) < u32::MAX as u64 {
+            g += 1;
+        }
+        while g.pow(3) * (self.normal_buckets() as u64) >= u32::MAX as u64 {
+            g -= 1;
+        }
+        g as u32
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        if let Grid::Cells(g) = self.grid {
+            let max = self.max_grid();
+            if g == 0 || g > max {
+                bail!(
+                    "--grid {g} is out of range: joint keys are 32 bits, which address 1 to {max} cells per axis{}",
+                    if self.joint_normals { " with --joint-normals on" } else { "" }
+                );
+            }
+        }
+        if self.memory < 16 << 20 {
+            bail!("--memory {} is too small: pipe casting needs at least 16 MiB", self.memory);
+        }
+        Ok(())
+    }
+}
+
+/// Figures of a pipe-casting render (`--stats`, EXR metadata).
+#[derive(Clone, Debug, Default)]
+pub struct PipeStats {
+    pub joints: u64,
+    /// Vertex records (diffuse vertices) and the edges among them.
+    pub records: u64,
+    pub edges: u64,
+    pub table_slots: u64,
+    pub longest_probe: u32,
+    /// Most records of one joint in one batch.
+    pub longest_run: u32,
+    /// Light paths the pixel estimates average over (the thesis's paths
+    /// represented by the graph), to compare with the rays cast.
+    pub paths: f64,
+    pub batches: u32,
+    pub paths_per_batch: u32,
+    /// Batches traced again after the table filled, and table growths.
+    pub retraced: u32,
+    pub growths: u32,
+    /// GPU seconds per pass.
+    pub trace_seconds: f64,
+    pub sort_seconds: f64,
+    pub sweep_seconds: f64,
+    pub resolve_seconds: f64,
+}
+
+impl PipeStats {
+    pub fn load_factor(&self) -> f64 {
+        self.joints as f64 / self.table_slots.max(1) as f64
+    }
+}
+
+/// `GraphParams` of pipe_trace.wgsl.
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct GraphParams {
+    grid_lo: [f32; 4],
+    grid_scale: f32,
+    grid_n: u32,
+    normal_buckets: u32,
+    per_vertex: u32,
+    table_mask: u32,
+    max_probe: u32,
+    vertex_slots: u32,
+    invalid_key: u32,
+}
+
+/// `SortParams` of radix_sort.wgsl.
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable, Default)]
+struct SortParams {
+    count: u32,
+    shift: u32,
+    chunks: u32,
+    first: u32,
+    hist_len: u32,
+    blocks: u32,
+    invalid_key: u32,
+}
+
+/// `SweepParams` of pipe_sweep.wgsl.
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable, Default)]
+struct SweepParams {
+    count: u32,
+    pass_start: u32,
+    pass_len: u32,
+    levels: u32,
+    gather: u32,
+    vertex_slots: u32,
+}
+
+/// `HashParams` of pipe_hash.wgsl.
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct HashParams {
+    count: u32,
+    mask: u32,
+    max_probe: u32,
+}
+
+/// Indices of the status counters (lib/hash.wgsl).
+const STATUS_TABLE_FULL: usize = 0;
+const STATUS_LONGEST_PROBE: usize = 1;
+const STATUS_LONGEST_RUN: usize = 2;
+const STATUS_JOINTS: usize = 3;
+const STATUS_RECORDS: usize = 4;
+const STATUS_EDGES: usize = 5;
+const STATUS_WORDS: u64 = 8;
+
+/// Records per chunk of the radix sort (radix_sort.wgsl's CHUNK).
+const SORT_CHUNK: u64 = 1024;
+/// Records of one joint that one sweep invocation sums per pass.
+const PASS_LEN: u32 = 8192;
+/// Longest probe sequence before a table counts as full.
+const MAX_PROBE: u32 = 4096;
+/// The table grows when joints fill more than this share of it.
+const MAX_LOAD: f64 = 0.5;
+const SMALLEST_TABLE: u64 = 1 << 12;
+
+/// The kernels, one per `STEP` of each multi-step source.
+struct Kernels {
+    trace: Kernel,
+    sort: Vec<Kernel>,
+    sweep: Vec<Kernel>,
+    hash: Vec<Kernel>,
+}
+
+impl Kernels {
+    fn new(gpu: &Gpu, scene: &GpuScene) -> Result<Kernels> {
+        let steps = |source: KernelSource, name: &str, bindings: u32, push: usize| -> Result<Vec<Kernel>> {
+            (0..source.steps())
+                .map(|step| {
+                    let spirv = compile(source, &[("STEP", step as f64)])?;
+                    gpu.kernel(&format!("{name} step {step}"), &spirv, bindings, push as u32)
+                })
+                .collect()
+        };
+        let spirv = compile(KernelSource::PipeTrace, &scene.features.overrides())?;
+        Ok(Kernels {
+            trace: gpu.kernel("pipe_trace", &spirv, 14, std::mem::size_of::<Params>() as u32)?,
+            sort: steps(KernelSource::RadixSort, "radix_sort", 7, std::mem::size_of::<SortParams>())?,
+            sweep: steps(KernelSource::PipeSweep, "pipe_sweep", 11, std::mem::size_of::<SweepParams>())?,
+            hash: steps(KernelSource::PipeHash, "pipe_hash", 6, std::mem::size_of::<HashParams>())?,
+        })
+    }
+}
+
+/// The joints: the hash table and, per slot, what persists across batches
+/// (N_j and the sum of D; per level d >= 1 the sum S_d) and what each batch
+/// recomputes (two levels of values, the batch's record ranges).
+struct Joints {
+    slots: u64,
+    table: Buffer,
+    d: Buffer,
+    s: Vec<Buffer>,
+    l: [Buffer; 2],
+    ranges: Buffer,
+}
+
+impl Joints {
+    /// Device bytes per slot for `levels` levels.
+    fn bytes_per_slot(levels: u32) -> u64 {
+        4 + 16 + 16 * levels.saturating_sub(1) as u64 + 32 + 8
+    }
+
+    fn new(gpu: &Gpu, slots: u64, levels: u32) -> Result<Joints> {
+        let vec4s = |what: &str| gpu.buffer(slots * 16, what);
+        Ok(Joints {
+            slots,
+            table: gpu.buffer(slots * 4, "the joint table")?,
+            d: vec4s("the joints' sums")?,
+            s: (1..levels).map(|_| vec4s("the joints' per-level sums")).collect::<Result<_>>()?,
+            l: [vec4s("the joint values")?, vec4s("the joint values")?],
+            ranges: gpu.buffer(slots * 8, "the joints' record ranges")?,
+        })
+    }
+
+    /// Rehashes every key into a table of `slots` slots and moves each
+    /// joint's persistent sums along.
+    fn grow(&mut self, gpu: &Gpu, kernels: &Kernels, slots: u64, levels: u32) -> Result<f64> {
+        let mut next = Joints::new(gpu, slots, levels)?;
+        let map = gpu.buffer(self.slots * 4, "the table's rehash map")?;
+        let status = gpu.readback_buffer(STATUS_WORDS * 4, "the pipe-casting counters")?;
+        let params = HashParams { count: self.slots as u32, mask: (slots - 1) as u32, max_probe: MAX_PROBE };
+        let push = bytemuck::bytes_of(&params);
+        let mut seconds = gpu.dispatch(
+            &kernels.hash[0],
+            &[&self.table, &next.table, &map, &status, &self.d, &next.d],
+            push,
+            self.slots as u32,
+        )?;
+        if gpu.download_as::<u32>(&status)?[STATUS_TABLE_FULL] > 0 {
+            bail!("internal error: a joint table of {slots} slots could not take {} slots' keys", self.slots);
+        }
+        let pairs = std::iter::once((&self.d, &next.d)).chain(self.s.iter().zip(&next.s));
+        for (from, to) in pairs {
+            seconds += gpu.dispatch(
+                &kernels.hash[1],
+                &[&self.table, &next.table, &map, &status, from, to],
+                push,
+                self.slots as u32,
+            )?;
+        }
+        std::mem::swap(self, &mut next);
+        Ok(seconds)
+    }
+}
+
+/// The buffers of one batch of paths.
+struct BatchBuffers {
+    graph: Buffer,
+    status: Buffer,
+    pixel_records: Buffer,
+    vertex_records: Buffer,
+    keys: [Buffer; 2],
+    vals: [Buffer; 2],
+    hist: Buffer,
+    partials: Buffer,
+    film: Buffer,
+    represented: Buffer,
+    unused: Buffer,
+}
+
+impl BatchBuffers {
+    /// Device bytes per path with `slots` vertex records each.
+    fn bytes_per_path(slots: u32) -> u64 {
+        32 + 16 + 4 + slots as u64 * (32 + 16 + 256 * 4 / SORT_CHUNK)
+    }
+
+    fn new(gpu: &Gpu, paths: u64, slots: u32) -> Result<BatchBuffers> {
+        let records = paths * slots as u64;
+        let chunks = records.div_ceil(SORT_CHUNK);
+        let u32s = |n: u64, what: &str| gpu.buffer(n * 4, what);
+        Ok(BatchBuffers {
+            graph: gpu.buffer(std::mem::size_of::<GraphParams>() as u64, "the graph parameters")?,
+            status: gpu.readback_buffer(STATUS_WORDS * 4, "the pipe-casting counters")?,
+            pixel_records: gpu.buffer(paths * 32, "the pixel records")?,
+            vertex_records: gpu.buffer(records * 32, "the vertex records")?,
+            keys: [u32s(records, "the records' joints")?, u32s(records, "the records' joints")?],
+            vals: [u32s(records, "the sorted records")?, u32s(records, "the sorted records")?],
+            hist: u32s(256 * chunks, "the sort histograms")?,
+            partials: u32s(chunks, "the sort scan")?,
+            film: gpu.readback_buffer(paths * 16, "the film")?,
+            represented: gpu.readback_buffer(paths * 4, "the path counts")?,
+            unused: gpu.buffer(16, "an unused binding")?,
+        })
+    }
+}
+
+/// Renders `settings.spp` samples per pixel with pipe casting. `progress` is
+/// called after each batch with the samples per pixel done and rays traced.
+pub fn render(
+    gpu: &Gpu,
+    scene: &GpuScene,
+    camera: &Camera,
+    settings: &RenderSettings,
+    pipe: &PipeSettings,
+    mut progress: impl FnMut(u32, u64),
+) -> Result<(Image, RenderStats)> {
+    settings.validate()?;
+    pipe.validate()?;
+    let start = Instant::now();
+    let scene_bytes = gpu.peak_memory();
+    let kernels = Kernels::new(gpu, scene)?;
+    let pixels = settings.width as u64 * settings.height as u64;
+    let total_paths = pixels * settings.spp as u64;
+    // Levels 0 ..= depth - 2; records at the vertices of segments 1 .. depth - 1.
+    let levels = settings.depth - 1;
+    let slots_per_path = levels.max(1);
+    let per_vertex = pipe.grid == Grid::PerVertex;
+    if per_vertex && total_paths.saturating_mul(slots_per_path as u64 + 1) >= u32::MAX as u64 {
+        bail!("--grid vertex numbers every path vertex with a 32-bit key: lower --spp, --depth or the image size");
+    }
+    // The cube around the bounds, so cells are cubes.
+    let (lo, hi) = scene.bounds;
+    let extent = (hi - lo).max_element().max(scene.scene_eps * 1e3);
+    let grid_n = match pipe.grid {
+        Grid::Cells(g) => g,
+        Grid::PerVertex => 1,
+    };
+    let cell = extent as f64 / grid_n as f64;
+    let vertices = total_paths * (slots_per_path as u64 + 1);
+    let estimate = if per_vertex {
+        vertices
+    } else {
+        // Cells a surface crosses: about 1.5 per cell area, plus its edges.
+        let cells = 1.5 * scene.area / (cell * cell) + 0.5 * scene.perimeter / cell + 64.0;
+        (cells as u64).min(vertices)
+    };
+    let table_limit = gpu.info.max_storage_buffer_range / 16;
+    let mut slots = match pipe.initial_slots {
+        Some(s) => (s.max(1) as u64).next_power_of_two(),
+        None => ((estimate as f64 / MAX_LOAD) as u64).next_power_of_two().clamp(SMALLEST_TABLE, table_limit),
+    };
+    if slots > table_limit {
+        bail!("a joint table of {slots} slots is more than one binding of this device holds ({table_limit})");
+    }
+    // Leave room for the table to grow once (old and new side by side).
+    let joint_bytes = |slots: u64| Joints::bytes_per_slot(levels) * slots;
+    let reserved = scene_bytes + 3 * joint_bytes(slots);
+    let per_path = BatchBuffers::bytes_per_path(slots_per_path);
+    let binding = gpu.info.max_storage_buffer_range;
+    let paths_cap = (binding / (32 * slots_per_path as u64)).min(binding / 32).min(1 << 22);
+    if pipe.memory < reserved + 64 * per_path {
+        bail!(
+            "--memory {} MiB is too small: the scene and a joint table of {slots} slots take {} MiB; lower --grid or raise --memory",
+            pipe.memory >> 20,
+            reserved >> 20
+        );
+    }
+    let batch_paths = ((pipe.memory - reserved) / per_path).min(paths_cap).min(total_paths);
+    let (tile, samples) = if batch_paths >= pixels {
+        let s = settings.batch.unwrap_or((batch_paths / pixels) as u32).clamp(1, settings.spp);
+        (pixels as u32, s.min((batch_paths / pixels) as u32))
+    } else {
+        (batch_paths as u32, 1)
+    };
+    let paths_per_batch = tile as u64 * samples as u64;
+    let batch = BatchBuffers::new(gpu, paths_per_batch, slots_per_path)?;
+    let mut joints = Joints::new(gpu, slots, levels)?;
+    let mut params = Params::new(scene, camera, settings);
+    let mut sum = Accumulator::new(pixels)?;
+    let mut stats = RenderStats {
+        tile_pixels: tile,
+        samples_per_dispatch: samples,
+        compile_seconds: start.elapsed().as_secs_f64(),
+        ..RenderStats::default()
+    };
+    let mut ps = PipeStats { paths_per_batch: paths_per_batch as u32, ..PipeStats::default() };
+    let mut done = 0u32;
+    while done < settings.spp {
+        let count = samples.min(settings.spp - done);
+        let mut offset = 0u64;
+        while offset < pixels {
+            let n = (pixels - offset).min(tile as u64) as u32;
+            params.pixel_offset = offset as u32;
+            params.pixel_count = n;
+            params.sample_start = done;
+            params.sample_count = count;
+            let paths = n * count;
+            let records = paths as u64 * slots_per_path as u64;
+            // Trace; a full table grows and the batch is traced again.
+            let status = loop {
+                let graph = GraphParams {
+                    grid_lo: [lo.x, lo.y, lo.z, 0.0],
+                    grid_scale: (grid_n as f64 / extent as f64) as f32,
+                    grid_n,
+                    normal_buckets: pipe.normal_buckets(),
+                    per_vertex: per_vertex as u32,
+                    table_mask: (joints.slots - 1) as u32,
+                    max_probe: MAX_PROBE.min(joints.slots as u32),
+                    vertex_slots: slots_per_path,
+                    invalid_key: joints.slots as u32,
+                };
+                gpu.upload(&batch.graph, bytemuck::bytes_of(&graph))?;
+                gpu.zero(&batch.status)?;
+                let [b0, b1, b2, b3, b4, b5, b6, b7] = &scene.buffers;
+                let bindings = [
+                    b0,
+                    b1,
+                    b2,
+                    b3,
+                    b4,
+                    b5,
+                    b6,
+                    b7,
+                    &batch.pixel_records,
+                    &batch.vertex_records,
+                    &batch.keys[0],
+                    &joints.table,
+                    &batch.status,
+                    &batch.graph,
+                ];
+                ps.trace_seconds += gpu.dispatch(&kernels.trace, &bindings, bytemuck::bytes_of(&params), paths)?;
+                stats.dispatches += 1;
+                let status: Vec<u32> = gpu.download_as(&batch.status)?;
+                if status[STATUS_TABLE_FULL] == 0 {
+                    break status;
+                }
+                ps.retraced += 1;
+                ps.joints += status[STATUS_JOINTS] as u64;
+                slots =
+                    grown(slots, ps.joints, table_limit, pipe, scene_bytes + per_path * paths_per_batch, &joint_bytes)?;
+                ps.sort_seconds += joints.grow(gpu, &kernels, slots, levels)?;
+                ps.growths += 1;
+            };
+            ps.joints += status[STATUS_JOINTS] as u64;
+            ps.records += status[STATUS_RECORDS] as u64;
+            ps.edges += status[STATUS_EDGES] as u64;
+            ps.longest_probe = ps.longest_probe.max(status[STATUS_LONGEST_PROBE]);
+            let sorted = sort_records(gpu, &kernels, &batch, &joints, records, &mut ps)?;
+            sweep(gpu, &kernels, &batch, &mut joints, sorted, levels, paths, pipe.gather, slots_per_path, &mut ps)?;
+            stats.dispatches += 1;
+            sum.add(&gpu.download_as(&batch.film)?, offset, n, count, &mut stats)?;
+            let represented: Vec<f32> = gpu.download_as(&batch.represented)?;
+            ps.paths += represented[..paths as usize].iter().map(|&p| p as f64).sum::<f64>();
+            ps.batches += 1;
+            if ps.joints as f64 > MAX_LOAD * slots as f64 {
+                slots =
+                    grown(slots, ps.joints, table_limit, pipe, scene_bytes + per_path * paths_per_batch, &joint_bytes)?;
+                ps.sort_seconds += joints.grow(gpu, &kernels, slots, levels)?;
+                ps.growths += 1;
+            }
+            offset += n as u64;
+        }
+        done += count;
+        progress(done, stats.rays);
+    }
+    ps.table_slots = slots;
+    stats.gpu_seconds = ps.trace_seconds + ps.sort_seconds + ps.sweep_seconds + ps.resolve_seconds;
+    stats.seconds = start.elapsed().as_secs_f64();
+    stats.peak_memory = gpu.peak_memory();
+    stats.pipe = Some(ps);
+    Ok((sum.image(settings.width, settings.height, settings.spp), stats))
+}
+
+/// The next table size for `joints` joints, within the binding limit and the
+/// memory budget.
+fn grown(
+    slots: u64,
+    joints: u64,
+    limit: u64,
+    pipe: &PipeSettings,
+    other_bytes: u64,
+    joint_bytes: &dyn Fn(u64) -> u64,
+) -> Result<u64> {
+    let mut next = slots * 2;
+    while (joints as f64) > MAX_LOAD * next as f64 {
+        next *= 2;
+    }
+    if next > limit {
+        bail!(
+            "pipe casting needs more than {limit} joint slots (one binding of this device) for {joints}+ joints; lower --grid"
+        );
+    }
+    let need = other_bytes + joint_bytes(slots) + joint_bytes(next);
+    if need > pipe.memory {
+        bail!(
+            "pipe casting needs {} MiB for {joints}+ joints, more than --memory {} MiB; lower --grid or raise --memory",
+            need >> 20,
+            pipe.memory >> 20
+        );
+    }
+    Ok(next)
+}
+
+/// Sorts the batch's records by joint (stably) and marks each joint's run.
+/// Returns which of the key/value buffers holds the sorted order.
+fn sort_records(
+    gpu: &Gpu,
+    k: &Kernels,
+    b: &BatchBuffers,
+    joints: &Joints,
+    records: u64,
+    ps: &mut PipeStats,
+) -> Result<usize> {
+    let chunks = records.div_ceil(SORT_CHUNK) as u32;
+    let bits = 64 - joints.slots.leading_zeros();
+    let passes = bits.div_ceil(8);
+    let mut p = SortParams {
+        count: records as u32,
+        chunks,
+        hist_len: 256 * chunks,
+        blocks: chunks,
+        invalid_key: joints.slots as u32,
+        ..SortParams::default()
+    };
+    for pass in 0..passes {
+        let (from, to) = ((pass % 2) as usize, (1 - pass % 2) as usize);
+        p.shift = 8 * pass;
+        p.first = (pass == 0) as u32;
+        let bindings = [&b.keys[from], &b.vals[from], &b.keys[to], &b.vals[to], &b.hist, &b.partials, &joints.ranges];
+        for (step, invocations) in [(0, chunks), (1, chunks), (2, 1), (3, chunks), (4, chunks)] {
+            ps.sort_seconds += gpu.dispatch(&k.sort[step], &bindings, bytemuck::bytes_of(&p), invocations)?;
+        }
+    }
+    let sorted = (passes % 2) as usize;
+    gpu.zero(&joints.ranges)?;
+    let bindings = [
+        &b.keys[sorted],
+        &b.vals[sorted],
+        &b.keys[1 - sorted],
+        &b.vals[1 - sorted],
+        &b.hist,
+        &b.partials,
+        &joints.ranges,
+    ];
+    ps.sort_seconds += gpu.dispatch(&k.sort[5], &bindings, bytemuck::bytes_of(&p), records as u32)?;
+    Ok(sorted)
+}
+
+/// Folds the batch into the joints level by level and resolves its samples
+/// into the film.
+#[allow(clippy::too_many_arguments)]
+fn sweep(
+    gpu: &Gpu,
+    k: &Kernels,
+    b: &BatchBuffers,
+    joints: &mut Joints,
+    sorted: usize,
+    levels: u32,
+    paths: u32,
+    gather: bool,
+    vertex_slots: u32,
+    ps: &mut PipeStats,
+) -> Result<()> {
+    let mut p = SweepParams {
+        count: joints.slots as u32,
+        pass_len: PASS_LEN,
+        levels,
+        gather: gather as u32,
+        vertex_slots,
+        ..SweepParams::default()
+    };
+    let order = &b.vals[sorted];
+    // Level 0 (ACCUMULATE) into l[0]; level d from l[(d - 1) % 2] into l[d % 2].
+    let mut longest = None;
+    for level in 0..levels.max(1) {
+        let (prev, cur) = (&joints.l[(level as usize + 1) % 2], &joints.l[level as usize % 2]);
+        let s = if level == 0 { &b.unused } else { &joints.s[level as usize - 1] };
+        let bindings = [
+            &joints.ranges,
+            order,
+            &b.vertex_records,
+            &joints.d,
+            s,
+            prev,
+            cur,
+            &b.pixel_records,
+            &b.film,
+            &b.status,
+            &b.represented,
+        ];
+        p.pass_start = 0;
+        loop {
+            let step = if level == 0 { 0 } else { 1 };
+            ps.sweep_seconds += gpu.dispatch(&k.sweep[step], &bindings, bytemuck::bytes_of(&p), p.count)?;
+            let run = match longest {
+                Some(r) => r,
+                None => {
+                    let r = gpu.download_as::<u32>(&b.status)?[STATUS_LONGEST_RUN];
+                    ps.longest_run = ps.longest_run.max(r);
+                    longest = Some(r);
+                    r
+                }
+            };
+            p.pass_start += PASS_LEN;
+            if p.pass_start >= run {
+                break;
+            }
+        }
+    }
+    let last = levels.max(1) - 1;
+    let (prev, cur) = (&joints.l[(last as usize + 1) % 2], &joints.l[last as usize % 2]);
+    let bindings = [
+        &joints.ranges,
+        order,
+        &b.vertex_records,
+        &joints.d,
+        &b.unused,
+        prev,
+        cur,
+        &b.pixel_records,
+        &b.film,
+        &b.status,
+        &b.represented,
+    ];
+    p.count = paths;
+    ps.resolve_seconds += gpu.dispatch(&k.sweep[2], &bindings, bytemuck::bytes_of(&p), paths)?;
+    Ok(())
+}

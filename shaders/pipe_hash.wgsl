@@ -5,6 +5,7 @@
 override STEP: u32 = 0u;
 const STEP_INSERT: u32 = 0u;
 const STEP_MOVE: u32 = 1u;
+const STEP_MOVE_SCALAR: u32 = 2u;
 
 struct HashParams {
     count: u32,
@@ -23,6 +24,8 @@ var<immediate> hp: HashParams;
 @group(0) @binding(3) var<storage, read_write> status: array<atomic<u32>>;
 @group(0) @binding(4) var<storage, read> move_src: array<vec4<f32>>;
 @group(0) @binding(5) var<storage, read_write> move_dst: array<vec4<f32>>;
+@group(0) @binding(6) var<storage, read> move_scalar_src: array<f32>;
+@group(0) @binding(7) var<storage, read_write> move_scalar_dst: array<f32>;
 
 var<private> steps: u32;
 
@@ -38,7 +41,11 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     } else {
         let to = slots[i];
         if to != NO_SLOT {
-            move_dst[to] = move_src[i];
+            if STEP == STEP_MOVE {
+                move_dst[to] = move_src[i];
+            } else {
+                move_scalar_dst[to] = move_scalar_src[i];
+            }
         }
     }
 }

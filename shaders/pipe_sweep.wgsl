@@ -7,7 +7,8 @@
 // ACCUMULATE adds this batch's records to the persistent sum of D and N_j
 // and writes L_0; SWEEP at level d adds this batch's T_r L_(d-1)(dest_r) to
 // the persistent sum S_d(j) (past batches' terms were evaluated with the
-// values of their own batch) and writes L_d; RESOLVE turns each path's pixel
+// values of their own batch) and writes L_d, the edge term averaged over
+// the records whose destination has an estimate (see SWEEP); RESOLVE turns each path's pixel
 // record into a film sample, as the path tracer's film.
 // A joint's records are summed in sorted order (record order), in passes of
 // at most pass_len records (llvmpipe ends loops after 65535 iterations per
@@ -33,6 +34,9 @@ struct SweepParams {
     levels: u32,
     gather: u32,
     vertex_slots: u32,
+    // 1: a joint whose records all lead to joints without an estimate still
+    // counts as known (one joint per vertex).
+    partial_is_known: u32,
 }
 
 var<immediate> sw: SweepParams;
@@ -43,7 +47,9 @@ var<immediate> sw: SweepParams;
 @group(0) @binding(2) var<storage, read> vertex_records: array<vec4<u32>>;
 // Per joint: (sum of D, N_j as u32 bits), over every batch so far.
 @group(0) @binding(3) var<storage, read_write> joint_d: array<vec4<f32>>;
-// Per joint: S_d, the sum of T L_(d-1)(dest) over every batch so far.
+// Per joint: S_d, the sum of T L_(d-1)(dest) over every batch so far, and
+// in w (u32 bits) how many of its records had an edge into a joint that had
+// no records yet (see SWEEP).
 @group(0) @binding(4) var<storage, read_write> joint_s: array<vec4<f32>>;
 @group(0) @binding(5) var<storage, read> l_prev: array<vec4<f32>>;
 @group(0) @binding(6) var<storage, read_write> l_cur: array<vec4<f32>>;
@@ -54,6 +60,8 @@ var<immediate> sw: SweepParams;
 // thesis's paths represented by the graph; w of the joint values counts
 // them: P_0(j) = N_j, P_d(j) = N_j + sum_r P_(d-1)(dest_r)).
 @group(0) @binding(10) var<storage, read_write> represented: array<f32>;
+// Per joint: the sum of P_(d-1)(dest) over every batch so far.
+@group(0) @binding(11) var<storage, read_write> joint_p: array<f32>;
 
 const STATUS_LONGEST_RUN: u32 = 2u;
 
@@ -99,21 +107,44 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         }
         l_cur[i] = vec4<f32>(mean(jd.xyz, n), f32(n));
     } else if STEP == STEP_SWEEP {
+        // An edge into a joint with no estimate at level d - 1 (no records:
+        // a joint only ever reached past some path's depth budget; or only
+        // records whose own edges lead to such joints) says nothing of what
+        // lies beyond: it is left out of the edge term's mean instead of
+        // counting as darkness, and a joint left with no other records has
+        // no estimate at level d either (w = 0). With one joint per vertex
+        // (partial_is_known) nothing is shared, and a joint whose one record
+        // ran out of depth keeps what it has, as the path tracer does. Records without an edge
+        // (the path escaped, was absorbed or ended by roulette) count, with
+        // nothing beyond.
         let p = pass_range(ranges[i]);
         var s = joint_s[i];
-        var sum = vec4<f32>(0.0);
+        var sum = vec3<f32>(0.0);
+        var paths = 0.0;
+        var unknown = 0u;
         for (var k = p.x; k < p.y; k++) {
             let r = 2u * order[k];
-            let v = joint_value(vertex_records[r].w);
-            sum += vec4<f32>(bitcast<vec3<f32>>(vertex_records[r + 1u].xyz) * v.xyz, v.w);
+            let dest = vertex_records[r].w;
+            let v = joint_value(dest);
+            if v.w > 0.0 {
+                sum += bitcast<vec3<f32>>(vertex_records[r + 1u].xyz) * v.xyz;
+                paths += v.w;
+            } else if dest != NO_JOINT {
+                unknown += 1u;
+            }
         }
+        var joint_paths = joint_p[i];
         if p.y > p.x {
-            s += sum;
+            s = vec4<f32>(s.xyz + sum, bitcast<f32>(bitcast<u32>(s.w) + unknown));
             joint_s[i] = s;
+            joint_paths += paths;
+            joint_p[i] = joint_paths;
         }
         let jd = joint_d[i];
         let n = bitcast<u32>(jd.w);
-        l_cur[i] = vec4<f32>(mean(jd.xyz + s.xyz, n), min(f32(n) + s.w, 3.0e38));
+        let known = n - bitcast<u32>(s.w);
+        let represented = select(0.0, min(f32(n) + joint_paths, 3.0e38), known > 0u || sw.partial_is_known != 0u);
+        l_cur[i] = vec4<f32>(mean(jd.xyz, n) + mean(s.xyz, known), represented);
     } else {
         let a = pixel_records[2u * i];
         let b = pixel_records[2u * i + 1u];

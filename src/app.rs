@@ -4,15 +4,26 @@
 use crate::gpu::{Gpu, GpuOptions};
 use crate::image::{read_exr, write_exr, write_png, Errors, Image};
 use crate::render::gpu_scene::GpuScene;
+use crate::render::pipe::{self, Grid, PipeSettings};
 use crate::render::{path, RenderSettings};
 use crate::scene::{load, Scene};
 use anyhow::{bail, Result};
 use glam::Vec3;
 use std::path::{Path, PathBuf};
 
+/// The light transport algorithm of a render.
+#[derive(Clone, Debug)]
+pub enum Method {
+    /// The unbiased path tracer (the reference).
+    Path,
+    /// Pipe casting with its settings.
+    Pipe(PipeSettings),
+}
+
 /// Everything `pipecast render` takes.
 #[derive(Clone, Debug)]
 pub struct RenderJob {
+    pub method: Method,
     /// None renders the built-in Cornell box.
     pub scene: Option<PathBuf>,
     pub camera: Option<usize>,
@@ -111,10 +122,14 @@ pub fn render(job: &RenderJob) -> Result<String> {
         indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} spp  {msg}  ETA {eta}").expect("static template"),
     );
     let t0 = std::time::Instant::now();
-    let (image, stats) = path::render(&gpu, &gpu_scene, &scene.camera, &settings, |done, rays| {
+    let report = |done: u32, rays: u64| {
         bar.set_position(done as u64);
         bar.set_message(format!("{:.1} Mrays/s", rays as f64 / t0.elapsed().as_secs_f64().max(1e-9) / 1e6));
-    })?;
+    };
+    let (image, stats) = match &job.method {
+        Method::Path => path::render(&gpu, &gpu_scene, &scene.camera, &settings, report)?,
+        Method::Pipe(p) => pipe::render(&gpu, &gpu_scene, &scene.camera, &settings, p, report)?,
+    };
     bar.finish_and_clear();
     if gpu.validation_errors() > 0 {
         bail!("Vulkan validation reported {} error(s); no output written", gpu.validation_errors());
@@ -126,7 +141,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
     let scene_name =
         job.scene.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| crate::DEFAULT_SCENE_NAME.into());
     let mut metadata = vec![
-        ("method".to_string(), "path".to_string()),
+        ("method".to_string(), method_name(&job.method).to_string()),
         ("scene".into(), scene_name),
         ("spp".into(), settings.spp.to_string()),
         ("depth".into(), settings.depth.to_string()),
@@ -142,6 +157,9 @@ pub fn render(job: &RenderJob) -> Result<String> {
         ("device".into(), format!("{} ({})", gpu.info.name, gpu.info.driver)),
         ("version".into(), env!("CARGO_PKG_VERSION").into()),
     ];
+    if let (Method::Pipe(p), Some(ps)) = (&job.method, &stats.pipe) {
+        metadata.extend(pipe_metadata(p, ps, stats.rays));
+    }
     if let (Some(e), Some(path)) = (&errors, &job.reference) {
         metadata.push(("reference".into(), path.display().to_string()));
         metadata.extend(e.named().iter().map(|(k, v)| (format!("error_{k}"), format!("{v:.6e}"))));
@@ -153,7 +171,8 @@ pub fn render(job: &RenderJob) -> Result<String> {
         outputs += &format!(", {}", p.display());
     }
     let mut summary = format!(
-        "pipecast: {}x{}, {} spp, depth {} in {:.2} s ({:.4} s/spp, {:.1} Mrays/s, GPU {:.2} s, {:.1} MiB device memory) -> {}",
+        "pipecast: {} {}x{}, {} spp, depth {} in {:.2} s ({:.4} s/spp, {:.1} Mrays/s, GPU {:.2} s, {:.1} MiB device memory) -> {}",
+        method_name(&job.method),
         width,
         height,
         settings.spp,
@@ -191,8 +210,54 @@ pub fn render(job: &RenderJob) -> Result<String> {
             stats.nonfinite,
             stats.peak_memory as f64 / (1 << 20) as f64,
         );
+        if let (Method::Pipe(p), Some(ps)) = (&job.method, &stats.pipe) {
+            summary += "\n  pipe casting:";
+            for (k, v) in pipe_metadata(p, ps, stats.rays) {
+                summary += &format!("\n    {k}: {v}");
+            }
+        }
     }
     Ok(summary)
+}
+
+fn method_name(m: &Method) -> &'static str {
+    match m {
+        Method::Path => "path",
+        Method::Pipe(_) => "pipe",
+    }
+}
+
+/// Pipe casting's settings and graph figures, as (name, value) pairs for the
+/// EXR metadata and `--stats`.
+fn pipe_metadata(p: &PipeSettings, s: &pipe::PipeStats, rays: u64) -> Vec<(String, String)> {
+    let grid = match p.grid {
+        Grid::Cells(n) => n.to_string(),
+        Grid::PerVertex => "vertex".into(),
+    };
+    let pairs = [
+        ("grid", grid),
+        ("joint_normals", if p.joint_normals { "on" } else { "off" }.to_string()),
+        ("gather", if p.gather { "on" } else { "off" }.to_string()),
+        ("memory_budget_bytes", p.memory.to_string()),
+        ("joints", s.joints.to_string()),
+        ("records", s.records.to_string()),
+        ("edges", s.edges.to_string()),
+        ("table_slots", s.table_slots.to_string()),
+        ("load_factor", format!("{:.3}", s.load_factor())),
+        ("longest_probe", s.longest_probe.to_string()),
+        ("longest_joint_run", s.longest_run.to_string()),
+        ("paths_represented", format!("{:.4e}", s.paths)),
+        ("paths_per_ray", format!("{:.3}", s.paths / rays.max(1) as f64)),
+        ("batches", s.batches.to_string()),
+        ("paths_per_batch", s.paths_per_batch.to_string()),
+        ("table_growths", s.growths.to_string()),
+        ("batches_retraced", s.retraced.to_string()),
+        ("gpu_seconds_trace", format!("{:.6}", s.trace_seconds)),
+        ("gpu_seconds_sort", format!("{:.6}", s.sort_seconds)),
+        ("gpu_seconds_sweep", format!("{:.6}", s.sweep_seconds)),
+        ("gpu_seconds_resolve", format!("{:.6}", s.resolve_seconds)),
+    ];
+    pairs.into_iter().map(|(k, v)| (k.to_string(), v)).collect()
 }
 
 fn format_errors(e: &Errors) -> String {

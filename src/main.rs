@@ -3,7 +3,8 @@
 
 use clap::{Parser, Subcommand};
 use glam::Vec3;
-use pipecast::app::{self, RenderJob};
+use pipecast::app::{self, Method, RenderJob};
+use pipecast::render::pipe::{Grid, PipeSettings, DEFAULT_GRID, DEFAULT_MEMORY};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -84,6 +85,59 @@ struct RenderArgs {
     /// Measure the render's error against this EXR (same size) and report it.
     #[arg(long, value_name = "EXR")]
     reference: Option<PathBuf>,
+    /// Light transport algorithm: `path` (unbiased path tracing, the reference) or `pipe` (pipe casting).
+    #[arg(long, value_enum, default_value_t = MethodArg::Path)]
+    method: MethodArg,
+    /// Pipe casting: joint cells per axis of the scene's bounding cube, or `vertex` for one joint per path vertex [default: 256].
+    #[arg(long, value_name = "N|vertex", value_parser = parse_grid)]
+    grid: Option<Grid>,
+    /// Pipe casting: split joints by the normal's dominant axis and sign (`off`: the thesis's position-only cells) [default: on].
+    #[arg(long, value_name = "on|off", value_parser = parse_on_off)]
+    joint_normals: Option<bool>,
+    /// Pipe casting: resolve each pixel from its first vertex's own record and the joints beyond it (a final gather).
+    #[arg(long)]
+    gather: bool,
+    /// Pipe casting: device memory to stay within, in bytes (suffixes K, M, G) [default: 1G].
+    #[arg(long, value_name = "BYTES", value_parser = parse_bytes)]
+    memory: Option<u64>,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum MethodArg {
+    Path,
+    Pipe,
+}
+
+fn parse_grid(s: &str) -> Result<Grid, String> {
+    if s == "vertex" {
+        return Ok(Grid::PerVertex);
+    }
+    match s.parse::<u32>() {
+        Ok(n) if n > 0 => Ok(Grid::Cells(n)),
+        _ => Err(format!("'{s}': expected a number of cells per axis (at least 1) or `vertex`")),
+    }
+}
+
+fn parse_on_off(s: &str) -> Result<bool, String> {
+    match s {
+        "on" => Ok(true),
+        "off" => Ok(false),
+        _ => Err(format!("'{s}': expected on or off")),
+    }
+}
+
+fn parse_bytes(s: &str) -> Result<u64, String> {
+    let (digits, unit) = match s.trim().to_ascii_uppercase() {
+        t if t.ends_with('K') => (t[..t.len() - 1].to_string(), 1u64 << 10),
+        t if t.ends_with('M') => (t[..t.len() - 1].to_string(), 1 << 20),
+        t if t.ends_with('G') => (t[..t.len() - 1].to_string(), 1 << 30),
+        t => (t, 1),
+    };
+    digits
+        .parse::<u64>()
+        .ok()
+        .and_then(|v| v.checked_mul(unit))
+        .ok_or_else(|| format!("'{s}': expected a number of bytes, optionally with K, M or G"))
 }
 
 fn parse_rgb(s: &str) -> Result<Vec3, String> {
@@ -126,7 +180,29 @@ impl RenderArgs {
 }
 
 fn render(a: RenderArgs) -> anyhow::Result<()> {
+    let method = match a.method {
+        MethodArg::Pipe => Method::Pipe(PipeSettings {
+            grid: a.grid.unwrap_or(Grid::Cells(DEFAULT_GRID)),
+            joint_normals: a.joint_normals.unwrap_or(true),
+            gather: a.gather,
+            memory: a.memory.unwrap_or(DEFAULT_MEMORY),
+            initial_slots: None,
+        }),
+        MethodArg::Path => {
+            let pipe_only = [
+                ("--grid", a.grid.is_some()),
+                ("--joint-normals", a.joint_normals.is_some()),
+                ("--gather", a.gather),
+                ("--memory", a.memory.is_some()),
+            ];
+            if let Some((flag, _)) = pipe_only.iter().find(|(_, given)| *given) {
+                anyhow::bail!("{flag} applies to pipe casting only: add --method pipe");
+            }
+            Method::Path
+        }
+    };
     let job = RenderJob {
+        method,
         scene: a.scene,
         camera: a.camera,
         spp: a.spp,

@@ -7,17 +7,6 @@ use glam::Vec3;
 use pipecast::image::Image;
 use pipecast::scene::{Material, Scene};
 
-/// Per-channel image mean and the largest relative deviation of a pixel.
-fn check_uniform(img: &Image, expect: f64, mean_tol: f64, pixel_tol: f64, what: &str) {
-    let m = img.mean();
-    for (c, mc) in m.iter().enumerate() {
-        assert!((mc - expect).abs() <= mean_tol * expect, "{what}: channel {c} mean {mc} vs exact {expect}");
-    }
-    let worst =
-        img.pixels.iter().flat_map(|p| p.iter()).map(|&v| (v as f64 - expect).abs() / expect).fold(0.0, f64::max);
-    assert!(worst <= pixel_tol, "{what}: a pixel is {worst:.4} off (relative) the exact {expect}");
-}
-
 #[test]
 fn closed_furnace_matches_the_geometric_series() {
     for (albedo, depth) in [(0.5f32, 1u32), (0.5, 2), (0.5, 8), (0.8, 5), (0.0, 4)] {

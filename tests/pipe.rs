@@ -45,3 +45,88 @@ fn one_joint_per_vertex_reproduces_the_path_tracer() {
         );
     }
 }
+
+#[test]
+fn closed_furnace_is_exact_at_any_grid() {
+    // Uniform radiance has no spatial bias: every joint sees the same value.
+    let scene = furnace(1.0, 0.6);
+    for (grid, normals, gather, depth) in
+        [(1, true, false, 6), (1, false, false, 6), (4, true, true, 6), (64, true, false, 3), (256, true, false, 8)]
+    {
+        let p = PipeSettings { grid: Grid::Cells(grid), joint_normals: normals, gather, ..PipeSettings::default() };
+        let (img, stats) = render_pipe(&scene, &settings(16, 32, depth), &p);
+        let what = format!("grid {grid}, normals {normals}, gather {gather}, depth {depth}");
+        check_uniform(&img, furnace_value(1.0, 0.6, depth), 0.005, 0.06, &what);
+        let ps = stats.pipe.unwrap();
+        assert_eq!(stats.nonfinite, 0, "{what}");
+        assert!(ps.joints >= 1 && ps.records > 0, "{what}");
+    }
+}
+
+#[test]
+fn the_hash_finds_every_distinct_cell_exactly_once_under_contention() {
+    let gpu = gpu();
+    // Few cells, each inserted by thousands of threads at once; then many
+    // cells, each twice; then a table filled to the last slot.
+    let few: Vec<u32> = (0..200_000u32).map(|i| 1 + (i * 7919) % 13).collect();
+    let many: Vec<u32> = (0..300_000u32).map(|i| 1 + (i / 2).wrapping_mul(2_654_435_761) % 100_000_000).collect();
+    let full: Vec<u32> = (1..=1024u32).map(|i| i * 977).collect();
+    for (keys, slots) in [(&few, 64u32), (&many, 1 << 19), (&full, 1024)] {
+        let ins = pipecast::render::pipe::insert_keys(&gpu, keys, slots).unwrap();
+        let distinct: std::collections::HashSet<u32> = keys.iter().copied().collect();
+        let stored: Vec<u32> = ins.table.iter().copied().filter(|&k| k != 0).collect();
+        let stored_set: std::collections::HashSet<u32> = stored.iter().copied().collect();
+        assert_eq!(ins.full, 0);
+        assert_eq!(stored.len(), distinct.len(), "each distinct key stored once");
+        assert_eq!(stored_set, distinct);
+        assert_eq!(ins.inserted as usize, distinct.len());
+        for (k, s) in keys.iter().zip(&ins.slots) {
+            assert_eq!(ins.table[*s as usize], *k, "a key's slot holds that key");
+        }
+    }
+    // One key more than the table holds: exactly that one finds no slot.
+    let mut over = full.clone();
+    over.push(5);
+    let ins = pipecast::render::pipe::insert_keys(&gpu, &over, 1024).unwrap();
+    assert_eq!(ins.full, 1);
+    assert_eq!(ins.slots.iter().filter(|&&s| s == pipecast::render::pipe::NO_SLOT).count(), 1);
+    assert_clean(&gpu);
+}
+
+#[test]
+fn a_tiny_table_grows_and_the_image_stays_the_same() {
+    // A joint's sums run over its records in record order, whatever its
+    // slot: so a table that starts at 16 slots and grows (retracing the
+    // batches that filled it) gives the same image, bit for bit.
+    let scene = cornell();
+    let s = settings(24, 4, 5);
+    let (big, big_stats) = render_pipe(&scene, &s, &PipeSettings::default());
+    let small = PipeSettings { initial_slots: Some(16), ..PipeSettings::default() };
+    let (grown, stats) = render_pipe(&scene, &s, &small);
+    let ps = stats.pipe.unwrap();
+    assert!(ps.growths >= 3 && ps.retraced >= 1, "growths {}, retraced {}", ps.growths, ps.retraced);
+    assert!(ps.load_factor() <= 0.5);
+    assert_eq!(ps.joints, big_stats.pipe.unwrap().joints);
+    assert_eq!(big.pixels, grown.pixels);
+}
+
+#[test]
+fn same_seed_same_image_bit_for_bit_and_batches_agree() {
+    let scene = cornell();
+    let mut s = settings(32, 8, 6);
+    let p = PipeSettings::default();
+    let (a, _) = render_pipe(&scene, &s, &p);
+    let (b, _) = render_pipe(&scene, &s, &p);
+    assert_eq!(a.pixels, b.pixels);
+    // One sample per batch: joints persist across the 8 batches, the early
+    // ones evaluated against fewer records, so the image differs a little.
+    s.batch = Some(1);
+    let (c, stats) = render_pipe(&scene, &s, &p);
+    assert_eq!(stats.pipe.unwrap().batches, 8);
+    let (ma, mc) = (a.mean(), c.mean());
+    for ch in 0..3 {
+        assert!((ma[ch] - mc[ch]).abs() < 0.02 * ma[ch], "channel {ch}: {} vs {}", ma[ch], mc[ch]);
+    }
+    let rel = pipecast::image::Errors::between(&c, &a).unwrap().rel_mse;
+    assert!(rel < 0.05, "batched vs whole relative MSE {rel}");
+}

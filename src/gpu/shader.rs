@@ -61,7 +61,7 @@ impl KernelSource {
         match self {
             KernelSource::RadixSort => 6,
             KernelSource::PipeSweep => 3,
-            KernelSource::PipeHash => 2,
+            KernelSource::PipeHash => 3,
             _ => 0,
         }
     }

@@ -122,6 +122,7 @@ pub struct PipeStats {
     /// Batches traced again after the table filled, and table growths.
     pub retraced: u32,
     pub growths: u32,
+    pub dispatches: u32,
     /// GPU seconds per pass.
     pub trace_seconds: f64,
     pub sort_seconds: f64,
@@ -173,6 +174,7 @@ struct SweepParams {
     levels: u32,
     gather: u32,
     vertex_slots: u32,
+    partial_is_known: u32,
 }
 
 /// `HashParams` of pipe_hash.wgsl.
@@ -202,6 +204,8 @@ const MAX_PROBE: u32 = 4096;
 /// The table grows when joints fill more than this share of it.
 const MAX_LOAD: f64 = 0.5;
 const SMALLEST_TABLE: u64 = 1 << 12;
+/// Fewest paths a batch may hold before the budget counts as too small.
+const MIN_BATCH_PATHS: u64 = 64;
 
 /// The kernels, one per `STEP` of each multi-step source.
 struct Kernels {
@@ -225,8 +229,8 @@ impl Kernels {
         Ok(Kernels {
             trace: gpu.kernel("pipe_trace", &spirv, 14, std::mem::size_of::<Params>() as u32)?,
             sort: steps(KernelSource::RadixSort, "radix_sort", 7, std::mem::size_of::<SortParams>())?,
-            sweep: steps(KernelSource::PipeSweep, "pipe_sweep", 11, std::mem::size_of::<SweepParams>())?,
-            hash: steps(KernelSource::PipeHash, "pipe_hash", 6, std::mem::size_of::<HashParams>())?,
+            sweep: steps(KernelSource::PipeSweep, "pipe_sweep", 12, std::mem::size_of::<SweepParams>())?,
+            hash: steps(KernelSource::PipeHash, "pipe_hash", 8, std::mem::size_of::<HashParams>())?,
         })
     }
 }
@@ -239,6 +243,8 @@ struct Joints {
     table: Buffer,
     d: Buffer,
     s: Vec<Buffer>,
+    /// Per level d >= 1, the sum of the paths represented beyond each joint.
+    p: Vec<Buffer>,
     l: [Buffer; 2],
     ranges: Buffer,
 }
@@ -246,7 +252,7 @@ struct Joints {
 impl Joints {
     /// Device bytes per slot for `levels` levels.
     fn bytes_per_slot(levels: u32) -> u64 {
-        4 + 16 + 16 * levels.saturating_sub(1) as u64 + 32 + 8
+        4 + 16 + 20 * levels.saturating_sub(1) as u64 + 32 + 8
     }
 
     fn new(gpu: &Gpu, slots: u64, levels: u32) -> Result<Joints> {
@@ -256,6 +262,7 @@ impl Joints {
             table: gpu.buffer(slots * 4, "the joint table")?,
             d: vec4s("the joints' sums")?,
             s: (1..levels).map(|_| vec4s("the joints' per-level sums")).collect::<Result<_>>()?,
+            p: (1..levels).map(|_| gpu.buffer(slots * 4, "the joints' path counts")).collect::<Result<_>>()?,
             l: [vec4s("the joint values")?, vec4s("the joint values")?],
             ranges: gpu.buffer(slots * 8, "the joints' record ranges")?,
         })
@@ -269,27 +276,69 @@ impl Joints {
         let status = gpu.readback_buffer(STATUS_WORDS * 4, "the pipe-casting counters")?;
         let params = HashParams { count: self.slots as u32, mask: (slots - 1) as u32, max_probe: MAX_PROBE };
         let push = bytemuck::bytes_of(&params);
-        let mut seconds = gpu.dispatch(
-            &kernels.hash[0],
-            &[&self.table, &next.table, &map, &status, &self.d, &next.d],
-            push,
-            self.slots as u32,
-        )?;
+        let n = self.slots as u32;
+        let u = &self.ranges;
+        let mut seconds =
+            gpu.dispatch(&kernels.hash[0], &[&self.table, &next.table, &map, &status, u, u, u, u], push, n)?;
         if gpu.download_as::<u32>(&status)?[STATUS_TABLE_FULL] > 0 {
             bail!("internal error: a joint table of {slots} slots could not take {} slots' keys", self.slots);
         }
-        let pairs = std::iter::once((&self.d, &next.d)).chain(self.s.iter().zip(&next.s));
-        for (from, to) in pairs {
-            seconds += gpu.dispatch(
-                &kernels.hash[1],
-                &[&self.table, &next.table, &map, &status, from, to],
-                push,
-                self.slots as u32,
-            )?;
+        let vec4s = std::iter::once((&self.d, &next.d)).chain(self.s.iter().zip(&next.s));
+        for (from, to) in vec4s {
+            let bindings = [&self.table, &next.table, &map, &status, from, to, u, &next.ranges];
+            seconds += gpu.dispatch(&kernels.hash[1], &bindings, push, n)?;
+        }
+        for (from, to) in self.p.iter().zip(&next.p) {
+            let bindings = [&self.table, &next.table, &map, &status, u, &next.ranges, from, to];
+            seconds += gpu.dispatch(&kernels.hash[2], &bindings, push, n)?;
         }
         std::mem::swap(self, &mut next);
         Ok(seconds)
     }
+}
+
+/// What inserting a list of keys into an empty table left (`insert_keys`).
+pub struct Insertion {
+    /// The slot of each key (`NO_SLOT` for key 0 or a full table).
+    pub slots: Vec<u32>,
+    /// The table afterwards (0 = empty).
+    pub table: Vec<u32>,
+    /// Keys that found no slot, distinct keys inserted, longest probe.
+    pub full: u32,
+    pub inserted: u32,
+    pub longest_probe: u32,
+}
+
+/// A slot index that is no slot (lib/hash.wgsl).
+pub const NO_SLOT: u32 = u32::MAX;
+
+/// Inserts `keys` (0 = none) into an empty joint table of `slots` slots (a
+/// power of two) with the renderer's hash kernel, all keys at once: the
+/// tests' view of the table under contention.
+pub fn insert_keys(gpu: &Gpu, keys: &[u32], slots: u32) -> Result<Insertion> {
+    if !slots.is_power_of_two() {
+        bail!("a joint table has a power-of-two size, not {slots}");
+    }
+    let spirv = compile(KernelSource::PipeHash, &[("STEP", 0.0)])?;
+    let kernel = gpu.kernel("pipe_hash insert", &spirv, 8, std::mem::size_of::<HashParams>() as u32)?;
+    let input = gpu.buffer_with(keys, "the keys")?;
+    let table = gpu.buffer(slots as u64 * 4, "the joint table")?;
+    let out = gpu.readback_buffer(keys.len() as u64 * 4, "the slots")?;
+    let status = gpu.readback_buffer(STATUS_WORDS * 4, "the pipe-casting counters")?;
+    let unused = gpu.buffer(16, "an unused binding")?;
+    let params = HashParams { count: keys.len() as u32, mask: slots - 1, max_probe: MAX_PROBE.min(slots) };
+    let u = &unused;
+    gpu.dispatch(&kernel, &[&input, &table, &out, &status, u, u, u, u], bytemuck::bytes_of(&params), params.count)?;
+    let s: Vec<u32> = gpu.download_as(&status)?;
+    let mut slots_out: Vec<u32> = gpu.download_as(&out)?;
+    slots_out.truncate(keys.len());
+    Ok(Insertion {
+        slots: slots_out,
+        table: gpu.download_as(&table)?,
+        full: s[STATUS_TABLE_FULL],
+        inserted: s[STATUS_JOINTS],
+        longest_probe: s[STATUS_LONGEST_PROBE],
+    })
 }
 
 /// The buffers of one batch of paths.
@@ -352,147 +401,147 @@ pub fn render(
     let total_paths = pixels * settings.spp as u64;
     // Levels 0 ..= depth - 2; records at the vertices of segments 1 .. depth - 1.
     let levels = settings.depth - 1;
-    let slots_per_path = levels.max(1);
+    let vertex_slots = levels.max(1);
     let per_vertex = pipe.grid == Grid::PerVertex;
-    if per_vertex && total_paths.saturating_mul(slots_per_path as u64 + 1) >= u32::MAX as u64 {
+    let vertices = total_paths * (vertex_slots as u64 + 1);
+    if per_vertex && vertices >= u32::MAX as u64 {
         bail!("--grid vertex numbers every path vertex with a 32-bit key: lower --spp, --depth or the image size");
     }
-    // The cube around the bounds, so cells are cubes.
+    // The cube around the bounds, so that cells are cubes.
     let (lo, hi) = scene.bounds;
     let extent = (hi - lo).max_element().max(scene.scene_eps * 1e3);
     let grid_n = match pipe.grid {
         Grid::Cells(g) => g,
         Grid::PerVertex => 1,
     };
-    let cell = extent as f64 / grid_n as f64;
-    let vertices = total_paths * (slots_per_path as u64 + 1);
+    let mut graph = GraphParams {
+        grid_lo: [lo.x, lo.y, lo.z, 0.0],
+        grid_scale: (grid_n as f64 / extent as f64) as f32,
+        grid_n,
+        normal_buckets: pipe.normal_buckets(),
+        per_vertex: per_vertex as u32,
+        table_mask: 0,
+        max_probe: 0,
+        vertex_slots,
+        invalid_key: 0,
+    };
     let estimate = if per_vertex {
         vertices
     } else {
-        // Cells a surface crosses: about 1.5 per cell area, plus its edges.
-        let cells = 1.5 * scene.area / (cell * cell) + 0.5 * scene.perimeter / cell + 64.0;
+        // Cells that the surfaces cross: one per cell area, plus their edges.
+        let cell = extent as f64 / grid_n as f64;
+        let cells = scene.area / (cell * cell) + 0.5 * scene.perimeter / cell + 64.0;
         (cells as u64).min(vertices)
     };
     let table_limit = gpu.info.max_storage_buffer_range / 16;
-    let mut slots = match pipe.initial_slots {
+    let slots = match pipe.initial_slots {
         Some(s) => (s.max(1) as u64).next_power_of_two(),
         None => ((estimate as f64 / MAX_LOAD) as u64).next_power_of_two().clamp(SMALLEST_TABLE, table_limit),
     };
-    if slots > table_limit {
-        bail!("a joint table of {slots} slots is more than one binding of this device holds ({table_limit})");
-    }
-    // Leave room for the table to grow once (old and new side by side).
-    let joint_bytes = |slots: u64| Joints::bytes_per_slot(levels) * slots;
-    let reserved = scene_bytes + 3 * joint_bytes(slots);
-    let per_path = BatchBuffers::bytes_per_path(slots_per_path);
-    let binding = gpu.info.max_storage_buffer_range;
-    let paths_cap = (binding / (32 * slots_per_path as u64)).min(binding / 32).min(1 << 22);
-    if pipe.memory < reserved + 64 * per_path {
-        bail!(
-            "--memory {} MiB is too small: the scene and a joint table of {slots} slots take {} MiB; lower --grid or raise --memory",
-            pipe.memory >> 20,
-            reserved >> 20
-        );
-    }
-    let batch_paths = ((pipe.memory - reserved) / per_path).min(paths_cap).min(total_paths);
-    let (tile, samples) = if batch_paths >= pixels {
-        let s = settings.batch.unwrap_or((batch_paths / pixels) as u32).clamp(1, settings.spp);
-        (pixels as u32, s.min((batch_paths / pixels) as u32))
-    } else {
-        (batch_paths as u32, 1)
+    let budget = Budget {
+        memory: pipe.memory,
+        fixed: scene_bytes,
+        per_slot: Joints::bytes_per_slot(levels),
+        per_path: BatchBuffers::bytes_per_path(vertex_slots),
+        paths_cap: (gpu.info.max_storage_buffer_range / (32 * vertex_slots as u64)).min(1 << 22),
+        table_limit,
     };
-    let paths_per_batch = tile as u64 * samples as u64;
-    let batch = BatchBuffers::new(gpu, paths_per_batch, slots_per_path)?;
+    let mut batch_paths = budget.batch_paths(slots)?;
+    let mut batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots)?);
     let mut joints = Joints::new(gpu, slots, levels)?;
     let mut params = Params::new(scene, camera, settings);
     let mut sum = Accumulator::new(pixels)?;
-    let mut stats = RenderStats {
-        tile_pixels: tile,
-        samples_per_dispatch: samples,
-        compile_seconds: start.elapsed().as_secs_f64(),
-        ..RenderStats::default()
-    };
-    let mut ps = PipeStats { paths_per_batch: paths_per_batch as u32, ..PipeStats::default() };
-    let mut done = 0u32;
-    while done < settings.spp {
-        let count = samples.min(settings.spp - done);
-        let mut offset = 0u64;
-        while offset < pixels {
-            let n = (pixels - offset).min(tile as u64) as u32;
-            params.pixel_offset = offset as u32;
-            params.pixel_count = n;
-            params.sample_start = done;
-            params.sample_count = count;
-            let paths = n * count;
-            let records = paths as u64 * slots_per_path as u64;
-            // Trace; a full table grows and the batch is traced again.
-            let status = loop {
-                let graph = GraphParams {
-                    grid_lo: [lo.x, lo.y, lo.z, 0.0],
-                    grid_scale: (grid_n as f64 / extent as f64) as f32,
-                    grid_n,
-                    normal_buckets: pipe.normal_buckets(),
-                    per_vertex: per_vertex as u32,
-                    table_mask: (joints.slots - 1) as u32,
-                    max_probe: MAX_PROBE.min(joints.slots as u32),
-                    vertex_slots: slots_per_path,
-                    invalid_key: joints.slots as u32,
-                };
-                gpu.upload(&batch.graph, bytemuck::bytes_of(&graph))?;
-                gpu.zero(&batch.status)?;
-                let [b0, b1, b2, b3, b4, b5, b6, b7] = &scene.buffers;
-                let bindings = [
-                    b0,
-                    b1,
-                    b2,
-                    b3,
-                    b4,
-                    b5,
-                    b6,
-                    b7,
-                    &batch.pixel_records,
-                    &batch.vertex_records,
-                    &batch.keys[0],
-                    &joints.table,
-                    &batch.status,
-                    &batch.graph,
-                ];
-                ps.trace_seconds += gpu.dispatch(&kernels.trace, &bindings, bytemuck::bytes_of(&params), paths)?;
-                stats.dispatches += 1;
-                let status: Vec<u32> = gpu.download_as(&batch.status)?;
-                if status[STATUS_TABLE_FULL] == 0 {
-                    break status;
-                }
-                ps.retraced += 1;
-                ps.joints += status[STATUS_JOINTS] as u64;
-                slots =
-                    grown(slots, ps.joints, table_limit, pipe, scene_bytes + per_path * paths_per_batch, &joint_bytes)?;
-                ps.sort_seconds += joints.grow(gpu, &kernels, slots, levels)?;
-                ps.growths += 1;
-            };
-            ps.joints += status[STATUS_JOINTS] as u64;
+    let mut stats = RenderStats { compile_seconds: start.elapsed().as_secs_f64(), ..RenderStats::default() };
+    let mut ps = PipeStats::default();
+    // Paths in sample-major order: path g is pixel g % pixels of sample g / pixels.
+    let mut next = 0u64;
+    while next < total_paths {
+        let (pixel, sample) = (next % pixels, (next / pixels) as u32);
+        let (n, count) = if pixel == 0 && batch_paths >= pixels {
+            let rows = (batch_paths / pixels) as u32;
+            (pixels as u32, settings.batch.unwrap_or(rows).min(rows).min(settings.spp - sample))
+        } else {
+            ((pixels - pixel).min(batch_paths) as u32, 1)
+        };
+        if ps.batches == 0 {
+            (stats.tile_pixels, stats.samples_per_dispatch) = (n, count);
+            ps.paths_per_batch = n * count;
+        }
+        params.pixel_offset = pixel as u32;
+        params.pixel_count = n;
+        params.sample_start = sample;
+        params.sample_count = count;
+        let paths = n * count;
+        let b = batch.as_ref().expect("batch buffers between growths");
+        graph.table_mask = (joints.slots - 1) as u32;
+        graph.max_probe = MAX_PROBE.min(joints.slots as u32);
+        graph.invalid_key = joints.slots as u32;
+        gpu.upload(&b.graph, bytemuck::bytes_of(&graph))?;
+        gpu.zero(&b.status)?;
+        let [b0, b1, b2, b3, b4, b5, b6, b7] = &scene.buffers;
+        let bindings = [
+            b0,
+            b1,
+            b2,
+            b3,
+            b4,
+            b5,
+            b6,
+            b7,
+            &b.pixel_records,
+            &b.vertex_records,
+            &b.keys[0],
+            &joints.table,
+            &b.status,
+            &b.graph,
+        ];
+        ps.trace_seconds += gpu.dispatch(&kernels.trace, &bindings, bytemuck::bytes_of(&params), paths)?;
+        ps.dispatches += 1;
+        let status: Vec<u32> = gpu.download_as(&b.status)?;
+        ps.joints += status[STATUS_JOINTS] as u64;
+        ps.longest_probe = ps.longest_probe.max(status[STATUS_LONGEST_PROBE]);
+        let full = status[STATUS_TABLE_FULL] > 0;
+        if !full {
             ps.records += status[STATUS_RECORDS] as u64;
             ps.edges += status[STATUS_EDGES] as u64;
-            ps.longest_probe = ps.longest_probe.max(status[STATUS_LONGEST_PROBE]);
-            let sorted = sort_records(gpu, &kernels, &batch, &joints, records, &mut ps)?;
-            sweep(gpu, &kernels, &batch, &mut joints, sorted, levels, paths, pipe.gather, slots_per_path, &mut ps)?;
-            stats.dispatches += 1;
-            sum.add(&gpu.download_as(&batch.film)?, offset, n, count, &mut stats)?;
-            let represented: Vec<f32> = gpu.download_as(&batch.represented)?;
+            let records = paths as u64 * vertex_slots as u64;
+            let sorted = sort_records(gpu, &kernels, b, &joints, records, &mut ps)?;
+            sweep(
+                gpu,
+                &kernels,
+                b,
+                &mut joints,
+                sorted,
+                levels,
+                paths,
+                pipe.gather,
+                vertex_slots,
+                per_vertex,
+                &mut ps,
+            )?;
+            sum.add(&gpu.download_as(&b.film)?, pixel, n, count, &mut stats)?;
+            let represented: Vec<f32> = gpu.download_as(&b.represented)?;
             ps.paths += represented[..paths as usize].iter().map(|&p| p as f64).sum::<f64>();
             ps.batches += 1;
-            if ps.joints as f64 > MAX_LOAD * slots as f64 {
-                slots =
-                    grown(slots, ps.joints, table_limit, pipe, scene_bytes + per_path * paths_per_batch, &joint_bytes)?;
-                ps.sort_seconds += joints.grow(gpu, &kernels, slots, levels)?;
-                ps.growths += 1;
+            next += paths as u64;
+            if next.is_multiple_of(pixels) {
+                progress((next / pixels) as u32, stats.rays);
             }
-            offset += n as u64;
+        } else {
+            ps.retraced += 1;
         }
-        done += count;
-        progress(done, stats.rays);
+        if full || ps.joints as f64 > MAX_LOAD * joints.slots as f64 {
+            // Grow with the batch buffers dropped, then size them to what is left.
+            let slots = budget.grown(joints.slots, ps.joints)?;
+            drop(batch.take());
+            ps.sort_seconds += joints.grow(gpu, &kernels, slots, levels)?;
+            ps.growths += 1;
+            batch_paths = budget.batch_paths(slots)?;
+            batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots)?);
+        }
     }
-    ps.table_slots = slots;
+    ps.table_slots = joints.slots;
+    stats.dispatches = ps.dispatches;
     stats.gpu_seconds = ps.trace_seconds + ps.sort_seconds + ps.sweep_seconds + ps.resolve_seconds;
     stats.seconds = start.elapsed().as_secs_f64();
     stats.peak_memory = gpu.peak_memory();
@@ -500,34 +549,63 @@ pub fn render(
     Ok((sum.image(settings.width, settings.height, settings.spp), stats))
 }
 
-/// The next table size for `joints` joints, within the binding limit and the
-/// memory budget.
-fn grown(
-    slots: u64,
-    joints: u64,
-    limit: u64,
-    pipe: &PipeSettings,
-    other_bytes: u64,
-    joint_bytes: &dyn Fn(u64) -> u64,
-) -> Result<u64> {
-    let mut next = slots * 2;
-    while (joints as f64) > MAX_LOAD * next as f64 {
-        next *= 2;
+/// How the memory budget splits between the joints and a batch of paths.
+struct Budget {
+    memory: u64,
+    /// The scene's buffers.
+    fixed: u64,
+    per_slot: u64,
+    per_path: u64,
+    /// Most paths a batch's arrays fit in one binding each.
+    paths_cap: u64,
+    table_limit: u64,
+}
+
+impl Budget {
+    /// Paths per batch beside a table of `slots` slots.
+    fn batch_paths(&self, slots: u64) -> Result<u64> {
+        if slots > self.table_limit {
+            bail!(
+                "a joint table of {slots} slots is more than one binding of this device holds ({})",
+                self.table_limit
+            );
+        }
+        let taken = self.fixed + self.per_slot * slots;
+        let paths = self.memory.saturating_sub(taken) / self.per_path;
+        if paths < MIN_BATCH_PATHS {
+            bail!(
+                "--memory {} MiB is too small: the scene and a table of {slots} joint slots take {} MiB; lower --grid or raise --memory",
+                self.memory >> 20,
+                taken >> 20
+            );
+        }
+        Ok(paths.min(self.paths_cap))
     }
-    if next > limit {
-        bail!(
-            "pipe casting needs more than {limit} joint slots (one binding of this device) for {joints}+ joints; lower --grid"
-        );
+
+    /// The table size after `slots` for `joints` joints: doubled until under
+    /// the load limit, within one binding and (old and new side by side
+    /// while rehashing) within the budget.
+    fn grown(&self, slots: u64, joints: u64) -> Result<u64> {
+        let mut next = slots * 2;
+        while joints as f64 > MAX_LOAD * next as f64 {
+            next *= 2;
+        }
+        if next > self.table_limit {
+            bail!(
+                "pipe casting needs more than {} joint slots (one binding of this device) for {joints}+ joints; lower --grid",
+                self.table_limit
+            );
+        }
+        let need = self.fixed + self.per_slot * (slots + next);
+        if need + MIN_BATCH_PATHS * self.per_path > self.memory {
+            bail!(
+                "pipe casting needs {} MiB for {joints}+ joints, more than --memory {} MiB; lower --grid or raise --memory",
+                need >> 20,
+                self.memory >> 20
+            );
+        }
+        Ok(next)
     }
-    let need = other_bytes + joint_bytes(slots) + joint_bytes(next);
-    if need > pipe.memory {
-        bail!(
-            "pipe casting needs {} MiB for {joints}+ joints, more than --memory {} MiB; lower --grid or raise --memory",
-            need >> 20,
-            pipe.memory >> 20
-        );
-    }
-    Ok(next)
 }
 
 /// Sorts the batch's records by joint (stably) and marks each joint's run.
@@ -558,6 +636,7 @@ fn sort_records(
         let bindings = [&b.keys[from], &b.vals[from], &b.keys[to], &b.vals[to], &b.hist, &b.partials, &joints.ranges];
         for (step, invocations) in [(0, chunks), (1, chunks), (2, 1), (3, chunks), (4, chunks)] {
             ps.sort_seconds += gpu.dispatch(&k.sort[step], &bindings, bytemuck::bytes_of(&p), invocations)?;
+            ps.dispatches += 1;
         }
     }
     let sorted = (passes % 2) as usize;
@@ -572,6 +651,7 @@ fn sort_records(
         &joints.ranges,
     ];
     ps.sort_seconds += gpu.dispatch(&k.sort[5], &bindings, bytemuck::bytes_of(&p), records as u32)?;
+    ps.dispatches += 1;
     Ok(sorted)
 }
 
@@ -588,6 +668,7 @@ fn sweep(
     paths: u32,
     gather: bool,
     vertex_slots: u32,
+    per_vertex: bool,
     ps: &mut PipeStats,
 ) -> Result<()> {
     let mut p = SweepParams {
@@ -596,6 +677,7 @@ fn sweep(
         levels,
         gather: gather as u32,
         vertex_slots,
+        partial_is_known: per_vertex as u32,
         ..SweepParams::default()
     };
     let order = &b.vals[sorted];
@@ -603,7 +685,10 @@ fn sweep(
     let mut longest = None;
     for level in 0..levels.max(1) {
         let (prev, cur) = (&joints.l[(level as usize + 1) % 2], &joints.l[level as usize % 2]);
-        let s = if level == 0 { &b.unused } else { &joints.s[level as usize - 1] };
+        let (s, paths_beyond) = match level {
+            0 => (&b.unused, &b.unused),
+            d => (&joints.s[d as usize - 1], &joints.p[d as usize - 1]),
+        };
         let bindings = [
             &joints.ranges,
             order,
@@ -616,11 +701,13 @@ fn sweep(
             &b.film,
             &b.status,
             &b.represented,
+            paths_beyond,
         ];
         p.pass_start = 0;
         loop {
             let step = if level == 0 { 0 } else { 1 };
             ps.sweep_seconds += gpu.dispatch(&k.sweep[step], &bindings, bytemuck::bytes_of(&p), p.count)?;
+            ps.dispatches += 1;
             let run = match longest {
                 Some(r) => r,
                 None => {
@@ -650,8 +737,10 @@ fn sweep(
         &b.film,
         &b.status,
         &b.represented,
+        &b.unused,
     ];
     p.count = paths;
     ps.resolve_seconds += gpu.dispatch(&k.sweep[2], &bindings, bytemuck::bytes_of(&p), paths)?;
+    ps.dispatches += 1;
     Ok(())
 }

@@ -188,3 +188,14 @@ pub fn triangle_gltf(positions: &[[f32; 3]], emission: [f32; 3]) -> (serde_json:
     });
     (json, bin)
 }
+
+/// Per-channel image mean and the largest relative deviation of a pixel.
+pub fn check_uniform(img: &Image, expect: f64, mean_tol: f64, pixel_tol: f64, what: &str) {
+    let m = img.mean();
+    for (c, mc) in m.iter().enumerate() {
+        assert!((mc - expect).abs() <= mean_tol * expect, "{what}: channel {c} mean {mc} vs exact {expect}");
+    }
+    let worst =
+        img.pixels.iter().flat_map(|p| p.iter()).map(|&v| (v as f64 - expect).abs() / expect).fold(0.0, f64::max);
+    assert!(worst <= pixel_tol, "{what}: a pixel is {worst:.4} off (relative) the exact {expect}");
+}

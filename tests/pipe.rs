@@ -130,3 +130,32 @@ fn same_seed_same_image_bit_for_bit_and_batches_agree() {
     let rel = pipecast::image::Errors::between(&c, &a).unwrap().rel_mse;
     assert!(rel < 0.05, "batched vs whole relative MSE {rel}");
 }
+
+#[test]
+fn error_shrinks_as_the_grid_refines_and_beats_path_tracing_at_equal_spp() {
+    // Against Mitsuba 3's converged Cornell box (tests/data, 64x64): at 64
+    // spp, coarse grids are dominated by the bias of their cells, which
+    // falls as they refine; at the default grid, sharing joints leaves less
+    // error than path tracing the same samples.
+    let scene = cornell();
+    let reference = pipecast::image::read_exr(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/cornell-box-mitsuba-64.exr"),
+    )
+    .unwrap();
+    let mut s = settings(64, 64, 8);
+    s.seed = 3;
+    let error = |img: &pipecast::image::Image| pipecast::image::Errors::between(img, &reference).unwrap().rel_mse;
+    let (path, _) = render(&scene, &s);
+    let path_error = error(&path);
+    let mut previous = f64::INFINITY;
+    for grid in [4, 8, 16] {
+        let p = PipeSettings { grid: Grid::Cells(grid), ..PipeSettings::default() };
+        let e = error(&render_pipe(&scene, &s, &p).0);
+        eprintln!("grid {grid}: relative MSE {e:.3e} (path tracing {path_error:.3e})");
+        assert!(e < 0.7 * previous, "grid {grid}: relative MSE {e:.3e} after {previous:.3e} at the coarser grid");
+        previous = e;
+    }
+    let e = error(&render_pipe(&scene, &s, &PipeSettings::default()).0);
+    eprintln!("default grid: relative MSE {e:.3e}");
+    assert!(e < 0.8 * path_error, "pipe casting {e:.3e} vs path tracing {path_error:.3e} at 64 spp");
+}

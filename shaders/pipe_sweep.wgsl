@@ -1,55 +1,61 @@
 // Pipe casting, pass 2: the depth-ordered sweeps of Algorithm 9, without
-// recursion, one dispatch per level, every joint's value cached per level
+// recursion, one level at a time, every joint's value cached per level
 // (docs/pipe-casting.md). With N_j the records of joint j over every batch
 // so far and r its records:
 //   L_0(j) = (1/N_j) sum_r D_r
-//   L_d(j) = (1/N_j) sum_r [D_r + T_r L_(d-1)(dest_r)]
-// ACCUMULATE adds this batch's records to the persistent sum of D and N_j
-// and writes L_0; SWEEP at level d adds this batch's T_r L_(d-1)(dest_r) to
-// the persistent sum S_d(j) (past batches' terms were evaluated with the
-// values of their own batch) and writes L_d, the edge term averaged over
-// the records whose destination has an estimate (see SWEEP); RESOLVE turns each path's pixel
-// record into a film sample, as the path tracer's film.
-// A joint's records are summed in sorted order (record order), in passes of
-// at most pass_len records (llvmpipe ends loops after 65535 iterations per
-// invocation), each pass adding to the persistent sums in order.
+//   L_d(j) = (1/N_j) sum_r D_r + (1/K_j) sum_(r known) T_r L_(d-1)(dest_r)
+// where the K_j "known" records are those whose edge ends the path or leads
+// to a joint with an estimate at level d - 1 (see TERMS).
+// Each level is two dispatches. TERMS: one invocation per chunk of CHUNK
+// sorted records (the same trip count on every lane, so SIMD lanes do not
+// wait on the joint with the most records) sums each run of one joint's
+// records inside its chunk, in record order, into `partials` at the run's
+// first position. FOLD: one invocation per joint adds its runs' partials, in
+// order, to the joint's persistent sums (the sum of D and N_j at level 0,
+// S_d at level d; past batches' terms were evaluated with the values of
+// their own batch) and writes L_d. RESOLVE turns each path's pixel record
+// into a film sample, as the path tracer's film. So a joint's sums are the
+// same, bit for bit, for the same seed.
 
 override STEP: u32 = 0u;
-const STEP_ACCUMULATE: u32 = 0u;
-const STEP_SWEEP: u32 = 1u;
+const STEP_TERMS: u32 = 0u;
+const STEP_FOLD: u32 = 1u;
 const STEP_RESOLVE: u32 = 2u;
 
+const CHUNK: u32 = 32u;
 const NO_JOINT: u32 = 0xffffffffu;
 const FLAG_NONFINITE: u32 = 0x40000000u;
 const FLAG_FIRST_RECORD: u32 = 0x20000000u;
 const RAYS_AND_LOOP_FLAG: u32 = 0x80ffffffu;
 
 struct SweepParams {
-    // Table slots (ACCUMULATE, SWEEP) or paths (RESOLVE) to process.
+    // Chunks (TERMS), table slots (FOLD) or paths (RESOLVE) to process.
     count: u32,
-    // This pass covers records [start + pass_start, start + pass_start + pass_len) of each run.
+    // FOLD: this pass covers chunks [pass_start, pass_start + pass_len) of each run.
     pass_start: u32,
     pass_len: u32,
-    // RESOLVE: levels computed (light depth - 1); 1 = the first-vertex gather.
-    levels: u32,
+    // The level being computed; RESOLVE: levels computed (light depth - 1).
+    level: u32,
     gather: u32,
     vertex_slots: u32,
     // 1: a joint whose records all lead to joints without an estimate still
     // counts as known (one joint per vertex).
     partial_is_known: u32,
+    // Sorted records in this batch; keys at or above invalid_key are unused slots.
+    records: u32,
+    invalid_key: u32,
 }
 
 var<immediate> sw: SweepParams;
 
 @group(0) @binding(0) var<storage, read> ranges: array<vec2<u32>>;
-// Record indices in sorted order.
+// Record indices in sorted order, and their joints.
 @group(0) @binding(1) var<storage, read> order: array<u32>;
 @group(0) @binding(2) var<storage, read> vertex_records: array<vec4<u32>>;
 // Per joint: (sum of D, N_j as u32 bits), over every batch so far.
 @group(0) @binding(3) var<storage, read_write> joint_d: array<vec4<f32>>;
 // Per joint: S_d, the sum of T L_(d-1)(dest) over every batch so far, and
-// in w (u32 bits) how many of its records had an edge into a joint that had
-// no records yet (see SWEEP).
+// in w (u32 bits) how many of its records were not known.
 @group(0) @binding(4) var<storage, read_write> joint_s: array<vec4<f32>>;
 @group(0) @binding(5) var<storage, read> l_prev: array<vec4<f32>>;
 @group(0) @binding(6) var<storage, read_write> l_cur: array<vec4<f32>>;
@@ -58,10 +64,16 @@ var<immediate> sw: SweepParams;
 @group(0) @binding(9) var<storage, read_write> status: array<atomic<u32>>;
 // RESOLVE: per path, how many light paths its estimate averages over (the
 // thesis's paths represented by the graph; w of the joint values counts
-// them: P_0(j) = N_j, P_d(j) = N_j + sum_r P_(d-1)(dest_r)).
+// them: P_0(j) = N_j, P_d(j) = N_j + sum_r P_(d-1)(dest_r), 0 for a joint
+// without an estimate).
 @group(0) @binding(10) var<storage, read_write> represented: array<f32>;
 // Per joint: the sum of P_(d-1)(dest) over every batch so far.
 @group(0) @binding(11) var<storage, read_write> joint_p: array<f32>;
+@group(0) @binding(12) var<storage, read> sorted_joints: array<u32>;
+// Per sorted position that starts a run inside its chunk: the run's sum
+// (rgb, paths in w) and its records that were not known.
+@group(0) @binding(13) var<storage, read_write> partials: array<vec4<f32>>;
+@group(0) @binding(14) var<storage, read_write> partial_unknown: array<u32>;
 
 const STATUS_LONGEST_RUN: u32 = 2u;
 
@@ -73,14 +85,129 @@ fn joint_value(j: u32) -> vec4<f32> {
     return l_prev[j];
 }
 
-// This pass's records of the run `r`.
-fn pass_range(r: vec2<u32>) -> vec2<u32> {
-    let a = min(r.y, r.x + sw.pass_start);
-    return vec2<u32>(a, min(r.y, a + sw.pass_len));
-}
-
 fn mean(sum: vec3<f32>, n: u32) -> vec3<f32> {
     return select(vec3<f32>(0.0), sum / f32(n), n > 0u);
+}
+
+// TERMS for chunk `c`.
+fn terms(c: u32) {
+    let end = min(sw.records, (c + 1u) * CHUNK);
+    var run_start = c * CHUNK;
+    var sum = vec4<f32>(0.0);
+    var unknown = 0u;
+    for (var k = c * CHUNK; k < end; k++) {
+        let key = sorted_joints[k];
+        if key >= sw.invalid_key {
+            break;
+        }
+        let r = 2u * order[k];
+        if sw.level == 0u {
+            sum += vec4<f32>(bitcast<vec3<f32>>(vertex_records[r].xyz), 0.0);
+        } else {
+            // An edge into a joint with no estimate at level d - 1 (no
+            // records: a joint only ever reached past some path's depth
+            // budget; or only records whose own edges lead to such joints)
+            // says nothing of what lies beyond: it is left out of the edge
+            // term's mean instead of counting as darkness. Records without
+            // an edge (the path escaped, was absorbed or ended by roulette)
+            // count, with nothing beyond.
+            let dest = vertex_records[r].w;
+            let v = joint_value(dest);
+            if v.w > 0.0 {
+                sum += vec4<f32>(bitcast<vec3<f32>>(vertex_records[r + 1u].xyz) * v.xyz, v.w);
+            } else if dest != NO_JOINT {
+                unknown += 1u;
+            }
+        }
+        if k + 1u == end || sorted_joints[k + 1u] != key {
+            partials[run_start] = sum;
+            partial_unknown[run_start] = unknown;
+            run_start = k + 1u;
+            sum = vec4<f32>(0.0);
+            unknown = 0u;
+        }
+    }
+}
+
+// FOLD for joint `j`.
+fn fold(j: u32) {
+    let run = ranges[j];
+    if sw.pass_start == 0u && sw.level == 0u {
+        atomicMax(&status[STATUS_LONGEST_RUN], run.y - run.x);
+    }
+    var sum = vec4<f32>(0.0);
+    var unknown = 0u;
+    if run.y > run.x {
+        let first = run.x / CHUNK + sw.pass_start;
+        let last = min((run.y - 1u) / CHUNK + 1u, first + sw.pass_len);
+        for (var c = first; c < last; c++) {
+            let at = max(run.x, c * CHUNK);
+            sum += partials[at];
+            unknown += partial_unknown[at];
+        }
+    }
+    var jd = joint_d[j];
+    if sw.level == 0u {
+        let first_pass = sw.pass_start == 0u;
+        let n = bitcast<u32>(jd.w) + select(0u, run.y - run.x, first_pass);
+        jd = vec4<f32>(jd.xyz + sum.xyz, bitcast<f32>(n));
+        if run.y > run.x {
+            joint_d[j] = jd;
+        }
+        l_cur[j] = vec4<f32>(mean(jd.xyz, n), f32(n));
+        return;
+    }
+    var s = joint_s[j];
+    var joint_paths = joint_p[j];
+    if run.y > run.x {
+        s = vec4<f32>(s.xyz + sum.xyz, bitcast<f32>(bitcast<u32>(s.w) + unknown));
+        joint_s[j] = s;
+        joint_paths += sum.w;
+        joint_p[j] = joint_paths;
+    }
+    let n = bitcast<u32>(jd.w);
+    let known = n - bitcast<u32>(s.w);
+    // A joint left with no known record has no estimate at this level
+    // either (w = 0), unless one joint per vertex: then nothing is shared,
+    // and a joint whose one record ran out of depth keeps what it has, as
+    // the path tracer does.
+    let has_estimate = n > 0u && (known > 0u || sw.partial_is_known != 0u);
+    let value = mean(jd.xyz, n) + mean(s.xyz, known);
+    l_cur[j] = vec4<f32>(value, select(0.0, min(f32(n) + joint_paths, 3.0e38), has_estimate));
+}
+
+fn resolve(i: u32) {
+    let a = pixel_records[2u * i];
+    let b = pixel_records[2u * i + 1u];
+    let j1 = a.w;
+    var l = bitcast<vec3<f32>>(a.xyz);
+    let t0 = bitcast<vec3<f32>>(b.xyz);
+    var paths = 1.0;
+    if sw.gather != 0u {
+        // The first vertex's own record, then joints from x_2 on.
+        if (b.w & FLAG_FIRST_RECORD) != 0u {
+            let r = 2u * i * sw.vertex_slots;
+            let v = vertex_records[r];
+            var below = bitcast<vec3<f32>>(v.xyz);
+            if sw.level >= 2u {
+                let next = joint_value(v.w);
+                below += bitcast<vec3<f32>>(vertex_records[r + 1u].xyz) * next.xyz;
+                paths += next.w;
+            }
+            l += t0 * below;
+        }
+    } else if sw.level >= 1u && j1 != NO_JOINT {
+        let v = l_cur[j1];
+        l += t0 * v.xyz;
+        paths = max(v.w, 1.0);
+    }
+    represented[i] = paths;
+    var w = b.w & RAYS_AND_LOOP_FLAG;
+    if (b.w & FLAG_NONFINITE) != 0u || !all(abs(l) <= vec3<f32>(3.0e38)) {
+        w |= FLAG_NONFINITE;
+        l = vec3<f32>(0.0);
+    }
+    film[i] = vec4<u32>(bitcast<vec3<u32>>(l), w);
 }
 
 @compute @workgroup_size(64)
@@ -89,93 +216,11 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     if i >= sw.count {
         return;
     }
-    if STEP == STEP_ACCUMULATE {
-        let run = ranges[i];
-        if sw.pass_start == 0u {
-            atomicMax(&status[STATUS_LONGEST_RUN], run.y - run.x);
-        }
-        let p = pass_range(run);
-        var jd = joint_d[i];
-        var sum = vec3<f32>(0.0);
-        for (var k = p.x; k < p.y; k++) {
-            sum += bitcast<vec3<f32>>(vertex_records[2u * order[k]].xyz);
-        }
-        let n = bitcast<u32>(jd.w) + p.y - p.x;
-        jd = vec4<f32>(jd.xyz + sum, bitcast<f32>(n));
-        if p.y > p.x {
-            joint_d[i] = jd;
-        }
-        l_cur[i] = vec4<f32>(mean(jd.xyz, n), f32(n));
-    } else if STEP == STEP_SWEEP {
-        // An edge into a joint with no estimate at level d - 1 (no records:
-        // a joint only ever reached past some path's depth budget; or only
-        // records whose own edges lead to such joints) says nothing of what
-        // lies beyond: it is left out of the edge term's mean instead of
-        // counting as darkness, and a joint left with no other records has
-        // no estimate at level d either (w = 0). With one joint per vertex
-        // (partial_is_known) nothing is shared, and a joint whose one record
-        // ran out of depth keeps what it has, as the path tracer does. Records without an edge
-        // (the path escaped, was absorbed or ended by roulette) count, with
-        // nothing beyond.
-        let p = pass_range(ranges[i]);
-        var s = joint_s[i];
-        var sum = vec3<f32>(0.0);
-        var paths = 0.0;
-        var unknown = 0u;
-        for (var k = p.x; k < p.y; k++) {
-            let r = 2u * order[k];
-            let dest = vertex_records[r].w;
-            let v = joint_value(dest);
-            if v.w > 0.0 {
-                sum += bitcast<vec3<f32>>(vertex_records[r + 1u].xyz) * v.xyz;
-                paths += v.w;
-            } else if dest != NO_JOINT {
-                unknown += 1u;
-            }
-        }
-        var joint_paths = joint_p[i];
-        if p.y > p.x {
-            s = vec4<f32>(s.xyz + sum, bitcast<f32>(bitcast<u32>(s.w) + unknown));
-            joint_s[i] = s;
-            joint_paths += paths;
-            joint_p[i] = joint_paths;
-        }
-        let jd = joint_d[i];
-        let n = bitcast<u32>(jd.w);
-        let known = n - bitcast<u32>(s.w);
-        let represented = select(0.0, min(f32(n) + joint_paths, 3.0e38), known > 0u || sw.partial_is_known != 0u);
-        l_cur[i] = vec4<f32>(mean(jd.xyz, n) + mean(s.xyz, known), represented);
+    if STEP == STEP_TERMS {
+        terms(i);
+    } else if STEP == STEP_FOLD {
+        fold(i);
     } else {
-        let a = pixel_records[2u * i];
-        let b = pixel_records[2u * i + 1u];
-        let j1 = a.w;
-        var l = bitcast<vec3<f32>>(a.xyz);
-        let t0 = bitcast<vec3<f32>>(b.xyz);
-        var paths = 1.0;
-        if sw.gather != 0u {
-            // The first vertex's own record, then joints from x_2 on.
-            if (b.w & FLAG_FIRST_RECORD) != 0u {
-                let r = 2u * i * sw.vertex_slots;
-                let v = vertex_records[r];
-                var below = bitcast<vec3<f32>>(v.xyz);
-                if sw.levels >= 2u {
-                    let next = joint_value(v.w);
-                    below += bitcast<vec3<f32>>(vertex_records[r + 1u].xyz) * next.xyz;
-                    paths += next.w;
-                }
-                l += t0 * below;
-            }
-        } else if sw.levels >= 1u && j1 != NO_JOINT {
-            let v = l_cur[j1];
-            l += t0 * v.xyz;
-            paths = max(v.w, 1.0);
-        }
-        represented[i] = paths;
-        var w = b.w & RAYS_AND_LOOP_FLAG;
-        if (b.w & FLAG_NONFINITE) != 0u || !all(abs(l) <= vec3<f32>(3.0e38)) {
-            w |= FLAG_NONFINITE;
-            l = vec3<f32>(0.0);
-        }
-        film[i] = vec4<u32>(bitcast<vec3<u32>>(l), w);
+        resolve(i);
     }
 }

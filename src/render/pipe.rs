@@ -171,10 +171,12 @@ struct SweepParams {
     count: u32,
     pass_start: u32,
     pass_len: u32,
-    levels: u32,
+    level: u32,
     gather: u32,
     vertex_slots: u32,
     partial_is_known: u32,
+    records: u32,
+    invalid_key: u32,
 }
 
 /// `HashParams` of pipe_hash.wgsl.
@@ -197,7 +199,9 @@ const STATUS_WORDS: u64 = 8;
 
 /// Records per chunk of the radix sort (radix_sort.wgsl's CHUNK).
 const SORT_CHUNK: u64 = 1024;
-/// Records of one joint that one sweep invocation sums per pass.
+/// Sorted records per chunk of the sweeps' TERMS step (pipe_sweep.wgsl).
+const SWEEP_CHUNK: u32 = 32;
+/// Chunks of one joint's records that one FOLD invocation adds per pass.
 const PASS_LEN: u32 = 8192;
 /// Longest probe sequence before a table counts as full.
 const MAX_PROBE: u32 = 4096;
@@ -229,7 +233,7 @@ impl Kernels {
         Ok(Kernels {
             trace: gpu.kernel("pipe_trace", &spirv, 14, std::mem::size_of::<Params>() as u32)?,
             sort: steps(KernelSource::RadixSort, "radix_sort", 7, std::mem::size_of::<SortParams>())?,
-            sweep: steps(KernelSource::PipeSweep, "pipe_sweep", 12, std::mem::size_of::<SweepParams>())?,
+            sweep: steps(KernelSource::PipeSweep, "pipe_sweep", 15, std::mem::size_of::<SweepParams>())?,
             hash: steps(KernelSource::PipeHash, "pipe_hash", 8, std::mem::size_of::<HashParams>())?,
         })
     }
@@ -351,6 +355,9 @@ struct BatchBuffers {
     vals: [Buffer; 2],
     hist: Buffer,
     partials: Buffer,
+    /// The sweeps' per-run partial sums.
+    run_sums: Buffer,
+    run_unknown: Buffer,
     film: Buffer,
     represented: Buffer,
     unused: Buffer,
@@ -359,7 +366,7 @@ struct BatchBuffers {
 impl BatchBuffers {
     /// Device bytes per path with `slots` vertex records each.
     fn bytes_per_path(slots: u32) -> u64 {
-        32 + 16 + 4 + slots as u64 * (32 + 16 + 256 * 4 / SORT_CHUNK)
+        32 + 16 + 4 + slots as u64 * (32 + 16 + 20 + 256 * 4 / SORT_CHUNK)
     }
 
     fn new(gpu: &Gpu, paths: u64, slots: u32) -> Result<BatchBuffers> {
@@ -375,6 +382,8 @@ impl BatchBuffers {
             vals: [u32s(records, "the sorted records")?, u32s(records, "the sorted records")?],
             hist: u32s(256 * chunks, "the sort histograms")?,
             partials: u32s(chunks, "the sort scan")?,
+            run_sums: gpu.buffer(records * 16, "the sweeps' partial sums")?,
+            run_unknown: u32s(records, "the sweeps' partial counts")?,
             film: gpu.readback_buffer(paths * 16, "the film")?,
             represented: gpu.readback_buffer(paths * 4, "the path counts")?,
             unused: gpu.buffer(16, "an unused binding")?,
@@ -506,19 +515,16 @@ pub fn render(
             ps.edges += status[STATUS_EDGES] as u64;
             let records = paths as u64 * vertex_slots as u64;
             let sorted = sort_records(gpu, &kernels, b, &joints, records, &mut ps)?;
-            sweep(
-                gpu,
-                &kernels,
-                b,
-                &mut joints,
+            let job = SweepJob {
                 sorted,
+                records: records as u32,
                 levels,
                 paths,
-                pipe.gather,
                 vertex_slots,
+                gather: pipe.gather,
                 per_vertex,
-                &mut ps,
-            )?;
+            };
+            sweep(gpu, &kernels, b, &mut joints, &job, &mut ps)?;
             sum.add(&gpu.download_as(&b.film)?, pixel, n, count, &mut stats)?;
             let represented: Vec<f32> = gpu.download_as(&b.represented)?;
             ps.paths += represented[..paths as usize].iter().map(|&p| p as f64).sum::<f64>();
@@ -657,36 +663,32 @@ fn sort_records(
 
 /// Folds the batch into the joints level by level and resolves its samples
 /// into the film.
-#[allow(clippy::too_many_arguments)]
 fn sweep(
     gpu: &Gpu,
     k: &Kernels,
     b: &BatchBuffers,
     joints: &mut Joints,
-    sorted: usize,
-    levels: u32,
-    paths: u32,
-    gather: bool,
-    vertex_slots: u32,
-    per_vertex: bool,
+    job: &SweepJob,
     ps: &mut PipeStats,
 ) -> Result<()> {
+    let chunks = job.records.div_ceil(SWEEP_CHUNK);
     let mut p = SweepParams {
-        count: joints.slots as u32,
         pass_len: PASS_LEN,
-        levels,
-        gather: gather as u32,
-        vertex_slots,
-        partial_is_known: per_vertex as u32,
+        gather: job.gather as u32,
+        vertex_slots: job.vertex_slots,
+        partial_is_known: job.per_vertex as u32,
+        records: job.records,
+        invalid_key: joints.slots as u32,
         ..SweepParams::default()
     };
-    let order = &b.vals[sorted];
-    // Level 0 (ACCUMULATE) into l[0]; level d from l[(d - 1) % 2] into l[d % 2].
-    let mut longest = None;
-    for level in 0..levels.max(1) {
+    let (order, sorted_joints) = (&b.vals[job.sorted], &b.keys[job.sorted]);
+    let u = &b.unused;
+    // Level 0 into l[0]; level d from l[(d - 1) % 2] into l[d % 2].
+    let mut longest_chunks = 0;
+    for level in 0..job.levels.max(1) {
         let (prev, cur) = (&joints.l[(level as usize + 1) % 2], &joints.l[level as usize % 2]);
         let (s, paths_beyond) = match level {
-            0 => (&b.unused, &b.unused),
+            0 => (u, u),
             d => (&joints.s[d as usize - 1], &joints.p[d as usize - 1]),
         };
         let bindings = [
@@ -702,45 +704,64 @@ fn sweep(
             &b.status,
             &b.represented,
             paths_beyond,
+            sorted_joints,
+            &b.run_sums,
+            &b.run_unknown,
         ];
+        p.level = level;
+        p.count = chunks;
         p.pass_start = 0;
+        ps.sweep_seconds += gpu.dispatch(&k.sweep[0], &bindings, bytemuck::bytes_of(&p), chunks)?;
+        ps.dispatches += 1;
+        p.count = joints.slots as u32;
         loop {
-            let step = if level == 0 { 0 } else { 1 };
-            ps.sweep_seconds += gpu.dispatch(&k.sweep[step], &bindings, bytemuck::bytes_of(&p), p.count)?;
+            ps.sweep_seconds += gpu.dispatch(&k.sweep[1], &bindings, bytemuck::bytes_of(&p), p.count)?;
             ps.dispatches += 1;
-            let run = match longest {
-                Some(r) => r,
-                None => {
-                    let r = gpu.download_as::<u32>(&b.status)?[STATUS_LONGEST_RUN];
-                    ps.longest_run = ps.longest_run.max(r);
-                    longest = Some(r);
-                    r
-                }
-            };
+            if level == 0 && p.pass_start == 0 {
+                let run = gpu.download_as::<u32>(&b.status)?[STATUS_LONGEST_RUN];
+                ps.longest_run = ps.longest_run.max(run);
+                longest_chunks = run / SWEEP_CHUNK + 2;
+            }
             p.pass_start += PASS_LEN;
-            if p.pass_start >= run {
+            if p.pass_start >= longest_chunks {
                 break;
             }
         }
     }
-    let last = levels.max(1) - 1;
+    let last = job.levels.max(1) - 1;
     let (prev, cur) = (&joints.l[(last as usize + 1) % 2], &joints.l[last as usize % 2]);
     let bindings = [
         &joints.ranges,
         order,
         &b.vertex_records,
         &joints.d,
-        &b.unused,
+        u,
         prev,
         cur,
         &b.pixel_records,
         &b.film,
         &b.status,
         &b.represented,
-        &b.unused,
+        u,
+        sorted_joints,
+        &b.run_sums,
+        &b.run_unknown,
     ];
-    p.count = paths;
-    ps.resolve_seconds += gpu.dispatch(&k.sweep[2], &bindings, bytemuck::bytes_of(&p), paths)?;
+    p.level = job.levels;
+    p.count = job.paths;
+    ps.resolve_seconds += gpu.dispatch(&k.sweep[2], &bindings, bytemuck::bytes_of(&p), job.paths)?;
     ps.dispatches += 1;
     Ok(())
+}
+
+/// What `sweep` needs to know of a batch.
+struct SweepJob {
+    /// Which key/value buffers hold the sorted records.
+    sorted: usize,
+    records: u32,
+    levels: u32,
+    paths: u32,
+    vertex_slots: u32,
+    gather: bool,
+    per_vertex: bool,
 }

@@ -74,6 +74,10 @@ var<immediate> sw: SweepParams;
 // (rgb, paths in w) and its records that were not known.
 @group(0) @binding(13) var<storage, read_write> partials: array<vec4<f32>>;
 @group(0) @binding(14) var<storage, read_write> partial_unknown: array<u32>;
+// Per sorted position: the record's edge (T bits, destination joint),
+// gathered into sorted order at level 0 so that later levels read one
+// contiguous entry a record (llvmpipe fetches storage lane by lane).
+@group(0) @binding(15) var<storage, read_write> sorted_edges: array<vec4<u32>>;
 
 const STATUS_LONGEST_RUN: u32 = 2u;
 
@@ -95,14 +99,17 @@ fn terms(c: u32) {
     var run_start = c * CHUNK;
     var sum = vec4<f32>(0.0);
     var unknown = 0u;
+    var key = sorted_joints[c * CHUNK];
     for (var k = c * CHUNK; k < end; k++) {
-        let key = sorted_joints[k];
         if key >= sw.invalid_key {
             break;
         }
-        let r = 2u * order[k];
+        let next_key = select(sw.invalid_key, sorted_joints[k + 1u], k + 1u < end);
         if sw.level == 0u {
-            sum += vec4<f32>(bitcast<vec3<f32>>(vertex_records[r].xyz), 0.0);
+            let r = 2u * order[k];
+            let v = vertex_records[r];
+            sum += vec4<f32>(bitcast<vec3<f32>>(v.xyz), 0.0);
+            sorted_edges[k] = vec4<u32>(vertex_records[r + 1u].xyz, v.w);
         } else {
             // An edge into a joint with no estimate at level d - 1 (no
             // records: a joint only ever reached past some path's depth
@@ -111,21 +118,22 @@ fn terms(c: u32) {
             // term's mean instead of counting as darkness. Records without
             // an edge (the path escaped, was absorbed or ended by roulette)
             // count, with nothing beyond.
-            let dest = vertex_records[r].w;
-            let v = joint_value(dest);
+            let e = sorted_edges[k];
+            let v = joint_value(e.w);
             if v.w > 0.0 {
-                sum += vec4<f32>(bitcast<vec3<f32>>(vertex_records[r + 1u].xyz) * v.xyz, v.w);
-            } else if dest != NO_JOINT {
+                sum += vec4<f32>(bitcast<vec3<f32>>(e.xyz) * v.xyz, v.w);
+            } else if e.w != NO_JOINT {
                 unknown += 1u;
             }
         }
-        if k + 1u == end || sorted_joints[k + 1u] != key {
+        if next_key != key {
             partials[run_start] = sum;
             partial_unknown[run_start] = unknown;
             run_start = k + 1u;
             sum = vec4<f32>(0.0);
             unknown = 0u;
         }
+        key = next_key;
     }
 }
 

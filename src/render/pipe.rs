@@ -233,7 +233,7 @@ impl Kernels {
         Ok(Kernels {
             trace: gpu.kernel("pipe_trace", &spirv, 14, std::mem::size_of::<Params>() as u32)?,
             sort: steps(KernelSource::RadixSort, "radix_sort", 7, std::mem::size_of::<SortParams>())?,
-            sweep: steps(KernelSource::PipeSweep, "pipe_sweep", 15, std::mem::size_of::<SweepParams>())?,
+            sweep: steps(KernelSource::PipeSweep, "pipe_sweep", 16, std::mem::size_of::<SweepParams>())?,
             hash: steps(KernelSource::PipeHash, "pipe_hash", 8, std::mem::size_of::<HashParams>())?,
         })
     }
@@ -358,6 +358,7 @@ struct BatchBuffers {
     /// The sweeps' per-run partial sums.
     run_sums: Buffer,
     run_unknown: Buffer,
+    sorted_edges: Buffer,
     film: Buffer,
     represented: Buffer,
     unused: Buffer,
@@ -366,7 +367,7 @@ struct BatchBuffers {
 impl BatchBuffers {
     /// Device bytes per path with `slots` vertex records each.
     fn bytes_per_path(slots: u32) -> u64 {
-        32 + 16 + 4 + slots as u64 * (32 + 16 + 20 + 256 * 4 / SORT_CHUNK)
+        32 + 16 + 4 + slots as u64 * (32 + 16 + 20 + 16 + 256 * 4 / SORT_CHUNK)
     }
 
     fn new(gpu: &Gpu, paths: u64, slots: u32) -> Result<BatchBuffers> {
@@ -384,6 +385,7 @@ impl BatchBuffers {
             partials: u32s(chunks, "the sort scan")?,
             run_sums: gpu.buffer(records * 16, "the sweeps' partial sums")?,
             run_unknown: u32s(records, "the sweeps' partial counts")?,
+            sorted_edges: gpu.buffer(records * 16, "the sorted edges")?,
             film: gpu.readback_buffer(paths * 16, "the film")?,
             represented: gpu.readback_buffer(paths * 4, "the path counts")?,
             unused: gpu.buffer(16, "an unused binding")?,
@@ -707,6 +709,7 @@ fn sweep(
             sorted_joints,
             &b.run_sums,
             &b.run_unknown,
+            &b.sorted_edges,
         ];
         p.level = level;
         p.count = chunks;
@@ -746,6 +749,7 @@ fn sweep(
         sorted_joints,
         &b.run_sums,
         &b.run_unknown,
+        &b.sorted_edges,
     ];
     p.level = job.levels;
     p.count = job.paths;

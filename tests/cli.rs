@@ -177,6 +177,19 @@ fn impossible_flags() {
         (&["-o", "picture.jpg"], ".exr"),
         (&["--camera", "3"], "--camera"),
         (&["--device", "no-such-gpu"], "no-such-gpu"),
+        (&["--grid", "64"], "--method pipe"),
+        (&["--gather"], "--method pipe"),
+        (&["--memory", "1G"], "--method pipe"),
+        (&["--method", "pipe", "--grid", "100000"], "--grid 100000"),
+        (&["--method", "pipe", "--grid", "1000", "--joint-normals", "on"], "894"),
+        (&["--method", "pipe", "--memory", "1M"], "--memory"),
+        (
+            &[
+                "--method", "pipe", "--memory", "16M", "--spp", "64", "--grid", "512", "--width", "256", "--height",
+                "256",
+            ],
+            "--memory",
+        ),
     ] {
         let mut args = vec!["render", "-q"];
         if !flags.contains(&"--height") {
@@ -197,11 +210,43 @@ fn impossible_flags() {
         assert!(!d.join("out.exr").exists());
     }
     // clap rejects malformed values itself (exit code 2).
-    for flags in [&["--background", "1,2"][..], &["--background", "-1,0,0"], &["--spp", "many"]] {
+    for flags in [
+        &["--background", "1,2"][..],
+        &["--background", "-1,0,0"],
+        &["--spp", "many"],
+        &["--method", "photons"],
+        &["--method", "pipe", "--grid", "0"],
+        &["--method", "pipe", "--grid", "fine"],
+        &["--method", "pipe", "--joint-normals", "maybe"],
+        &["--method", "pipe", "--memory", "lots"],
+    ] {
         let mut args = vec!["render", "-q"];
         args.extend_from_slice(flags);
         assert!(!pipecast(&d, &args).ok, "{flags:?} should fail");
     }
+}
+
+#[test]
+fn pipe_casting_renders_with_its_statistics_in_the_exr() {
+    let d = dir("pipe");
+    let args =
+        ["render", "--method", "pipe", "--width", "16", "--height", "16", "--spp", "2", "--grid", "32", "--stats"];
+    let r = pipecast(&d, &args);
+    assert!(r.ok, "{}", r.stderr);
+    assert!(r.stderr.contains("pipecast: pipe 16x16"), "{}", r.stderr);
+    for line in
+        ["joints:", "records:", "edges:", "load_factor:", "longest_probe:", "paths_represented:", "gpu_seconds_sweep:"]
+    {
+        assert!(r.stderr.contains(line), "--stats lacks '{line}': {}", r.stderr);
+    }
+    let exr = String::from_utf8_lossy(&std::fs::read(d.join("render.exr")).unwrap()).into_owned();
+    for key in
+        ["pipecast:method", "pipecast:grid", "pipecast:joints", "pipecast:paths_per_ray", "pipecast:gpu_seconds_trace"]
+    {
+        assert!(exr.contains(key), "EXR metadata lacks {key}");
+    }
+    let img = pipecast::image::read_exr(&d.join("render.exr")).unwrap();
+    assert!(img.pixels.iter().flatten().all(|v| v.is_finite()) && img.mean()[0] > 0.0);
 }
 
 #[test]

@@ -6,6 +6,7 @@ use common::*;
 use glam::Vec3;
 use pipecast::app::load_scene;
 use pipecast::image::tonemap;
+use pipecast::render::pipe::{Grid, PipeSettings};
 use pipecast::scene::{Material, Scene, Triangle};
 
 #[test]
@@ -53,6 +54,16 @@ fn a_planted_nan_is_counted_and_contained() {
     let (img, stats) = render(&scene, &settings(16, 4, 4));
     assert!(stats.nonfinite > 0);
     assert!(img.pixels.iter().flatten().all(|v| v.is_finite()));
+    // Pipe casting drops a non-finite path whole, before any of its records
+    // reaches a joint: even one joint for the whole scene (grid 1), shared by
+    // every path, stays finite, and so does every pixel.
+    for grid in [Grid::Cells(1), Grid::Cells(64)] {
+        let p = PipeSettings { grid, ..PipeSettings::default() };
+        let (pipe, stats) = render_pipe(&scene, &settings(16, 4, 4), &p);
+        assert!(stats.nonfinite > 0, "{grid:?}");
+        assert!(stats.pipe.unwrap().records > 0, "{grid:?}: the finite paths still record");
+        assert!(pipe.pixels.iter().flatten().all(|v| v.is_finite()), "{grid:?}");
+    }
 }
 
 fn one_triangle(p: [Vec3; 3], camera_at: Vec3, look_at: Vec3) -> Scene {

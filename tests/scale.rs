@@ -1,6 +1,7 @@
 //! The Cornell box rendered at scales from 1e-6 to 1e6, and far from the
-//! origin, gives the same image: ray offsets are relative to the scene, and
-//! world positions are rebased in f64 before they become f32.
+//! origin, gives the same image with both methods: ray offsets and the
+//! joint grid are relative to the scene, and world positions are rebased in
+//! f64 before they become f32.
 
 mod common;
 use common::*;
@@ -36,5 +37,29 @@ fn scale_and_translation_do_not_change_the_image() {
         // The same random numbers drive both renders; only rounding differs.
         let d = rms(&img);
         assert!(d < 0.003, "scale {scale}, translation {translation}: RMS difference {d}");
+    }
+}
+
+#[test]
+fn pipe_casting_does_not_depend_on_scale_or_translation() {
+    // The joint grid spans the scene's bounds, so cells scale with it; a
+    // vertex within rounding of a cell face may land in the neighbour cell,
+    // which moves a few pixels a little.
+    let s = settings(32, 16, 6);
+    let p = pipecast::render::pipe::PipeSettings::default();
+    let base = load_slice(pipecast::DEFAULT_SCENE, "base", None, None).unwrap();
+    let (reference, base_stats) = render_pipe(&base, &s, &p);
+    let joints = base_stats.pipe.unwrap().joints as f64;
+    for (scale, translation) in [(1e-6, 0.0), (1e6, 0.0), (1.0, 1e5), (1e6, 1e9)] {
+        let scene = load_slice(&transformed(scale, translation), "moved", None, None).unwrap();
+        let (img, stats) = render_pipe(&scene, &s, &p);
+        assert_eq!(stats.nonfinite, 0);
+        let d = Errors::between(&img, &reference).unwrap().rmse;
+        let moved = stats.pipe.unwrap().joints as f64;
+        assert!(
+            (moved - joints).abs() < 0.01 * joints,
+            "scale {scale}, translation {translation}: {moved} joints vs {joints}"
+        );
+        assert!(d < 0.01, "scale {scale}, translation {translation}: RMS difference {d}");
     }
 }

@@ -37,7 +37,12 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     }
     if STEP == STEP_INSERT {
         let key = keys[i];
-        slots[i] = select(insert_key(key, hp.mask, hp.max_probe, &steps), NO_SLOT, key == EMPTY_KEY);
+        var slot = NO_SLOT;
+        if key != EMPTY_KEY {
+            slot = insert_key(key, hp.mask, hp.max_probe, &steps);
+        }
+        slots[i] = slot;
+        flush_probe_length();
     } else {
         let to = slots[i];
         if to != NO_SLOT {

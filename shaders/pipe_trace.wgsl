@@ -210,6 +210,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     if loop_iterations > LOOP_GUARD {
         w |= FLAG_LOOP_LIMIT;
     }
+    flush_probe_length();
     pixel_records[2u * index] = vec4<u32>(bitcast<vec3<u32>>(e0), j1);
     pixel_records[2u * index + 1u] = vec4<u32>(bitcast<vec3<u32>>(t0), w);
 }

@@ -15,6 +15,16 @@ const STATUS_JOINTS: u32 = 3u;
 const STATUS_RECORDS: u32 = 4u;
 const STATUS_EDGES: u32 = 5u;
 
+// The longest probe sequence this invocation walked; a kernel adds it to
+// `status` once, with `flush_probe_length`, rather than per insertion.
+var<private> longest_probe: u32;
+
+fn flush_probe_length() {
+    if longest_probe > 0u {
+        atomicMax(&status[STATUS_LONGEST_PROBE], longest_probe);
+    }
+}
+
 // The slot holding `key` (inserting it if new), or NO_SLOT when `max_probe`
 // slots from its home are all taken by other keys: the caller then reports a
 // full table, which the host grows, never merging or dropping a joint.
@@ -31,7 +41,7 @@ fn insert_key(key: u32, mask: u32, max_probe: u32, steps: ptr<private, u32>) -> 
             atomicAdd(&status[STATUS_JOINTS], 1u);
         }
         if r.exchanged || r.old_value == key {
-            atomicMax(&status[STATUS_LONGEST_PROBE], probe + 1u);
+            longest_probe = max(longest_probe, probe + 1u);
             return slot;
         }
         if r.old_value != EMPTY_KEY {

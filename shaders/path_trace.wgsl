@@ -87,7 +87,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let pixel = params.pixel_offset + index % params.pixel_count;
     let sample = params.sample_start + index / params.pixel_count;
     var rng = rng_new(pixel, sample, params.seed);
-    let dir = camera_ray(pixel, &rng);
+    let dir = camera_ray(pixel, sample);
     var l = radiance(params.cam_origin.xyz, dir, &rng);
     // Non-finite samples are counted and dropped, never accumulated.
     var w = min(rays_traced, 0xffffffu);

@@ -90,7 +90,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let path = sample * params.width * params.height + pixel;
     let first_record = index * graph.vertex_slots;
     var rng = rng_new(pixel, sample, params.seed);
-    var dir = camera_ray(pixel, &rng);
+    var dir = camera_ray(pixel, sample);
     var org = params.cam_origin.xyz;
     var beta = vec3<f32>(1.0);
     // Throughput since the open vertex (the camera first), and what that

@@ -11,10 +11,12 @@ use pipecast::scene::{Material, Scene, Triangle};
 
 #[test]
 fn deep_furnace_with_albedo_099_stays_on_its_value() {
-    // 64 segments: sum of 0.99^k for k < 64, about 47.4.
+    // 64 segments: sum of 0.99^k for k < 64, about 47.4. Roulette at this
+    // albedo (survival capped at 0.95) is unbiased but noisy: over seeds, the
+    // mean of 256 spp spreads by +-1.5%, so it gets 16 times the samples.
     let exact = furnace_value(1.0, 0.99, 64);
-    for rr in [None, Some(4)] {
-        let mut s = settings(8, 256, 64);
+    for (rr, spp) in [(None, 256), (Some(4), 4096)] {
+        let mut s = settings(8, spp, 64);
         s.russian_roulette = rr;
         let (img, stats) = render(&furnace(1.0, 0.99), &s);
         let m = img.mean()[0];

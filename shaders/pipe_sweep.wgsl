@@ -80,6 +80,19 @@ var<immediate> sw: SweepParams;
 @group(0) @binding(15) var<storage, read_write> sorted_edges: array<vec4<u32>>;
 
 const STATUS_LONGEST_RUN: u32 = 2u;
+const STATUS_NONFINITE_JOINTS: u32 = 6u;
+
+// Writes joint j's value at this level; a value that overflowed (sums of
+// finite records can, at absurd radiance) is counted and becomes "no
+// estimate", so it never reaches another joint or a pixel.
+fn store_value(j: u32, value: vec3<f32>, represented: f32) {
+    if all(abs(value) <= vec3<f32>(3.0e38)) {
+        l_cur[j] = vec4<f32>(value, represented);
+    } else {
+        atomicAdd(&status[STATUS_NONFINITE_JOINTS], 1u);
+        l_cur[j] = vec4<f32>(0.0);
+    }
+}
 
 // The previous level's value at `j` (w: paths represented), 0 for no joint.
 fn joint_value(j: u32) -> vec4<f32> {
@@ -162,7 +175,7 @@ fn fold(j: u32) {
         if run.y > run.x {
             joint_d[j] = jd;
         }
-        l_cur[j] = vec4<f32>(mean(jd.xyz, n), f32(n));
+        store_value(j, mean(jd.xyz, n), f32(n));
         return;
     }
     var s = joint_s[j];
@@ -181,7 +194,7 @@ fn fold(j: u32) {
     // the path tracer does.
     let has_estimate = n > 0u && (known > 0u || sw.partial_is_known != 0u);
     let value = mean(jd.xyz, n) + mean(s.xyz, known);
-    l_cur[j] = vec4<f32>(value, select(0.0, min(f32(n) + joint_paths, 3.0e38), has_estimate));
+    store_value(j, value, select(0.0, min(f32(n) + joint_paths, 3.0e38), has_estimate));
 }
 
 fn resolve(i: u32) {

@@ -137,6 +137,9 @@ pub fn render(job: &RenderJob) -> Result<String> {
     if stats.nonfinite > 0 {
         eprintln!("pipecast: warning: {} non-finite sample(s) were dropped", stats.nonfinite);
     }
+    if let Some(n) = stats.pipe.as_ref().map(|p| p.nonfinite_joints).filter(|&n| n > 0) {
+        eprintln!("pipecast: warning: {n} joint value(s) overflowed and were dropped");
+    }
     let errors = reference.as_ref().map(|r| Errors::between(&image, r)).transpose()?;
     let scene_name =
         job.scene.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| crate::DEFAULT_SCENE_NAME.into());
@@ -248,6 +251,7 @@ fn pipe_metadata(p: &PipeSettings, s: &pipe::PipeStats, rays: u64) -> Vec<(Strin
         ("longest_joint_run", s.longest_run.to_string()),
         ("paths_represented", format!("{:.4e}", s.paths)),
         ("paths_per_ray", format!("{:.3}", s.paths / rays.max(1) as f64)),
+        ("nonfinite_joint_values", s.nonfinite_joints.to_string()),
         ("batches", s.batches.to_string()),
         ("paths_per_batch", s.paths_per_batch.to_string()),
         ("table_growths", s.growths.to_string()),

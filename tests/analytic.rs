@@ -111,8 +111,21 @@ fn two_million_triangle_furnace_stays_exact() {
 }
 
 #[test]
-fn furnace_stays_exact_at_65536_spp() {
-    // Accumulation in f64 on the host: no drift at high sample counts.
-    let (img, _) = render(&furnace(1.0, 0.5), &settings(4, 65536, 2));
-    check_uniform(&img, furnace_value(1.0, 0.5, 2), 2e-3, 5e-3, "65536 spp");
+fn furnace_stays_exact_at_2_pow_20_spp() {
+    // 2^20 samples of each of 4 pixels, in batches: the host accumulates in
+    // f64, and pipe casting's joint sums (f32, one per joint over 4 million
+    // records at grid 1) add chunk sums of 32 records, so neither drifts
+    // beyond the estimate's own noise (about 3e-4 per pixel here).
+    let s = settings(2, 1 << 20, 2);
+    let exact = furnace_value(1.0, 0.5, 2);
+    let (img, _) = render(&furnace(1.0, 0.5), &s);
+    check_uniform(&img, exact, 1e-3, 2e-3, "path tracing, 2^20 spp");
+    let p = pipecast::render::pipe::PipeSettings {
+        grid: pipecast::render::pipe::Grid::Cells(1),
+        memory: 64 << 20,
+        ..Default::default()
+    };
+    let (img, stats) = render_pipe(&furnace(1.0, 0.5), &s, &p);
+    check_uniform(&img, exact, 1e-3, 2e-3, "pipe casting, 2^20 spp");
+    assert!(stats.pipe.unwrap().batches > 1);
 }

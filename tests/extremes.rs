@@ -1,5 +1,6 @@
-//! The path tracer at the extremes: deep paths, blinding and faint lights,
-//! planted non-finite values, degenerate cameras and geometry.
+//! Both methods at the extremes: deep paths, blinding and faint lights,
+//! planted non-finite values, degenerate cameras and geometry, tiny and
+//! thin images.
 
 mod common;
 use common::*;
@@ -12,37 +13,58 @@ use pipecast::scene::{Material, Scene, Triangle};
 #[test]
 fn deep_furnace_with_albedo_099_stays_on_its_value() {
     // 64 segments: sum of 0.99^k for k < 64, about 47.4. Roulette at this
-    // albedo (survival capped at 0.95) is unbiased but noisy: over seeds, the
-    // mean of 256 spp spreads by +-1.5%, so it gets 16 times the samples.
+    // albedo (survival capped at 0.95) is unbiased but noisy: over seeds the
+    // image mean spreads by +-1.5% at 256 spp and +-1.4% at 1024 spp (for
+    // pipe casting as for path tracing: the same paths), so it gets 4096 spp
+    // and a 2% tolerance (about 3 sigma).
     let exact = furnace_value(1.0, 0.99, 64);
-    for (rr, spp) in [(None, 256), (Some(4), 4096)] {
+    for (rr, spp, tol) in [(None, 256, 0.01), (Some(4), 4096, 0.02)] {
         let mut s = settings(8, spp, 64);
         s.russian_roulette = rr;
         let (img, stats) = render(&furnace(1.0, 0.99), &s);
         let m = img.mean()[0];
-        assert!((m - exact).abs() < 0.01 * exact, "roulette {rr:?}: {m} vs {exact}");
+        assert!((m - exact).abs() < tol * exact, "roulette {rr:?}: {m} vs {exact}");
         assert_eq!(stats.nonfinite, 0);
+        // Pipe casting: 63 levels of sweeps over joints that mix records
+        // of every depth.
+        let p = PipeSettings { grid: Grid::Cells(8), ..PipeSettings::default() };
+        let (img, stats) = render_pipe(&furnace(1.0, 0.99), &s, &p);
+        let m = img.mean()[0];
+        assert!((m - exact).abs() < tol * exact, "pipe casting, roulette {rr:?}: {m} vs {exact}");
+        assert_eq!(stats.nonfinite, 0);
+        assert_eq!(stats.pipe.unwrap().nonfinite_joints, 0);
     }
+}
+
+/// Pipe casting at the default grid.
+fn pipe(
+    scene: &Scene,
+    s: &pipecast::render::RenderSettings,
+) -> (pipecast::image::Image, pipecast::render::RenderStats) {
+    render_pipe(scene, s, &PipeSettings::default())
 }
 
 #[test]
 fn emitter_strength_from_1e_minus_6_to_1e8_gives_the_same_tone_mapped_image() {
     let base = load_scene(None, None).unwrap();
     let s = settings(32, 16, 8);
-    let reference = tonemap(&render(&base, &s).0, 0.0);
-    for (scale, ev) in [(1e-6f32, 6.0 * 10f32.log2()), (1e8, -8.0 * 10f32.log2())] {
-        let mut scene = base.clone();
-        scene.materials.iter_mut().for_each(|m| m.emission *= scale);
-        let (img, stats) = render(&scene, &s);
-        assert_eq!(stats.nonfinite, 0);
-        assert!(img.pixels.iter().flatten().all(|v| v.is_finite()));
-        let toned = tonemap(&img, ev);
-        let off = reference.iter().zip(&toned).filter(|(a, b)| a.abs_diff(**b) > 1).count();
-        assert!(
-            off <= reference.len() / 1000,
-            "scale {scale}: {off} of {} 8-bit values differ by more than 1",
-            reference.len()
-        );
+    for method in [render, pipe] {
+        let reference = tonemap(&method(&base, &s).0, 0.0);
+        for (scale, ev) in [(1e-6f32, 6.0 * 10f32.log2()), (1e8, -8.0 * 10f32.log2())] {
+            let mut scene = base.clone();
+            scene.materials.iter_mut().for_each(|m| m.emission *= scale);
+            let (img, stats) = method(&scene, &s);
+            assert_eq!(stats.nonfinite, 0);
+            assert_eq!(stats.pipe.map_or(0, |p| p.nonfinite_joints), 0);
+            assert!(img.pixels.iter().flatten().all(|v| v.is_finite()));
+            let toned = tonemap(&img, ev);
+            let off = reference.iter().zip(&toned).filter(|(a, b)| a.abs_diff(**b) > 1).count();
+            assert!(
+                off <= reference.len() / 1000,
+                "scale {scale}: {off} of {} 8-bit values differ by more than 1",
+                reference.len()
+            );
+        }
     }
 }
 
@@ -92,9 +114,11 @@ fn degenerate_views_and_geometry_render_finite_images() {
         ("camera inside a closed box", furnace(1.0, 0.5)),
     ];
     for (what, scene) in cases {
-        let (img, stats) = render(&scene, &settings(16, 4, 4));
-        assert_eq!(stats.nonfinite, 0, "{what}");
-        assert!(img.pixels.iter().flatten().all(|v| v.is_finite() && *v >= 0.0), "{what}");
+        for method in [render, pipe] {
+            let (img, stats) = method(&scene, &settings(16, 4, 4));
+            assert_eq!(stats.nonfinite, 0, "{what}");
+            assert!(img.pixels.iter().flatten().all(|v| v.is_finite() && *v >= 0.0), "{what}");
+        }
     }
     // Facing the huge emitter head-on, every pixel sees its front: Le = 1 at
     // depth 1.
@@ -108,8 +132,10 @@ fn one_pixel_and_extreme_aspect_ratios() {
     for (w, h) in [(1, 1), (1024, 1), (1, 1024)] {
         let mut s = settings(1, 4, 4);
         (s.width, s.height) = (w, h);
-        let (img, _) = render(&scene, &s);
-        assert_eq!(img.pixels.len(), (w * h) as usize);
-        assert!(img.pixels.iter().flatten().all(|v| v.is_finite()));
+        for method in [render, pipe] {
+            let (img, _) = method(&scene, &s);
+            assert_eq!(img.pixels.len(), (w * h) as usize);
+            assert!(img.pixels.iter().flatten().all(|v| v.is_finite()));
+        }
     }
 }

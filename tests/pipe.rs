@@ -50,9 +50,16 @@ fn one_joint_per_vertex_reproduces_the_path_tracer() {
 fn closed_furnace_is_exact_at_any_grid() {
     // Uniform radiance has no spatial bias: every joint sees the same value.
     let scene = furnace(1.0, 0.6);
-    for (grid, normals, gather, depth) in
-        [(1, true, false, 6), (1, false, false, 6), (4, true, true, 6), (64, true, false, 3), (256, true, false, 8)]
-    {
+    for (grid, normals, gather, depth) in [
+        (1, true, false, 6),
+        (1, false, false, 6),
+        (4, true, true, 6),
+        (64, true, false, 3),
+        (256, true, false, 8),
+        (16, true, false, 1),
+        (16, true, true, 2),
+        (16, true, false, 2),
+    ] {
         let p = PipeSettings { grid: Grid::Cells(grid), joint_normals: normals, gather, ..PipeSettings::default() };
         let (img, stats) = render_pipe(&scene, &settings(16, 32, depth), &p);
         let what = format!("grid {grid}, normals {normals}, gather {gather}, depth {depth}");

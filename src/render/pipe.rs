@@ -119,6 +119,8 @@ pub struct PipeStats {
     pub paths: f64,
     pub batches: u32,
     pub paths_per_batch: u32,
+    /// Joint values that overflowed to a non-finite number (dropped, counted).
+    pub nonfinite_joints: u64,
     /// Batches traced again after the table filled, and table growths.
     pub retraced: u32,
     pub growths: u32,
@@ -195,6 +197,7 @@ const STATUS_LONGEST_RUN: usize = 2;
 const STATUS_JOINTS: usize = 3;
 const STATUS_RECORDS: usize = 4;
 const STATUS_EDGES: usize = 5;
+const STATUS_NONFINITE_JOINTS: usize = 6;
 const STATUS_WORDS: u64 = 8;
 
 /// Records per chunk of the radix sort (radix_sort.wgsl's CHUNK).
@@ -527,6 +530,7 @@ pub fn render(
                 per_vertex,
             };
             sweep(gpu, &kernels, b, &mut joints, &job, &mut ps)?;
+            ps.nonfinite_joints += gpu.download_as::<u32>(&b.status)?[STATUS_NONFINITE_JOINTS] as u64;
             sum.add(&gpu.download_as(&b.film)?, pixel, n, count, &mut stats)?;
             let represented: Vec<f32> = gpu.download_as(&b.represented)?;
             ps.paths += represented[..paths as usize].iter().map(|&p| p as f64).sum::<f64>();

@@ -452,8 +452,10 @@ pub fn render(
         Some(s) => (s.max(1) as u64).next_power_of_two(),
         None => ((estimate as f64 / MAX_LOAD) as u64).next_power_of_two().clamp(SMALLEST_TABLE, table_limit),
     };
+    // Within the budget, and within the device's memory where it is smaller.
+    let heap = gpu.info.device_local_heap;
     let budget = Budget {
-        memory: pipe.memory,
+        memory: if heap > 0 { pipe.memory.min(heap - heap / 8) } else { pipe.memory },
         fixed: scene_bytes,
         per_slot: Joints::bytes_per_slot(levels),
         per_path: BatchBuffers::bytes_per_path(vertex_slots),

@@ -4,6 +4,7 @@
 Each scene is one self-contained .gltf (its buffer embedded as a data URI),
 so the default scene can live inside the binary. Run from the repository
 root: python3 scripts/make_scenes.py
+Also writes the benchmark suite, scenes/suite/01-*.gltf to 12-*.gltf.
 (`--dense-sphere OUT.gltf` writes the 2-million-triangle measurement scene.)
 """
 import base64
@@ -69,7 +70,8 @@ class Gltf:
         self.doc["materials"].append(m)
         return len(self.doc["materials"]) - 1
 
-    def mesh(self, name, positions, normals, indices, material):
+    def geometry(self, positions, normals, indices):
+        """Accessors for a triangle list, to be shared by several meshes."""
         pos = b"".join(struct.pack("<3f", *p) for p in positions)
         nor = b"".join(struct.pack("<3f", *n) for n in normals)
         idx = b"".join(struct.pack("<I", i) for i in indices)
@@ -81,10 +83,23 @@ class Gltf:
         acc.append({"bufferView": self._view(nor, 34962), "componentType": 5126, "count": len(normals), "type": "VEC3"})
         acc.append({"bufferView": self._view(idx, 34963), "componentType": 5125, "count": len(indices), "type": "SCALAR"})
         n = len(acc)
+        return (n - 3, n - 2, n - 1)
+
+    def place(self, name, geometry, material, translation=(0, 0, 0), scale=1.0):
+        """A node showing shared `geometry` with `material`, moved and scaled."""
+        p, n, i = geometry
         self.doc["meshes"].append({"name": name, "primitives": [
-            {"attributes": {"POSITION": n - 3, "NORMAL": n - 2}, "indices": n - 1, "material": material}]})
-        self.doc["nodes"].append({"name": name, "mesh": len(self.doc["meshes"]) - 1})
+            {"attributes": {"POSITION": p, "NORMAL": n}, "indices": i, "material": material}]})
+        node = {"name": name, "mesh": len(self.doc["meshes"]) - 1}
+        if any(translation):
+            node["translation"] = list(translation)
+        if scale != 1.0:
+            node["scale"] = [scale] * 3
+        self.doc["nodes"].append(node)
         self.doc["scenes"][0]["nodes"].append(len(self.doc["nodes"]) - 1)
+
+    def mesh(self, name, positions, normals, indices, material):
+        self.place(name, self.geometry(positions, normals, indices), material)
 
     def camera(self, position, yfov_deg, aspect=1.0):
         self.doc["cameras"] = [{"type": "perspective", "perspective": {
@@ -206,6 +221,222 @@ def dense_sphere(path):
     g.write(path)
 
 
+# ---- The benchmark suite: analogues of the thesis's twelve Appendix A scenes.
+
+BLUE = [0.06, 0.12, 0.55]
+YELLOW = [0.75, 0.6, 0.1]
+GOLD = [0.8, 0.55, 0.12]
+LEAF = [0.12, 0.5, 0.1]
+
+
+def room(g, left=RED, right=GREEN, back=WHITE, light=True, light_scale=1.0):
+    """The Cornell room with its walls recoloured; returns the white material."""
+    white = g.material("white", WHITE)
+    walls = {}
+    for name, color in (("left wall", left), ("right wall", right), ("back wall", back)):
+        walls[name] = white if color is WHITE else g.material(name, color)
+    g.mesh("floor", *quad([-1, -1, 1], [1, -1, 1], [1, -1, -1], [-1, -1, -1]), white)
+    g.mesh("ceiling", *quad([-1, 1, -1], [1, 1, -1], [1, 1, 1], [-1, 1, 1]), white)
+    g.mesh("back", *quad([-1, -1, -1], [1, -1, -1], [1, 1, -1], [-1, 1, -1]), walls["back wall"])
+    g.mesh("left", *quad([-1, -1, 1], [-1, -1, -1], [-1, 1, -1], [-1, 1, 1]), walls["left wall"])
+    g.mesh("right", *quad([1, -1, -1], [1, -1, 1], [1, 1, 1], [1, 1, -1]), walls["right wall"])
+    if light:
+        ceiling_light(g, 0.24 * light_scale, 0.19 * light_scale)
+    g.camera([0.0, 0.0, 3.9], 39.3077)
+    return white
+
+
+def ceiling_light(g, hx, hz, z=-0.03, y=0.99, power=1.0):
+    peak = max(LIGHT) * power
+    light = g.material("light", [0.0, 0.0, 0.0], emission=[c / max(LIGHT) for c in LIGHT], strength=peak)
+    g.mesh("light", *quad([-hx, y, z - hz], [hx, y, z - hz], [hx, y, z + hz], [-hx, y, z + hz]), light)
+
+
+def s01_red_room_mirror(path):
+    """The corner of a red room with a blue-tinged wall mirror."""
+    g = Gltf()
+    white = room(g, left=RED, right=WHITE, back=RED)
+    mirror = g.material("blue-tinged mirror", [0.75, 0.82, 0.95], metallic=1.0)
+    # The mirror hangs just off the right wall, facing the red wall.
+    g.mesh("wall mirror", *quad([0.99, -0.55, 0.3], [0.99, -0.55, -0.8], [0.99, 0.55, -0.8], [0.99, 0.55, 0.3]), mirror)
+    g.mesh("block", *block(-0.35, -0.35, 0.5, 0.7, 0.5, 20.0), white)
+    g.write(path)
+
+
+def s02_diffuse_spheres(path):
+    """Diffuse spheres between red and blue walls (colour bleeding)."""
+    g = Gltf()
+    white = room(g, left=RED, right=BLUE)
+    ball = g.geometry(*sphere([0, 0, 0], 1.0, 24, 48))
+    g.place("left sphere", ball, white, (-0.45, -0.65, -0.2), 0.35)
+    g.place("right sphere", ball, white, (0.45, -0.65, 0.15), 0.35)
+    g.place("small sphere", ball, white, (0.0, -0.82, 0.55), 0.18)
+    g.write(path)
+
+
+def s04_coloured_glass(path):
+    """Coloured glass spheres casting caustics on the floor, lit from the side."""
+    g = Gltf()
+    room(g, light=False)
+    peak = max(LIGHT) * 2.0
+    light = g.material("light", [0.0, 0.0, 0.0], emission=[c / max(LIGHT) for c in LIGHT], strength=peak)
+    # A small light high on the left wall, facing right and down.
+    g.mesh("light", *quad([-0.99, 0.5, 0.2], [-0.99, 0.5, -0.2], [-0.99, 0.85, -0.2], [-0.99, 0.85, 0.2]), light)
+    ball = g.geometry(*sphere([0, 0, 0], 1.0, 32, 64))
+    for name, color, x, z in (("red glass", [1.0, 0.35, 0.35], -0.45, 0.1), ("green glass", [0.4, 1.0, 0.45], 0.05, -0.3),
+                              ("blue glass", [0.4, 0.5, 1.0], 0.5, 0.2)):
+        glass = g.material(name, color, transmission=1.0, ior=1.5)
+        g.place(name, ball, glass, (x, -0.72, z), 0.28)
+    g.write(path)
+
+
+def s05_still_life(path):
+    """A sphere on a shelf, lit from above, its shaded side lit by the shelf."""
+    g = Gltf()
+    white = room(g, left=WHITE, right=WHITE, light=False)
+    ceiling_light(g, 0.2, 0.2, z=-0.5)
+    wood = g.material("shelf", [0.55, 0.35, 0.18])
+    g.mesh("shelf", *block(0.0, -0.55, 1.6, 0.06, 0.9, 0.0, y0=-0.2), wood)
+    ball = g.geometry(*sphere([0, 0, 0], 1.0, 32, 64))
+    orange = g.material("sphere", [0.8, 0.45, 0.2])
+    g.place("sphere", ball, orange, (0.25, 0.16, -0.45), 0.3)
+    g.mesh("pedestal", *block(-0.5, -0.5, 0.3, 0.8, 0.3, 30.0), white)
+    g.write(path)
+
+
+def s06_stacked_spheres(path):
+    """Gold and green spheres stacked under a large diffuse light."""
+    g = Gltf()
+    room(g, left=WHITE, right=WHITE, light=False)
+    ceiling_light(g, 0.6, 0.6, power=0.25)
+    ball = g.geometry(*sphere([0, 0, 0], 1.0, 32, 64))
+    gold = g.material("gold", GOLD)
+    green = g.material("green", LEAF)
+    g.place("bottom left", ball, gold, (-0.31, -0.7, 0.0), 0.3)
+    g.place("bottom right", ball, green, (0.31, -0.7, 0.0), 0.3)
+    g.place("top", ball, gold, (0.0, -0.2, 0.0), 0.3)
+    g.write(path)
+
+
+def s07_indirect_spheres(path):
+    """Coloured spheres that the light never sees: it shines onto the ceiling."""
+    g = Gltf()
+    room(g, left=WHITE, right=WHITE, light=False)
+    white = g.doc["materials"].index(next(m for m in g.doc["materials"] if m["name"] == "white"))
+    peak = max(LIGHT) * 3.0
+    light = g.material("light", [0.0, 0.0, 0.0], emission=[c / max(LIGHT) for c in LIGHT], strength=peak)
+    # An upward-facing light on top of a screen hides behind it.
+    g.mesh("screen", *block(0.0, -0.75, 1.2, 1.1, 0.08, 0.0), white)
+    g.mesh("light", *quad([-0.5, 0.105, -0.78], [-0.5, 0.105, -0.72], [0.5, 0.105, -0.72], [0.5, 0.105, -0.78]), light)
+    ball = g.geometry(*sphere([0, 0, 0], 1.0, 24, 48))
+    for i, (name, color) in enumerate((("red", RED), ("yellow", YELLOW), ("blue", BLUE))):
+        m = g.material(name + " sphere", color)
+        g.place(name + " sphere", ball, m, (-0.5 + 0.5 * i, -0.78, 0.35), 0.22)
+    g.write(path)
+
+
+def s08_boxes(path):
+    """Boxes in a room with coloured walls."""
+    g = Gltf()
+    white = room(g, left=BLUE, right=YELLOW, back=WHITE)
+    g.mesh("box 1", *block(0.4, 0.25, 0.5, 0.5, 0.5, -25.0), white)
+    g.mesh("box 2", *block(-0.4, -0.35, 0.45, 1.1, 0.45, 20.0), white)
+    red = g.material("red box", RED)
+    g.mesh("box 3", *block(-0.3, 0.45, 0.3, 0.3, 0.3, 45.0), red)
+    g.write(path)
+
+
+def s09_dense_mesh(path):
+    """A mesh of 819,200 triangles in the Cornell room, generated by pipecast's
+    loader from the file's `extras` (scripts/make_scenes.py keeps the file
+    small); pass a real mesh (the Stanford dragon) with `pipecast render`."""
+    g = Gltf()
+    white = room(g)
+    jade = g.material("knot", [0.3, 0.6, 0.4])
+    g.doc["scenes"][0]["extras"] = {"pipecast_procedural": [{
+        "mesh": "torus-knot", "triangles": 819200, "material": jade,
+        "center": [0.0, -0.3, 0.0], "radius": 0.55}]}
+    g.mesh("plinth", *block(0.0, 0.0, 0.5, 0.12, 0.5, 0.0), white)
+    g.write(path)
+
+
+def s10_flipped_mesh(path):
+    """A mesh seen flipped through a glass sphere that also reflects."""
+    g = Gltf()
+    white = room(g)
+    glass = g.material("glass", [1.0, 1.0, 1.0], transmission=1.0, ior=1.5)
+    mirror = g.material("mirror", [0.9, 0.9, 0.9], metallic=1.0)
+    g.mesh("glass sphere", *sphere([0.0, -0.45, 0.45], 0.42), glass)
+    g.mesh("mirror sphere", *sphere([0.62, -0.78, -0.55], 0.22, 24, 48), mirror)
+    red = g.material("figure", [0.7, 0.15, 0.1])
+    # A figure behind the sphere: a box body and a ball head, upside down through the glass.
+    g.mesh("body", *block(0.0, -0.6, 0.3, 0.55, 0.2, 10.0), red)
+    g.mesh("head", *sphere([0.0, -0.22, -0.6], 0.16, 24, 48), white)
+    g.write(path)
+
+
+def s11_complicated_shadow(path):
+    """Spheres casting a complicated shadow from a large area light; light depth 2."""
+    g = Gltf()
+    white = room(g, left=WHITE, right=WHITE, light=False)
+    ceiling_light(g, 0.7, 0.7, power=0.3)
+    ball = g.geometry(*sphere([0, 0, 0], 1.0, 12, 24))
+    for i in range(5):
+        for j in range(5):
+            x, z = -0.6 + 0.3 * i, -0.6 + 0.3 * j
+            y = -0.35 + 0.12 * ((i * 3 + j * 7) % 5)
+            g.place(f"sphere {i} {j}", ball, white, (x, y, z), 0.1)
+    g.write(path)
+
+
+def s12_slit(path):
+    """Spheres lit by an area light seen only through a slit."""
+    g = Gltf()
+    white = room(g, left=WHITE, right=WHITE, light=False)
+    peak = max(LIGHT) * 2.0
+    light = g.material("light", [0.0, 0.0, 0.0], emission=[c / max(LIGHT) for c in LIGHT], strength=peak)
+    # A wall across the upper left corner with a horizontal slit; the light behind it faces right.
+    g.mesh("light", *quad([-0.99, 0.3, 0.8], [-0.99, 0.3, -0.8], [-0.99, 0.9, -0.8], [-0.99, 0.9, 0.8]), light)
+    g.mesh("baffle low", *block(-0.7, 0.0, 0.04, 0.6, 2.0, 0.0, y0=0.0), white)
+    g.mesh("baffle high", *block(-0.7, 0.0, 0.04, 0.35, 2.0, 0.0, y0=0.65), white)
+    # Closing the light's bay at the front, so that the camera does not see into it.
+    g.mesh("bay front", *quad([-0.99, 0.0, 0.99], [-0.7, 0.0, 0.99], [-0.7, 1.0, 0.99], [-0.99, 1.0, 0.99]), white)
+    ball = g.geometry(*sphere([0, 0, 0], 1.0, 24, 48))
+    for name, color, x, z in (("grey", [0.7, 0.7, 0.7], 0.0, 0.0), ("red", RED, 0.45, -0.4), ("blue", BLUE, 0.35, 0.45)):
+        m = g.material(name + " sphere", color)
+        g.place(name + " sphere", ball, m, (x, -0.75, z), 0.25)
+    g.write(path)
+
+
+# Scene 3 is scenes/mirror-glass.gltf itself.
+SUITE = [s01_red_room_mirror, s02_diffuse_spheres, s04_coloured_glass, s05_still_life,
+         s06_stacked_spheres, s07_indirect_spheres, s08_boxes, s09_dense_mesh, s10_flipped_mesh,
+         s11_complicated_shadow, s12_slit]
+
+# The suite as `pipecast bench` reads it (scenes/suite/suite.json): file
+# (relative to scenes/suite), light depth, preview exposure, and the thesis's
+# Appendix A scene it stands for.
+MANIFEST = [
+    ("01-red-room-mirror.gltf", 8, 0.0, "A.1 the corner of a red room with a blue-tinged wall mirror"),
+    ("02-diffuse-spheres.gltf", 8, 0.0, "A.2 diffuse spheres between red and blue walls"),
+    ("../mirror-glass.gltf", 10, 0.0, "A.3 a mirror sphere shining through a glass sphere (two caustics)"),
+    ("04-coloured-glass.gltf", 10, 0.0, "A.4 coloured glass spheres casting caustics on the floor"),
+    ("05-still-life.gltf", 8, 0.0, "A.5 a still life: a sphere on a shelf, lit partly by the shelf"),
+    ("06-stacked-spheres.gltf", 8, 0.0, "A.6 gold and green stacked spheres under a diffuse light"),
+    ("07-indirect-spheres.gltf", 10, 1.0, "A.7 coloured spheres that the light never sees directly"),
+    ("08-boxes.gltf", 8, 0.0, "A.8 boxes in a room with coloured walls"),
+    ("09-dense-mesh.gltf", 6, 0.0, "A.9 a mesh of 819,200 triangles (the thesis: the Stanford dragon)"),
+    ("10-flipped-mesh.gltf", 12, 0.0, "A.10 a figure seen flipped through a glass sphere, beside a mirror sphere"),
+    ("11-complicated-shadow.gltf", 2, 0.0, "A.11 spheres casting a complicated shadow from a large area light"),
+    ("12-slit.gltf", 8, 0.0, "A.12 spheres lit by an area light seen only through a slit"),
+]
+
+
+def write_manifest(path):
+    scenes = [{"file": f, "depth": d, "exposure": e, "thesis": t} for f, d, e, t in MANIFEST]
+    Path(path).write_text(json.dumps({"scenes": scenes}, indent=1) + "\n")
+
+
 if __name__ == "__main__":
     import sys
 
@@ -215,3 +446,7 @@ if __name__ == "__main__":
         root = Path(__file__).resolve().parent.parent / "scenes"
         cornell_box(root / "cornell-box.gltf")
         mirror_glass(root / "mirror-glass.gltf")
+        (root / "suite").mkdir(exist_ok=True)
+        for make in SUITE:
+            make(root / "suite" / (make.__name__[1:].replace("_", "-", 1).replace("_", "-") + ".gltf"))
+        write_manifest(root / "suite" / "suite.json")

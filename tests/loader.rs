@@ -137,3 +137,37 @@ fn cameras_sizes_and_primitive_modes() {
     let framed = load_slice(&glb(&doc, &bin), "f.glb", None, None).unwrap();
     assert!(framed.camera.origin.z > 1.0 && framed.camera.forward == -Vec3::Z);
 }
+
+#[test]
+fn procedural_meshes_from_the_scene_extras() {
+    // The suite's dense mesh: generated at load time from a 10 KB file.
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/suite/09-dense-mesh.gltf");
+    assert!(std::fs::metadata(&path).unwrap().len() < 20_000);
+    let scene = pipecast::scene::load::load_file(&path, None).unwrap();
+    assert!(scene.triangles.len() >= 819_200, "{} triangles", scene.triangles.len());
+    assert!(scene.warnings.is_empty(), "{:?}", scene.warnings);
+    // Bad requests are one clear error each.
+    let (mut json, bin) = common::triangle_gltf(&[[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [0.0, 1.0, 0.0]], [1.0; 3]);
+    for (extras, needle) in [
+        (serde_json::json!([{"mesh": "teapot", "triangles": 100, "center": [0, 0, 0], "radius": 1}]), "unknown mesh"),
+        (serde_json::json!([{"mesh": "torus-knot", "triangles": 0, "center": [0, 0, 0], "radius": 1}]), "triangles"),
+        (
+            serde_json::json!([{"mesh": "torus-knot", "triangles": 1e12, "center": [0, 0, 0], "radius": 1}]),
+            "procedural",
+        ),
+        (
+            serde_json::json!([{"mesh": "torus-knot", "triangles": 800, "material": 9, "center": [0, 0, 0], "radius": 1}]),
+            "material 9",
+        ),
+        (serde_json::json!([{"mesh": "torus-knot", "triangles": 800, "center": [0, 0, 0], "radius": -1}]), "radius"),
+        (serde_json::json!({"mesh": "torus-knot"}), "pipecast_procedural"),
+    ] {
+        json["scenes"][0]["extras"] = serde_json::json!({ "pipecast_procedural": extras });
+        let err = pipecast::scene::load::load_slice(&common::glb(&json, &bin), "x.glb", None, None).unwrap_err();
+        assert!(format!("{err:#}").contains(needle), "{extras}: {err:#}");
+    }
+    json["scenes"][0]["extras"] = serde_json::json!({"pipecast_procedural": [
+        {"mesh": "torus-knot", "triangles": 4000, "material": 0, "center": [0, 0, -2], "radius": 0.5}], "other": 1});
+    let scene = pipecast::scene::load::load_slice(&common::glb(&json, &bin), "x.glb", None, None).unwrap();
+    assert_eq!(scene.triangles.len(), 1 + 4000);
+}

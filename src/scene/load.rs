@@ -53,13 +53,17 @@ pub fn load_slice(bytes: &[u8], name: &str, base: Option<&Path>, camera: Option<
     loader.check_extensions();
     let materials = loader.materials();
     let default_material = materials.len() as u32;
-    let roots: Vec<gltf::Node> = match doc.default_scene().or_else(|| doc.scenes().next()) {
+    let scene = doc.default_scene().or_else(|| doc.scenes().next());
+    let roots: Vec<gltf::Node> = match &scene {
         Some(s) => s.nodes().collect(),
         None => doc.nodes().collect(),
     };
     let mut path = Vec::new();
     for node in roots {
         loader.visit(node, DMat4::IDENTITY, &mut path, default_material)?;
+    }
+    if let Some(extras) = scene.as_ref().and_then(|s| s.extras().as_ref()) {
+        loader.procedural(extras.get(), default_material)?;
     }
     let mut materials = materials;
     materials.push(Material::diffuse("(default)", Vec3::splat(0.8)));
@@ -194,7 +198,46 @@ struct Loader<'a> {
     triangles: Vec<([DVec3; 3], [Vec3; 3], u32)>,
 }
 
+/// A mesh the scene's `extras` asks pipecast to generate (scene/procedural.rs).
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ProceduralMesh {
+    mesh: String,
+    triangles: u64,
+    material: Option<usize>,
+    center: [f64; 3],
+    radius: f64,
+}
+
 impl<'a> Loader<'a> {
+    /// Adds the meshes listed under `pipecast_procedural` in the scene's
+    /// extras (JSON text); other extras are ignored.
+    fn procedural(&mut self, extras: &str, default_material: u32) -> Result<()> {
+        let name = self.name;
+        let value: serde_json::Value =
+            serde_json::from_str(extras).map_err(|e| anyhow!("{name}: the scene's extras are not JSON: {e}"))?;
+        let Some(list) = value.get("pipecast_procedural") else { return Ok(()) };
+        let meshes: Vec<ProceduralMesh> =
+            serde_json::from_value(list.clone()).map_err(|e| anyhow!("{name}: extras.pipecast_procedural: {e}"))?;
+        for m in meshes {
+            if m.mesh != "torus-knot" {
+                bail!(
+                    "{name}: extras.pipecast_procedural: unknown mesh '{}' (pipecast generates 'torus-knot')",
+                    m.mesh
+                );
+            }
+            let material = match m.material {
+                Some(i) if i < self.doc.materials().len() => i as u32,
+                Some(i) => bail!("{name}: extras.pipecast_procedural: material {i} does not exist"),
+                None => default_material,
+            };
+            let tris = super::procedural::torus_knot(DVec3::from(m.center), m.radius, m.triangles)
+                .map_err(|e| anyhow!("{name}: extras.pipecast_procedural: {e}"))?;
+            self.triangles.extend(tris.into_iter().map(|(p, n)| (p, n.map(|v| v.as_vec3()), material)));
+        }
+        Ok(())
+    }
+
     /// The centre of the triangles' bounds.
     fn center(&self) -> DVec3 {
         let mut lo = DVec3::splat(f64::INFINITY);

@@ -3,6 +3,7 @@
 
 pub mod bvh;
 pub mod load;
+pub mod procedural;
 
 use glam::Vec3;
 

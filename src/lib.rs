@@ -5,6 +5,7 @@
 //! `image` (film, files, error metrics) and `app` (the commands).
 
 pub mod app;
+pub mod bench;
 pub mod gpu;
 pub mod image;
 pub mod render;

@@ -4,6 +4,7 @@
 use clap::{Parser, Subcommand};
 use glam::Vec3;
 use pipecast::app::{self, Method, RenderJob};
+use pipecast::bench::BenchConfig;
 use pipecast::render::pipe::{Grid, PipeSettings, DEFAULT_GRID, DEFAULT_MEMORY};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -21,6 +22,8 @@ enum Command {
     Render(RenderArgs),
     /// List Vulkan devices and their key limits.
     Devices,
+    /// Benchmark pipe casting against path tracing over the scene suite: time against error, as the thesis's Table 6.1.
+    Bench(BenchArgs),
     /// Print the error metrics (the thesis's L1/L2, RMSE, relative MSE) of an EXR against a reference EXR.
     Compare {
         /// The image to measure.
@@ -102,6 +105,115 @@ struct RenderArgs {
     memory: Option<u64>,
 }
 
+#[derive(clap::Args)]
+struct BenchArgs {
+    /// The suite manifest.
+    #[arg(long, default_value = "scenes/suite/suite.json")]
+    suite: PathBuf,
+    /// Scene numbers to run, e.g. 1,3,9 (default: all).
+    #[arg(long, value_delimiter = ',')]
+    scenes: Vec<usize>,
+    /// Image width [default: 128; 16 with --quick].
+    #[arg(long)]
+    width: Option<u32>,
+    /// Image height [default: the width].
+    #[arg(long)]
+    height: Option<u32>,
+    /// Samples per pixel of the ladder, increasing [default: 1,2,4,...,256; 1,2,4 with --quick].
+    #[arg(long, value_delimiter = ',')]
+    spp_ladder: Vec<u32>,
+    /// Runs of each point, with seeds 1, 2, ... [default: 3; 2 with --quick].
+    #[arg(long)]
+    repeats: Option<u32>,
+    /// Samples per pixel of the path-traced references [default: 4096; 64 with --quick].
+    #[arg(long)]
+    reference_spp: Option<u32>,
+    /// Grid resolutions of the fixed-time sweep [default: 4,8,...,512; 4,16 with --quick]; 0 skips it.
+    #[arg(long, value_delimiter = ',')]
+    grid_sweep: Vec<u32>,
+    /// The sweep's time budget: path tracing's time for this many spp [default: 16; 2 with --quick].
+    #[arg(long)]
+    sweep_spp: Option<u32>,
+    /// Output folder [default: bench/runs/<date>-<time>].
+    #[arg(short = 'o', long = "output")]
+    output: Option<PathBuf>,
+    /// Where path-traced references are kept and reused.
+    #[arg(long, default_value = "bench/references")]
+    references: PathBuf,
+    /// Use this EXR as scene N's reference: N=FILE (repeatable).
+    #[arg(long, value_parser = parse_numbered)]
+    reference_file: Vec<(usize, PathBuf)>,
+    /// Render this glTF instead of suite scene N (e.g. the real Stanford dragon for 9): N=FILE (repeatable).
+    #[arg(long, value_parser = parse_numbered)]
+    scene_file: Vec<(usize, PathBuf)>,
+    /// The whole pipeline on tiny images with a short ladder (seconds, not hours).
+    #[arg(long)]
+    quick: bool,
+    /// Use the Vulkan device whose name contains this text.
+    #[arg(long)]
+    device: Option<String>,
+    /// No progress display.
+    #[arg(short, long)]
+    quiet: bool,
+}
+
+fn parse_numbered(s: &str) -> Result<(usize, PathBuf), String> {
+    let (n, f) = s.split_once('=').ok_or_else(|| format!("'{s}': expected N=FILE"))?;
+    let n: usize = n.trim().parse().map_err(|_| format!("'{s}': {n} is not a scene number"))?;
+    Ok((n, PathBuf::from(f)))
+}
+
+/// The UTC date and time as YYYYMMDD-HHMMSS.
+fn timestamp() -> String {
+    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+    let (days, rem) = ((secs / 86400) as i64, secs % 86400);
+    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + (m <= 2) as i64;
+    format!("{y:04}{m:02}{d:02}-{:02}{:02}{:02}", rem / 3600, rem % 3600 / 60, rem % 60)
+}
+
+fn bench(a: BenchArgs) -> anyhow::Result<()> {
+    let out = a.output.unwrap_or_else(|| PathBuf::from("bench/runs").join(timestamp()));
+    let mut c = if a.quick { BenchConfig::quick(out) } else { BenchConfig::full(out) };
+    c.suite = a.suite;
+    c.scenes = a.scenes;
+    if let Some(w) = a.width {
+        c.width = w;
+        c.height = w;
+    }
+    if let Some(h) = a.height {
+        c.height = h;
+    }
+    if !a.spp_ladder.is_empty() {
+        c.ladder = a.spp_ladder;
+    }
+    c.repeats = a.repeats.unwrap_or(c.repeats);
+    c.reference_spp = a.reference_spp.unwrap_or(c.reference_spp);
+    if !a.grid_sweep.is_empty() {
+        c.grid_sweep = a.grid_sweep.into_iter().filter(|&g| g != 0).collect();
+    }
+    c.sweep_spp = a.sweep_spp.unwrap_or(c.sweep_spp);
+    c.references = a.references;
+    c.reference_files = a.reference_file;
+    c.scene_files = a.scene_file;
+    c.device = a.device;
+    c.quiet = a.quiet;
+    c.command = std::env::args().collect::<Vec<_>>().join(" ");
+    let summary = pipecast::bench::run(&c)?;
+    if !c.quiet {
+        eprintln!("pipecast: bench results in {} (summary: {})", c.out.display(), summary.display());
+    }
+    Ok(())
+}
+
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 enum MethodArg {
     Path,
@@ -157,6 +269,7 @@ fn main() -> ExitCode {
         Some(Command::Devices) => app::devices().map(|s| print!("{s}")),
         Some(Command::Compare { image, reference }) => app::compare(&image, &reference).map(|s| print!("{s}")),
         Some(Command::Render(a)) => render(a),
+        Some(Command::Bench(a)) => bench(a),
         None => render(RenderArgs::parse_from(["render"])),
     };
     match result {

@@ -382,6 +382,11 @@ impl Gpu {
     }
 
     /// The most device memory pipecast's buffers held at once, in bytes.
+    /// Starts a new peak-memory measurement from the memory in use now.
+    pub fn reset_peak_memory(&self) {
+        self.peak_bytes.store(self.live_bytes.load(Ordering::SeqCst), Ordering::SeqCst);
+    }
+
     pub fn peak_memory(&self) -> u64 {
         self.peak_bytes.load(Ordering::SeqCst)
     }

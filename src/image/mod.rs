@@ -180,3 +180,17 @@ impl Errors {
         ]
     }
 }
+
+/// Mean LDR-FLIP (Andersson et al. 2020, NVIDIA's implementation, through
+/// the nv-flip crate) between the sRGB previews of `image` and `reference`
+/// at `exposure` stops, for a viewer at 67 pixels per degree (FLIP's
+/// default: a 0.7 m wide 4K monitor at 0.7 m). 0 is identical, 1 the most
+/// visible difference.
+pub fn flip(image: &Image, reference: &Image, exposure: f32) -> Result<f64> {
+    if (image.width, image.height) != (reference.width, reference.height) {
+        bail!("image is {}x{}, the reference {}x{}", image.width, image.height, reference.width, reference.height);
+    }
+    let ldr = |img: &Image| nv_flip::FlipImageRgb8::with_data(img.width, img.height, &tonemap(img, exposure));
+    let map = nv_flip::flip(ldr(reference), ldr(image), nv_flip::DEFAULT_PIXELS_PER_DEGREE);
+    Ok(nv_flip::FlipPool::from_image(&map).mean() as f64)
+}

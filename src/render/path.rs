@@ -9,7 +9,7 @@ use super::film::{Accumulator, Params};
 use super::gpu_scene::GpuScene;
 use super::{RenderSettings, RenderStats};
 use crate::gpu::shader::{compile, KernelSource};
-use crate::gpu::Gpu;
+use crate::gpu::{Gpu, Kernel};
 use crate::image::Image;
 use crate::scene::Camera;
 use anyhow::Result;
@@ -37,23 +37,58 @@ pub fn render(
     scene: &GpuScene,
     camera: &Camera,
     settings: &RenderSettings,
+    progress: impl FnMut(u32, u64),
+) -> Result<(Image, RenderStats)> {
+    let start = Instant::now();
+    let tracer = PathTracer::new(gpu, scene)?;
+    let compile_seconds = start.elapsed().as_secs_f64();
+    let (image, mut stats) = tracer.render(gpu, scene, camera, settings, progress)?;
+    stats.compile_seconds = compile_seconds;
+    stats.seconds += compile_seconds;
+    Ok((image, stats))
+}
+
+/// The path tracer's kernel, compiled for one scene, for any number of renders.
+pub struct PathTracer {
+    kernel: Kernel,
+}
+
+impl PathTracer {
+    pub fn new(gpu: &Gpu, scene: &GpuScene) -> Result<PathTracer> {
+        let spirv = compile(KernelSource::PathTrace, &scene.features.overrides())?;
+        Ok(PathTracer { kernel: gpu.kernel("path_trace", &spirv, 9, std::mem::size_of::<Params>() as u32)? })
+    }
+
+    /// As `render`, without compiling.
+    pub fn render(
+        &self,
+        gpu: &Gpu,
+        scene: &GpuScene,
+        camera: &Camera,
+        settings: &RenderSettings,
+        progress: impl FnMut(u32, u64),
+    ) -> Result<(Image, RenderStats)> {
+        render_with(&self.kernel, gpu, scene, camera, settings, progress)
+    }
+}
+
+fn render_with(
+    kernel: &Kernel,
+    gpu: &Gpu,
+    scene: &GpuScene,
+    camera: &Camera,
+    settings: &RenderSettings,
     mut progress: impl FnMut(u32, u64),
 ) -> Result<(Image, RenderStats)> {
     settings.validate()?;
     let start = Instant::now();
-    let spirv = compile(KernelSource::PathTrace, &scene.features.overrides())?;
-    let kernel = gpu.kernel("path_trace", &spirv, 9, std::mem::size_of::<Params>() as u32)?;
+    gpu.reset_peak_memory();
     let pixels = settings.width as u64 * settings.height as u64;
     let (tile, batch) = schedule(pixels, settings.depth, settings.spp, settings.batch);
     let film = gpu.readback_buffer(tile as u64 * batch as u64 * 16, "the film")?;
     let mut params = Params::new(scene, camera, settings);
     let mut sum = Accumulator::new(pixels)?;
-    let mut stats = RenderStats {
-        tile_pixels: tile,
-        samples_per_dispatch: batch,
-        compile_seconds: start.elapsed().as_secs_f64(),
-        ..RenderStats::default()
-    };
+    let mut stats = RenderStats { tile_pixels: tile, samples_per_dispatch: batch, ..RenderStats::default() };
     let mut done = 0u32;
     while done < settings.spp {
         let count = batch.min(settings.spp - done);
@@ -66,7 +101,7 @@ pub fn render(
             params.sample_count = count;
             let [b0, b1, b2, b3, b4, b5, b6, b7] = &scene.buffers;
             let buffers = [b0, b1, b2, b3, b4, b5, b6, b7, &film];
-            stats.gpu_seconds += gpu.dispatch(&kernel, &buffers, bytemuck::bytes_of(&params), n * count)?;
+            stats.gpu_seconds += gpu.dispatch(kernel, &buffers, bytemuck::bytes_of(&params), n * count)?;
             stats.dispatches += 1;
             sum.add(&gpu.download_as(&film)?, offset, n, count, &mut stats)?;
             offset += n as u64;

@@ -404,13 +404,55 @@ pub fn render(
     camera: &Camera,
     settings: &RenderSettings,
     pipe: &PipeSettings,
+    progress: impl FnMut(u32, u64),
+) -> Result<(Image, RenderStats)> {
+    let start = Instant::now();
+    let caster = PipeCaster::new(gpu, scene)?;
+    let compile_seconds = start.elapsed().as_secs_f64();
+    let (image, mut stats) = caster.render(gpu, scene, camera, settings, pipe, progress)?;
+    stats.compile_seconds = compile_seconds;
+    stats.seconds += compile_seconds;
+    Ok((image, stats))
+}
+
+/// Pipe casting's kernels, compiled for one scene, for any number of renders.
+pub struct PipeCaster {
+    kernels: Kernels,
+}
+
+impl PipeCaster {
+    pub fn new(gpu: &Gpu, scene: &GpuScene) -> Result<PipeCaster> {
+        Ok(PipeCaster { kernels: Kernels::new(gpu, scene)? })
+    }
+
+    /// As `render`, without compiling.
+    pub fn render(
+        &self,
+        gpu: &Gpu,
+        scene: &GpuScene,
+        camera: &Camera,
+        settings: &RenderSettings,
+        pipe: &PipeSettings,
+        progress: impl FnMut(u32, u64),
+    ) -> Result<(Image, RenderStats)> {
+        render_with(&self.kernels, gpu, scene, camera, settings, pipe, progress)
+    }
+}
+
+fn render_with(
+    kernels: &Kernels,
+    gpu: &Gpu,
+    scene: &GpuScene,
+    camera: &Camera,
+    settings: &RenderSettings,
+    pipe: &PipeSettings,
     mut progress: impl FnMut(u32, u64),
 ) -> Result<(Image, RenderStats)> {
     settings.validate()?;
     pipe.validate()?;
     let start = Instant::now();
+    gpu.reset_peak_memory();
     let scene_bytes = gpu.peak_memory();
-    let kernels = Kernels::new(gpu, scene)?;
     let pixels = settings.width as u64 * settings.height as u64;
     let total_paths = pixels * settings.spp as u64;
     // Levels 0 ..= depth - 2; records at the vertices of segments 1 .. depth - 1.
@@ -462,12 +504,12 @@ pub fn render(
         paths_cap: (gpu.info.max_storage_buffer_range / (32 * vertex_slots as u64)).min(1 << 22),
         table_limit,
     };
-    let mut batch_paths = budget.batch_paths(slots)?;
+    let mut batch_paths = budget.batch_paths(slots)?.min(total_paths);
     let mut batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots)?);
     let mut joints = Joints::new(gpu, slots, levels)?;
     let mut params = Params::new(scene, camera, settings);
     let mut sum = Accumulator::new(pixels)?;
-    let mut stats = RenderStats { compile_seconds: start.elapsed().as_secs_f64(), ..RenderStats::default() };
+    let mut stats = RenderStats::default();
     let mut ps = PipeStats::default();
     // Paths in sample-major order: path g is pixel g % pixels of sample g / pixels.
     let mut next = 0u64;
@@ -521,7 +563,7 @@ pub fn render(
             ps.records += status[STATUS_RECORDS] as u64;
             ps.edges += status[STATUS_EDGES] as u64;
             let records = paths as u64 * vertex_slots as u64;
-            let sorted = sort_records(gpu, &kernels, b, &joints, records, &mut ps)?;
+            let sorted = sort_records(gpu, kernels, b, &joints, records, &mut ps)?;
             let job = SweepJob {
                 sorted,
                 records: records as u32,
@@ -531,7 +573,7 @@ pub fn render(
                 gather: pipe.gather,
                 per_vertex,
             };
-            sweep(gpu, &kernels, b, &mut joints, &job, &mut ps)?;
+            sweep(gpu, kernels, b, &mut joints, &job, &mut ps)?;
             ps.nonfinite_joints += gpu.download_as::<u32>(&b.status)?[STATUS_NONFINITE_JOINTS] as u64;
             sum.add(&gpu.download_as(&b.film)?, pixel, n, count, &mut stats)?;
             let represented: Vec<f32> = gpu.download_as(&b.represented)?;
@@ -548,9 +590,9 @@ pub fn render(
             // Grow with the batch buffers dropped, then size them to what is left.
             let slots = budget.grown(joints.slots, ps.joints)?;
             drop(batch.take());
-            ps.sort_seconds += joints.grow(gpu, &kernels, slots, levels)?;
+            ps.sort_seconds += joints.grow(gpu, kernels, slots, levels)?;
             ps.growths += 1;
-            batch_paths = budget.batch_paths(slots)?;
+            batch_paths = budget.batch_paths(slots)?.min(total_paths);
             batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots)?);
         }
     }

@@ -1,0 +1,425 @@
+//! `pipecast bench`: both methods over a scene suite and a ladder of sample
+//! counts, every point timed and measured against a converged reference,
+//! repeated with different seeds; then the thesis's equal-error time ratio
+//! (`analysis`) and the outputs (`report`).
+
+pub mod analysis;
+pub mod report;
+
+use crate::gpu::{Gpu, GpuOptions};
+use crate::image::{flip, read_exr, write_exr, Errors, Image};
+use crate::render::gpu_scene::GpuScene;
+use crate::render::path::PathTracer;
+use crate::render::pipe::{Grid, PipeCaster, PipeSettings, DEFAULT_GRID};
+use crate::render::{RenderSettings, RenderStats};
+use crate::scene::{load, Scene};
+use anyhow::{anyhow, bail, Context as _, Result};
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Everything `pipecast bench` takes.
+#[derive(Clone, Debug)]
+pub struct BenchConfig {
+    /// The suite manifest (scenes/suite/suite.json).
+    pub suite: PathBuf,
+    /// 1-based scene numbers to run; all when empty.
+    pub scenes: Vec<usize>,
+    pub width: u32,
+    pub height: u32,
+    pub ladder: Vec<u32>,
+    pub repeats: u32,
+    pub reference_spp: u32,
+    /// Grid resolutions of the sweep, at the time path tracing takes for
+    /// `sweep_spp` samples per pixel; empty skips the sweep.
+    pub grid_sweep: Vec<u32>,
+    pub sweep_spp: u32,
+    pub out: PathBuf,
+    pub references: PathBuf,
+    /// (scene number, EXR) references given by the user.
+    pub reference_files: Vec<(usize, PathBuf)>,
+    /// (scene number, glTF) replacements for suite scenes.
+    pub scene_files: Vec<(usize, PathBuf)>,
+    pub device: Option<String>,
+    pub quiet: bool,
+    /// The command line, recorded in the outputs.
+    pub command: String,
+}
+
+impl BenchConfig {
+    /// The defaults of the full run.
+    pub fn full(out: PathBuf) -> BenchConfig {
+        BenchConfig {
+            suite: PathBuf::from("scenes/suite/suite.json"),
+            scenes: Vec::new(),
+            width: 128,
+            height: 128,
+            ladder: (0..9).map(|k| 1 << k).collect(),
+            repeats: 3,
+            reference_spp: 4096,
+            grid_sweep: vec![4, 8, 16, 32, 64, 128, 256, 512],
+            sweep_spp: 16,
+            out,
+            references: PathBuf::from("bench/references"),
+            reference_files: Vec::new(),
+            scene_files: Vec::new(),
+            device: None,
+            quiet: false,
+            command: String::new(),
+        }
+    }
+
+    /// `--quick`: the whole pipeline on tiny images with a short ladder.
+    pub fn quick(out: PathBuf) -> BenchConfig {
+        BenchConfig {
+            width: 16,
+            height: 16,
+            ladder: vec![1, 2, 4],
+            repeats: 2,
+            reference_spp: 64,
+            grid_sweep: vec![4, 16],
+            sweep_spp: 2,
+            ..BenchConfig::full(out)
+        }
+    }
+
+    fn validate(&self) -> Result<()> {
+        if self.ladder.is_empty() || self.ladder.contains(&0) {
+            bail!("--spp-ladder needs sample counts of at least 1");
+        }
+        if self.ladder.windows(2).any(|w| w[0] >= w[1]) {
+            bail!("--spp-ladder must increase");
+        }
+        if self.repeats == 0 {
+            bail!("--repeats must be at least 1");
+        }
+        if self.reference_spp == 0 || self.sweep_spp == 0 {
+            bail!("--reference-spp and --sweep-spp must be at least 1");
+        }
+        let max = PipeSettings::default().max_grid();
+        if let Some(g) = self.grid_sweep.iter().find(|&&g| g == 0 || g > max) {
+            bail!("--grid-sweep {g}: grids run from 1 to {max} cells per axis (32-bit joint keys)");
+        }
+        Ok(())
+    }
+}
+
+/// One scene of the suite manifest.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+pub struct SuiteScene {
+    pub file: PathBuf,
+    pub depth: u32,
+    pub exposure: f32,
+    pub thesis: String,
+}
+
+#[derive(Deserialize)]
+struct Manifest {
+    scenes: Vec<SuiteScene>,
+}
+
+pub fn read_suite(path: &Path) -> Result<Vec<SuiteScene>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read the suite {}", path.display()))?;
+    let m: Manifest =
+        serde_json::from_str(&text).map_err(|e| anyhow!("{}: not a suite manifest: {e}", path.display()))?;
+    let base = path.parent().unwrap_or(Path::new("."));
+    Ok(m.scenes.into_iter().map(|s| SuiteScene { file: base.join(&s.file), ..s }).collect())
+}
+
+/// The errors of one image against its reference.
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct Metrics {
+    pub l1_gray: f64,
+    pub l2_gray: f64,
+    pub l1_rgb: f64,
+    pub l2_rgb: f64,
+    pub rmse: f64,
+    pub rel_mse: f64,
+    pub flip: f64,
+}
+
+impl Metrics {
+    pub const NAMES: [&'static str; 7] = ["l1_gray", "l2_gray", "l1_rgb", "l2_rgb", "rmse", "rel_mse", "flip"];
+
+    fn measure(image: &Image, reference: &Image, exposure: f32) -> Result<Metrics> {
+        let e = Errors::between(image, reference)?;
+        Ok(Metrics {
+            l1_gray: e.l1_gray,
+            l2_gray: e.l2_gray,
+            l1_rgb: e.l1_rgb,
+            l2_rgb: e.l2_rgb,
+            rmse: e.rmse,
+            rel_mse: e.rel_mse,
+            flip: flip(image, reference, exposure)?,
+        })
+    }
+
+    pub fn get(&self, name: &str) -> f64 {
+        match name {
+            "l1_gray" => self.l1_gray,
+            "l2_gray" => self.l2_gray,
+            "l1_rgb" => self.l1_rgb,
+            "l2_rgb" => self.l2_rgb,
+            "rmse" => self.rmse,
+            "rel_mse" => self.rel_mse,
+            _ => self.flip,
+        }
+    }
+}
+
+/// One timed render.
+#[derive(Clone, Debug, Serialize)]
+pub struct Point {
+    pub scene: usize,
+    pub method: &'static str,
+    /// Pipe casting's grid (None for path tracing).
+    pub grid: Option<u32>,
+    pub spp: u32,
+    pub repeat: u32,
+    pub seed: u32,
+    /// True for the grid sweep's points, false for the ladder's.
+    pub sweep: bool,
+    pub seconds: f64,
+    pub gpu_seconds: f64,
+    pub gpu_trace: f64,
+    pub gpu_sort: f64,
+    pub gpu_sweep: f64,
+    pub gpu_resolve: f64,
+    pub rays: u64,
+    pub peak_memory: u64,
+    pub errors: Metrics,
+}
+
+/// What a scene's run produced.
+#[derive(Clone, Debug, Serialize)]
+pub struct SceneRun {
+    pub number: usize,
+    pub name: String,
+    pub file: PathBuf,
+    pub thesis: String,
+    pub depth: u32,
+    pub exposure: f32,
+    pub triangles: usize,
+    pub reference: PathBuf,
+    pub reference_command: String,
+    pub points: Vec<Point>,
+    /// The time budget of the grid sweep (path tracing at sweep_spp).
+    pub sweep_seconds: Option<f64>,
+}
+
+/// Runs the benchmark and writes its outputs; returns the summary's path.
+pub fn run(config: &BenchConfig) -> Result<PathBuf> {
+    config.validate()?;
+    let suite = read_suite(&config.suite)?;
+    let numbers: Vec<usize> =
+        if config.scenes.is_empty() { (1..=suite.len()).collect() } else { config.scenes.clone() };
+    if let Some(n) = numbers.iter().find(|&&n| n == 0 || n > suite.len()) {
+        bail!("--scenes {n}: the suite {} has scenes 1 to {}", config.suite.display(), suite.len());
+    }
+    for (n, _) in config.scene_files.iter().chain(&config.reference_files) {
+        if !numbers.contains(n) {
+            bail!("scene {n} is given a file but is not among the scenes to run");
+        }
+    }
+    std::fs::create_dir_all(&config.out).with_context(|| format!("cannot create {}", config.out.display()))?;
+    let gpu = Gpu::new(&GpuOptions { device: config.device.clone(), validation: false, staged: false })?;
+    let renders_per_scene = 2 * config.ladder.len() as u64 * config.repeats as u64
+        + config.grid_sweep.len() as u64 * config.ladder.len() as u64 / 2
+        + 1;
+    let bar = if config.quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(renders_per_scene * numbers.len() as u64)
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} renders  {msg}  ETA {eta}")
+            .expect("static template"),
+    );
+    let mut runs = Vec::new();
+    for &n in &numbers {
+        let entry = &suite[n - 1];
+        let file = config.scene_files.iter().find(|(k, _)| *k == n).map_or(entry.file.clone(), |(_, f)| f.clone());
+        let run = run_scene(&gpu, config, n, entry, &file, &bar)?;
+        runs.push(run);
+        // Written after every scene, so that a long run leaves its results so far.
+        report::write(config, &gpu.info.name, &runs)?;
+    }
+    bar.finish_and_clear();
+    Ok(config.out.join("summary.md"))
+}
+
+fn settings(config: &BenchConfig, depth: u32, spp: u32, seed: u32) -> RenderSettings {
+    RenderSettings {
+        width: config.width,
+        height: config.height,
+        spp,
+        depth,
+        seed,
+        background: Vec3::ZERO,
+        russian_roulette: None,
+        batch: None,
+    }
+}
+
+/// FNV-1a, to name a reference by what made it.
+fn fingerprint(parts: &[&[u8]]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for part in parts {
+        for &b in *part {
+            h = (h ^ b as u64).wrapping_mul(0x100_0000_01b3);
+        }
+        h = (h ^ 0xff).wrapping_mul(0x100_0000_01b3);
+    }
+    h
+}
+
+/// Seed of the reference renders, apart from the ladder's seeds 1, 2, ...
+const REFERENCE_SEED: u32 = 0x5eed_0000;
+
+fn run_scene(
+    gpu: &Gpu,
+    config: &BenchConfig,
+    number: usize,
+    entry: &SuiteScene,
+    file: &Path,
+    bar: &indicatif::ProgressBar,
+) -> Result<SceneRun> {
+    let name = file.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    bar.set_message(format!("{number} {name}"));
+    let scene: Scene = load::load_file(file, None)?;
+    let gpu_scene = GpuScene::upload(gpu, &scene)?;
+    let tracer = PathTracer::new(gpu, &gpu_scene)?;
+    let caster = PipeCaster::new(gpu, &gpu_scene)?;
+    let path_render = |spp: u32, seed: u32| -> Result<(Image, RenderStats)> {
+        tracer.render(gpu, &gpu_scene, &scene.camera, &settings(config, entry.depth, spp, seed), |_, _| {})
+    };
+    let pipe_render = |spp: u32, seed: u32, grid: u32| -> Result<(Image, RenderStats)> {
+        let p = PipeSettings { grid: Grid::Cells(grid), ..PipeSettings::default() };
+        caster.render(gpu, &gpu_scene, &scene.camera, &settings(config, entry.depth, spp, seed), &p, |_, _| {})
+    };
+    // The reference: the user's, or a converged path-traced image, reused
+    // while the scene file and the settings that made it are unchanged.
+    let bytes = std::fs::read(file).with_context(|| format!("cannot read {}", file.display()))?;
+    let command = format!(
+        "pipecast render {} --width {} --height {} --spp {} --depth {} --seed {} --method path",
+        file.display(),
+        config.width,
+        config.height,
+        config.reference_spp,
+        entry.depth,
+        REFERENCE_SEED
+    );
+    let (reference_path, reference) = match config.reference_files.iter().find(|(k, _)| *k == number) {
+        Some((_, exr)) => {
+            let r = read_exr(exr)?;
+            if (r.width, r.height) != (config.width, config.height) {
+                bail!(
+                    "--reference-file {}: it is {}x{}, the bench renders {}x{}",
+                    exr.display(),
+                    r.width,
+                    r.height,
+                    config.width,
+                    config.height
+                );
+            }
+            (exr.clone(), r)
+        }
+        None => {
+            let key = fingerprint(&[&bytes, command.as_bytes(), env!("CARGO_PKG_VERSION").as_bytes()]);
+            let path = config.references.join(format!("{name}-{:016x}.exr", key));
+            match read_exr(&path) {
+                Ok(r) => (path, r),
+                Err(_) => {
+                    std::fs::create_dir_all(&config.references)
+                        .with_context(|| format!("cannot create {}", config.references.display()))?;
+                    bar.set_message(format!("{number} {name}: reference, {} spp", config.reference_spp));
+                    let (image, stats) = path_render(config.reference_spp, REFERENCE_SEED)?;
+                    let meta = vec![
+                        ("command".to_string(), command.clone()),
+                        ("render_seconds".into(), format!("{:.3}", stats.seconds)),
+                        ("device".into(), gpu.info.name.clone()),
+                    ];
+                    write_exr(&path, &image, &meta)?;
+                    std::fs::write(path.with_extension("txt"), format!("{command}\n"))?;
+                    (path, image)
+                }
+            }
+        }
+    };
+    bar.inc(1);
+    bar.set_message(format!("{number} {name}"));
+    let measure = |method: &'static str, grid: Option<u32>, spp, repeat, sweep, out: (Image, RenderStats)| {
+        let (image, stats) = out;
+        let ps = stats.pipe.clone().unwrap_or_default();
+        Ok::<Point, anyhow::Error>(Point {
+            scene: number,
+            method,
+            grid,
+            spp,
+            repeat,
+            seed: repeat + 1,
+            sweep,
+            seconds: stats.seconds,
+            gpu_seconds: stats.gpu_seconds,
+            gpu_trace: if method == "path" { stats.gpu_seconds } else { ps.trace_seconds },
+            gpu_sort: ps.sort_seconds,
+            gpu_sweep: ps.sweep_seconds,
+            gpu_resolve: ps.resolve_seconds,
+            rays: stats.rays,
+            peak_memory: stats.peak_memory,
+            errors: Metrics::measure(&image, &reference, entry.exposure)?,
+        })
+    };
+    // Warm up both pipelines (lavapipe compiles further at a kernel's first
+    // dispatch), so that no timed point pays for it.
+    path_render(1, 0)?;
+    pipe_render(1, 0, DEFAULT_GRID)?;
+    let mut points = Vec::new();
+    for &spp in &config.ladder {
+        for repeat in 0..config.repeats {
+            let seed = repeat + 1;
+            points.push(measure("path", None, spp, repeat, false, path_render(spp, seed)?)?);
+            bar.inc(1);
+            points.push(measure(
+                "pipe",
+                Some(DEFAULT_GRID),
+                spp,
+                repeat,
+                false,
+                pipe_render(spp, seed, DEFAULT_GRID)?,
+            )?);
+            bar.inc(1);
+        }
+    }
+    // The grid sweep at fixed time: each grid up the ladder until it has
+    // used path tracing's time for sweep_spp (one seed).
+    let mut sweep_seconds = None;
+    if !config.grid_sweep.is_empty() {
+        let budget = path_render(config.sweep_spp, 1)?.1.seconds;
+        sweep_seconds = Some(budget);
+        for &grid in &config.grid_sweep {
+            for &spp in &config.ladder {
+                let point = measure("pipe", Some(grid), spp, 0, true, pipe_render(spp, 1, grid)?)?;
+                bar.inc(1);
+                let done = point.seconds >= budget;
+                points.push(point);
+                if done {
+                    break;
+                }
+            }
+        }
+    }
+    Ok(SceneRun {
+        number,
+        name,
+        file: file.to_path_buf(),
+        thesis: entry.thesis.clone(),
+        depth: entry.depth,
+        exposure: entry.exposure,
+        triangles: gpu_scene.triangles,
+        reference: reference_path,
+        reference_command: command,
+        points,
+        sweep_seconds,
+    })
+}

@@ -1,0 +1,99 @@
+//! `pipecast bench --quick`: the whole pipeline on tiny images, checked for
+//! the structure of its outputs (never its timings; the interpolation
+//! arithmetic is tested on synthetic curves in src/bench/analysis.rs).
+
+use std::process::Command;
+
+#[test]
+fn quick_bench_writes_every_output() {
+    let dir = std::env::temp_dir().join(format!("pipecast-bench-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let (out, refs) = (dir.join("run"), dir.join("references"));
+    let root = env!("CARGO_MANIFEST_DIR");
+    let run = || {
+        Command::new(env!("CARGO_BIN_EXE_pipecast"))
+            .args(["bench", "--quick", "-q", "--suite", &format!("{root}/scenes/suite/suite.json"), "-o"])
+            .arg(&out)
+            .arg("--references")
+            .arg(&refs)
+            .output()
+            .expect("run pipecast bench")
+    };
+    let first = run();
+    assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
+    // Twelve scenes, each with a cached reference and its command.
+    let exrs: Vec<_> = std::fs::read_dir(&refs)
+        .unwrap()
+        .flatten()
+        .filter(|e| e.path().extension().is_some_and(|x| x == "exr"))
+        .collect();
+    assert_eq!(exrs.len(), 12);
+    let modified = |p: &std::path::Path| std::fs::metadata(p).unwrap().modified().unwrap();
+    let before: Vec<_> = exrs.iter().map(|e| modified(&e.path())).collect();
+    let results: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("results.json")).unwrap()).unwrap();
+    let scenes = results["scenes"].as_array().unwrap();
+    assert_eq!(scenes.len(), 12);
+    for s in scenes {
+        let points = s["points"].as_array().unwrap();
+        // 3 spp x 2 repeats x 2 methods on the ladder, then the sweep.
+        let ladder = points.iter().filter(|p| p["sweep"] == false).count();
+        assert_eq!(ladder, 12, "{}", s["name"]);
+        assert!(points.iter().any(|p| p["sweep"] == true && p["grid"] == 4));
+        for p in points {
+            for m in ["l1_gray", "l2_gray", "l1_rgb", "l2_rgb", "rmse", "rel_mse", "flip"] {
+                let v = p["errors"][m].as_f64().unwrap();
+                assert!(v.is_finite() && v >= 0.0, "{m} = {v}");
+            }
+            assert!(p["errors"]["flip"].as_f64().unwrap() <= 1.0);
+            assert!(p["seconds"].as_f64().unwrap() > 0.0 && p["rays"].as_u64().unwrap() > 0);
+        }
+        let a = &s["analysis"];
+        assert_eq!(a["ratios"].as_array().unwrap().len(), 3);
+        assert_eq!(a["path"].as_array().unwrap().len(), 3);
+        assert!(s["reference_command"].as_str().unwrap().starts_with("pipecast render "));
+    }
+    let csv = std::fs::read_to_string(out.join("points.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    assert!(header.starts_with("scene,name,method,grid,sweep,spp") && header.ends_with("rel_mse,flip"));
+    let rows = csv.lines().count() - 1;
+    assert_eq!(rows, scenes.iter().map(|s| s["points"].as_array().unwrap().len()).sum::<usize>());
+    let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(summary.contains("| # | scene | depth | ratio |") && summary.contains("Suite: mean ratio"));
+    assert_eq!(
+        summary.lines().filter(|l| l.starts_with("| ") && !l.starts_with("| #") && !l.starts_with("| -")).count(),
+        12
+    );
+    let plots: Vec<_> = std::fs::read_dir(out.join("plots")).unwrap().flatten().collect();
+    assert_eq!(plots.len(), 13);
+    for p in plots {
+        let svg = std::fs::read_to_string(p.path()).unwrap();
+        assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>") && svg.contains("polyline"));
+    }
+    // A second run reuses the references.
+    let second = run();
+    assert!(second.status.success());
+    let after: Vec<_> = exrs.iter().map(|e| modified(&e.path())).collect();
+    assert_eq!(before, after, "references were rendered again");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bench_flags_are_checked() {
+    for (args, needle) in [
+        (&["--spp-ladder", "4,2"][..], "increase"),
+        (&["--scenes", "13"], "scenes 1 to 12"),
+        (&["--repeats", "0"], "--repeats"),
+        (&["--grid-sweep", "4096"], "--grid-sweep 4096"),
+        (&["--suite", "no-such-suite.json"], "no-such-suite.json"),
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_pipecast"))
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .args(["bench", "--quick", "-q", "-o", "/nonexistent-dir-never-created/x"])
+            .args(args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains(needle), "{args:?}: {err}");
+        assert!(!err.contains("panicked"));
+    }
+}

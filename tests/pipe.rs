@@ -66,7 +66,8 @@ fn closed_furnace_is_exact_at_any_grid() {
         check_uniform(&img, furnace_value(1.0, 0.6, depth), 0.005, 0.06, &what);
         let ps = stats.pipe.unwrap();
         assert_eq!(stats.nonfinite, 0, "{what}");
-        assert!(ps.joints >= 1 && ps.records > 0, "{what}");
+        // Depth 1 sees emitters only: no diffuse vertex records anything.
+        assert_eq!(ps.records > 0, depth > 1, "{what}");
     }
 }
 

@@ -36,19 +36,14 @@ fn radiance(org0: vec3<f32>, dir0: vec3<f32>, rng: ptr<function, Rng>) -> vec3<f
     // The solid-angle pdf of the last BSDF sample; 0 after a specular event.
     var bsdf_pdf = 0.0;
     for (var segment = 1u; segment <= params.max_depth; segment++) {
-        loop_iterations += 1u;
-        let hit = trace(org, dir, 3.0e38, false, &loop_iterations);
-        rays_traced += 1u;
-        if hit.tri == NO_HIT {
+        let a = arrive(org, dir, bsdf_pdf);
+        if a.hit.tri == NO_HIT {
             l += beta * params.background.xyz;
             break;
         }
-        let sp = surface_point(hit, org, dir);
-        let m = materials[sp.material];
-        let le = emitted(m.emission, sp.front);
-        if any(le != vec3<f32>(0.0)) {
-            l += beta * le * emission_weight(sp, hit, dir, bsdf_pdf);
-        }
+        let sp = a.sp;
+        let m = a.m;
+        l += beta * a.le;
         if segment == params.max_depth {
             break;
         }

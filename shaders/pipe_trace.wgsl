@@ -107,19 +107,14 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     var edges = 0u;
     var bsdf_pdf = 0.0;
     for (var segment = 1u; segment <= params.max_depth; segment++) {
-        loop_iterations += 1u;
-        let hit = trace(org, dir, 3.0e38, false, &loop_iterations);
-        rays_traced += 1u;
-        if hit.tri == NO_HIT {
+        let a = arrive(org, dir, bsdf_pdf);
+        if a.hit.tri == NO_HIT {
             acc += chain * params.background.xyz;
             break;
         }
-        let sp = surface_point(hit, org, dir);
-        let m = materials[sp.material];
-        let le = emitted(m.emission, sp.front);
-        if any(le != vec3<f32>(0.0)) {
-            acc += chain * le * emission_weight(sp, hit, dir, bsdf_pdf);
-        }
+        let sp = a.sp;
+        let m = a.m;
+        acc += chain * a.le;
         let last = segment == params.max_depth;
         if !last {
             let q = survival(segment, beta);

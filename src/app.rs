@@ -194,11 +194,15 @@ pub fn render(job: &RenderJob) -> Result<String> {
         let f = gpu_scene.features;
         let emitters = gpu_scene.emitter_count;
         summary += &format!(
-            "\npipecast: statistics\n  scene: {} triangles ({emitters} emissive), BVH of {} nodes, depth {}, built in {:.3} s\n  kernel: path_trace for mirror {}, glass {}, emitters {}; compiled in {:.3} s (lavapipe compiles further at the first dispatch)\n  dispatches: {} of {} pixels x {} samples\n  rays: {} ({:.2} per sample: path segments and shadow rays)\n  GPU time: {:.3} s of {:.3} s\n  non-finite samples dropped: {}\n  peak device memory: {:.1} MiB",
+            "\npipecast: statistics\n  scene: {} triangles ({emitters} emissive), BVH of {} nodes, depth {}, built in {:.3} s\n  kernels: {} for mirror {}, glass {}, emitters {}; compiled in {:.3} s (lavapipe compiles further at the first dispatch)\n  dispatches: {} of {} pixels x {} samples\n  rays: {} ({:.2} per sample: path segments and shadow rays)\n  GPU time: {:.3} s of {:.3} s\n  non-finite samples dropped: {}\n  peak device memory: {:.1} MiB",
             gpu_scene.triangles,
             gpu_scene.bvh_nodes,
             gpu_scene.bvh_depth,
             gpu_scene.bvh_seconds,
+            match job.method {
+                Method::Path => "path_trace",
+                Method::Pipe(_) => "pipe_trace, radix_sort, pipe_sweep, pipe_hash",
+            },
             f.mirror,
             f.glass,
             f.emitters,

@@ -206,7 +206,7 @@ fn bench(a: BenchArgs) -> anyhow::Result<()> {
     c.scene_files = a.scene_file;
     c.device = a.device;
     c.quiet = a.quiet;
-    c.command = std::env::args().collect::<Vec<_>>().join(" ");
+    c.command = std::iter::once("pipecast".to_string()).chain(std::env::args().skip(1)).collect::<Vec<_>>().join(" ");
     let summary = pipecast::bench::run(&c)?;
     if !c.quiet {
         eprintln!("pipecast: bench results in {} (summary: {})", c.out.display(), summary.display());

@@ -12,6 +12,7 @@ fn quick_bench_writes_every_output() {
     let root = env!("CARGO_MANIFEST_DIR");
     let run = || {
         Command::new(env!("CARGO_BIN_EXE_pipecast"))
+            .env("PIPECAST_VALIDATION", "1")
             .args(["bench", "--quick", "-q", "--suite", &format!("{root}/scenes/suite/suite.json"), "-o"])
             .arg(&out)
             .arg("--references")

@@ -160,6 +160,34 @@ fn emission_weight(sp: SurfacePoint, hit: Hit, dir: vec3<f32>, bsdf_pdf: f32) ->
     return 1.0;
 }
 
+// Where a path segment from `org` along `dir` arrives (`hit.tri` is NO_HIT
+// when it leaves the scene), and the emission it sees there weighted by MIS
+// against next-event estimation (`bsdf_pdf`: the solid-angle pdf that
+// sampled `dir`, 0 after a specular event).
+struct Arrival {
+    hit: Hit,
+    sp: SurfacePoint,
+    m: Material,
+    le: vec3<f32>,
+}
+
+fn arrive(org: vec3<f32>, dir: vec3<f32>, bsdf_pdf: f32) -> Arrival {
+    loop_iterations += 1u;
+    var a: Arrival;
+    a.hit = trace(org, dir, 3.0e38, false, &loop_iterations);
+    rays_traced += 1u;
+    if a.hit.tri == NO_HIT {
+        return a;
+    }
+    a.sp = surface_point(a.hit, org, dir);
+    a.m = materials[a.sp.material];
+    let le = emitted(a.m.emission, a.sp.front);
+    if any(le != vec3<f32>(0.0)) {
+        a.le = le * emission_weight(a.sp, a.hit, dir, bsdf_pdf);
+    }
+    return a;
+}
+
 // Russian roulette at segment `segment`: the survival probability, or 1 when
 // roulette is off there; the caller ends the path when rng >= q.
 fn survival(segment: u32, beta: vec3<f32>) -> f32 {

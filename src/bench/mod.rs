@@ -222,7 +222,8 @@ pub fn run(config: &BenchConfig) -> Result<PathBuf> {
         }
     }
     std::fs::create_dir_all(&config.out).with_context(|| format!("cannot create {}", config.out.display()))?;
-    let gpu = Gpu::new(&GpuOptions { device: config.device.clone(), validation: false, staged: false })?;
+    let validation = crate::app::validation_requested();
+    let gpu = Gpu::new(&GpuOptions { device: config.device.clone(), validation, staged: false })?;
     let renders_per_scene = 2 * config.ladder.len() as u64 * config.repeats as u64
         + config.grid_sweep.len() as u64 * config.ladder.len() as u64 / 2
         + 1;
@@ -240,6 +241,9 @@ pub fn run(config: &BenchConfig) -> Result<PathBuf> {
         let entry = &suite[n - 1];
         let file = config.scene_files.iter().find(|(k, _)| *k == n).map_or(entry.file.clone(), |(_, f)| f.clone());
         let run = run_scene(&gpu, config, n, entry, &file, &bar)?;
+        if gpu.validation_errors() > 0 {
+            bail!("Vulkan validation reported {} error(s) in scene {n}", gpu.validation_errors());
+        }
         runs.push(run);
         // Written after every scene, so that a long run leaves its results so far.
         report::write(config, &gpu.info.name, &runs)?;

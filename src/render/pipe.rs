@@ -573,7 +573,7 @@ fn render_with(
                 gather: pipe.gather,
                 per_vertex,
             };
-            sweep(gpu, kernels, b, &mut joints, &job, &mut ps)?;
+            sweep(gpu, kernels, b, &joints, &job, &mut ps)?;
             ps.nonfinite_joints += gpu.download_as::<u32>(&b.status)?[STATUS_NONFINITE_JOINTS] as u64;
             sum.add(&gpu.download_as(&b.film)?, pixel, n, count, &mut stats)?;
             let represented: Vec<f32> = gpu.download_as(&b.represented)?;
@@ -713,14 +713,7 @@ fn sort_records(
 
 /// Folds the batch into the joints level by level and resolves its samples
 /// into the film.
-fn sweep(
-    gpu: &Gpu,
-    k: &Kernels,
-    b: &BatchBuffers,
-    joints: &mut Joints,
-    job: &SweepJob,
-    ps: &mut PipeStats,
-) -> Result<()> {
+fn sweep(gpu: &Gpu, k: &Kernels, b: &BatchBuffers, joints: &Joints, job: &SweepJob, ps: &mut PipeStats) -> Result<()> {
     let chunks = job.records.div_ceil(SWEEP_CHUNK);
     let mut p = SweepParams {
         pass_len: PASS_LEN,
@@ -735,13 +728,11 @@ fn sweep(
     let u = &b.unused;
     // Level 0 into l[0]; level d from l[(d - 1) % 2] into l[d % 2].
     let mut longest_chunks = 0;
-    for level in 0..job.levels.max(1) {
+    // pipe_sweep.wgsl's bindings for level `level`'s values (`cur`) from
+    // the previous level's (`prev`), with that level's sums (`s`, `paths`).
+    let bindings = |level: u32, s, paths| {
         let (prev, cur) = (&joints.l[(level as usize + 1) % 2], &joints.l[level as usize % 2]);
-        let (s, paths_beyond) = match level {
-            0 => (u, u),
-            d => (&joints.s[d as usize - 1], &joints.p[d as usize - 1]),
-        };
-        let bindings = [
+        [
             &joints.ranges,
             order,
             &b.vertex_records,
@@ -753,12 +744,18 @@ fn sweep(
             &b.film,
             &b.status,
             &b.represented,
-            paths_beyond,
+            paths,
             sorted_joints,
             &b.run_sums,
             &b.run_unknown,
             &b.sorted_edges,
-        ];
+        ]
+    };
+    for level in 0..job.levels.max(1) {
+        let bindings = match level {
+            0 => bindings(0, u, u),
+            d => bindings(d, &joints.s[d as usize - 1], &joints.p[d as usize - 1]),
+        };
         p.level = level;
         p.count = chunks;
         p.pass_start = 0;
@@ -779,26 +776,7 @@ fn sweep(
             }
         }
     }
-    let last = job.levels.max(1) - 1;
-    let (prev, cur) = (&joints.l[(last as usize + 1) % 2], &joints.l[last as usize % 2]);
-    let bindings = [
-        &joints.ranges,
-        order,
-        &b.vertex_records,
-        &joints.d,
-        u,
-        prev,
-        cur,
-        &b.pixel_records,
-        &b.film,
-        &b.status,
-        &b.represented,
-        u,
-        sorted_joints,
-        &b.run_sums,
-        &b.run_unknown,
-        &b.sorted_edges,
-    ];
+    let bindings = bindings(job.levels.max(1) - 1, u, u);
     p.level = job.levels;
     p.count = job.paths;
     ps.resolve_seconds += gpu.dispatch(&k.sweep[2], &bindings, bytemuck::bytes_of(&p), job.paths)?;

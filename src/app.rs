@@ -240,6 +240,7 @@ fn pipe_metadata(p: &PipeSettings, s: &pipe::PipeStats, rays: u64) -> Vec<(Strin
     let grid = match p.grid {
         Grid::Cells(n) => n.to_string(),
         Grid::PerVertex => "vertex".into(),
+        Grid::Auto => format!("auto ({})", s.grid),
     };
     let pairs = [
         ("grid", grid),

@@ -91,8 +91,8 @@ struct RenderArgs {
     /// Light transport algorithm: `path` (unbiased path tracing, the reference) or `pipe` (pipe casting).
     #[arg(long, value_enum, default_value_t = MethodArg::Path)]
     method: MethodArg,
-    /// Pipe casting: joint cells per axis of the scene's bounding cube, or `vertex` for one joint per path vertex [default: 256].
-    #[arg(long, value_name = "N|vertex", value_parser = parse_grid)]
+    /// Pipe casting: joint cells per axis of the scene's bounding cube, `auto` (from the image size, spp and depth), or `vertex` for one joint per path vertex [default: 256].
+    #[arg(long, value_name = "N|auto|vertex", value_parser = parse_grid)]
     grid: Option<Grid>,
     /// Pipe casting: split joints by the normal's dominant axis and sign (`off`: the thesis's position-only cells) [default: on].
     #[arg(long, value_name = "on|off", value_parser = parse_on_off)]
@@ -146,6 +146,9 @@ struct BenchArgs {
     /// Render this glTF instead of suite scene N (e.g. the real Stanford dragon for 9): N=FILE (repeatable).
     #[arg(long, value_parser = parse_numbered)]
     scene_file: Vec<(usize, PathBuf)>,
+    /// Pipe casting's grid on the ladder: cells per axis or `auto` [default: 256].
+    #[arg(long, value_name = "N|auto", value_parser = parse_grid)]
+    pipe_grid: Option<Grid>,
     /// The whole pipeline on tiny images with a short ladder (seconds, not hours).
     #[arg(long)]
     quick: bool,
@@ -206,6 +209,12 @@ fn bench(a: BenchArgs) -> anyhow::Result<()> {
     c.scene_files = a.scene_file;
     c.device = a.device;
     c.quiet = a.quiet;
+    if let Some(g) = a.pipe_grid {
+        if g == Grid::PerVertex {
+            anyhow::bail!("--pipe-grid vertex shares nothing: it is the path tracer, timed twice");
+        }
+        c.pipe_grid = g;
+    }
     c.command = std::iter::once("pipecast".to_string()).chain(std::env::args().skip(1)).collect::<Vec<_>>().join(" ");
     let summary = pipecast::bench::run(&c)?;
     if !c.quiet {
@@ -224,9 +233,12 @@ fn parse_grid(s: &str) -> Result<Grid, String> {
     if s == "vertex" {
         return Ok(Grid::PerVertex);
     }
+    if s == "auto" {
+        return Ok(Grid::Auto);
+    }
     match s.parse::<u32>() {
         Ok(n) if n > 0 => Ok(Grid::Cells(n)),
-        _ => Err(format!("'{s}': expected a number of cells per axis (at least 1) or `vertex`")),
+        _ => Err(format!("'{s}': expected a number of cells per axis (at least 1), `auto` or `vertex`")),
     }
 }
 

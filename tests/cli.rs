@@ -230,13 +230,20 @@ fn impossible_flags() {
 fn pipe_casting_renders_with_its_statistics_in_the_exr() {
     let d = dir("pipe");
     let args =
-        ["render", "--method", "pipe", "--width", "16", "--height", "16", "--spp", "2", "--grid", "32", "--stats"];
+        ["render", "--method", "pipe", "--width", "16", "--height", "16", "--spp", "2", "--grid", "auto", "--stats"];
     let r = pipecast(&d, &args);
     assert!(r.ok, "{}", r.stderr);
     assert!(r.stderr.contains("pipecast: pipe 16x16"), "{}", r.stderr);
-    for line in
-        ["joints:", "records:", "edges:", "load_factor:", "longest_probe:", "paths_represented:", "gpu_seconds_sweep:"]
-    {
+    for line in [
+        "grid: auto (",
+        "joints:",
+        "records:",
+        "edges:",
+        "load_factor:",
+        "longest_probe:",
+        "paths_represented:",
+        "gpu_seconds_sweep:",
+    ] {
         assert!(r.stderr.contains(line), "--stats lacks '{line}': {}", r.stderr);
     }
     let exr = String::from_utf8_lossy(&std::fs::read(d.join("render.exr")).unwrap()).into_owned();

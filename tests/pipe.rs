@@ -72,6 +72,21 @@ fn closed_furnace_is_exact_at_any_grid() {
 }
 
 #[test]
+fn the_automatic_grid_grows_as_the_fourth_root_of_the_records() {
+    use pipecast::render::pipe::auto_grid;
+    assert_eq!(auto_grid(1_840_000, 894), 32);
+    assert_eq!(auto_grid(16 * 1_840_000, 894), 64);
+    assert_eq!(auto_grid(1, 894), 4);
+    assert_eq!(auto_grid(u64::MAX, 894), 512);
+    assert_eq!(auto_grid(u64::MAX, 100), 100);
+    // A render with it is still exact on the furnace, and reports its grid.
+    let p = PipeSettings { grid: Grid::Auto, ..PipeSettings::default() };
+    let (img, stats) = render_pipe(&furnace(1.0, 0.6), &settings(16, 32, 5), &p);
+    check_uniform(&img, furnace_value(1.0, 0.6, 5), 0.005, 0.06, "grid auto");
+    assert_eq!(stats.pipe.unwrap().grid, auto_grid(16 * 16 * 32 * 4, 894));
+}
+
+#[test]
 fn the_hash_finds_every_distinct_cell_exactly_once_under_contention() {
     let gpu = gpu();
     // Few cells, each inserted by thousands of threads at once; then many

@@ -42,6 +42,8 @@ pub struct BenchConfig {
     pub scene_files: Vec<(usize, PathBuf)>,
     pub device: Option<String>,
     pub quiet: bool,
+    /// Pipe casting's grid on the ladder.
+    pub pipe_grid: Grid,
     /// The command line, recorded in the outputs.
     pub command: String,
 }
@@ -65,6 +67,7 @@ impl BenchConfig {
             scene_files: Vec::new(),
             device: None,
             quiet: false,
+            pipe_grid: Grid::Cells(DEFAULT_GRID),
             command: String::new(),
         }
     }
@@ -297,8 +300,8 @@ fn run_scene(
     let path_render = |spp: u32, seed: u32| -> Result<(Image, RenderStats)> {
         tracer.render(gpu, &gpu_scene, &scene.camera, &settings(config, entry.depth, spp, seed), |_, _| {})
     };
-    let pipe_render = |spp: u32, seed: u32, grid: u32| -> Result<(Image, RenderStats)> {
-        let p = PipeSettings { grid: Grid::Cells(grid), ..PipeSettings::default() };
+    let pipe_render = |spp: u32, seed: u32, grid: Grid| -> Result<(Image, RenderStats)> {
+        let p = PipeSettings { grid, ..PipeSettings::default() };
         caster.render(gpu, &gpu_scene, &scene.camera, &settings(config, entry.depth, spp, seed), &p, |_, _| {})
     };
     // The reference: the user's, or a converged path-traced image, reused
@@ -352,8 +355,9 @@ fn run_scene(
     };
     bar.inc(1);
     bar.set_message(format!("{number} {name}"));
-    let measure = |method: &'static str, grid: Option<u32>, spp, repeat, sweep, out: (Image, RenderStats)| {
+    let measure = |method: &'static str, spp, repeat, sweep, out: (Image, RenderStats)| {
         let (image, stats) = out;
+        let grid = stats.pipe.as_ref().map(|p| p.grid);
         let ps = stats.pipe.clone().unwrap_or_default();
         Ok::<Point, anyhow::Error>(Point {
             scene: number,
@@ -377,21 +381,14 @@ fn run_scene(
     // Warm up both pipelines (lavapipe compiles further at a kernel's first
     // dispatch), so that no timed point pays for it.
     path_render(1, 0)?;
-    pipe_render(1, 0, DEFAULT_GRID)?;
+    pipe_render(1, 0, config.pipe_grid)?;
     let mut points = Vec::new();
     for &spp in &config.ladder {
         for repeat in 0..config.repeats {
             let seed = repeat + 1;
-            points.push(measure("path", None, spp, repeat, false, path_render(spp, seed)?)?);
+            points.push(measure("path", spp, repeat, false, path_render(spp, seed)?)?);
             bar.inc(1);
-            points.push(measure(
-                "pipe",
-                Some(DEFAULT_GRID),
-                spp,
-                repeat,
-                false,
-                pipe_render(spp, seed, DEFAULT_GRID)?,
-            )?);
+            points.push(measure("pipe", spp, repeat, false, pipe_render(spp, seed, config.pipe_grid)?)?);
             bar.inc(1);
         }
     }
@@ -403,7 +400,7 @@ fn run_scene(
         sweep_seconds = Some(budget);
         for &grid in &config.grid_sweep {
             for &spp in &config.ladder {
-                let point = measure("pipe", Some(grid), spp, 0, true, pipe_render(spp, 1, grid)?)?;
+                let point = measure("pipe", spp, 0, true, pipe_render(spp, 1, Grid::Cells(grid))?)?;
                 bar.inc(1);
                 let done = point.seconds >= budget;
                 points.push(point);

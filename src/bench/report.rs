@@ -257,8 +257,13 @@ fn summary(
     );
     let _ = writeln!(
         s,
-        "- pipe casting at the default grid ({} cells per axis, joint normals on); grid sweep {:?} at the time path tracing takes for {} spp\n",
-        super::DEFAULT_GRID, config.grid_sweep, config.sweep_spp
+        "- pipe casting on the ladder at grid {}, joint normals on; grid sweep {:?} at the time path tracing takes for {} spp\n",
+        match config.pipe_grid {
+            crate::render::pipe::Grid::Cells(g) => g.to_string(),
+            _ => "auto (from the image size, spp and depth)".into(),
+        },
+        config.grid_sweep,
+        config.sweep_spp
     );
     s += "The ratio is the thesis's (section 6.1): for each path-tracing point of the ladder (the mean over repeats), the time pipe casting needs for the same L2 RGB error, by linear interpolation between its two bracketing points, over path tracing's time; then the mean over the points pipe casting brackets. Below 100% pipe casting is faster. The spread is the standard deviation of the same mean taken repeat by repeat. \"Wins down to\" is the lowest path-tracing L2 RGB at which pipe casting is still faster; \"loses from\" the highest at which it is not (its bias floor shows as path-tracing points it cannot bracket).\n\n";
     s += "| # | scene | depth | ratio | spread | points | wins down to | loses from | best grid | pipe peak MiB | path s/spp | pipe s/spp |\n";

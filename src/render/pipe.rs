@@ -31,6 +31,21 @@ pub enum Grid {
     Cells(u32),
     /// Every vertex a joint of its own: no sharing, the path tracer's image.
     PerVertex,
+    /// Cells per axis chosen from the render's size (`auto_grid`).
+    Auto,
+}
+
+/// The grid `Grid::Auto` picks for a render of `records` potential vertex
+/// records (pixels x spp x (depth - 1)). A cell of side h biases a joint's
+/// value by O(h) and holds O(records h^2) records, so the error
+/// bias^2 + variance ~ a h^2 + b / (records h^2) is least for
+/// h ~ records^(-1/4): the grid grows as the fourth root of the records.
+/// The constant is the benchmark suite's (bench/results/lavapipe-llvmpipe):
+/// at 128x128, 16 spp, depth 8 (1.8 M records) the fixed-time sweep's best
+/// grids were 16 to 64, 32 the most common.
+pub fn auto_grid(records: u64, max: u32) -> u32 {
+    let g = 32.0 * (records.max(1) as f64 / 1.84e6).powf(0.25);
+    (g.round() as u32).clamp(4, max.min(512))
 }
 
 /// The thesis's joint grid: 256 cells per axis.
@@ -114,6 +129,8 @@ pub struct PipeStats {
     pub longest_probe: u32,
     /// Most records of one joint in one batch.
     pub longest_run: u32,
+    /// The grid used (cells per axis; 1 for one joint per vertex).
+    pub grid: u32,
     /// Light paths the pixel estimates average over (the thesis's paths
     /// represented by the graph), to compare with the rays cast.
     pub paths: f64,
@@ -469,6 +486,7 @@ fn render_with(
     let grid_n = match pipe.grid {
         Grid::Cells(g) => g,
         Grid::PerVertex => 1,
+        Grid::Auto => auto_grid(total_paths * levels.max(1) as u64, pipe.max_grid()),
     };
     let mut graph = GraphParams {
         grid_lo: [lo.x, lo.y, lo.z, 0.0],
@@ -597,6 +615,7 @@ fn render_with(
         }
     }
     ps.table_slots = joints.slots;
+    ps.grid = grid_n;
     stats.dispatches = ps.dispatches;
     stats.gpu_seconds = ps.trace_seconds + ps.sort_seconds + ps.sweep_seconds + ps.resolve_seconds;
     stats.seconds = start.elapsed().as_secs_f64();

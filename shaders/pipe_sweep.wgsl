@@ -23,6 +23,8 @@ const STEP_FOLD: u32 = 1u;
 const STEP_RESOLVE: u32 = 2u;
 
 const CHUNK: u32 = 32u;
+// In a sorted edge's destination word: the last record of its joint's run.
+const RUN_END: u32 = 0x80000000u;
 const NO_JOINT: u32 = 0xffffffffu;
 const FLAG_NONFINITE: u32 = 0x40000000u;
 const FLAG_FIRST_RECORD: u32 = 0x20000000u;
@@ -41,9 +43,8 @@ struct SweepParams {
     // 1: a joint whose records all lead to joints without an estimate still
     // counts as known (one joint per vertex).
     partial_is_known: u32,
-    // Sorted records in this batch; keys at or above invalid_key are unused slots.
+    // Records in this batch that belong to a joint (they sort first).
     records: u32,
-    invalid_key: u32,
 }
 
 var<immediate> sw: SweepParams;
@@ -74,9 +75,9 @@ var<immediate> sw: SweepParams;
 // (rgb, paths in w) and its records that were not known.
 @group(0) @binding(13) var<storage, read_write> partials: array<vec4<f32>>;
 @group(0) @binding(14) var<storage, read_write> partial_unknown: array<u32>;
-// Per sorted position: the record's edge (T bits, destination joint),
-// gathered into sorted order at level 0 so that later levels read one
-// contiguous entry a record (llvmpipe fetches storage lane by lane).
+// Per sorted position: the record's edge (T bits, destination joint + 1
+// with RUN_END), gathered into sorted order at level 0 so that later levels
+// read one contiguous entry a record (llvmpipe fetches storage lane by lane).
 @group(0) @binding(15) var<storage, read_write> sorted_edges: array<vec4<u32>>;
 
 const STATUS_LONGEST_RUN: u32 = 2u;
@@ -112,17 +113,23 @@ fn terms(c: u32) {
     var run_start = c * CHUNK;
     var sum = vec4<f32>(0.0);
     var unknown = 0u;
-    var key = sorted_joints[c * CHUNK];
     for (var k = c * CHUNK; k < end; k++) {
-        if key >= sw.invalid_key {
-            break;
-        }
-        let next_key = select(sw.invalid_key, sorted_joints[k + 1u], k + 1u < end);
+        var run_ends = k + 1u == end;
         if sw.level == 0u {
+            // Gather the edge into sorted order, its destination stored as
+            // slot + 1 (0: none) with bit 31 set on the last record of a
+            // joint's run, so that later levels read one entry a record.
+            let key = sorted_joints[k];
+            var last_of_joint = true;
+            if k + 1u < sw.records {
+                last_of_joint = sorted_joints[k + 1u] != key;
+            }
+            run_ends = run_ends || last_of_joint;
             let r = 2u * order[k];
             let v = vertex_records[r];
             sum += vec4<f32>(bitcast<vec3<f32>>(v.xyz), 0.0);
-            sorted_edges[k] = vec4<u32>(vertex_records[r + 1u].xyz, v.w);
+            let dest = (v.w + 1u) | select(0u, RUN_END, last_of_joint);
+            sorted_edges[k] = vec4<u32>(vertex_records[r + 1u].xyz, dest);
         } else {
             // An edge into a joint with no estimate at level d - 1 (no
             // records: a joint only ever reached past some path's depth
@@ -132,21 +139,24 @@ fn terms(c: u32) {
             // an edge (the path escaped, was absorbed or ended by roulette)
             // count, with nothing beyond.
             let e = sorted_edges[k];
-            let v = joint_value(e.w);
-            if v.w > 0.0 {
-                sum += vec4<f32>(bitcast<vec3<f32>>(e.xyz) * v.xyz, v.w);
-            } else if e.w != NO_JOINT {
-                unknown += 1u;
+            run_ends = run_ends || (e.w & RUN_END) != 0u;
+            let dest = e.w & ~RUN_END;
+            if dest != 0u {
+                let v = l_prev[dest - 1u];
+                if v.w > 0.0 {
+                    sum += vec4<f32>(bitcast<vec3<f32>>(e.xyz) * v.xyz, v.w);
+                } else {
+                    unknown += 1u;
+                }
             }
         }
-        if next_key != key {
+        if run_ends {
             partials[run_start] = sum;
             partial_unknown[run_start] = unknown;
             run_start = k + 1u;
             sum = vec4<f32>(0.0);
             unknown = 0u;
         }
-        key = next_key;
     }
 }
 

@@ -195,7 +195,6 @@ struct SweepParams {
     vertex_slots: u32,
     partial_is_known: u32,
     records: u32,
-    invalid_key: u32,
 }
 
 /// `HashParams` of pipe_hash.wgsl.
@@ -584,7 +583,7 @@ fn render_with(
             let sorted = sort_records(gpu, kernels, b, &joints, records, &mut ps)?;
             let job = SweepJob {
                 sorted,
-                records: records as u32,
+                records: status[STATUS_RECORDS],
                 levels,
                 paths,
                 vertex_slots,
@@ -740,7 +739,6 @@ fn sweep(gpu: &Gpu, k: &Kernels, b: &BatchBuffers, joints: &Joints, job: &SweepJ
         vertex_slots: job.vertex_slots,
         partial_is_known: job.per_vertex as u32,
         records: job.records,
-        invalid_key: joints.slots as u32,
         ..SweepParams::default()
     };
     let (order, sorted_joints) = (&b.vals[job.sorted], &b.keys[job.sorted]);
@@ -807,6 +805,7 @@ fn sweep(gpu: &Gpu, k: &Kernels, b: &BatchBuffers, joints: &Joints, job: &SweepJ
 struct SweepJob {
     /// Which key/value buffers hold the sorted records.
     sorted: usize,
+    /// Records that belong to a joint (they sort before the unused slots).
     records: u32,
     levels: u32,
     paths: u32,

@@ -25,7 +25,7 @@
 // continues with probability q = min(max(beta), 0.95) and divides beta by q.
 
 // Per invocation: the radiance (f32 bits) and, in w, the rays it traced
-// (low 24 bits) with the flags of lib/shading.wgsl.
+// (low 24 bits) with the flags of lib/film.wgsl.
 @group(0) @binding(8) var<storage, read_write> film: array<vec4<u32>>;
 
 fn radiance(org0: vec3<f32>, dir0: vec3<f32>, rng: ptr<function, Rng>) -> vec3<f32> {
@@ -85,8 +85,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let dir = camera_ray(pixel, sample);
     var l = radiance(params.cam_origin.xyz, dir, &rng);
     // Non-finite samples are counted and dropped, never accumulated.
-    var w = min(rays_traced, 0xffffffu);
-    if !all(abs(l) <= vec3<f32>(3.0e38)) {
+    var w = min(rays_traced, RAYS_MASK);
+    if !finite(l) {
         w |= FLAG_NONFINITE;
         l = vec3<f32>(0.0);
     }

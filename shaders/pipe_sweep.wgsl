@@ -25,10 +25,6 @@ const STEP_RESOLVE: u32 = 2u;
 const CHUNK: u32 = 32u;
 // In a sorted edge's destination word: the last record of its joint's run.
 const RUN_END: u32 = 0x80000000u;
-const NO_JOINT: u32 = 0xffffffffu;
-const FLAG_NONFINITE: u32 = 0x40000000u;
-const FLAG_FIRST_RECORD: u32 = 0x20000000u;
-const RAYS_AND_LOOP_FLAG: u32 = 0x80ffffffu;
 
 struct SweepParams {
     // Chunks (TERMS), table slots (FOLD) or paths (RESOLVE) to process.
@@ -80,14 +76,12 @@ var<immediate> sw: SweepParams;
 // read one contiguous entry a record (llvmpipe fetches storage lane by lane).
 @group(0) @binding(15) var<storage, read_write> sorted_edges: array<vec4<u32>>;
 
-const STATUS_LONGEST_RUN: u32 = 2u;
-const STATUS_NONFINITE_JOINTS: u32 = 6u;
 
 // Writes joint j's value at this level; a value that overflowed (sums of
 // finite records can, at absurd radiance) is counted and becomes "no
 // estimate", so it never reaches another joint or a pixel.
 fn store_value(j: u32, value: vec3<f32>, represented: f32) {
-    if all(abs(value) <= vec3<f32>(3.0e38)) {
+    if finite(value) {
         l_cur[j] = vec4<f32>(value, represented);
     } else {
         atomicAdd(&status[STATUS_NONFINITE_JOINTS], 1u);
@@ -233,8 +227,8 @@ fn resolve(i: u32) {
         paths = max(v.w, 1.0);
     }
     represented[i] = paths;
-    var w = b.w & RAYS_AND_LOOP_FLAG;
-    if (b.w & FLAG_NONFINITE) != 0u || !all(abs(l) <= vec3<f32>(3.0e38)) {
+    var w = b.w & (RAYS_MASK | FLAG_LOOP_LIMIT);
+    if (b.w & FLAG_NONFINITE) != 0u || !finite(l) {
         w |= FLAG_NONFINITE;
         l = vec3<f32>(0.0);
     }

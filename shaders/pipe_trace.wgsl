@@ -47,9 +47,6 @@ struct GraphParams {
 
 @group(0) @binding(13) var<storage, read> graph: GraphParams;
 
-const NO_JOINT: u32 = 0xffffffffu;
-// In a pixel record's flags: x_1 has a record of its own (for --gather).
-const FLAG_FIRST_RECORD: u32 = 0x20000000u;
 
 // The joint key of a diffuse vertex: 1 + its cell and normal bucket, or in
 // per-vertex mode 1 + its global vertex number (`vertex` counts from 0 along
@@ -73,10 +70,6 @@ fn joint_key(sp: SurfacePoint, path: u32, vertex: u32) -> u32 {
 // table and traces the batch again, so such records are never used.
 fn joint_of(sp: SurfacePoint, path: u32, vertex: u32) -> u32 {
     return insert_key(joint_key(sp, path, vertex), graph.table_mask, graph.max_probe, &loop_iterations);
-}
-
-fn finite(v: vec3<f32>) -> bool {
-    return all(abs(v) <= vec3<f32>(3.0e38));
 }
 
 @compute @workgroup_size(64)
@@ -186,7 +179,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     }
     // Non-finite paths are counted and dropped whole: none of their records
     // reaches a joint.
-    var w = min(rays_traced, 0xffffffu);
+    var w = min(rays_traced, RAYS_MASK);
     var used = vertices;
     if !finite_path {
         w |= FLAG_NONFINITE;

@@ -2,18 +2,10 @@
 // with atomic compare-and-swap. A key is a joint's full identity (never a
 // lossy hash of it) and 0 marks an empty slot, so two cells can never share a
 // slot. Kernels that include this declare `table` (array<atomic<u32>>) and
-// `status` (array<atomic<u32>>, indices below).
+// `status` (array<atomic<u32>>, indices in lib/graph.wgsl).
 
 const EMPTY_KEY: u32 = 0u;
-const NO_SLOT: u32 = 0xffffffffu;
-
-// Counters of `status`, written with integer atomics (order-independent).
-const STATUS_TABLE_FULL: u32 = 0u;
-const STATUS_LONGEST_PROBE: u32 = 1u;
-const STATUS_LONGEST_RUN: u32 = 2u;
-const STATUS_JOINTS: u32 = 3u;
-const STATUS_RECORDS: u32 = 4u;
-const STATUS_EDGES: u32 = 5u;
+const NO_SLOT: u32 = NO_JOINT;
 
 // The longest probe sequence this invocation walked; a kernel adds it to
 // `status` once, with `flush_probe_length`, rather than per insertion.

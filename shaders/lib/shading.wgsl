@@ -33,8 +33,6 @@ struct Params {
 
 var<immediate> params: Params;
 
-const FLAG_NONFINITE: u32 = 0x40000000u;
-const FLAG_LOOP_LIMIT: u32 = 0x80000000u;
 const LOOP_GUARD: u32 = 60000u;
 
 var<private> rays_traced: u32;

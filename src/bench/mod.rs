@@ -129,15 +129,12 @@ pub fn read_suite(path: &Path) -> Result<Vec<SuiteScene>> {
     Ok(m.scenes.into_iter().map(|s| SuiteScene { file: base.join(&s.file), ..s }).collect())
 }
 
-/// The errors of one image against its reference.
-#[derive(Clone, Copy, Debug, Default, Serialize)]
+/// The errors of one image against its reference: the thesis's four and
+/// the normalised two (`Errors`), plus mean FLIP.
+#[derive(Clone, Copy, Debug, Serialize)]
 pub struct Metrics {
-    pub l1_gray: f64,
-    pub l2_gray: f64,
-    pub l1_rgb: f64,
-    pub l2_rgb: f64,
-    pub rmse: f64,
-    pub rel_mse: f64,
+    #[serde(flatten)]
+    pub pixel: Errors,
     pub flip: f64,
 }
 
@@ -145,28 +142,11 @@ impl Metrics {
     pub const NAMES: [&'static str; 7] = ["l1_gray", "l2_gray", "l1_rgb", "l2_rgb", "rmse", "rel_mse", "flip"];
 
     fn measure(image: &Image, reference: &Image, exposure: f32) -> Result<Metrics> {
-        let e = Errors::between(image, reference)?;
-        Ok(Metrics {
-            l1_gray: e.l1_gray,
-            l2_gray: e.l2_gray,
-            l1_rgb: e.l1_rgb,
-            l2_rgb: e.l2_rgb,
-            rmse: e.rmse,
-            rel_mse: e.rel_mse,
-            flip: flip(image, reference, exposure)?,
-        })
+        Ok(Metrics { pixel: Errors::between(image, reference)?, flip: flip(image, reference, exposure)? })
     }
 
     pub fn get(&self, name: &str) -> f64 {
-        match name {
-            "l1_gray" => self.l1_gray,
-            "l2_gray" => self.l2_gray,
-            "l1_rgb" => self.l1_rgb,
-            "l2_rgb" => self.l2_rgb,
-            "rmse" => self.rmse,
-            "rel_mse" => self.rel_mse,
-            _ => self.flip,
-        }
+        self.pixel.named().iter().find(|(n, _)| *n == name).map_or(self.flip, |(_, v)| *v)
     }
 }
 

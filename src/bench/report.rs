@@ -94,7 +94,7 @@ pub fn analyse(run: &SceneRun) -> SceneAnalysis {
             let of = |pts: &[&Point]| -> Vec<CurvePoint> {
                 pts.iter()
                     .filter(|p| p.repeat == r)
-                    .map(|p| CurvePoint { seconds: p.seconds, error: p.errors.l2_rgb })
+                    .map(|p| CurvePoint { seconds: p.seconds, error: p.errors.pixel.l2_rgb })
                     .collect()
             };
             mean(time_ratios(&of(&path_points), &of(&pipe_points)).into_iter().flatten())
@@ -110,7 +110,7 @@ pub fn analyse(run: &SceneRun) -> SceneAnalysis {
                 .points
                 .iter()
                 .filter(|p| p.sweep && p.grid == Some(g))
-                .map(|p| CurvePoint { seconds: p.seconds, error: p.errors.l2_rgb })
+                .map(|p| CurvePoint { seconds: p.seconds, error: p.errors.pixel.l2_rgb })
                 .collect();
             if let Some(e) = error_at(&pts, budget) {
                 sweep.push((g, e));

@@ -11,6 +11,8 @@ const SAMPLING: (&str, &str) = ("lib/sampling.wgsl", include_str!("../../shaders
 const BVH: (&str, &str) = ("lib/bvh.wgsl", include_str!("../../shaders/lib/bvh.wgsl"));
 const SHADING: (&str, &str) = ("lib/shading.wgsl", include_str!("../../shaders/lib/shading.wgsl"));
 const HASH: (&str, &str) = ("lib/hash.wgsl", include_str!("../../shaders/lib/hash.wgsl"));
+const FILM: (&str, &str) = ("lib/film.wgsl", include_str!("../../shaders/lib/film.wgsl"));
+const GRAPH: (&str, &str) = ("lib/graph.wgsl", include_str!("../../shaders/lib/graph.wgsl"));
 
 /// Every compute kernel pipecast ships.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -74,11 +76,12 @@ impl KernelSource {
     /// The library pieces the kernel uses, in dependency order.
     fn libraries(self) -> &'static [(&'static str, &'static str)] {
         match self {
-            KernelSource::PathTrace => &[SCENE, RNG, SAMPLING, BVH, SHADING],
+            KernelSource::PathTrace => &[SCENE, RNG, SAMPLING, BVH, FILM, SHADING],
             KernelSource::BvhProbe => &[SCENE, SAMPLING, BVH],
-            KernelSource::PipeTrace => &[SCENE, RNG, SAMPLING, BVH, SHADING, HASH],
-            KernelSource::RadixSort | KernelSource::PipeSweep => &[],
-            KernelSource::PipeHash => &[RNG, HASH],
+            KernelSource::PipeTrace => &[SCENE, RNG, SAMPLING, BVH, FILM, SHADING, GRAPH, HASH],
+            KernelSource::RadixSort => &[],
+            KernelSource::PipeSweep => &[FILM, GRAPH],
+            KernelSource::PipeHash => &[RNG, GRAPH, HASH],
         }
     }
 

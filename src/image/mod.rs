@@ -121,7 +121,7 @@ fn tmp_name(path: &Path) -> std::path::PathBuf {
 /// Errors of an image against a reference, as the thesis defines them
 /// (sums over pixels, no square root or mean: Ricks 2010, section 4.1) plus
 /// two normalised ones. Grayscale is Rec. 709 luminance of linear RGB.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Errors {
     /// Sum over pixels of |gray(a) - gray(b)|.
     pub l1_gray: f64,

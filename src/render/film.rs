@@ -63,7 +63,7 @@ impl Params {
     }
 }
 
-/// The `w` word of a film entry: rays traced and flags (lib/shading.wgsl).
+/// The `w` word of a film entry: rays traced and flags (lib/film.wgsl).
 const RAYS_MASK: u32 = 0x00ff_ffff;
 const FLAG_NONFINITE: u32 = 0x4000_0000;
 const FLAG_LOOP_LIMIT: u32 = 0x8000_0000;

@@ -100,3 +100,19 @@ pub struct RenderStats {
     /// Pipe casting's graph figures (None for the path tracer).
     pub pipe: Option<pipe::PipeStats>,
 }
+
+/// Runs `render` with what `compile` made, counting the compile time into
+/// the render's statistics (the one-off renders of `path::render` and
+/// `pipe::render`; the benchmark compiles once and times renders alone).
+pub(crate) fn with_compile<K>(
+    compile: impl FnOnce() -> Result<K>,
+    render: impl FnOnce(&K) -> Result<(crate::image::Image, RenderStats)>,
+) -> Result<(crate::image::Image, RenderStats)> {
+    let start = std::time::Instant::now();
+    let kernels = compile()?;
+    let compile_seconds = start.elapsed().as_secs_f64();
+    let (image, mut stats) = render(&kernels)?;
+    stats.compile_seconds = compile_seconds;
+    stats.seconds += compile_seconds;
+    Ok((image, stats))
+}

@@ -39,13 +39,7 @@ pub fn render(
     settings: &RenderSettings,
     progress: impl FnMut(u32, u64),
 ) -> Result<(Image, RenderStats)> {
-    let start = Instant::now();
-    let tracer = PathTracer::new(gpu, scene)?;
-    let compile_seconds = start.elapsed().as_secs_f64();
-    let (image, mut stats) = tracer.render(gpu, scene, camera, settings, progress)?;
-    stats.compile_seconds = compile_seconds;
-    stats.seconds += compile_seconds;
-    Ok((image, stats))
+    super::with_compile(|| PathTracer::new(gpu, scene), |t| t.render(gpu, scene, camera, settings, progress))
 }
 
 /// The path tracer's kernel, compiled for one scene, for any number of renders.

@@ -206,7 +206,7 @@ struct HashParams {
     max_probe: u32,
 }
 
-/// Indices of the status counters (lib/hash.wgsl).
+/// Indices of the status counters (lib/graph.wgsl).
 const STATUS_TABLE_FULL: usize = 0;
 const STATUS_LONGEST_PROBE: usize = 1;
 const STATUS_LONGEST_RUN: usize = 2;
@@ -422,13 +422,7 @@ pub fn render(
     pipe: &PipeSettings,
     progress: impl FnMut(u32, u64),
 ) -> Result<(Image, RenderStats)> {
-    let start = Instant::now();
-    let caster = PipeCaster::new(gpu, scene)?;
-    let compile_seconds = start.elapsed().as_secs_f64();
-    let (image, mut stats) = caster.render(gpu, scene, camera, settings, pipe, progress)?;
-    stats.compile_seconds = compile_seconds;
-    stats.seconds += compile_seconds;
-    Ok((image, stats))
+    super::with_compile(|| PipeCaster::new(gpu, scene), |c| c.render(gpu, scene, camera, settings, pipe, progress))
 }
 
 /// Pipe casting's kernels, compiled for one scene, for any number of renders.

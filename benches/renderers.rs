@@ -10,9 +10,8 @@
 use pipecast::app::load_scene;
 use pipecast::gpu::{Gpu, GpuOptions};
 use pipecast::render::gpu_scene::GpuScene;
-use pipecast::render::path::PathTracer;
-use pipecast::render::pipe::{Grid, PipeCaster, PipeSettings};
-use pipecast::render::{RenderSettings, RenderStats};
+use pipecast::render::pipe::{Grid, PipeSettings};
+use pipecast::render::{Method, RenderSettings, Renderer};
 use std::path::Path;
 
 const REPEATS: usize = 5;
@@ -35,20 +34,13 @@ fn main() -> anyhow::Result<()> {
             russian_roulette: None,
             batch: None,
         };
-        let tracer = PathTracer::new(&gpu, &gs)?;
-        let caster = PipeCaster::new(&gpu, &gs)?;
-        let methods: [(&str, Option<Grid>); 3] =
-            [("path", None), ("pipe grid 256", Some(Grid::Cells(256))), ("pipe grid auto", Some(Grid::Auto))];
-        for (method, grid) in methods {
-            let render = |spp: u32| -> anyhow::Result<RenderStats> {
-                let s = RenderSettings { spp, ..settings.clone() };
-                Ok(match grid {
-                    None => tracer.render(&gpu, &gs, &scene.camera, &s, |_, _| {})?.1,
-                    Some(grid) => {
-                        let p = PipeSettings { grid, ..PipeSettings::default() };
-                        caster.render(&gpu, &gs, &scene.camera, &s, &p, |_, _| {})?.1
-                    }
-                })
+        let pipe = |grid| Method::Pipe(PipeSettings { grid, ..PipeSettings::default() });
+        let methods =
+            [("path", Method::Path), ("pipe grid 256", pipe(Grid::Cells(256))), ("pipe grid auto", pipe(Grid::Auto))];
+        for (method, m) in methods {
+            let renderer = Renderer::new(&gpu, &gs, m)?;
+            let render = |spp: u32| -> anyhow::Result<pipecast::render::RenderStats> {
+                Ok(renderer.render(&scene.camera, &RenderSettings { spp, ..settings.clone() }, |_, _| {})?.1)
             };
             render(1)?;
             let mut per_spp = Vec::new();

@@ -1,25 +1,19 @@
 // Test kernel: closest hits of a batch of rays, for cross-checking the BVH
 // traversal against a CPU brute-force intersector.
 
-struct ProbeRay {
-    org: vec4<f32>,
-    // w: t_max.
-    dir: vec4<f32>,
-}
-
-@group(0) @binding(8) var<storage, read> probe_rays: array<ProbeRay>;
-// Per ray: (t, triangle, u, v) as bits; triangle = 0xffffffff on a miss.
+@group(0) @binding(8) var<storage, read> probe_rays: array<RayQuery>;
+// Per ray: (t, triangle, u, v) as bits; triangle = NO_HIT on a miss.
 @group(0) @binding(9) var<storage, read_write> probe_hits: array<vec4<u32>>;
 
-var<private> steps: u32;
+var<private> loop_iterations: u32;
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(WORKGROUP_SIZE)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x;
     if i >= arrayLength(&probe_rays) {
         return;
     }
     let r = probe_rays[i];
-    let h = trace(r.org.xyz, r.dir.xyz, r.dir.w, false, &steps);
+    let h = trace(r.org.xyz, r.dir.xyz, r.dir.w, false, &loop_iterations);
     probe_hits[i] = vec4<u32>(bitcast<u32>(h.t), h.tri, bitcast<u32>(h.u), bitcast<u32>(h.v));
 }

@@ -25,65 +25,39 @@
 // continues with probability q = min(max(beta), 0.95) and divides beta by q.
 
 // Per invocation: the radiance (f32 bits) and, in w, the rays it traced
-// (low 24 bits) with the flags of lib/film.wgsl.
+// (RAYS_MASK) with the FLAG_* flags.
 @group(0) @binding(8) var<storage, read_write> film: array<vec4<u32>>;
 
-fn radiance(org0: vec3<f32>, dir0: vec3<f32>, rng: ptr<function, Rng>) -> vec3<f32> {
-    var l = vec3<f32>(0.0);
-    var beta = vec3<f32>(1.0);
-    var org = org0;
-    var dir = dir0;
-    // The solid-angle pdf of the last BSDF sample; 0 after a specular event.
-    var bsdf_pdf = 0.0;
-    for (var segment = 1u; segment <= params.max_depth; segment++) {
-        let a = arrive(org, dir, bsdf_pdf);
-        if a.hit.tri == NO_HIT {
-            l += beta * params.background.xyz;
-            break;
-        }
-        let sp = a.sp;
-        let m = a.m;
-        l += beta * a.le;
-        if segment == params.max_depth {
-            break;
-        }
-        let q = survival(segment, beta);
-        if q < 1.0 {
-            if rng_next(rng) >= q {
-                break;
-            }
-            beta /= q;
-        }
-        let lobe = choose_lobe(m, rng_next(rng));
-        if lobe == LOBE_DIFFUSE && HAS_EMITTERS && params.emitter_count > 0u {
-            l += beta * m.base_color.xyz * sample_direct(sp, rng);
-        }
-        let b = bounce(sp, m, lobe, dir, rng);
-        if !b.ok {
-            break;
-        }
-        beta *= b.weight;
-        dir = b.dir;
-        org = b.org;
-        bsdf_pdf = b.pdf;
-        if all(beta == vec3<f32>(0.0)) {
-            break;
-        }
-    }
-    return l;
+// The sample's radiance so far.
+var<private> radiance: vec3<f32>;
+
+fn walk_escaped() {
+    radiance += throughput * params.background.xyz;
 }
 
-@compute @workgroup_size(64)
+fn walk_emission(le: vec3<f32>) {
+    radiance += throughput * le;
+}
+
+fn walk_roulette(q: f32) {}
+
+fn walk_diffuse(sp: SurfacePoint, m: Material, last: bool, rng: ptr<function, Rng>) {
+    if !last && HAS_EMITTERS && params.emitter_count > 0u {
+        radiance += throughput * m.base_color.xyz * sample_direct(sp, rng);
+    }
+}
+
+fn walk_specular(weight: vec3<f32>) {}
+
+@compute @workgroup_size(WORKGROUP_SIZE)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let index = gid.x + gid.y * groups.x * 64u;
-    if index >= params.pixel_count * params.sample_count {
+    let t = task(gid, groups);
+    if !t.valid {
         return;
     }
-    let pixel = params.pixel_offset + index % params.pixel_count;
-    let sample = params.sample_start + index / params.pixel_count;
-    var rng = rng_new(pixel, sample, params.seed);
-    let dir = camera_ray(pixel, sample);
-    var l = radiance(params.cam_origin.xyz, dir, &rng);
+    var rng = rng_new(t.pixel, t.sample, params.seed);
+    random_walk(t.pixel, t.sample, &rng);
+    var l = radiance;
     // Non-finite samples are counted and dropped, never accumulated.
     var w = min(rays_traced, RAYS_MASK);
     if !finite(l) {
@@ -93,5 +67,5 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     if loop_iterations > LOOP_GUARD {
         w |= FLAG_LOOP_LIMIT;
     }
-    film[index] = vec4<u32>(bitcast<vec3<u32>>(l), w);
+    film[t.index] = vec4<u32>(bitcast<vec3<u32>>(l), w);
 }

@@ -1,6 +1,6 @@
-// Pipe casting, pass 1 (graph building): the path tracer's paths for the
-// same seed (the same camera rays, lobe choices, next-event samples and
-// Russian roulette), but where the path tracer adds each contribution to the
+// Pipe casting's trace (graph building): the path tracer's paths for the
+// same seed (lib/walk.wgsl: the same camera rays, lobe choices, next-event
+// samples and Russian roulette), but where the path tracer adds each contribution to the
 // pixel, this kernel records it at the joint of the diffuse vertex it
 // belongs to. docs/pipe-casting.md derives the estimator; in its terms, for
 // the diffuse vertices x_1 .. x_m of a path and the specular chains between
@@ -28,25 +28,7 @@
 @group(0) @binding(10) var<storage, read_write> record_joints: array<u32>;
 @group(0) @binding(11) var<storage, read_write> table: array<atomic<u32>>;
 @group(0) @binding(12) var<storage, read_write> status: array<atomic<u32>>;
-
-struct GraphParams {
-    // The joint grid: cell = floor((p - grid_lo) * grid_scale), grid_n per axis.
-    grid_lo: vec4<f32>,
-    grid_scale: f32,
-    grid_n: u32,
-    // 6 (dominant axis and sign of the normal) or 1 (position only).
-    normal_buckets: u32,
-    // 1: every vertex is a joint of its own (keys from its path and index).
-    per_vertex: u32,
-    table_mask: u32,
-    max_probe: u32,
-    // Record slots per path: light depth - 1 (at least 1).
-    vertex_slots: u32,
-    invalid_key: u32,
-}
-
 @group(0) @binding(13) var<storage, read> graph: GraphParams;
-
 
 // The joint key of a diffuse vertex: 1 + its cell and normal bucket, or in
 // per-vertex mode 1 + its global vertex number (`vertex` counts from 0 along
@@ -72,100 +54,85 @@ fn joint_of(sp: SurfacePoint, path: u32, vertex: u32) -> u32 {
     return insert_key(joint_key(sp, path, vertex), graph.table_mask, graph.max_probe, &loop_iterations);
 }
 
-@compute @workgroup_size(64)
-fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let index = gid.x + gid.y * groups.x * 64u;
-    if index >= params.pixel_count * params.sample_count {
+// The path's bookkeeping, kept by the walk's hooks.
+// Its global number and its first record slot.
+var<private> path: u32;
+var<private> first_record: u32;
+// Throughput since the open vertex (the camera first), and what that
+// vertex has collected so far.
+var<private> chain: vec3<f32>;
+var<private> acc: vec3<f32>;
+// Diffuse vertices opened so far; the open one is the last (0 = camera).
+var<private> vertices: u32;
+var<private> open: bool;
+// The pixel record: x_1's joint, T_0 and E_0.
+var<private> j1: u32;
+var<private> t0: vec3<f32>;
+var<private> e0: vec3<f32>;
+var<private> finite_path: bool;
+var<private> edges: u32;
+
+fn walk_escaped() {
+    acc += chain * params.background.xyz;
+}
+
+fn walk_emission(le: vec3<f32>) {
+    acc += chain * le;
+}
+
+fn walk_roulette(q: f32) {
+    chain /= q;
+}
+
+fn walk_specular(weight: vec3<f32>) {
+    chain *= weight;
+}
+
+// Closes the open vertex with an edge to this one's joint, then (unless the
+// depth allows no further segment) opens this one with its next-event sample.
+fn walk_diffuse(sp: SurfacePoint, m: Material, last: bool, rng: ptr<function, Rng>) {
+    let j = joint_of(sp, path, vertices);
+    let t = chain * m.base_color.xyz;
+    finite_path = finite_path && finite(acc) && finite(t);
+    if vertices == 0u {
+        e0 = acc;
+        t0 = t;
+        j1 = j;
+    } else {
+        edges += 1u;
+        let r = 2u * (first_record + vertices - 1u);
+        vertex_records[r] = vec4<u32>(bitcast<vec3<u32>>(acc), j);
+        vertex_records[r + 1u] = vec4<u32>(bitcast<vec3<u32>>(t), 0u);
+    }
+    open = false;
+    if last {
         return;
     }
-    let pixel = params.pixel_offset + index % params.pixel_count;
-    let sample = params.sample_start + index / params.pixel_count;
-    let path = sample * params.width * params.height + pixel;
-    let first_record = index * graph.vertex_slots;
-    var rng = rng_new(pixel, sample, params.seed);
-    var dir = camera_ray(pixel, sample);
-    var org = params.cam_origin.xyz;
-    var beta = vec3<f32>(1.0);
-    // Throughput since the open vertex (the camera first), and what that
-    // vertex has collected so far.
-    var chain = vec3<f32>(1.0);
-    var acc = vec3<f32>(0.0);
-    // Diffuse vertices opened so far; the open one is the last (0 = camera).
-    var vertices = 0u;
-    var open = true;
-    var j1 = NO_JOINT;
-    var t0 = vec3<f32>(0.0);
-    var e0 = vec3<f32>(0.0);
-    var finite_path = true;
-    var edges = 0u;
-    var bsdf_pdf = 0.0;
-    for (var segment = 1u; segment <= params.max_depth; segment++) {
-        let a = arrive(org, dir, bsdf_pdf);
-        if a.hit.tri == NO_HIT {
-            acc += chain * params.background.xyz;
-            break;
-        }
-        let sp = a.sp;
-        let m = a.m;
-        acc += chain * a.le;
-        let last = segment == params.max_depth;
-        if !last {
-            let q = survival(segment, beta);
-            if q < 1.0 {
-                if rng_next(&rng) >= q {
-                    break;
-                }
-                beta /= q;
-                chain /= q;
-            }
-        }
-        let lobe = choose_lobe(m, rng_next(&rng));
-        if lobe == LOBE_DIFFUSE {
-            // Close the open vertex with an edge to this one's joint.
-            let j = joint_of(sp, path, vertices);
-            let t = chain * m.base_color.xyz;
-            finite_path = finite_path && finite(acc) && finite(t);
-            if vertices == 0u {
-                e0 = acc;
-                t0 = t;
-                j1 = j;
-            } else {
-                edges += 1u;
-                let r = 2u * (first_record + vertices - 1u);
-                vertex_records[r] = vec4<u32>(bitcast<vec3<u32>>(acc), j);
-                vertex_records[r + 1u] = vec4<u32>(bitcast<vec3<u32>>(t), 0u);
-            }
-            open = false;
-            if last {
-                break;
-            }
-            vertices += 1u;
-            record_joints[first_record + vertices - 1u] = j;
-            open = true;
-            chain = vec3<f32>(1.0);
-            acc = vec3<f32>(0.0);
-            if HAS_EMITTERS && params.emitter_count > 0u {
-                acc = sample_direct(sp, &rng);
-            }
-        }
-        if last {
-            break;
-        }
-        let b = bounce(sp, m, lobe, dir, &rng);
-        if !b.ok {
-            break;
-        }
-        beta *= b.weight;
-        if lobe != LOBE_DIFFUSE {
-            chain *= b.weight;
-        }
-        dir = b.dir;
-        org = b.org;
-        bsdf_pdf = b.pdf;
-        if all(beta == vec3<f32>(0.0)) {
-            break;
-        }
+    vertices += 1u;
+    record_joints[first_record + vertices - 1u] = j;
+    open = true;
+    chain = vec3<f32>(1.0);
+    acc = vec3<f32>(0.0);
+    if HAS_EMITTERS && params.emitter_count > 0u {
+        acc = sample_direct(sp, rng);
     }
+}
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let t = task(gid, groups);
+    if !t.valid {
+        return;
+    }
+    let index = t.index;
+    path = t.sample * params.width * params.height + t.pixel;
+    first_record = index * graph.vertex_slots;
+    chain = vec3<f32>(1.0);
+    open = true;
+    j1 = NO_JOINT;
+    finite_path = true;
+    var rng = rng_new(t.pixel, t.sample, params.seed);
+    random_walk(t.pixel, t.sample, &rng);
     // The open vertex ends without an edge.
     if open {
         finite_path = finite_path && finite(acc);

@@ -1,24 +1,14 @@
 //! The commands behind the command line: render a scene to EXR and PNG,
-//! list devices.
+//! compare two EXRs, list devices.
 
 use crate::gpu::{Gpu, GpuOptions};
 use crate::image::{read_exr, write_exr, write_png, Errors, Image};
 use crate::render::gpu_scene::GpuScene;
-use crate::render::pipe::{self, Grid, PipeSettings};
-use crate::render::{path, RenderSettings};
+use crate::render::{Method, RenderSettings, Renderer};
 use crate::scene::{load, Scene};
 use anyhow::{bail, Result};
 use glam::Vec3;
 use std::path::{Path, PathBuf};
-
-/// The light transport algorithm of a render.
-#[derive(Clone, Debug)]
-pub enum Method {
-    /// The unbiased path tracer (the reference).
-    Path,
-    /// Pipe casting with its settings.
-    Pipe(PipeSettings),
-}
 
 /// Everything `pipecast render` takes.
 #[derive(Clone, Debug)]
@@ -126,10 +116,10 @@ pub fn render(job: &RenderJob) -> Result<String> {
         bar.set_position(done as u64);
         bar.set_message(format!("{:.1} Mrays/s", rays as f64 / t0.elapsed().as_secs_f64().max(1e-9) / 1e6));
     };
-    let (image, stats) = match &job.method {
-        Method::Path => path::render(&gpu, &gpu_scene, &scene.camera, &settings, report)?,
-        Method::Pipe(p) => pipe::render(&gpu, &gpu_scene, &scene.camera, &settings, p, report)?,
-    };
+    let renderer = Renderer::new(&gpu, &gpu_scene, job.method.clone())?;
+    let (image, mut stats) = renderer.render(&scene.camera, &settings, report)?;
+    stats.compile_seconds = renderer.compile_seconds;
+    stats.seconds += renderer.compile_seconds;
     bar.finish_and_clear();
     if gpu.validation_errors() > 0 {
         bail!("Vulkan validation reported {} error(s); no output written", gpu.validation_errors());
@@ -137,14 +127,14 @@ pub fn render(job: &RenderJob) -> Result<String> {
     if stats.nonfinite > 0 {
         eprintln!("pipecast: warning: {} non-finite sample(s) were dropped", stats.nonfinite);
     }
-    if let Some(n) = stats.pipe.as_ref().map(|p| p.nonfinite_joints).filter(|&n| n > 0) {
+    if let Some(n) = stats.pipe().map(|p| p.nonfinite_joints).filter(|&n| n > 0) {
         eprintln!("pipecast: warning: {n} joint value(s) overflowed and were dropped");
     }
     let errors = reference.as_ref().map(|r| Errors::between(&image, r)).transpose()?;
     let scene_name =
         job.scene.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| crate::DEFAULT_SCENE_NAME.into());
     let mut metadata = vec![
-        ("method".to_string(), method_name(&job.method).to_string()),
+        ("method".to_string(), job.method.name().to_string()),
         ("scene".into(), scene_name),
         ("spp".into(), settings.spp.to_string()),
         ("depth".into(), settings.depth.to_string()),
@@ -155,14 +145,14 @@ pub fn render(job: &RenderJob) -> Result<String> {
         ("gpu_seconds".into(), format!("{:.6}", stats.gpu_seconds)),
         ("rays".into(), stats.rays.to_string()),
         ("dispatches".into(), stats.dispatches.to_string()),
+        ("submissions".into(), stats.submissions.to_string()),
         ("nonfinite_samples".into(), stats.nonfinite.to_string()),
         ("peak_device_bytes".into(), stats.peak_memory.to_string()),
         ("device".into(), format!("{} ({})", gpu.info.name, gpu.info.driver)),
         ("version".into(), env!("CARGO_PKG_VERSION").into()),
     ];
-    if let (Method::Pipe(p), Some(ps)) = (&job.method, &stats.pipe) {
-        metadata.extend(pipe_metadata(p, ps, stats.rays));
-    }
+    metadata.extend(stats.passes.0.iter().map(|(pass, s)| (format!("gpu_seconds_{pass}"), format!("{s:.6}"))));
+    metadata.extend(stats.method.pairs(&stats));
     if let (Some(e), Some(path)) = (&errors, &job.reference) {
         metadata.push(("reference".into(), path.display().to_string()));
         metadata.extend(e.named().iter().map(|(k, v)| (format!("error_{k}"), format!("{v:.6e}"))));
@@ -175,7 +165,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
     }
     let mut summary = format!(
         "pipecast: {} {}x{}, {} spp, depth {} in {:.2} s ({:.4} s/spp, {:.1} Mrays/s, GPU {:.2} s, {:.1} MiB device memory) -> {}",
-        method_name(&job.method),
+        job.method.name(),
         width,
         height,
         settings.spp,
@@ -193,80 +183,34 @@ pub fn render(job: &RenderJob) -> Result<String> {
     if job.stats {
         let f = gpu_scene.features;
         let emitters = gpu_scene.emitter_count;
+        let passes: Vec<String> = stats.passes.0.iter().map(|(p, s)| format!("{p} {s:.3} s")).collect();
         summary += &format!(
-            "\npipecast: statistics\n  scene: {} triangles ({emitters} emissive), BVH of {} nodes, depth {}, built in {:.3} s\n  kernels: {} for mirror {}, glass {}, emitters {}; compiled in {:.3} s (lavapipe compiles further at the first dispatch)\n  dispatches: {} of {} pixels x {} samples\n  rays: {} ({:.2} per sample: path segments and shadow rays)\n  GPU time: {:.3} s of {:.3} s\n  non-finite samples dropped: {}\n  peak device memory: {:.1} MiB",
+            "\npipecast: statistics\n  scene: {} triangles ({emitters} emissive), BVH of {} nodes, depth {}, built in {:.3} s\n  kernels: {} for mirror {}, glass {}, emitters {}; compiled in {:.3} s (lavapipe compiles further at the first dispatch)\n  submissions: {}, dispatches: {}\n  rays: {} ({:.2} per sample: path segments and shadow rays)\n  GPU time: {:.3} s of {:.3} s ({})\n  non-finite samples dropped: {}\n  peak device memory: {:.1} MiB\n  {}:",
             gpu_scene.triangles,
             gpu_scene.bvh_nodes,
             gpu_scene.bvh_depth,
             gpu_scene.bvh_seconds,
-            match job.method {
-                Method::Path => "path_trace",
-                Method::Pipe(_) => "pipe_trace, radix_sort, pipe_sweep, pipe_hash",
-            },
+            renderer.kernel_files(),
             f.mirror,
             f.glass,
             f.emitters,
             stats.compile_seconds,
+            stats.submissions,
             stats.dispatches,
-            stats.tile_pixels,
-            stats.samples_per_dispatch,
             stats.rays,
             stats.rays as f64 / (width as f64 * height as f64 * settings.spp as f64),
             stats.gpu_seconds,
             stats.seconds,
+            passes.join(", "),
             stats.nonfinite,
             stats.peak_memory as f64 / (1 << 20) as f64,
+            job.method.title(),
         );
-        if let (Method::Pipe(p), Some(ps)) = (&job.method, &stats.pipe) {
-            summary += "\n  pipe casting:";
-            for (k, v) in pipe_metadata(p, ps, stats.rays) {
-                summary += &format!("\n    {k}: {v}");
-            }
+        for (k, v) in stats.method.pairs(&stats) {
+            summary += &format!("\n    {k}: {v}");
         }
     }
     Ok(summary)
-}
-
-fn method_name(m: &Method) -> &'static str {
-    match m {
-        Method::Path => "path",
-        Method::Pipe(_) => "pipe",
-    }
-}
-
-/// Pipe casting's settings and graph figures, as (name, value) pairs for the
-/// EXR metadata and `--stats`.
-fn pipe_metadata(p: &PipeSettings, s: &pipe::PipeStats, rays: u64) -> Vec<(String, String)> {
-    let grid = match p.grid {
-        Grid::Cells(n) => n.to_string(),
-        Grid::PerVertex => "vertex".into(),
-        Grid::Auto => format!("auto ({})", s.grid),
-    };
-    let pairs = [
-        ("grid", grid),
-        ("joint_normals", if p.joint_normals { "on" } else { "off" }.to_string()),
-        ("gather", if p.gather { "on" } else { "off" }.to_string()),
-        ("memory_budget_bytes", p.memory.to_string()),
-        ("joints", s.joints.to_string()),
-        ("records", s.records.to_string()),
-        ("edges", s.edges.to_string()),
-        ("table_slots", s.table_slots.to_string()),
-        ("load_factor", format!("{:.3}", s.load_factor())),
-        ("longest_probe", s.longest_probe.to_string()),
-        ("longest_joint_run", s.longest_run.to_string()),
-        ("paths_represented", format!("{:.4e}", s.paths)),
-        ("paths_per_ray", format!("{:.3}", s.paths / rays.max(1) as f64)),
-        ("nonfinite_joint_values", s.nonfinite_joints.to_string()),
-        ("batches", s.batches.to_string()),
-        ("paths_per_batch", s.paths_per_batch.to_string()),
-        ("table_growths", s.growths.to_string()),
-        ("batches_retraced", s.retraced.to_string()),
-        ("gpu_seconds_trace", format!("{:.6}", s.trace_seconds)),
-        ("gpu_seconds_sort", format!("{:.6}", s.sort_seconds)),
-        ("gpu_seconds_sweep", format!("{:.6}", s.sweep_seconds)),
-        ("gpu_seconds_resolve", format!("{:.6}", s.resolve_seconds)),
-    ];
-    pairs.into_iter().map(|(k, v)| (k.to_string(), v)).collect()
 }
 
 fn format_errors(e: &Errors) -> String {

@@ -1,8 +1,10 @@
 //! pipecast: headless GPU-compute global illumination on Vulkan.
 //!
-//! Layers, bottom up: `gpu` (the only code that speaks Vulkan), `scene`
-//! (glTF loading, materials, camera, BVH), `render` (the algorithms),
-//! `image` (film, files, error metrics) and `app` (the commands).
+//! Layers, bottom up: `wgsl` (the Rust–WGSL contract's machinery), `gpu`
+//! (the only code that speaks Vulkan: devices, buffers, kernels reflected by
+//! naga, recorded submissions), `scene` (glTF loading, materials, camera,
+//! BVH), `render` (the algorithms behind one `Renderer`), `image` (EXR, PNG,
+//! error metrics), `bench` (the benchmark harness) and `app` (the commands).
 
 pub mod app;
 pub mod bench;
@@ -10,6 +12,7 @@ pub mod gpu;
 pub mod image;
 pub mod render;
 pub mod scene;
+pub mod wgsl;
 
 /// The bundled default scene, so `pipecast render` works from any directory.
 pub const DEFAULT_SCENE: &[u8] = include_bytes!("../scenes/cornell-box.gltf");

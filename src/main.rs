@@ -3,9 +3,10 @@
 
 use clap::{Parser, Subcommand};
 use glam::Vec3;
-use pipecast::app::{self, Method, RenderJob};
+use pipecast::app::{self, RenderJob};
 use pipecast::bench::BenchConfig;
 use pipecast::render::pipe::{Grid, PipeSettings, DEFAULT_GRID, DEFAULT_MEMORY};
+use pipecast::render::Method;
 use std::path::PathBuf;
 use std::process::ExitCode;
 

@@ -127,5 +127,5 @@ fn furnace_stays_exact_at_2_pow_20_spp() {
     };
     let (img, stats) = render_pipe(&furnace(1.0, 0.5), &s, &p);
     check_uniform(&img, exact, 1e-3, 2e-3, "pipe casting, 2^20 spp");
-    assert!(stats.pipe.unwrap().batches > 1);
+    assert!(stats.pipe().unwrap().batches > 1);
 }

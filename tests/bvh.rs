@@ -189,7 +189,9 @@ fn arrays_split_over_two_bindings_give_the_same_image() {
     let split = GpuScene::upload_with_binding_limit(&gpu, &scene, 1024).unwrap();
     assert!(whole.features.splits.iter().all(|s| s.is_none()));
     assert!(split.features.splits.iter().all(|s| s.is_some()), "{:?}", split.features.splits);
-    let render = |gs: &GpuScene| pipecast::render::path::render(&gpu, gs, &scene.camera, &s, |_, _| {}).unwrap().0;
+    let render = |gs: &GpuScene| {
+        pipecast::render::render(&gpu, gs, &scene.camera, &s, &pipecast::render::Method::Path, |_, _| {}).unwrap().0
+    };
     assert_eq!(render(&whole).pixels, render(&split).pixels);
     // More than two bindings' worth is a clear error.
     let err = GpuScene::upload_with_binding_limit(&gpu, &scene, 256).err().expect("too small a limit");

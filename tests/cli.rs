@@ -242,7 +242,8 @@ fn pipe_casting_renders_with_its_statistics_in_the_exr() {
         "load_factor:",
         "longest_probe:",
         "paths_represented:",
-        "gpu_seconds_sweep:",
+        "submissions_per_batch: 2.00",
+        "sweep ",
     ] {
         assert!(r.stderr.contains(line), "--stats lacks '{line}': {}", r.stderr);
     }
@@ -262,7 +263,14 @@ fn default_render_writes_exr_with_metadata_and_png() {
     let r = pipecast(&d, &["render", "--width", "16", "--height", "16", "--spp", "2", "--seed", "5", "--stats"]);
     assert!(r.ok, "{}", r.stderr);
     assert!(r.stderr.contains("Mrays/s"), "closing summary: {}", r.stderr);
-    for line in ["statistics", "BVH of", "dispatches: 1 of 256 pixels x 2 samples", "rays:", "peak device memory"] {
+    for line in [
+        "statistics",
+        "BVH of",
+        "submissions: 1, dispatches: 1",
+        "dispatch: 256 pixels x 2 samples",
+        "rays:",
+        "peak device memory",
+    ] {
         assert!(r.stderr.contains(line), "--stats lacks '{line}': {}", r.stderr);
     }
     let img = pipecast::image::read_exr(&d.join("render.exr")).unwrap();

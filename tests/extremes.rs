@@ -32,7 +32,7 @@ fn deep_furnace_with_albedo_099_stays_on_its_value() {
         let m = img.mean()[0];
         assert!((m - exact).abs() < tol * exact, "pipe casting, roulette {rr:?}: {m} vs {exact}");
         assert_eq!(stats.nonfinite, 0);
-        assert_eq!(stats.pipe.unwrap().nonfinite_joints, 0);
+        assert_eq!(stats.pipe().unwrap().nonfinite_joints, 0);
     }
 }
 
@@ -55,7 +55,7 @@ fn emitter_strength_from_1e_minus_6_to_1e8_gives_the_same_tone_mapped_image() {
             scene.materials.iter_mut().for_each(|m| m.emission *= scale);
             let (img, stats) = method(&scene, &s);
             assert_eq!(stats.nonfinite, 0);
-            assert_eq!(stats.pipe.map_or(0, |p| p.nonfinite_joints), 0);
+            assert_eq!(stats.pipe().map_or(0, |p| p.nonfinite_joints), 0);
             assert!(img.pixels.iter().flatten().all(|v| v.is_finite()));
             let toned = tonemap(&img, ev);
             let off = reference.iter().zip(&toned).filter(|(a, b)| a.abs_diff(**b) > 1).count();
@@ -85,7 +85,7 @@ fn a_planted_nan_is_counted_and_contained() {
         let p = PipeSettings { grid, ..PipeSettings::default() };
         let (pipe, stats) = render_pipe(&scene, &settings(16, 4, 4), &p);
         assert!(stats.nonfinite > 0, "{grid:?}");
-        assert!(stats.pipe.unwrap().records > 0, "{grid:?}: the finite paths still record");
+        assert!(stats.pipe().unwrap().records > 0, "{grid:?}: the finite paths still record");
         assert!(pipe.pixels.iter().flatten().all(|v| v.is_finite()), "{grid:?}");
     }
 }

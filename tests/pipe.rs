@@ -64,7 +64,7 @@ fn closed_furnace_is_exact_at_any_grid() {
         let (img, stats) = render_pipe(&scene, &settings(16, 32, depth), &p);
         let what = format!("grid {grid}, normals {normals}, gather {gather}, depth {depth}");
         check_uniform(&img, furnace_value(1.0, 0.6, depth), 0.005, 0.06, &what);
-        let ps = stats.pipe.unwrap();
+        let ps = stats.pipe().unwrap();
         assert_eq!(stats.nonfinite, 0, "{what}");
         // Depth 1 sees emitters only: no diffuse vertex records anything.
         assert_eq!(ps.records > 0, depth > 1, "{what}");
@@ -83,7 +83,7 @@ fn the_automatic_grid_grows_as_the_fourth_root_of_the_records() {
     let p = PipeSettings { grid: Grid::Auto, ..PipeSettings::default() };
     let (img, stats) = render_pipe(&furnace(1.0, 0.6), &settings(16, 32, 5), &p);
     check_uniform(&img, furnace_value(1.0, 0.6, 5), 0.005, 0.06, "grid auto");
-    assert_eq!(stats.pipe.unwrap().grid, auto_grid(16 * 16 * 32 * 4, 894));
+    assert_eq!(stats.pipe().unwrap().grid, auto_grid(16 * 16 * 32 * 4, 894));
 }
 
 #[test]
@@ -112,7 +112,7 @@ fn the_hash_finds_every_distinct_cell_exactly_once_under_contention() {
     over.push(5);
     let ins = pipecast::render::pipe::insert_keys(&gpu, &over, 1024).unwrap();
     assert_eq!(ins.full, 1);
-    assert_eq!(ins.slots.iter().filter(|&&s| s == pipecast::render::pipe::NO_SLOT).count(), 1);
+    assert_eq!(ins.slots.iter().filter(|&&s| s == pipecast::render::contract::NO_SLOT).count(), 1);
     assert_clean(&gpu);
 }
 
@@ -126,10 +126,10 @@ fn a_tiny_table_grows_and_the_image_stays_the_same() {
     let (big, big_stats) = render_pipe(&scene, &s, &PipeSettings::default());
     let small = PipeSettings { initial_slots: Some(16), ..PipeSettings::default() };
     let (grown, stats) = render_pipe(&scene, &s, &small);
-    let ps = stats.pipe.unwrap();
+    let ps = stats.pipe().unwrap();
     assert!(ps.growths >= 3 && ps.retraced >= 1, "growths {}, retraced {}", ps.growths, ps.retraced);
     assert!(ps.load_factor() <= 0.5);
-    assert_eq!(ps.joints, big_stats.pipe.unwrap().joints);
+    assert_eq!(ps.joints, big_stats.pipe().unwrap().joints);
     assert_eq!(big.pixels, grown.pixels);
 }
 
@@ -145,7 +145,7 @@ fn same_seed_same_image_bit_for_bit_and_batches_agree() {
     // ones evaluated against fewer records, so the image differs a little.
     s.batch = Some(1);
     let (c, stats) = render_pipe(&scene, &s, &p);
-    assert_eq!(stats.pipe.unwrap().batches, 8);
+    assert_eq!(stats.pipe().unwrap().batches, 8);
     let (ma, mc) = (a.mean(), c.mean());
     for ch in 0..3 {
         assert!((ma[ch] - mc[ch]).abs() < 0.02 * ma[ch], "channel {ch}: {} vs {}", ma[ch], mc[ch]);

@@ -49,13 +49,13 @@ fn pipe_casting_does_not_depend_on_scale_or_translation() {
     let p = pipecast::render::pipe::PipeSettings::default();
     let base = load_slice(pipecast::DEFAULT_SCENE, "base", None, None).unwrap();
     let (reference, base_stats) = render_pipe(&base, &s, &p);
-    let joints = base_stats.pipe.unwrap().joints as f64;
+    let joints = base_stats.pipe().unwrap().joints as f64;
     for (scale, translation) in [(1e-6, 0.0), (1e6, 0.0), (1.0, 1e5), (1e6, 1e9)] {
         let scene = load_slice(&transformed(scale, translation), "moved", None, None).unwrap();
         let (img, stats) = render_pipe(&scene, &s, &p);
         assert_eq!(stats.nonfinite, 0);
         let d = Errors::between(&img, &reference).unwrap().rmse;
-        let moved = stats.pipe.unwrap().joints as f64;
+        let moved = stats.pipe().unwrap().joints as f64;
         assert!(
             (moved - joints).abs() < 0.01 * joints,
             "scale {scale}, translation {translation}: {moved} joints vs {joints}"

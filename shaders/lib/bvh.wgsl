@@ -3,13 +3,20 @@
 
 struct Hit {
     t: f32,
+    // NO_HIT when nothing was hit.
     tri: u32,
     u: f32,
     v: f32,
 }
 
-const NO_HIT: u32 = 0xffffffffu;
-const END: u32 = 0xffffffffu;
+// Node i of the flattened hierarchy. Two vec4 loads: lavapipe fetches each
+// load lane by lane, so fewer, wider loads are much cheaper than the
+// struct's four.
+fn bvh_node(i: u32) -> BvhNode {
+    let lo_miss = bvh_word(2u * i);
+    let hi_leaf = bvh_word(2u * i + 1u);
+    return BvhNode(lo_miss.xyz, bitcast<u32>(lo_miss.w), hi_leaf.xyz, bitcast<u32>(hi_leaf.w));
+}
 
 // Slab test: true when the ray enters the box before t_max.
 fn box_hit(lo: vec3<f32>, hi: vec3<f32>, org: vec3<f32>, inv_dir: vec3<f32>, t_max: f32) -> bool {
@@ -46,42 +53,37 @@ fn safe_inverse(d: vec3<f32>) -> vec3<f32> {
 }
 
 // Closest hit with t in (0, t_max). `any_hit` stops at the first hit found.
-// Adds the nodes it visits to `steps`.
+// Adds the nodes it visits to `iterations`.
 //
 // "While-while" traversal (Aila and Laine 2009): the inner loop steps
 // through nodes until this ray reaches a leaf whose box it enters, so on a
 // SIMD device (lavapipe runs 8 invocations in lockstep) the triangle tests
 // run once for all lanes together instead of at every step for any lane.
-fn trace(org: vec3<f32>, dir: vec3<f32>, t_max: f32, any_hit: bool, steps: ptr<private, u32>) -> Hit {
+fn trace(org: vec3<f32>, dir: vec3<f32>, t_max: f32, any_hit: bool, iterations: ptr<private, u32>) -> Hit {
     var hit = Hit(t_max, NO_HIT, 0.0, 0.0);
     let inv_dir = safe_inverse(dir);
     var i = 0u;
     var leaf = 0u;
     loop {
         // Find the next leaf this ray enters.
-        while i != END {
-            // Two vec4 loads: lavapipe fetches each load lane by lane, so
-            // fewer, wider loads are much cheaper than the struct's four.
-            let lo_miss = bvh_node(2u * i);
-            let hi_leaf = bvh_node(2u * i + 1u);
-            let miss = bitcast<u32>(lo_miss.w);
-            let node_leaf = bitcast<u32>(hi_leaf.w);
-            *steps += 1u;
-            if !box_hit(lo_miss.xyz, hi_leaf.xyz, org, inv_dir, hit.t) {
-                i = miss;
-            } else if node_leaf == 0u {
+        while i != BVH_END {
+            let node = bvh_node(i);
+            *iterations += 1u;
+            if !box_hit(node.lo, node.hi, org, inv_dir, hit.t) {
+                i = node.miss;
+            } else if node.leaf == 0u {
                 i += 1u;
             } else {
-                leaf = node_leaf;
-                i = miss;
+                leaf = node.leaf;
+                i = node.miss;
                 break;
             }
         }
         if leaf == 0u {
             break;
         }
-        let first = leaf >> 4u;
-        let count = leaf & 15u;
+        let first = leaf >> BVH_LEAF_SHIFT;
+        let count = leaf & BVH_LEAF_COUNT_MASK;
         leaf = 0u;
         for (var k = 0u; k < count; k++) {
             let r = intersect_triangle(first + k, org, dir);

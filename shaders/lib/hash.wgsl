@@ -1,11 +1,8 @@
 // The joint hash table: open addressing with linear probing, keys inserted
 // with atomic compare-and-swap. A key is a joint's full identity (never a
 // lossy hash of it) and 0 marks an empty slot, so two cells can never share a
-// slot. Kernels that include this declare `table` (array<atomic<u32>>) and
-// `status` (array<atomic<u32>>, indices in lib/graph.wgsl).
-
-const EMPTY_KEY: u32 = 0u;
-const NO_SLOT: u32 = NO_JOINT;
+// slot (EMPTY_KEY). Kernels that include this declare `table`
+// (array<atomic<u32>>) and `status` (array<atomic<u32>>, STATUS_* indices).
 
 // The longest probe sequence this invocation walked; a kernel adds it to
 // `status` once, with `flush_probe_length`, rather than per insertion.
@@ -21,13 +18,13 @@ fn flush_probe_length() {
 // slots from its home are all taken by other keys: the caller then reports a
 // full table, which the host grows, never merging or dropping a joint.
 // `mask` is the table size minus one (a power of two).
-fn insert_key(key: u32, mask: u32, max_probe: u32, steps: ptr<private, u32>) -> u32 {
+fn insert_key(key: u32, mask: u32, max_probe: u32, iterations: ptr<private, u32>) -> u32 {
     var slot = pcg_hash(key) & mask;
     var probe = 0u;
     // Each iteration either advances the probe or retries a spurious failure
     // of the weak exchange; the bound keeps a pathological table finite.
     for (var attempt = 0u; attempt < 2u * max_probe + 8u; attempt++) {
-        *steps += 1u;
+        *iterations += 1u;
         let r = atomicCompareExchangeWeak(&table[slot], EMPTY_KEY, key);
         if r.exchanged {
             atomicAdd(&status[STATUS_JOINTS], 1u);

@@ -1,22 +1,7 @@
-// Scene data shared by every kernel: triangles in BVH order, their shading
-// data, BVH nodes, materials and the emitter table. Bindings 0..7 of every
-// kernel that traces rays (src/render/gpu_scene.rs).
-
-
-struct Material {
-    // rgb: baseColorFactor; w: diffuse lobe weight.
-    base_color: vec4<f32>,
-    // rgb: emitted radiance; w: 1 when emitting from both faces.
-    emission: vec4<f32>,
-    // x: mirror lobe weight, y: glass lobe weight, z: IOR.
-    lobes: vec4<f32>,
-}
-
-struct Emitter {
-    tri: u32,
-    // Inclusive cumulative selection probability.
-    cdf: f32,
-}
+// Scene data shared by every kernel that traces rays: triangles in BVH
+// order, their shading data, BVH nodes, materials and the emitter table
+// (src/render/gpu_scene.rs binds them by these names; `Material`, `Emitter`
+// and `BvhNode` come from the prelude).
 
 // Arrays that can outgrow one binding (maxStorageBufferRange: 128 MiB on
 // lavapipe) come in two halves; SPLIT_* says whether the second is in use and
@@ -37,10 +22,8 @@ override NODES_SPLIT: u32 = 0u;
 // density per unit area (p(select) / area, 0 when not in the emitter table).
 @group(0) @binding(2) var<storage, read> tri_shading_a: array<vec4<f32>>;
 @group(0) @binding(3) var<storage, read> tri_shading_b: array<vec4<f32>>;
-// Two entries per node (src/scene/bvh.rs, GpuNode): (lo.xyz, miss bits) and
-// (hi.xyz, leaf bits). `miss` is the next node when this one is missed or
-// finished (END after the last); `leaf` is 0 for an interior node (its
-// first child is the next node), else first_triangle << 4 | count.
+// Two entries per node: a `BvhNode` (src/scene/bvh.rs) read as two vec4s
+// by `bvh_node` in lib/bvh.wgsl.
 @group(0) @binding(4) var<storage, read> bvh_nodes_a: array<vec4<f32>>;
 @group(0) @binding(5) var<storage, read> bvh_nodes_b: array<vec4<f32>>;
 @group(0) @binding(6) var<storage, read> materials: array<Material>;
@@ -60,7 +43,7 @@ fn tri_shading(i: u32) -> vec4<f32> {
     return tri_shading_a[i];
 }
 
-fn bvh_node(i: u32) -> vec4<f32> {
+fn bvh_word(i: u32) -> vec4<f32> {
     if SPLIT_NODES && i >= NODES_SPLIT {
         return bvh_nodes_b[i - NODES_SPLIT];
     }

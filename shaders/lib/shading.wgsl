@@ -7,30 +7,7 @@ override HAS_MIRROR: bool = true;
 override HAS_GLASS: bool = true;
 override HAS_EMITTERS: bool = true;
 
-struct Params {
-    cam_origin: vec4<f32>,
-    // Scaled so that a pixel's film position (sx, sy) in [-1, 1] maps to the
-    // direction forward + sx * right + sy * up.
-    cam_right: vec4<f32>,
-    cam_up: vec4<f32>,
-    cam_forward: vec4<f32>,
-    background: vec4<f32>,
-    width: u32,
-    height: u32,
-    // This dispatch covers pixels [pixel_offset, pixel_offset + pixel_count)
-    // and samples [sample_start, sample_start + sample_count).
-    pixel_offset: u32,
-    pixel_count: u32,
-    sample_start: u32,
-    sample_count: u32,
-    seed: u32,
-    max_depth: u32,
-    emitter_count: u32,
-    // First segment at which Russian roulette may end a path; 0 = never.
-    rr_depth: u32,
-    scene_eps: f32,
-}
-
+// `Params` comes from the prelude (src/render/contract.rs).
 var<immediate> params: Params;
 
 const LOOP_GUARD: u32 = 60000u;

@@ -9,9 +9,8 @@ pub mod report;
 use crate::gpu::{Gpu, GpuOptions};
 use crate::image::{flip, read_exr, write_exr, Errors, Image};
 use crate::render::gpu_scene::GpuScene;
-use crate::render::path::PathTracer;
-use crate::render::pipe::{Grid, PipeCaster, PipeSettings, DEFAULT_GRID};
-use crate::render::{RenderSettings, RenderStats};
+use crate::render::pipe::{Grid, PipeSettings, DEFAULT_GRID};
+use crate::render::{Method, RenderSettings, RenderStats, Renderer};
 use crate::scene::{load, Scene};
 use anyhow::{anyhow, bail, Context as _, Result};
 use glam::Vec3;
@@ -275,14 +274,11 @@ fn run_scene(
     bar.set_message(format!("{number} {name}"));
     let scene: Scene = load::load_file(file, None)?;
     let gpu_scene = GpuScene::upload(gpu, &scene)?;
-    let tracer = PathTracer::new(gpu, &gpu_scene)?;
-    let caster = PipeCaster::new(gpu, &gpu_scene)?;
-    let path_render = |spp: u32, seed: u32| -> Result<(Image, RenderStats)> {
-        tracer.render(gpu, &gpu_scene, &scene.camera, &settings(config, entry.depth, spp, seed), |_, _| {})
-    };
-    let pipe_render = |spp: u32, seed: u32, grid: Grid| -> Result<(Image, RenderStats)> {
-        let p = PipeSettings { grid, ..PipeSettings::default() };
-        caster.render(gpu, &gpu_scene, &scene.camera, &settings(config, entry.depth, spp, seed), &p, |_, _| {})
+    let pipe_method = |grid: Grid| Method::Pipe(PipeSettings { grid, ..PipeSettings::default() });
+    let tracer = Renderer::new(gpu, &gpu_scene, Method::Path)?;
+    let mut caster = Renderer::new(gpu, &gpu_scene, pipe_method(config.pipe_grid))?;
+    let render = |r: &Renderer, spp: u32, seed: u32| -> Result<(Image, RenderStats)> {
+        r.render(&scene.camera, &settings(config, entry.depth, spp, seed), |_, _| {})
     };
     // The reference: the user's, or a converged path-traced image, reused
     // while the scene file and the settings that made it are unchanged.
@@ -320,7 +316,7 @@ fn run_scene(
                     std::fs::create_dir_all(&config.references)
                         .with_context(|| format!("cannot create {}", config.references.display()))?;
                     bar.set_message(format!("{number} {name}: reference, {} spp", config.reference_spp));
-                    let (image, stats) = path_render(config.reference_spp, REFERENCE_SEED)?;
+                    let (image, stats) = render(&tracer, config.reference_spp, REFERENCE_SEED)?;
                     let meta = vec![
                         ("command".to_string(), command.clone()),
                         ("render_seconds".into(), format!("{:.3}", stats.seconds)),
@@ -337,8 +333,7 @@ fn run_scene(
     bar.set_message(format!("{number} {name}"));
     let measure = |method: &'static str, spp, repeat, sweep, out: (Image, RenderStats)| {
         let (image, stats) = out;
-        let grid = stats.pipe.as_ref().map(|p| p.grid);
-        let ps = stats.pipe.clone().unwrap_or_default();
+        let grid = stats.pipe().map(|p| p.grid);
         Ok::<Point, anyhow::Error>(Point {
             scene: number,
             method,
@@ -349,10 +344,10 @@ fn run_scene(
             sweep,
             seconds: stats.seconds,
             gpu_seconds: stats.gpu_seconds,
-            gpu_trace: if method == "path" { stats.gpu_seconds } else { ps.trace_seconds },
-            gpu_sort: ps.sort_seconds,
-            gpu_sweep: ps.sweep_seconds,
-            gpu_resolve: ps.resolve_seconds,
+            gpu_trace: stats.passes.get("trace"),
+            gpu_sort: stats.passes.get("sort") + stats.passes.get("grow"),
+            gpu_sweep: stats.passes.get("sweep"),
+            gpu_resolve: stats.passes.get("resolve"),
             rays: stats.rays,
             peak_memory: stats.peak_memory,
             errors: Metrics::measure(&image, &reference, entry.exposure)?,
@@ -360,15 +355,15 @@ fn run_scene(
     };
     // Warm up both pipelines (lavapipe compiles further at a kernel's first
     // dispatch), so that no timed point pays for it.
-    path_render(1, 0)?;
-    pipe_render(1, 0, config.pipe_grid)?;
+    render(&tracer, 1, 0)?;
+    render(&caster, 1, 0)?;
     let mut points = Vec::new();
     for &spp in &config.ladder {
         for repeat in 0..config.repeats {
             let seed = repeat + 1;
-            points.push(measure("path", spp, repeat, false, path_render(spp, seed)?)?);
+            points.push(measure("path", spp, repeat, false, render(&tracer, spp, seed)?)?);
             bar.inc(1);
-            points.push(measure("pipe", spp, repeat, false, pipe_render(spp, seed, config.pipe_grid)?)?);
+            points.push(measure("pipe", spp, repeat, false, render(&caster, spp, seed)?)?);
             bar.inc(1);
         }
     }
@@ -376,11 +371,12 @@ fn run_scene(
     // used path tracing's time for sweep_spp (one seed).
     let mut sweep_seconds = None;
     if !config.grid_sweep.is_empty() {
-        let budget = path_render(config.sweep_spp, 1)?.1.seconds;
+        let budget = render(&tracer, config.sweep_spp, 1)?.1.seconds;
         sweep_seconds = Some(budget);
         for &grid in &config.grid_sweep {
+            caster.set_method(pipe_method(Grid::Cells(grid)))?;
             for &spp in &config.ladder {
-                let point = measure("pipe", spp, 0, true, pipe_render(spp, 1, Grid::Cells(grid))?)?;
+                let point = measure("pipe", spp, 0, true, render(&caster, spp, 1)?)?;
                 bar.inc(1);
                 let done = point.seconds >= budget;
                 points.push(point);

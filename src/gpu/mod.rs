@@ -1,20 +1,21 @@
 //! The only module that speaks Vulkan: device choice, buffers, compute
 //! kernels from SPIR-V, dispatch with GPU timestamps, validation.
 //!
-//! Everything above this module sees `Gpu`, `Buffer` and `Kernel`, and a
-//! dispatch is one call: kernel, buffers in binding order, push constants,
-//! and how many invocations to run.
+//! Everything above this module sees `Gpu`, `Buffer`, `Kernel` and
+//! `Recording`: a kernel is made from a compiled entry point (its bindings
+//! as naga reflected them), and `Gpu::record` puts any number of dispatches
+//! (buffers bound by name), fills and writes into one submission, with a
+//! barrier after each and its GPU time counted towards a named pass.
 
 pub mod shader;
+
+use shader::Spirv;
 
 use anyhow::{anyhow, bail, Context as _, Result};
 use ash::vk;
 use std::ffi::{c_void, CStr};
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
-
-/// Invocations per workgroup of every pipecast kernel (`@workgroup_size(64)`).
-pub const WORKGROUP: u32 = 64;
 
 /// Facts about one Vulkan device, as `pipecast devices` prints them.
 #[derive(Clone, Debug)]
@@ -93,18 +94,18 @@ impl Drop for Buffer {
     }
 }
 
-/// A compute pipeline with its binding layout and one reusable descriptor
-/// set. Freed when dropped; drop every kernel before its `Gpu`.
+/// A compute pipeline with its binding layout: the storage buffers its entry
+/// point uses, by name. Freed when dropped; drop every kernel before its `Gpu`.
 pub struct Kernel {
     device: ash::Device,
     name: String,
     pipeline: vk::Pipeline,
     layout: vk::PipelineLayout,
     set_layout: vk::DescriptorSetLayout,
-    pool: vk::DescriptorPool,
-    set: vk::DescriptorSet,
-    bindings: u32,
+    /// (name, binding number) of each storage buffer it uses.
+    bindings: Vec<(String, u32)>,
     push_size: u32,
+    workgroup_size: u32,
 }
 
 /// An open device with one compute queue.
@@ -116,10 +117,13 @@ pub struct Gpu {
     device: ash::Device,
     queue: vk::Queue,
     command_pool: vk::CommandPool,
-    command_buffer: vk::CommandBuffer,
+    recorder: Mutex<RecorderState>,
     fence: vk::Fence,
-    query_pool: Option<vk::QueryPool>,
+    /// The queue writes timestamps.
+    timestamps: bool,
     timestamp_period: f64,
+    submissions: AtomicU64,
+    dispatches: AtomicU64,
     memory: vk::PhysicalDeviceMemoryProperties,
     pub info: DeviceInfo,
     live_bytes: Arc<AtomicU64>,
@@ -340,13 +344,6 @@ impl Gpu {
         let command_buffer = unsafe { device.allocate_command_buffers(&alloc) }?[0];
         // SAFETY: as above.
         let fence = unsafe { device.create_fence(&vk::FenceCreateInfo::default(), None) }?;
-        let query_pool = if ts_bits > 0 {
-            let qi = vk::QueryPoolCreateInfo::default().query_type(vk::QueryType::TIMESTAMP).query_count(2);
-            // SAFETY: as above.
-            Some(unsafe { device.create_query_pool(&qi, None) }?)
-        } else {
-            None
-        };
         // SAFETY: enumerated handle.
         let props = unsafe { instance.get_physical_device_properties(pd) };
         // SAFETY: enumerated handle.
@@ -359,9 +356,16 @@ impl Gpu {
             device,
             queue,
             command_pool,
-            command_buffer,
+            recorder: Mutex::new(RecorderState {
+                command_buffer,
+                query_pools: Vec::new(),
+                descriptor_pools: Vec::new(),
+                next_pool: 0,
+            }),
             fence,
-            query_pool,
+            timestamps: ts_bits > 0,
+            submissions: AtomicU64::new(0),
+            dispatches: AtomicU64::new(0),
             timestamp_period: props.limits.timestamp_period as f64,
             memory,
             info,
@@ -495,9 +499,9 @@ impl Gpu {
 
     /// Sets every byte of `b` to zero on the device.
     pub fn zero(&self, b: &Buffer) -> Result<()> {
-        self.submit(|cb| {
-            // SAFETY: the buffer is live and was created with TRANSFER_DST.
-            unsafe { self.device.cmd_fill_buffer(cb, b.buffer, 0, vk::WHOLE_SIZE, 0) }
+        self.record(|r| {
+            r.zero(b);
+            Ok(())
         })?;
         Ok(())
     }
@@ -558,17 +562,23 @@ impl Gpu {
         Ok(out)
     }
 
-    /// A compute kernel with `bindings` storage buffers at bindings 0.. and
-    /// `push_size` bytes of push constants.
-    pub fn kernel(&self, name: &str, spirv: &[u32], bindings: u32, push_size: u32) -> Result<Kernel> {
+    /// A compute pipeline for a compiled entry point; its layout is the
+    /// storage buffers the entry point uses, as naga reflected them.
+    pub fn kernel(&self, spirv: &Spirv) -> Result<Kernel> {
         let d = &self.device;
+        if spirv.workgroup_size[1] != 1 || spirv.workgroup_size[2] != 1 {
+            bail!("{}: pipecast kernels are one-dimensional (workgroup size {:?})", spirv.name, spirv.workgroup_size);
+        }
+        let entry = std::ffi::CString::new(spirv.entry.as_str())?;
         // SAFETY: every create call below gets valid infos that outlive it.
         unsafe {
-            let module = d.create_shader_module(&vk::ShaderModuleCreateInfo::default().code(spirv), None)?;
-            let layout_bindings: Vec<_> = (0..bindings)
-                .map(|i| {
+            let module = d.create_shader_module(&vk::ShaderModuleCreateInfo::default().code(&spirv.words), None)?;
+            let layout_bindings: Vec<_> = spirv
+                .bindings
+                .iter()
+                .map(|b| {
                     vk::DescriptorSetLayoutBinding::default()
-                        .binding(i)
+                        .binding(b.binding)
                         .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
                         .descriptor_count(1)
                         .stage_flags(vk::ShaderStageFlags::COMPUTE)
@@ -578,6 +588,7 @@ impl Gpu {
                 &vk::DescriptorSetLayoutCreateInfo::default().bindings(&layout_bindings),
                 None,
             )?;
+            let push_size = spirv.immediate_size;
             let ranges = [vk::PushConstantRange::default().stage_flags(vk::ShaderStageFlags::COMPUTE).size(push_size)];
             let set_layouts = [set_layout];
             let mut layout_info = vk::PipelineLayoutCreateInfo::default().set_layouts(&set_layouts);
@@ -588,91 +599,36 @@ impl Gpu {
             let stage = vk::PipelineShaderStageCreateInfo::default()
                 .stage(vk::ShaderStageFlags::COMPUTE)
                 .module(module)
-                .name(c"main");
+                .name(&entry);
             let info = [vk::ComputePipelineCreateInfo::default().stage(stage).layout(layout)];
-            let pipeline = d
-                .create_compute_pipelines(vk::PipelineCache::null(), &info, None)
-                .map_err(|(_, e)| anyhow!("cannot create the {name} pipeline: {e}"))?[0];
+            let pipeline = d.create_compute_pipelines(vk::PipelineCache::null(), &info, None);
             d.destroy_shader_module(module, None);
-            let sizes = [vk::DescriptorPoolSize::default()
-                .ty(vk::DescriptorType::STORAGE_BUFFER)
-                .descriptor_count(bindings.max(1))];
-            let pool = d.create_descriptor_pool(
-                &vk::DescriptorPoolCreateInfo::default().max_sets(1).pool_sizes(&sizes),
-                None,
-            )?;
-            let set = d.allocate_descriptor_sets(
-                &vk::DescriptorSetAllocateInfo::default().descriptor_pool(pool).set_layouts(&set_layouts),
-            )?[0];
+            let pipeline = pipeline.map_err(|(_, e)| anyhow!("cannot create the {} pipeline: {e}", spirv.name))?[0];
             Ok(Kernel {
                 device: d.clone(),
-                name: name.to_string(),
+                name: spirv.name.clone(),
                 pipeline,
                 layout,
                 set_layout,
-                pool,
-                set,
-                bindings,
+                bindings: spirv.bindings.iter().map(|b| (b.name.clone(), b.binding)).collect(),
                 push_size,
+                workgroup_size: spirv.workgroup_size[0],
             })
         }
     }
 
-    /// Runs `invocations` invocations of `kernel` over `buffers` (in binding
-    /// order) in one submission and waits for it. Returns the GPU time in
-    /// seconds (wall time when the queue has no timestamps).
-    pub fn dispatch(&self, kernel: &Kernel, buffers: &[&Buffer], push: &[u8], invocations: u32) -> Result<f64> {
-        assert_eq!(buffers.len() as u32, kernel.bindings, "kernel {} binding count", kernel.name);
-        assert_eq!(push.len() as u32, kernel.push_size, "kernel {} push-constant size", kernel.name);
-        let infos: Vec<[vk::DescriptorBufferInfo; 1]> = buffers
-            .iter()
-            .map(|b| [vk::DescriptorBufferInfo::default().buffer(b.buffer).offset(0).range(b.size)])
-            .collect();
-        let writes: Vec<_> = infos
-            .iter()
-            .enumerate()
-            .map(|(i, info)| {
-                vk::WriteDescriptorSet::default()
-                    .dst_set(kernel.set)
-                    .dst_binding(i as u32)
-                    .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
-                    .buffer_info(info)
-            })
-            .collect();
-        // SAFETY: the set is not in use by the GPU (every submission is waited for).
-        unsafe { self.device.update_descriptor_sets(&writes, &[]) };
-        let groups = invocations.div_ceil(WORKGROUP).max(1);
-        let max = self.info.max_workgroup_count.max(1);
-        let (gx, gy) = if groups <= max { (groups, 1) } else { (max, groups.div_ceil(max)) };
-        if gy > max {
-            bail!("{invocations} invocations exceed this device's workgroup limits");
-        }
-        self.submit(|cb| {
-            // SAFETY: recording into the command buffer submit() began.
-            unsafe {
-                self.device.cmd_bind_pipeline(cb, vk::PipelineBindPoint::COMPUTE, kernel.pipeline);
-                self.device.cmd_bind_descriptor_sets(
-                    cb,
-                    vk::PipelineBindPoint::COMPUTE,
-                    kernel.layout,
-                    0,
-                    &[kernel.set],
-                    &[],
-                );
-                if !push.is_empty() {
-                    self.device.cmd_push_constants(cb, kernel.layout, vk::ShaderStageFlags::COMPUTE, 0, push);
-                }
-                self.device.cmd_dispatch(cb, gx, gy, 1);
-            }
-        })
-        .with_context(|| format!("kernel {} failed", kernel.name))
-    }
-
-    /// Records one command buffer with `record`, bracketed by timestamps,
-    /// submits it and waits. Returns GPU seconds.
-    fn submit(&self, record: impl FnOnce(vk::CommandBuffer)) -> Result<f64> {
+    /// Records what `record` asks for into one command buffer, submits it
+    /// and waits for it. Returns the GPU seconds of each named pass.
+    pub fn record(&self, record: impl FnOnce(&mut Recording) -> Result<()>) -> Result<PassTimes> {
+        // Nothing submits while a recording is open (a buffer made inside
+        // one would): that is a bug in the caller, reported as such.
+        let mut state = self
+            .recorder
+            .try_lock()
+            .map_err(|_| anyhow!("internal error: a submission was asked for while another was being recorded"))?;
+        let state = &mut *state;
         let d = &self.device;
-        let cb = self.command_buffer;
+        let cb = state.command_buffer;
         let start = std::time::Instant::now();
         // SAFETY: the command buffer is idle (the previous submission was waited for).
         unsafe {
@@ -680,11 +636,13 @@ impl Gpu {
                 cb,
                 &vk::CommandBufferBeginInfo::default().flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT),
             )?;
-            if let Some(q) = self.query_pool {
-                d.cmd_reset_query_pool(cb, q, 0, 2);
-                d.cmd_write_timestamp(cb, vk::PipelineStageFlags::TOP_OF_PIPE, q, 0);
-            }
-            record(cb);
+        }
+        let mut rec = Recording { gpu: self, state, cb, pass: "gpu", labels: Vec::new(), failed: None };
+        rec.timestamp();
+        let result = record(&mut rec);
+        let Recording { state, labels, failed, .. } = rec;
+        // SAFETY: recording into the command buffer begun above.
+        unsafe {
             let barrier = vk::MemoryBarrier::default()
                 .src_access_mask(vk::AccessFlags::SHADER_WRITE | vk::AccessFlags::TRANSFER_WRITE)
                 .dst_access_mask(vk::AccessFlags::HOST_READ | vk::AccessFlags::SHADER_READ);
@@ -697,22 +655,337 @@ impl Gpu {
                 &[],
                 &[],
             );
-            if let Some(q) = self.query_pool {
-                d.cmd_write_timestamp(cb, vk::PipelineStageFlags::BOTTOM_OF_PIPE, q, 1);
-            }
             d.end_command_buffer(cb)?;
+        }
+        let outcome = result.and(failed.map_or(Ok(()), Err));
+        if outcome.is_ok() {
             let cbs = [cb];
             let submit = [vk::SubmitInfo::default().command_buffers(&cbs)];
-            d.queue_submit(self.queue, &submit, self.fence).map_err(|e| device_error(e, "vkQueueSubmit"))?;
-            d.wait_for_fences(&[self.fence], true, u64::MAX).map_err(|e| device_error(e, "waiting for the GPU"))?;
-            d.reset_fences(&[self.fence])?;
-            if let Some(q) = self.query_pool {
-                let mut ts = [0u64; 2];
-                d.get_query_pool_results(q, 0, &mut ts, vk::QueryResultFlags::TYPE_64 | vk::QueryResultFlags::WAIT)?;
-                return Ok(ts[1].wrapping_sub(ts[0]) as f64 * self.timestamp_period * 1e-9);
+            self.submissions.fetch_add(1, Ordering::SeqCst);
+            // SAFETY: the command buffer is complete; the fence is unsignalled.
+            unsafe {
+                d.queue_submit(self.queue, &submit, self.fence).map_err(|e| device_error(e, "vkQueueSubmit"))?;
+                d.wait_for_fences(&[self.fence], true, u64::MAX).map_err(|e| device_error(e, "waiting for the GPU"))?;
+                d.reset_fences(&[self.fence])?;
             }
         }
-        Ok(start.elapsed().as_secs_f64())
+        // SAFETY: the GPU no longer uses the sets (the submission was waited for, or never made).
+        unsafe {
+            for &pool in &state.descriptor_pools {
+                d.reset_descriptor_pool(pool, vk::DescriptorPoolResetFlags::empty())?;
+            }
+        }
+        state.next_pool = 0;
+        outcome?;
+        let mut times = PassTimes::default();
+        if self.timestamps {
+            let mut ts = vec![0u64; labels.len() + 1];
+            for (pool_index, chunk) in ts.chunks_mut(QUERIES_PER_POOL as usize).enumerate() {
+                // SAFETY: these queries were written by the completed submission.
+                unsafe {
+                    d.get_query_pool_results(
+                        state.query_pools[pool_index],
+                        0,
+                        chunk,
+                        vk::QueryResultFlags::TYPE_64 | vk::QueryResultFlags::WAIT,
+                    )?;
+                }
+            }
+            for (i, label) in labels.iter().enumerate() {
+                times.add(label, ts[i + 1].wrapping_sub(ts[i]) as f64 * self.timestamp_period * 1e-9);
+            }
+        } else {
+            // No timestamps on this queue: the wall time of the whole submission.
+            times.add("untimed", start.elapsed().as_secs_f64());
+        }
+        Ok(times)
+    }
+
+    /// Runs one kernel in a submission of its own (see `Recording::dispatch`).
+    pub fn dispatch<P: bytemuck::Pod>(
+        &self,
+        kernel: &Kernel,
+        buffers: &[(&str, &Buffer)],
+        push: &P,
+        invocations: u32,
+    ) -> Result<f64> {
+        Ok(self.record(|r| r.dispatch(kernel, buffers, push, invocations))?.total())
+    }
+
+    /// Queue submissions made so far (each waited for).
+    pub fn submissions(&self) -> u64 {
+        self.submissions.load(Ordering::SeqCst)
+    }
+
+    /// Kernel dispatches recorded into those submissions.
+    pub fn dispatches(&self) -> u64 {
+        self.dispatches.load(Ordering::SeqCst)
+    }
+
+    /// Records one command buffer with `record` and runs it (transfers).
+    fn submit(&self, record: impl FnOnce(vk::CommandBuffer)) -> Result<f64> {
+        self.record(|r| {
+            record(r.cb);
+            r.finish_command();
+            Ok(())
+        })
+        .map(|t| t.total())
+    }
+}
+
+/// Timestamp queries per query pool; a recording takes as many pools as its
+/// commands need.
+const QUERIES_PER_POOL: u32 = 512;
+/// Descriptor sets per descriptor pool, and buffers per set at most.
+const SETS_PER_POOL: u32 = 256;
+const BUFFERS_PER_SET: u32 = 16;
+
+/// What one recording reuses from the last: the command buffer, the
+/// timestamp query pools and the descriptor pools its dispatches allocate
+/// from (reset after each submission).
+struct RecorderState {
+    command_buffer: vk::CommandBuffer,
+    query_pools: Vec<vk::QueryPool>,
+    descriptor_pools: Vec<vk::DescriptorPool>,
+    next_pool: usize,
+}
+
+/// GPU seconds per named pass, in the order the passes first ran.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PassTimes(pub Vec<(&'static str, f64)>);
+
+impl PassTimes {
+    pub fn add(&mut self, pass: &'static str, seconds: f64) {
+        match self.0.iter_mut().find(|(p, _)| *p == pass) {
+            Some((_, s)) => *s += seconds,
+            None => self.0.push((pass, seconds)),
+        }
+    }
+
+    pub fn merge(&mut self, other: &PassTimes) {
+        for &(pass, s) in &other.0 {
+            self.add(pass, s);
+        }
+    }
+
+    pub fn total(&self) -> f64 {
+        self.0.iter().map(|(_, s)| s).sum()
+    }
+
+    pub fn get(&self, pass: &str) -> f64 {
+        self.0.iter().find(|(p, _)| *p == pass).map_or(0.0, |(_, s)| *s)
+    }
+}
+
+/// One command buffer being recorded (`Gpu::record`). Every command is
+/// followed by a barrier, so each sees what the ones before it wrote, and
+/// by a timestamp, so its GPU time counts towards the current pass.
+pub struct Recording<'a> {
+    gpu: &'a Gpu,
+    state: &'a mut RecorderState,
+    cb: vk::CommandBuffer,
+    pass: &'static str,
+    /// The pass of each command recorded so far.
+    labels: Vec<&'static str>,
+    /// The first error met while recording (the submission is then skipped).
+    failed: Option<anyhow::Error>,
+}
+
+impl Recording<'_> {
+    /// Names the pass the following commands' GPU time counts towards.
+    pub fn pass(&mut self, name: &'static str) {
+        self.pass = name;
+    }
+
+    /// Runs `invocations` invocations of `kernel` with `buffers` bound by the
+    /// names the kernel declares: every one of its bindings must be given,
+    /// and nothing else. `push` is its immediate block.
+    pub fn dispatch<P: bytemuck::Pod>(
+        &mut self,
+        kernel: &Kernel,
+        buffers: &[(&str, &Buffer)],
+        push: &P,
+        invocations: u32,
+    ) -> Result<()> {
+        let push: &[u8] = bytemuck::bytes_of(push);
+        let push = if std::mem::size_of::<P>() == 0 { &[] } else { push };
+        if push.len() as u32 != kernel.push_size {
+            bail!(
+                "kernel {}: its immediate block is {} bytes, the dispatch gave {}",
+                kernel.name,
+                kernel.push_size,
+                push.len()
+            );
+        }
+        let bound = kernel.resolve(buffers)?;
+        let groups = invocations.div_ceil(kernel.workgroup_size).max(1);
+        let max = self.gpu.info.max_workgroup_count.max(1);
+        let (gx, gy) = if groups <= max { (groups, 1) } else { (max, groups.div_ceil(max)) };
+        if gy > max {
+            bail!("{invocations} invocations exceed this device's workgroup limits");
+        }
+        let set = self.descriptor_set(kernel)?;
+        let infos: Vec<[vk::DescriptorBufferInfo; 1]> = bound
+            .iter()
+            .map(|(_, b)| [vk::DescriptorBufferInfo::default().buffer(b.buffer).offset(0).range(b.size)])
+            .collect();
+        let writes: Vec<_> = bound
+            .iter()
+            .zip(&infos)
+            .map(|((binding, _), info)| {
+                vk::WriteDescriptorSet::default()
+                    .dst_set(set)
+                    .dst_binding(*binding)
+                    .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
+                    .buffer_info(info)
+            })
+            .collect();
+        let d = &self.gpu.device;
+        // SAFETY: the set is fresh from a pool no submission in flight uses;
+        // recording into the command buffer `Gpu::record` began.
+        unsafe {
+            d.update_descriptor_sets(&writes, &[]);
+            d.cmd_bind_pipeline(self.cb, vk::PipelineBindPoint::COMPUTE, kernel.pipeline);
+            d.cmd_bind_descriptor_sets(self.cb, vk::PipelineBindPoint::COMPUTE, kernel.layout, 0, &[set], &[]);
+            if !push.is_empty() {
+                d.cmd_push_constants(self.cb, kernel.layout, vk::ShaderStageFlags::COMPUTE, 0, push);
+            }
+            d.cmd_dispatch(self.cb, gx, gy, 1);
+        }
+        self.gpu.dispatches.fetch_add(1, Ordering::SeqCst);
+        self.finish_command();
+        Ok(())
+    }
+
+    /// Sets every byte of `b` to zero.
+    pub fn zero(&mut self, b: &Buffer) {
+        // SAFETY: the buffer is live and was created with TRANSFER_DST.
+        unsafe { self.gpu.device.cmd_fill_buffer(self.cb, b.buffer, 0, vk::WHOLE_SIZE, 0) };
+        self.finish_command();
+    }
+
+    /// Writes `data` (at most 64 KiB, a multiple of 4 bytes) at the start
+    /// of `b`, in order with the commands around it.
+    pub fn write(&mut self, b: &Buffer, data: &[u8]) {
+        assert!(
+            data.len() <= 65536 && data.len().is_multiple_of(4) && data.len() as u64 <= b.size,
+            "inline buffer write"
+        );
+        // SAFETY: as above; the size was checked against vkCmdUpdateBuffer's rules.
+        unsafe { self.gpu.device.cmd_update_buffer(self.cb, b.buffer, 0, data) };
+        self.finish_command();
+    }
+
+    /// A barrier after the last command, then its closing timestamp.
+    fn finish_command(&mut self) {
+        let d = &self.gpu.device;
+        let barrier = vk::MemoryBarrier::default()
+            .src_access_mask(vk::AccessFlags::SHADER_WRITE | vk::AccessFlags::TRANSFER_WRITE)
+            .dst_access_mask(
+                vk::AccessFlags::SHADER_READ
+                    | vk::AccessFlags::SHADER_WRITE
+                    | vk::AccessFlags::TRANSFER_READ
+                    | vk::AccessFlags::TRANSFER_WRITE,
+            );
+        let stages = vk::PipelineStageFlags::COMPUTE_SHADER | vk::PipelineStageFlags::TRANSFER;
+        // SAFETY: recording into an open command buffer.
+        unsafe {
+            d.cmd_pipeline_barrier(self.cb, stages, stages, vk::DependencyFlags::empty(), &[barrier], &[], &[]);
+        }
+        self.labels.push(self.pass);
+        self.timestamp();
+    }
+
+    /// Writes the next timestamp query, taking a new query pool when the
+    /// last is full.
+    fn timestamp(&mut self) {
+        if !self.gpu.timestamps || self.failed.is_some() {
+            return;
+        }
+        let q = self.labels.len() as u32;
+        let (pool_index, slot) = ((q / QUERIES_PER_POOL) as usize, q % QUERIES_PER_POOL);
+        let d = &self.gpu.device;
+        if pool_index == self.state.query_pools.len() {
+            let qi =
+                vk::QueryPoolCreateInfo::default().query_type(vk::QueryType::TIMESTAMP).query_count(QUERIES_PER_POOL);
+            // SAFETY: valid device and create info.
+            match unsafe { d.create_query_pool(&qi, None) } {
+                Ok(pool) => self.state.query_pools.push(pool),
+                Err(e) => {
+                    self.failed = Some(anyhow!("cannot create a timestamp query pool: {e}"));
+                    return;
+                }
+            }
+        }
+        let pool = self.state.query_pools[pool_index];
+        // SAFETY: recording into an open command buffer; the pool is this device's.
+        unsafe {
+            if slot == 0 {
+                d.cmd_reset_query_pool(self.cb, pool, 0, QUERIES_PER_POOL);
+            }
+            let stage =
+                if q == 0 { vk::PipelineStageFlags::TOP_OF_PIPE } else { vk::PipelineStageFlags::BOTTOM_OF_PIPE };
+            d.cmd_write_timestamp(self.cb, stage, pool, slot);
+        }
+    }
+
+    /// A descriptor set for `kernel` from this recording's pools.
+    fn descriptor_set(&mut self, kernel: &Kernel) -> Result<vk::DescriptorSet> {
+        let d = &self.gpu.device;
+        let layouts = [kernel.set_layout];
+        loop {
+            if self.state.next_pool == self.state.descriptor_pools.len() {
+                let sizes = [vk::DescriptorPoolSize::default()
+                    .ty(vk::DescriptorType::STORAGE_BUFFER)
+                    .descriptor_count(SETS_PER_POOL * BUFFERS_PER_SET)];
+                let info = vk::DescriptorPoolCreateInfo::default().max_sets(SETS_PER_POOL).pool_sizes(&sizes);
+                // SAFETY: valid device and create info.
+                let pool = unsafe { d.create_descriptor_pool(&info, None) }?;
+                self.state.descriptor_pools.push(pool);
+            }
+            let pool = self.state.descriptor_pools[self.state.next_pool];
+            let info = vk::DescriptorSetAllocateInfo::default().descriptor_pool(pool).set_layouts(&layouts);
+            // SAFETY: the pool and layout belong to this device.
+            match unsafe { d.allocate_descriptor_sets(&info) } {
+                Ok(sets) => return Ok(sets[0]),
+                Err(vk::Result::ERROR_OUT_OF_POOL_MEMORY | vk::Result::ERROR_FRAGMENTED_POOL) => {
+                    self.state.next_pool += 1;
+                }
+                Err(e) => bail!("cannot allocate a descriptor set for {}: {e}", kernel.name),
+            }
+        }
+    }
+}
+
+impl Kernel {
+    /// The kernel's bindings paired with the buffers named for them, or an
+    /// error naming the first binding without a buffer or name without a binding.
+    fn resolve<'b>(&self, buffers: &[(&str, &'b Buffer)]) -> Result<Vec<(u32, &'b Buffer)>> {
+        for (i, (name, _)) in buffers.iter().enumerate() {
+            if !self.bindings.iter().any(|(n, _)| n == name) {
+                let names: Vec<&str> = self.bindings.iter().map(|(n, _)| n.as_str()).collect();
+                bail!("kernel {} has no binding `{name}` (its bindings: {})", self.name, names.join(", "));
+            }
+            if buffers[..i].iter().any(|(n, _)| n == name) {
+                bail!("kernel {}: `{name}` is bound twice", self.name);
+            }
+        }
+        self.bindings
+            .iter()
+            .map(|(name, binding)| match buffers.iter().find(|(n, _)| n == name) {
+                Some((_, b)) => Ok((*binding, *b)),
+                None => Err(anyhow!("kernel {}: no buffer is bound to `{name}`", self.name)),
+            })
+            .collect()
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// True when the kernel declares (and uses) a storage buffer `name`.
+    pub fn has_binding(&self, name: &str) -> bool {
+        self.bindings.iter().any(|(n, _)| n == name)
     }
 }
 
@@ -733,7 +1006,6 @@ impl Drop for Kernel {
         unsafe {
             self.device.destroy_pipeline(self.pipeline, None);
             self.device.destroy_pipeline_layout(self.layout, None);
-            self.device.destroy_descriptor_pool(self.pool, None);
             self.device.destroy_descriptor_set_layout(self.set_layout, None);
         }
     }
@@ -744,8 +1016,13 @@ impl Drop for Gpu {
         // SAFETY: destroying in reverse order of creation after the device is idle.
         unsafe {
             let _ = self.device.device_wait_idle();
-            if let Some(q) = self.query_pool {
-                self.device.destroy_query_pool(q, None);
+            if let Ok(state) = self.recorder.get_mut() {
+                for &q in &state.query_pools {
+                    self.device.destroy_query_pool(q, None);
+                }
+                for &p in &state.descriptor_pools {
+                    self.device.destroy_descriptor_pool(p, None);
+                }
             }
             self.device.destroy_fence(self.fence, None);
             self.device.destroy_command_pool(self.command_pool, None);

@@ -1,122 +1,93 @@
-//! WGSL to SPIR-V through naga. A kernel's source is the shared library
-//! pieces it names followed by its own file; pipeline-overridable constants
-//! specialise it to what a scene contains.
+//! WGSL to SPIR-V through naga, one entry point at a time, with what naga
+//! knows of it: the storage buffers it uses (name and binding), the size of
+//! its immediate (push-constant) block and its workgroup size. The GPU layer
+//! builds a kernel's layout from that, and binds buffers by name.
 
-use anyhow::{anyhow, Result};
+use anyhow::{anyhow, bail, Result};
 
-/// Shared WGSL pieces.
-const SCENE: (&str, &str) = ("lib/scene.wgsl", include_str!("../../shaders/lib/scene.wgsl"));
-const RNG: (&str, &str) = ("lib/rng.wgsl", include_str!("../../shaders/lib/rng.wgsl"));
-const SAMPLING: (&str, &str) = ("lib/sampling.wgsl", include_str!("../../shaders/lib/sampling.wgsl"));
-const BVH: (&str, &str) = ("lib/bvh.wgsl", include_str!("../../shaders/lib/bvh.wgsl"));
-const SHADING: (&str, &str) = ("lib/shading.wgsl", include_str!("../../shaders/lib/shading.wgsl"));
-const HASH: (&str, &str) = ("lib/hash.wgsl", include_str!("../../shaders/lib/hash.wgsl"));
-const FILM: (&str, &str) = ("lib/film.wgsl", include_str!("../../shaders/lib/film.wgsl"));
-const GRAPH: (&str, &str) = ("lib/graph.wgsl", include_str!("../../shaders/lib/graph.wgsl"));
-
-/// Every compute kernel pipecast ships.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum KernelSource {
-    PathTrace,
-    BvhProbe,
-    PipeTrace,
-    RadixSort,
-    PipeSweep,
-    PipeHash,
+/// One storage buffer an entry point uses.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Binding {
+    pub name: String,
+    pub binding: u32,
 }
 
-impl KernelSource {
-    pub const ALL: [KernelSource; 6] = [
-        KernelSource::PathTrace,
-        KernelSource::BvhProbe,
-        KernelSource::PipeTrace,
-        KernelSource::RadixSort,
-        KernelSource::PipeSweep,
-        KernelSource::PipeHash,
-    ];
-
-    pub fn file(self) -> &'static str {
-        match self {
-            KernelSource::PathTrace => "path_trace.wgsl",
-            KernelSource::BvhProbe => "bvh_probe.wgsl",
-            KernelSource::PipeTrace => "pipe_trace.wgsl",
-            KernelSource::RadixSort => "radix_sort.wgsl",
-            KernelSource::PipeSweep => "pipe_sweep.wgsl",
-            KernelSource::PipeHash => "pipe_hash.wgsl",
-        }
-    }
-
-    fn text(self) -> &'static str {
-        match self {
-            KernelSource::PathTrace => include_str!("../../shaders/path_trace.wgsl"),
-            KernelSource::BvhProbe => include_str!("../../shaders/bvh_probe.wgsl"),
-            KernelSource::PipeTrace => include_str!("../../shaders/pipe_trace.wgsl"),
-            KernelSource::RadixSort => include_str!("../../shaders/radix_sort.wgsl"),
-            KernelSource::PipeSweep => include_str!("../../shaders/pipe_sweep.wgsl"),
-            KernelSource::PipeHash => include_str!("../../shaders/pipe_hash.wgsl"),
-        }
-    }
-
-    /// How many values the kernel's `STEP` override takes (each one a
-    /// kernel of its own); 0 for kernels without one.
-    pub fn steps(self) -> u32 {
-        match self {
-            KernelSource::RadixSort => 6,
-            KernelSource::PipeSweep => 3,
-            KernelSource::PipeHash => 3,
-            _ => 0,
-        }
-    }
-
-    /// True for kernels that read the scene and take `SceneFeatures` overrides.
-    pub fn traces(self) -> bool {
-        matches!(self, KernelSource::PathTrace | KernelSource::PipeTrace)
-    }
-
-    /// The library pieces the kernel uses, in dependency order.
-    fn libraries(self) -> &'static [(&'static str, &'static str)] {
-        match self {
-            KernelSource::PathTrace => &[SCENE, RNG, SAMPLING, BVH, FILM, SHADING],
-            KernelSource::BvhProbe => &[SCENE, SAMPLING, BVH],
-            KernelSource::PipeTrace => &[SCENE, RNG, SAMPLING, BVH, FILM, SHADING, GRAPH, HASH],
-            KernelSource::RadixSort => &[],
-            KernelSource::PipeSweep => &[FILM, GRAPH],
-            KernelSource::PipeHash => &[RNG, GRAPH, HASH],
-        }
-    }
-
-    /// The full WGSL module: library pieces, then the kernel.
-    pub fn source(self) -> String {
-        let mut s = String::new();
-        for (name, text) in self.libraries() {
-            s.push_str(&format!("// ---- {name}\n{text}\n"));
-        }
-        s.push_str(&format!("// ---- {}\n{}", self.file(), self.text()));
-        s
-    }
+/// A compiled entry point.
+#[derive(Clone, Debug)]
+pub struct Spirv {
+    /// `file::entry`, for messages.
+    pub name: String,
+    pub entry: String,
+    pub words: Vec<u32>,
+    /// The storage buffers the entry point uses, by binding number.
+    pub bindings: Vec<Binding>,
+    /// Bytes of its immediate block (0 without one).
+    pub immediate_size: u32,
+    pub workgroup_size: [u32; 3],
 }
 
-/// Compiles `kernel` with `overrides` (name, value) to validated SPIR-V.
-pub fn compile(kernel: KernelSource, overrides: &[(&str, f64)]) -> Result<Vec<u32>> {
-    let source = kernel.source();
-    let module = naga::front::wgsl::parse_str(&source)
-        .map_err(|e| anyhow!("WGSL error in {}:\n{}", kernel.file(), e.emit_to_string(&source)))?;
-    let mut validator =
-        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::IMMEDIATES);
-    let info = validator
+/// Parses and validates `source` (named `file` in messages).
+pub fn parse(file: &str, source: &str) -> Result<(naga::Module, naga::valid::ModuleInfo)> {
+    let module = naga::front::wgsl::parse_str(source)
+        .map_err(|e| anyhow!("WGSL error in {file}:\n{}", e.emit_to_string(source)))?;
+    let info = validator()
         .validate(&module)
-        .map_err(|e| anyhow!("WGSL validation error in {}:\n{}", kernel.file(), e.emit_to_string(&source)))?;
+        .map_err(|e| anyhow!("WGSL validation error in {file}:\n{}", e.emit_to_string(source)))?;
+    Ok((module, info))
+}
+
+fn validator() -> naga::valid::Validator {
+    naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::IMMEDIATES)
+}
+
+/// Compiles the compute entry point `entry` of a parsed module with
+/// `overrides` (name, value) to validated SPIR-V, and reflects it.
+pub fn compile(
+    file: &str,
+    parsed: &(naga::Module, naga::valid::ModuleInfo),
+    entry: &str,
+    overrides: &[(&str, f64)],
+) -> Result<Spirv> {
+    let name = format!("{}::{entry}", file.trim_end_matches(".wgsl"));
+    let (module, info) = parsed;
+    if !module.entry_points.iter().any(|e| e.name == entry && e.stage == naga::ShaderStage::Compute) {
+        bail!("{file} has no compute entry point `{entry}`");
+    }
     let mut constants = naga::back::PipelineConstants::default();
-    for (name, value) in overrides {
-        constants.insert((*name).to_string(), *value);
+    for (k, v) in overrides {
+        constants.insert((*k).to_string(), *v);
     }
     let (module, info) = naga::back::pipeline_constants::process_overrides(
-        &module,
-        &info,
-        Some((naga::ShaderStage::Compute, "main")),
+        module,
+        info,
+        Some((naga::ShaderStage::Compute, entry)),
         &constants,
     )
-    .map_err(|e| anyhow!("cannot specialise {}: {e}", kernel.file()))?;
+    .map_err(|e| anyhow!("cannot specialise {name}: {e}"))?;
+    let index = module.entry_points.iter().position(|e| e.name == entry).expect("checked above");
+    let uses = info.get_entry_point(index);
+    let mut layouter = naga::proc::Layouter::default();
+    layouter.update(module.to_ctx()).map_err(|e| anyhow!("cannot lay out {name}: {e}"))?;
+    let mut bindings = Vec::new();
+    let mut immediate_size = 0;
+    for (handle, var) in module.global_variables.iter() {
+        if uses[handle].is_empty() {
+            continue;
+        }
+        let var_name = var.name.clone().unwrap_or_default();
+        match (var.space, &var.binding) {
+            (naga::AddressSpace::Storage { .. }, Some(rb)) => {
+                if rb.group != 0 {
+                    bail!("{name}: `{var_name}` is in group {}; pipecast kernels use group 0 only", rb.group);
+                }
+                bindings.push(Binding { name: var_name, binding: rb.binding });
+            }
+            (naga::AddressSpace::Immediate, _) => immediate_size = layouter[var.ty].size,
+            (naga::AddressSpace::Private | naga::AddressSpace::WorkGroup, _) => {}
+            (space, _) => bail!("{name}: `{var_name}` is in the {space:?} address space, which pipecast does not bind"),
+        }
+    }
+    bindings.sort_by_key(|b| b.binding);
     let options = naga::back::spv::Options {
         lang_version: (1, 3),
         force_loop_bounding: false,
@@ -125,7 +96,15 @@ pub fn compile(kernel: KernelSource, overrides: &[(&str, f64)]) -> Result<Vec<u3
         ..Default::default()
     };
     let pipeline =
-        naga::back::spv::PipelineOptions { shader_stage: naga::ShaderStage::Compute, entry_point: "main".into() };
-    naga::back::spv::write_vec(&module, &info, &options, Some(&pipeline))
-        .map_err(|e| anyhow!("SPIR-V generation failed for {}: {e}", kernel.file()))
+        naga::back::spv::PipelineOptions { shader_stage: naga::ShaderStage::Compute, entry_point: entry.into() };
+    let words = naga::back::spv::write_vec(&module, &info, &options, Some(&pipeline))
+        .map_err(|e| anyhow!("SPIR-V generation failed for {name}: {e}"))?;
+    Ok(Spirv {
+        name,
+        entry: entry.to_string(),
+        words,
+        bindings,
+        immediate_size,
+        workgroup_size: module.entry_points[index].workgroup_size,
+    })
 }

@@ -1,72 +1,39 @@
-//! What the tracing kernels share on the host side: their push constants
-//! (`Params` of shaders/lib/shading.wgsl) and the film, whose per-sample
-//! entries the host adds up in f64 in sample order, so an image is the same,
-//! bit for bit, whatever the batch size, and its mean stays exact to float
-//! rounding at any sample count.
+//! What the tracing kernels share on the host side: their immediate block
+//! (`contract::Params`) and the film, whose per-sample entries the host
+//! adds up in f64 in sample order, so an image is the same, bit for bit,
+//! whatever the batch size, and its mean stays exact to float rounding at
+//! any sample count.
 
+use super::contract::{Params, FLAG_LOOP_LIMIT, FLAG_NONFINITE, RAYS_MASK};
 use super::gpu_scene::GpuScene;
 use super::{RenderSettings, RenderStats};
 use crate::image::Image;
 use crate::scene::Camera;
 use anyhow::{anyhow, bail, Result};
-use bytemuck::{Pod, Zeroable};
 
-/// Push constants of the tracing kernels (`Params`), 128 bytes.
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-pub struct Params {
-    cam_origin: [f32; 4],
-    cam_right: [f32; 4],
-    cam_up: [f32; 4],
-    cam_forward: [f32; 4],
-    background: [f32; 4],
-    width: u32,
-    height: u32,
-    pub pixel_offset: u32,
-    pub pixel_count: u32,
-    pub sample_start: u32,
-    pub sample_count: u32,
-    seed: u32,
-    max_depth: u32,
-    emitter_count: u32,
-    rr_depth: u32,
-    scene_eps: f32,
-    _pad: u32,
-}
-
-impl Params {
-    pub fn new(scene: &GpuScene, camera: &Camera, settings: &RenderSettings) -> Params {
-        let tan_half = (0.5 * camera.yfov).tan();
-        let aspect = settings.width as f32 / settings.height as f32;
-        let right = camera.forward.cross(camera.up).normalize() * tan_half * aspect;
-        let up = camera.up * tan_half;
-        let bg = settings.background;
-        Params {
-            cam_origin: camera.origin.extend(0.0).into(),
-            cam_right: right.extend(0.0).into(),
-            cam_up: up.extend(0.0).into(),
-            cam_forward: camera.forward.extend(0.0).into(),
-            background: [bg.x, bg.y, bg.z, 0.0],
-            width: settings.width,
-            height: settings.height,
-            pixel_offset: 0,
-            pixel_count: 0,
-            sample_start: 0,
-            sample_count: 0,
-            seed: settings.seed,
-            max_depth: settings.depth,
-            emitter_count: scene.emitter_count,
-            rr_depth: settings.russian_roulette.unwrap_or(0),
-            scene_eps: scene.scene_eps,
-            _pad: 0,
-        }
+/// The tracing kernels' parameters for a render (the dispatch fields zero).
+pub fn tracing_params(scene: &GpuScene, camera: &Camera, settings: &RenderSettings) -> Params {
+    let tan_half = (0.5 * camera.yfov).tan();
+    let aspect = settings.width as f32 / settings.height as f32;
+    let right = camera.forward.cross(camera.up).normalize() * tan_half * aspect;
+    let up = camera.up * tan_half;
+    let bg = settings.background;
+    Params {
+        cam_origin: camera.origin.extend(0.0).into(),
+        cam_right: right.extend(0.0).into(),
+        cam_up: up.extend(0.0).into(),
+        cam_forward: camera.forward.extend(0.0).into(),
+        background: [bg.x, bg.y, bg.z, 0.0],
+        width: settings.width,
+        height: settings.height,
+        seed: settings.seed,
+        max_depth: settings.depth,
+        emitter_count: scene.emitter_count,
+        rr_depth: settings.russian_roulette.unwrap_or(0),
+        scene_eps: scene.scene_eps,
+        ..Params::default()
     }
 }
-
-/// The `w` word of a film entry: rays traced and flags (lib/film.wgsl).
-const RAYS_MASK: u32 = 0x00ff_ffff;
-const FLAG_NONFINITE: u32 = 0x4000_0000;
-const FLAG_LOOP_LIMIT: u32 = 0x8000_0000;
 
 /// Per-pixel f64 sums of film samples.
 pub struct Accumulator {

@@ -1,29 +1,26 @@
-//! A scene's GPU buffers (bindings 0..4 of `shaders/lib/scene.wgsl`): the
-//! triangles in BVH order (as p0, e1, e2), their shading data, nodes,
-//! materials, emitters.
+//! A scene's GPU buffers (the storage buffers of `shaders/lib/scene.wgsl`,
+//! bound by their names there): the triangles in BVH order (as p0, e1, e2),
+//! their shading data, nodes, materials, emitters.
 
-use crate::gpu::{Buffer, Gpu};
+use super::contract::{Emitter, Material};
+use crate::gpu::{Buffer, Gpu, Kernel};
 use crate::scene::bvh::Bvh;
 use crate::scene::Scene;
 use anyhow::{bail, Result};
-use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
 use std::time::Instant;
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct GpuMaterial {
-    base_color: [f32; 4],
-    emission: [f32; 4],
-    lobes: [f32; 4],
-}
-
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct GpuEmitter {
-    tri: u32,
-    cdf: f32,
-}
+/// The names of `GpuScene::buffers` in lib/scene.wgsl.
+const BINDINGS: [&str; 8] = [
+    "tri_verts_a",
+    "tri_verts_b",
+    "tri_shading_a",
+    "tri_shading_b",
+    "bvh_nodes_a",
+    "bvh_nodes_b",
+    "materials",
+    "emitters",
+];
 
 /// What a kernel can be specialised to (its `override` constants).
 #[derive(Clone, Copy, Debug, Default)]
@@ -77,9 +74,9 @@ fn split_upload(gpu: &Gpu, data: &[[f32; 4]], limit: u64, what: &str) -> Result<
 }
 
 pub struct GpuScene {
-    /// Bindings 0..7 of shaders/lib/scene.wgsl: vertices, shading and nodes
-    /// (two bindings each), materials, emitters.
-    pub buffers: [Buffer; 8],
+    /// The arrays of shaders/lib/scene.wgsl, in `BINDINGS` order: vertices,
+    /// shading and nodes (two bindings each), materials, emitters.
+    buffers: [Buffer; 8],
     pub features: SceneFeatures,
     pub emitter_count: u32,
     /// Scene-relative part of the ray offset (see `offset_origin`).
@@ -98,6 +95,12 @@ pub struct GpuScene {
 }
 
 impl GpuScene {
+    /// The scene's buffers that `kernel` uses, by name (a kernel that
+    /// traces rays but never shades reads only the triangles and nodes).
+    pub fn bindings(&self, kernel: &Kernel) -> Vec<(&'static str, &Buffer)> {
+        BINDINGS.iter().zip(&self.buffers).filter(|(name, _)| kernel.has_binding(name)).map(|(n, b)| (*n, b)).collect()
+    }
+
     pub fn upload(gpu: &Gpu, scene: &Scene) -> Result<GpuScene> {
         Self::upload_with_binding_limit(gpu, scene, gpu.info.max_storage_buffer_range)
     }
@@ -112,7 +115,7 @@ impl GpuScene {
         let extent = (hi - lo).max_element().max(lo.abs().max(hi.abs()).max_element() * 1e-3);
         let mut verts: Vec<[f32; 4]> = Vec::with_capacity(3 * bvh.order.len());
         let mut shading: Vec<[f32; 4]> = Vec::with_capacity(3 * bvh.order.len());
-        let mut emitters: Vec<GpuEmitter> = Vec::new();
+        let mut emitters: Vec<Emitter> = Vec::new();
         let mut powers: Vec<f64> = Vec::new();
         for (slot, &t) in bvh.order.iter().enumerate() {
             let tri = &scene.triangles[t as usize];
@@ -129,7 +132,7 @@ impl GpuScene {
                 let sides = if m.double_sided { 2.0 } else { 1.0 };
                 let lum = m.emission.dot(Vec3::new(0.2126, 0.7152, 0.0722)) as f64;
                 powers.push(tri.area() as f64 * lum * sides);
-                emitters.push(GpuEmitter { tri: slot as u32, cdf: 0.0 });
+                emitters.push(Emitter { tri: slot as u32, cdf: 0.0 });
             }
         }
         let total: f64 = powers.iter().sum();
@@ -143,10 +146,10 @@ impl GpuScene {
         if let Some(last) = emitters.last_mut() {
             last.cdf = 1.0;
         }
-        let materials: Vec<GpuMaterial> = scene
+        let materials: Vec<Material> = scene
             .materials
             .iter()
-            .map(|m| GpuMaterial {
+            .map(|m| Material {
                 base_color: [m.base_color.x, m.base_color.y, m.base_color.z, m.w_diffuse],
                 emission: [m.emission.x, m.emission.y, m.emission.z, if m.double_sided { 1.0 } else { 0.0 }],
                 lobes: [m.w_mirror, m.w_glass, m.ior, 0.0],
@@ -167,7 +170,7 @@ impl GpuScene {
         };
         let emitter_count = emitters.len() as u32;
         if emitters.is_empty() {
-            emitters.push(GpuEmitter { tri: 0, cdf: 1.0 });
+            emitters.push(Emitter { tri: 0, cdf: 1.0 });
         }
         let buffers = [
             verts_a,

@@ -1,16 +1,148 @@
 //! The renderers: `path`, the unbiased reference path tracer, and `pipe`,
-//! pipe casting. Both read the scene through `GpuScene` and return their
-//! samples through `film`.
+//! pipe casting, behind one interface (`Renderer`). Both read the scene
+//! through `GpuScene`, share the Rust–WGSL contract (`contract`, assembled
+//! into kernels by `kernels`) and return their samples through `film`.
 
+pub mod contract;
 pub mod film;
 pub mod gpu_scene;
+pub mod kernels;
 pub mod path;
 pub mod pipe;
 pub mod probe;
 
-use crate::scene::Scene;
+use crate::gpu::{Gpu, PassTimes};
+use crate::image::Image;
+use crate::scene::{Camera, Scene};
 use anyhow::{bail, Result};
 use glam::Vec3;
+use gpu_scene::GpuScene;
+use path::PathTracer;
+use pipe::{PipeCaster, PipeSettings, PipeStats};
+
+/// The light transport algorithm of a render.
+#[derive(Clone, Debug)]
+pub enum Method {
+    /// The unbiased path tracer (the reference).
+    Path,
+    /// Pipe casting with its settings.
+    Pipe(PipeSettings),
+}
+
+impl Method {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Method::Path => "path",
+            Method::Pipe(_) => "pipe",
+        }
+    }
+
+    pub fn title(&self) -> &'static str {
+        match self {
+            Method::Path => "path tracing",
+            Method::Pipe(_) => "pipe casting",
+        }
+    }
+}
+
+/// A method's kernels, compiled for one scene.
+enum Kernels {
+    Path(Box<PathTracer>),
+    Pipe(Box<PipeCaster>),
+}
+
+/// One scene on one device, ready to render with one method, as many times
+/// as asked: compiling happens in `new` (and in `set_method` when the
+/// method's kind changes), so renders time the rendering alone.
+pub struct Renderer<'a> {
+    gpu: &'a Gpu,
+    scene: &'a GpuScene,
+    method: Method,
+    kernels: Kernels,
+    /// WGSL to SPIR-V and pipeline creation, in seconds.
+    pub compile_seconds: f64,
+}
+
+impl<'a> Renderer<'a> {
+    pub fn new(gpu: &'a Gpu, scene: &'a GpuScene, method: Method) -> Result<Renderer<'a>> {
+        if let Method::Pipe(p) = &method {
+            p.validate()?;
+        }
+        let start = std::time::Instant::now();
+        let kernels = match &method {
+            Method::Path => Kernels::Path(Box::new(PathTracer::new(gpu, scene)?)),
+            Method::Pipe(_) => Kernels::Pipe(Box::new(PipeCaster::new(gpu, scene)?)),
+        };
+        Ok(Renderer { gpu, scene, method, kernels, compile_seconds: start.elapsed().as_secs_f64() })
+    }
+
+    pub fn method(&self) -> &Method {
+        &self.method
+    }
+
+    /// Renders with `method` from now on, compiling only if its kind differs.
+    pub fn set_method(&mut self, method: Method) -> Result<()> {
+        match (&self.kernels, &method) {
+            (Kernels::Path(_), Method::Path) | (Kernels::Pipe(_), Method::Pipe(_)) => {
+                if let Method::Pipe(p) = &method {
+                    p.validate()?;
+                }
+                self.method = method;
+            }
+            _ => *self = Renderer::new(self.gpu, self.scene, method)?,
+        }
+        Ok(())
+    }
+
+    /// The kernel files the method runs, for `--stats`.
+    pub fn kernel_files(&self) -> &'static str {
+        match self.kernels {
+            Kernels::Path(_) => "path_trace",
+            Kernels::Pipe(_) => "pipe_trace, radix_sort, pipe_sweep, pipe_hash",
+        }
+    }
+
+    /// Renders `settings.spp` samples per pixel through `camera`. `progress`
+    /// is called as samples complete with the samples per pixel done so far
+    /// and the rays traced.
+    pub fn render(
+        &self,
+        camera: &Camera,
+        settings: &RenderSettings,
+        progress: impl FnMut(u32, u64),
+    ) -> Result<(Image, RenderStats)> {
+        settings.validate()?;
+        let (gpu, scene) = (self.gpu, self.scene);
+        let (submissions, dispatches) = (gpu.submissions(), gpu.dispatches());
+        let (image, mut stats) = match (&self.kernels, &self.method) {
+            (Kernels::Path(t), _) => t.render(gpu, scene, camera, settings, progress)?,
+            (Kernels::Pipe(c), Method::Pipe(p)) => c.render(gpu, scene, camera, settings, p, progress)?,
+            (Kernels::Pipe(_), Method::Path) => unreachable!("set_method recompiles when the kind changes"),
+        };
+        stats.submissions = gpu.submissions() - submissions;
+        stats.dispatches = gpu.dispatches() - dispatches;
+        stats.gpu_seconds = stats.passes.total();
+        Ok((image, stats))
+    }
+}
+
+/// Compiles `method` for `scene` and renders once, the compile time counted
+/// into the render's (the one-off renders of the command line and tests).
+pub fn render(
+    gpu: &Gpu,
+    scene: &GpuScene,
+    camera: &Camera,
+    settings: &RenderSettings,
+    method: &Method,
+    progress: impl FnMut(u32, u64),
+) -> Result<(Image, RenderStats)> {
+    settings.validate()?;
+    let renderer = Renderer::new(gpu, scene, method.clone())?;
+    let (image, mut stats) = renderer.render(camera, settings, progress)?;
+    stats.compile_seconds = renderer.compile_seconds;
+    stats.seconds += renderer.compile_seconds;
+    Ok((image, stats))
+}
 
 /// What to render, independent of the algorithm.
 #[derive(Clone, Debug)]
@@ -81,38 +213,57 @@ impl RenderSettings {
     }
 }
 
-/// Figures of one render.
+/// Figures of one render, whatever the method.
 #[derive(Clone, Debug, Default)]
 pub struct RenderStats {
     pub seconds: f64,
     pub gpu_seconds: f64,
+    /// GPU seconds per named pass (the path tracer's "trace"; pipe
+    /// casting's "trace", "sort", "sweep", "resolve", "grow").
+    pub passes: PassTimes,
     /// Rays traced: path segments plus shadow rays.
     pub rays: u64,
     /// Samples dropped for being NaN or infinite.
     pub nonfinite: u64,
-    pub dispatches: u32,
-    /// Pixels and samples per pixel of one dispatch.
-    pub tile_pixels: u32,
-    pub samples_per_dispatch: u32,
-    /// WGSL to SPIR-V and pipeline creation.
+    /// Queue submissions and kernel dispatches.
+    pub submissions: u64,
+    pub dispatches: u64,
+    /// WGSL to SPIR-V and pipeline creation (one-off renders).
     pub compile_seconds: f64,
     pub peak_memory: u64,
-    /// Pipe casting's graph figures (None for the path tracer).
-    pub pipe: Option<pipe::PipeStats>,
+    /// The method's own figures.
+    pub method: MethodStats,
 }
 
-/// Runs `render` with what `compile` made, counting the compile time into
-/// the render's statistics (the one-off renders of `path::render` and
-/// `pipe::render`; the benchmark compiles once and times renders alone).
-pub(crate) fn with_compile<K>(
-    compile: impl FnOnce() -> Result<K>,
-    render: impl FnOnce(&K) -> Result<(crate::image::Image, RenderStats)>,
-) -> Result<(crate::image::Image, RenderStats)> {
-    let start = std::time::Instant::now();
-    let kernels = compile()?;
-    let compile_seconds = start.elapsed().as_secs_f64();
-    let (image, mut stats) = render(&kernels)?;
-    stats.compile_seconds = compile_seconds;
-    stats.seconds += compile_seconds;
-    Ok((image, stats))
+impl RenderStats {
+    /// Pipe casting's figures (None for the path tracer).
+    pub fn pipe(&self) -> Option<&PipeStats> {
+        match &self.method {
+            MethodStats::Pipe(p) => Some(p),
+            MethodStats::Path(_) => None,
+        }
+    }
+}
+
+/// What only one method reports.
+#[derive(Clone, Debug)]
+pub enum MethodStats {
+    Path(path::PathStats),
+    Pipe(PipeStats),
+}
+
+impl Default for MethodStats {
+    fn default() -> MethodStats {
+        MethodStats::Path(path::PathStats::default())
+    }
+}
+
+impl MethodStats {
+    /// (name, value) pairs for `--stats` and the EXR's metadata.
+    pub fn pairs(&self, stats: &RenderStats) -> Vec<(String, String)> {
+        match self {
+            MethodStats::Path(p) => p.pairs(),
+            MethodStats::Pipe(p) => p.pairs(stats),
+        }
+    }
 }

@@ -1,14 +1,15 @@
-//! The reference path tracer (`shaders/path_trace.wgsl` holds its estimator).
+//! The reference path tracer (`shaders/path_trace.wgsl` holds its estimator,
+//! `shaders/lib/walk.wgsl` the random walk it shares with pipe casting).
 //!
 //! Each dispatch covers a tile (a range of pixels) and a batch of samples,
 //! one invocation per (pixel, sample), sized so that its film fits one
 //! binding and its work stays bounded; the film returns each sample's
 //! radiance to the host's accumulator (`film.rs`).
 
-use super::film::{Accumulator, Params};
+use super::film::{tracing_params, Accumulator};
 use super::gpu_scene::GpuScene;
-use super::{RenderSettings, RenderStats};
-use crate::gpu::shader::{compile, KernelSource};
+use super::kernels::KernelSource;
+use super::{MethodStats, RenderSettings, RenderStats};
 use crate::gpu::{Gpu, Kernel};
 use crate::image::Image;
 use crate::scene::Camera;
@@ -30,16 +31,18 @@ pub fn schedule(pixels: u64, depth: u32, spp: u32, batch: Option<u32>) -> (u32, 
     (tile as u32, samples)
 }
 
-/// Renders `settings.spp` samples per pixel. `progress` is called after each
-/// batch with the samples per pixel done so far and the rays traced.
-pub fn render(
-    gpu: &Gpu,
-    scene: &GpuScene,
-    camera: &Camera,
-    settings: &RenderSettings,
-    progress: impl FnMut(u32, u64),
-) -> Result<(Image, RenderStats)> {
-    super::with_compile(|| PathTracer::new(gpu, scene), |t| t.render(gpu, scene, camera, settings, progress))
+/// The path tracer's own figures.
+#[derive(Clone, Debug, Default)]
+pub struct PathStats {
+    /// Pixels and samples per pixel of one dispatch.
+    pub tile_pixels: u32,
+    pub samples_per_dispatch: u32,
+}
+
+impl PathStats {
+    pub fn pairs(&self) -> Vec<(String, String)> {
+        vec![("dispatch".into(), format!("{} pixels x {} samples", self.tile_pixels, self.samples_per_dispatch))]
+    }
 }
 
 /// The path tracer's kernel, compiled for one scene, for any number of renders.
@@ -49,61 +52,56 @@ pub struct PathTracer {
 
 impl PathTracer {
     pub fn new(gpu: &Gpu, scene: &GpuScene) -> Result<PathTracer> {
-        let spirv = compile(KernelSource::PathTrace, &scene.features.overrides())?;
-        Ok(PathTracer { kernel: gpu.kernel("path_trace", &spirv, 9, std::mem::size_of::<Params>() as u32)? })
+        let spirv = KernelSource::PathTrace.compile("main", &scene.features.overrides())?;
+        Ok(PathTracer { kernel: gpu.kernel(&spirv)? })
     }
 
-    /// As `render`, without compiling.
+    /// Renders `settings.spp` samples per pixel. `progress` is called after
+    /// each batch with the samples per pixel done so far and the rays traced.
     pub fn render(
         &self,
         gpu: &Gpu,
         scene: &GpuScene,
         camera: &Camera,
         settings: &RenderSettings,
-        progress: impl FnMut(u32, u64),
+        mut progress: impl FnMut(u32, u64),
     ) -> Result<(Image, RenderStats)> {
-        render_with(&self.kernel, gpu, scene, camera, settings, progress)
-    }
-}
-
-fn render_with(
-    kernel: &Kernel,
-    gpu: &Gpu,
-    scene: &GpuScene,
-    camera: &Camera,
-    settings: &RenderSettings,
-    mut progress: impl FnMut(u32, u64),
-) -> Result<(Image, RenderStats)> {
-    settings.validate()?;
-    let start = Instant::now();
-    gpu.reset_peak_memory();
-    let pixels = settings.width as u64 * settings.height as u64;
-    let (tile, batch) = schedule(pixels, settings.depth, settings.spp, settings.batch);
-    let film = gpu.readback_buffer(tile as u64 * batch as u64 * 16, "the film")?;
-    let mut params = Params::new(scene, camera, settings);
-    let mut sum = Accumulator::new(pixels)?;
-    let mut stats = RenderStats { tile_pixels: tile, samples_per_dispatch: batch, ..RenderStats::default() };
-    let mut done = 0u32;
-    while done < settings.spp {
-        let count = batch.min(settings.spp - done);
-        let mut offset = 0u64;
-        while offset < pixels {
-            let n = (pixels - offset).min(tile as u64) as u32;
-            params.pixel_offset = offset as u32;
-            params.pixel_count = n;
-            params.sample_start = done;
-            params.sample_count = count;
-            let [b0, b1, b2, b3, b4, b5, b6, b7] = &scene.buffers;
-            let buffers = [b0, b1, b2, b3, b4, b5, b6, b7, &film];
-            stats.gpu_seconds += gpu.dispatch(kernel, &buffers, bytemuck::bytes_of(&params), n * count)?;
-            stats.dispatches += 1;
-            sum.add(&gpu.download_as(&film)?, offset, n, count, &mut stats)?;
-            offset += n as u64;
+        let start = Instant::now();
+        gpu.reset_peak_memory();
+        let pixels = settings.width as u64 * settings.height as u64;
+        let (tile, batch) = schedule(pixels, settings.depth, settings.spp, settings.batch);
+        let film = gpu.readback_buffer(tile as u64 * batch as u64 * 16, "the film")?;
+        let mut params = tracing_params(scene, camera, settings);
+        let mut sum = Accumulator::new(pixels)?;
+        let mut stats = RenderStats {
+            method: MethodStats::Path(PathStats { tile_pixels: tile, samples_per_dispatch: batch }),
+            ..RenderStats::default()
+        };
+        let mut bindings = scene.bindings(&self.kernel);
+        bindings.push(("film", &film));
+        let mut done = 0u32;
+        while done < settings.spp {
+            let count = batch.min(settings.spp - done);
+            let mut offset = 0u64;
+            while offset < pixels {
+                let n = (pixels - offset).min(tile as u64) as u32;
+                params.pixel_offset = offset as u32;
+                params.pixel_count = n;
+                params.sample_start = done;
+                params.sample_count = count;
+                let times = gpu.record(|r| {
+                    r.pass("trace");
+                    r.dispatch(&self.kernel, &bindings, &params, n * count)
+                })?;
+                stats.passes.merge(&times);
+                sum.add(&gpu.download_as(&film)?, offset, n, count, &mut stats)?;
+                offset += n as u64;
+            }
+            done += count;
+            progress(done, stats.rays);
         }
-        done += count;
-        progress(done, stats.rays);
+        stats.seconds = start.elapsed().as_secs_f64();
+        stats.peak_memory = gpu.peak_memory();
+        Ok((sum.image(settings.width, settings.height, settings.spp), stats))
     }
-    stats.seconds = start.elapsed().as_secs_f64();
-    stats.peak_memory = gpu.peak_memory();
-    Ok((sum.image(settings.width, settings.height, settings.spp), stats))
 }

@@ -1,8 +1,9 @@
 //! Closest-hit queries on the GPU (`shaders/bvh_probe.wgsl`): the traversal
 //! the renderers use, exposed for cross-checking against a CPU intersector.
 
+use super::contract::{RayQuery, NO_HIT};
 use super::gpu_scene::GpuScene;
-use crate::gpu::shader::{compile, KernelSource};
+use super::kernels::KernelSource;
 use crate::gpu::Gpu;
 use anyhow::Result;
 use glam::Vec3;
@@ -26,21 +27,20 @@ pub struct ProbeHit {
 
 /// Closest hits of `rays`; None where a ray hits nothing before its t_max.
 pub fn closest_hits(gpu: &Gpu, scene: &GpuScene, rays: &[ProbeRay]) -> Result<Vec<Option<ProbeHit>>> {
-    let spirv = compile(KernelSource::BvhProbe, &scene.features.layout_overrides())?;
-    let kernel = gpu.kernel("bvh_probe", &spirv, 10, 0)?;
-    let packed: Vec<[f32; 8]> =
-        rays.iter().map(|r| [r.origin.x, r.origin.y, r.origin.z, 0.0, r.dir.x, r.dir.y, r.dir.z, r.t_max]).collect();
-    let ray_buf = gpu.buffer_with(&packed, "the probe rays")?;
+    let kernel = gpu.kernel(&KernelSource::BvhProbe.compile("main", &scene.features.layout_overrides())?)?;
+    let queries: Vec<RayQuery> =
+        rays.iter().map(|r| RayQuery { org: r.origin.extend(0.0).into(), dir: r.dir.extend(r.t_max).into() }).collect();
+    let ray_buf = gpu.buffer_with(&queries, "the probe rays")?;
     let hit_buf = gpu.readback_buffer(rays.len() as u64 * 16, "the probe hits")?;
-    let b = &scene.buffers;
-    let bindings = [&b[0], &b[1], &b[2], &b[3], &b[4], &b[5], &b[6], &b[7], &ray_buf, &hit_buf];
-    gpu.dispatch(&kernel, &bindings, &[], rays.len() as u32)?;
+    let mut bindings = scene.bindings(&kernel);
+    bindings.extend([("probe_rays", &ray_buf), ("probe_hits", &hit_buf)]);
+    gpu.dispatch(&kernel, &bindings, &(), rays.len() as u32)?;
     let hits: Vec<[u32; 4]> = gpu.download_as(&hit_buf)?;
     Ok(hits
         .iter()
         .take(rays.len())
         .map(|h| {
-            (h[1] != u32::MAX).then(|| ProbeHit {
+            (h[1] != NO_HIT).then(|| ProbeHit {
                 t: f32::from_bits(h[0]),
                 triangle: scene.order[h[1] as usize],
                 u: f32::from_bits(h[2]),

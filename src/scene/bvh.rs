@@ -6,34 +6,42 @@
 //! depth limit on the GPU and uniform control flow on SIMD CPUs (lavapipe).
 
 use super::Triangle;
-use bytemuck::{Pod, Zeroable};
+use crate::{gpu_constants, gpu_struct};
 use glam::Vec3;
 
 const BINS: usize = 16;
-/// Largest leaf (the count has 4 bits in `GpuNode::leaf`).
+/// Largest leaf (the count has `BVH_LEAF_SHIFT` bits in `BvhNode::leaf`).
 pub const MAX_LEAF: usize = 4;
 /// Cost of visiting a node relative to one triangle test (SAH).
 const TRAVERSAL_COST: f32 = 1.0;
 /// Past this depth splits halve by count, which bounds the builder's recursion.
 const SAH_DEPTH: usize = 64;
-/// The miss link that ends traversal.
-pub const END: u32 = u32::MAX;
 /// Largest triangle index a leaf can address (28 bits).
-pub const MAX_TRIANGLES: usize = 1 << 28;
+pub const MAX_TRIANGLES: usize = 1 << (32 - BVH_LEAF_SHIFT);
 
-/// One node as the GPU reads it (32 bytes).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Pod, Zeroable)]
-pub struct GpuNode {
-    pub lo: [f32; 3],
-    /// The node to visit next when this one is missed or done; `END` at the last.
-    pub miss: u32,
-    pub hi: [f32; 3],
-    /// 0 for an interior node; else `first_triangle << 4 | count`.
-    pub leaf: u32,
+gpu_constants! {
+    constants;
+    /// The miss link that ends traversal.
+    pub const BVH_END: u32 = u32::MAX;
+    /// A leaf word is `first_triangle << BVH_LEAF_SHIFT | count`.
+    pub const BVH_LEAF_SHIFT: u32 = 4;
+    pub const BVH_LEAF_COUNT_MASK: u32 = (1 << BVH_LEAF_SHIFT) - 1;
 }
 
-impl GpuNode {
+gpu_struct! {
+    /// One node as the GPU reads it (32 bytes; `bvh_node` in lib/bvh.wgsl).
+    #[repr(C, align(16))]
+    pub struct BvhNode {
+        pub lo: [f32; 3],
+        /// The node to visit next when this one is missed or done; `BVH_END` at the last.
+        pub miss: u32,
+        pub hi: [f32; 3],
+        /// 0 for an interior node; else `first_triangle << BVH_LEAF_SHIFT | count`.
+        pub leaf: u32,
+    }
+}
+
+impl BvhNode {
     pub fn is_leaf(&self) -> bool {
         self.leaf != 0
     }
@@ -41,7 +49,7 @@ impl GpuNode {
 
 /// A built hierarchy: nodes, and the triangle order its leaves index.
 pub struct Bvh {
-    pub nodes: Vec<GpuNode>,
+    pub nodes: Vec<BvhNode>,
     /// `order[i]` is the scene triangle stored at GPU position `i`.
     pub order: Vec<u32>,
     pub depth: usize,
@@ -79,7 +87,7 @@ struct Builder<'a> {
     centroids: &'a [Vec3],
     order: &'a mut [u32],
     base: usize,
-    nodes: Vec<GpuNode>,
+    nodes: Vec<BvhNode>,
     /// Second child of each interior node (0 for leaves), for linking.
     second: Vec<u32>,
     depth: usize,
@@ -153,8 +161,8 @@ impl<'a> Builder<'a> {
         }
         let index = self.nodes.len();
         let n = end - start;
-        let leaf = ((self.base + start) as u32) << 4 | n as u32;
-        self.nodes.push(GpuNode { lo: bounds.lo.into(), miss: END, hi: bounds.hi.into(), leaf });
+        let leaf = ((self.base + start) as u32) << BVH_LEAF_SHIFT | n as u32;
+        self.nodes.push(BvhNode { lo: bounds.lo.into(), miss: BVH_END, hi: bounds.hi.into(), leaf });
         self.second.push(0);
         if n == 1 {
             return;
@@ -220,7 +228,7 @@ impl<'a> Builder<'a> {
     /// Sets every miss link: a first child misses to its sibling, a second
     /// child to its parent's miss target.
     fn link(&mut self) {
-        let mut todo = vec![(0u32, END)];
+        let mut todo = vec![(0u32, BVH_END)];
         while let Some((i, miss)) = todo.pop() {
             self.nodes[i as usize].miss = miss;
             if !self.nodes[i as usize].is_leaf() {

@@ -6,8 +6,8 @@ use glam::Vec3;
 use pipecast::gpu::{Gpu, GpuOptions};
 use pipecast::image::Image;
 use pipecast::render::gpu_scene::GpuScene;
-use pipecast::render::pipe::{self, PipeSettings};
-use pipecast::render::{path, RenderSettings, RenderStats};
+use pipecast::render::pipe::PipeSettings;
+use pipecast::render::{Method, RenderSettings, RenderStats};
 use pipecast::scene::{Camera, Material, Scene, Triangle};
 
 /// A device with the Khronos validation layer on; every test that uses it
@@ -38,7 +38,7 @@ pub fn settings(size: u32, spp: u32, depth: u32) -> RenderSettings {
 pub fn render(scene: &Scene, s: &RenderSettings) -> (Image, RenderStats) {
     let gpu = gpu();
     let gs = GpuScene::upload(&gpu, scene).expect("upload");
-    let out = path::render(&gpu, &gs, &scene.camera, s, |_, _| {}).expect("render");
+    let out = pipecast::render::render(&gpu, &gs, &scene.camera, s, &Method::Path, |_, _| {}).expect("render");
     drop(gs);
     assert_clean(&gpu);
     out
@@ -48,7 +48,8 @@ pub fn render(scene: &Scene, s: &RenderSettings) -> (Image, RenderStats) {
 pub fn render_pipe(scene: &Scene, s: &RenderSettings, p: &PipeSettings) -> (Image, RenderStats) {
     let gpu = gpu();
     let gs = GpuScene::upload(&gpu, scene).expect("upload");
-    let out = pipe::render(&gpu, &gs, &scene.camera, s, p, |_, _| {}).expect("pipe render");
+    let method = Method::Pipe(p.clone());
+    let out = pipecast::render::render(&gpu, &gs, &scene.camera, s, &method, |_, _| {}).expect("pipe render");
     drop(gs);
     assert_clean(&gpu);
     out

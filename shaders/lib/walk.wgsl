@@ -1,0 +1,82 @@
+// The random walk both tracing kernels take, written once so that the path
+// tracer and pipe casting trace the same paths for the same seed by
+// construction: the camera ray, then per segment the arrival (emission
+// weighted by MIS against next-event estimation), Russian roulette, one
+// BSDF lobe chosen by its weight, and the bounce. The estimator is in
+// path_trace.wgsl; what each kernel makes of the walk is in its hooks,
+// which it defines:
+//   walk_escaped()                 the segment left the scene
+//   walk_emission(le)              emission the segment reached (MIS-weighted)
+//   walk_roulette(q)               the path survived roulette with probability q
+//   walk_diffuse(sp, m, last, rng) the segment reached a vertex whose chosen
+//                                  lobe is diffuse; `last` when the light
+//                                  depth allows no further segment
+//   walk_specular(weight)          a mirror or glass bounce's throughput factor
+// `throughput` is the path's throughput up to the current vertex.
+
+var<private> throughput: vec3<f32>;
+
+fn random_walk(pixel: u32, sample: u32, rng: ptr<function, Rng>) {
+    var dir = camera_ray(pixel, sample);
+    var org = params.cam_origin.xyz;
+    throughput = vec3<f32>(1.0);
+    // The solid-angle pdf of the last BSDF sample; 0 after a specular event.
+    var bsdf_pdf = 0.0;
+    for (var segment = 1u; segment <= params.max_depth; segment++) {
+        let a = arrive(org, dir, bsdf_pdf);
+        if a.hit.tri == NO_HIT {
+            walk_escaped();
+            break;
+        }
+        walk_emission(a.le);
+        let last = segment == params.max_depth;
+        if !last {
+            let q = survival(segment, throughput);
+            if q < 1.0 {
+                if rng_next(rng) >= q {
+                    break;
+                }
+                throughput /= q;
+                walk_roulette(q);
+            }
+        }
+        let lobe = choose_lobe(a.m, rng_next(rng));
+        if lobe == LOBE_DIFFUSE {
+            walk_diffuse(a.sp, a.m, last, rng);
+        }
+        if last {
+            break;
+        }
+        let b = bounce(a.sp, a.m, lobe, dir, rng);
+        if !b.ok {
+            break;
+        }
+        throughput *= b.weight;
+        if lobe != LOBE_DIFFUSE {
+            walk_specular(b.weight);
+        }
+        dir = b.dir;
+        org = b.org;
+        bsdf_pdf = b.pdf;
+        if all(throughput == vec3<f32>(0.0)) {
+            break;
+        }
+    }
+}
+
+// The invocation's (pixel, sample) of a dispatch over pixel_count pixels
+// and sample_count samples, or false past its end.
+struct Task {
+    index: u32,
+    pixel: u32,
+    sample: u32,
+    valid: bool,
+}
+
+fn task(gid: vec3<u32>, groups: vec3<u32>) -> Task {
+    let index = gid.x + gid.y * groups.x * WORKGROUP_SIZE;
+    let valid = index < params.pixel_count * params.sample_count;
+    let pixel = params.pixel_offset + index % max(params.pixel_count, 1u);
+    let sample = params.sample_start + index / max(params.pixel_count, 1u);
+    return Task(index, pixel, sample, valid);
+}

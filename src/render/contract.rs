@@ -1,0 +1,187 @@
+//! What the renderers and their kernels share, defined once: the parameter
+//! blocks, the scene's GPU records and the constants both sides read. Each
+//! struct's WGSL declaration and each constant is generated from here and
+//! prepended to every kernel (`kernels.rs`); `tests/shaders.rs` checks the
+//! layouts against naga's.
+
+use crate::gpu_constants;
+use crate::gpu_struct;
+
+gpu_struct! {
+    /// Immediate block of the tracing kernels (`params` in lib/shading.wgsl).
+    #[repr(C, align(16))]
+    pub struct Params {
+        pub cam_origin: [f32; 4],
+        /// Scaled so that a pixel's film position (sx, sy) in [-1, 1] maps
+        /// to the direction forward + sx * right + sy * up.
+        pub cam_right: [f32; 4],
+        pub cam_up: [f32; 4],
+        pub cam_forward: [f32; 4],
+        pub background: [f32; 4],
+        pub width: u32,
+        pub height: u32,
+        /// This dispatch covers pixels [pixel_offset, pixel_offset + pixel_count)
+        /// and samples [sample_start, sample_start + sample_count).
+        pub pixel_offset: u32,
+        pub pixel_count: u32,
+        pub sample_start: u32,
+        pub sample_count: u32,
+        pub seed: u32,
+        pub max_depth: u32,
+        pub emitter_count: u32,
+        /// First segment at which Russian roulette may end a path; 0 = never.
+        pub rr_depth: u32,
+        pub scene_eps: f32,
+        pub pad: u32,
+    }
+}
+
+gpu_struct! {
+    /// A material as the kernels read it (`materials` in lib/scene.wgsl).
+    #[repr(C, align(16))]
+    pub struct Material {
+        /// rgb: baseColorFactor; w: diffuse lobe weight.
+        pub base_color: [f32; 4],
+        /// rgb: emitted radiance; w: 1 when emitting from both faces.
+        pub emission: [f32; 4],
+        /// x: mirror lobe weight, y: glass lobe weight, z: IOR.
+        pub lobes: [f32; 4],
+    }
+}
+
+gpu_struct! {
+    /// One entry of the emitter table (`emitters` in lib/scene.wgsl).
+    #[repr(C)]
+    pub struct Emitter {
+        pub tri: u32,
+        /// Inclusive cumulative selection probability.
+        pub cdf: f32,
+    }
+}
+
+gpu_struct! {
+    /// A closest-hit query of bvh_probe.wgsl.
+    #[repr(C, align(16))]
+    pub struct RayQuery {
+        pub org: [f32; 4],
+        /// xyz: direction; w: t_max.
+        pub dir: [f32; 4],
+    }
+}
+
+gpu_struct! {
+    /// Pipe casting's graph parameters (`graph` in pipe_trace.wgsl).
+    #[repr(C, align(16))]
+    pub struct GraphParams {
+        /// The joint grid: cell = floor((p - grid_lo) * grid_scale), grid_n per axis.
+        pub grid_lo: [f32; 4],
+        pub grid_scale: f32,
+        pub grid_n: u32,
+        /// 6 (dominant axis and sign of the normal) or 1 (position only).
+        pub normal_buckets: u32,
+        /// 1: every vertex is a joint of its own (keys from its path and index).
+        pub per_vertex: u32,
+        pub table_mask: u32,
+        pub max_probe: u32,
+        /// Record slots per path: light depth - 1 (at least 1).
+        pub vertex_slots: u32,
+        /// The sort key of an unused record slot (the table's size: above every slot).
+        pub invalid_key: u32,
+    }
+}
+
+gpu_struct! {
+    /// Immediate block of radix_sort.wgsl.
+    #[repr(C)]
+    pub struct SortParams {
+        /// Records to sort.
+        pub count: u32,
+        /// Bit offset of this round's digit.
+        pub shift: u32,
+        pub chunks: u32,
+        /// 1 on the first round: the values are the record indices themselves.
+        pub first: u32,
+        /// Histogram entries (RADIX_DIGITS * chunks) and scan blocks.
+        pub hist_len: u32,
+        pub blocks: u32,
+        /// Keys at or above this (unused record slots) belong to no joint.
+        pub invalid_key: u32,
+    }
+}
+
+gpu_struct! {
+    /// Immediate block of pipe_sweep.wgsl.
+    #[repr(C)]
+    pub struct SweepParams {
+        /// Invocations: record chunks (terms), table slots (fold) or paths (resolve).
+        pub count: u32,
+        /// fold: this window covers blocks [window_start, window_start +
+        /// window_len) of each joint's run.
+        pub window_start: u32,
+        pub window_len: u32,
+        /// The level being computed; resolve: levels computed (light depth - 1).
+        pub level: u32,
+        pub gather: u32,
+        pub vertex_slots: u32,
+        /// 1: one joint per vertex (a joint whose records all lead to joints
+        /// without an estimate still has one).
+        pub per_vertex: u32,
+        /// Records in this batch that belong to a joint (they sort first).
+        pub records: u32,
+    }
+}
+
+gpu_struct! {
+    /// Immediate block of pipe_hash.wgsl.
+    #[repr(C)]
+    pub struct HashParams {
+        pub count: u32,
+        pub mask: u32,
+        pub max_probe: u32,
+    }
+}
+
+gpu_constants! {
+    constants;
+    /// Invocations per workgroup of every kernel.
+    pub const WORKGROUP_SIZE: u32 = 64;
+
+    /// A film entry's `w` word: rays traced (low 24 bits) and flags.
+    pub const RAYS_MASK: u32 = 0x00ff_ffff;
+    /// In a pixel record's flags: x_1 has a record of its own (for --gather).
+    pub const FLAG_FIRST_RECORD: u32 = 0x2000_0000;
+    pub const FLAG_NONFINITE: u32 = 0x4000_0000;
+    pub const FLAG_LOOP_LIMIT: u32 = 0x8000_0000;
+
+    /// A closest hit that found nothing (bvh_probe's triangle word).
+    pub const NO_HIT: u32 = u32::MAX;
+    /// A record's destination, or a path's first joint, when there is none.
+    pub const NO_JOINT: u32 = u32::MAX;
+    /// A slot index that is no slot: a key that found none, or key 0.
+    pub const NO_SLOT: u32 = u32::MAX;
+    /// The key of an empty table slot.
+    pub const EMPTY_KEY: u32 = 0;
+
+    /// Indices of pipe casting's status counters (integer atomics).
+    pub const STATUS_TABLE_FULL: u32 = 0;
+    pub const STATUS_LONGEST_PROBE: u32 = 1;
+    pub const STATUS_LONGEST_RUN: u32 = 2;
+    pub const STATUS_JOINTS: u32 = 3;
+    pub const STATUS_RECORDS: u32 = 4;
+    pub const STATUS_EDGES: u32 = 5;
+    pub const STATUS_NONFINITE_JOINTS: u32 = 6;
+    pub const STATUS_WORDS: u32 = 8;
+
+    /// Records per chunk of the radix sort's count and scatter.
+    pub const SORT_CHUNK: u32 = 1024;
+    /// Bits per round of the radix sort, and digits.
+    pub const RADIX_BITS: u32 = 8;
+    pub const RADIX_DIGITS: u32 = 256;
+    /// Histogram entries per scan block.
+    pub const SCAN_BLOCK: u32 = 256;
+
+    /// Records per block of a joint's run in the sweeps.
+    pub const SWEEP_BLOCK: u32 = 32;
+    /// In a sorted edge's destination word: the last record of its joint's run.
+    pub const RUN_END: u32 = 0x8000_0000;
+}

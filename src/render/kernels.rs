@@ -1,0 +1,147 @@
+//! Every compute kernel pipecast ships, and how its WGSL module is put
+//! together: the prelude generated from the Rust contract (`contract.rs`
+//! and `scene::bvh`: structs and constants), the shared library pieces the
+//! kernel names, then its own file. Each kernel file holds one or more
+//! named entry points, each compiled to a pipeline of its own.
+
+use super::contract;
+use crate::gpu::shader::{self, Spirv};
+use crate::gpu::{Gpu, Kernel};
+use crate::scene::bvh;
+use crate::wgsl::StructLayout;
+use anyhow::Result;
+
+/// Shared WGSL pieces.
+const SCENE: (&str, &str) = ("lib/scene.wgsl", include_str!("../../shaders/lib/scene.wgsl"));
+const RNG: (&str, &str) = ("lib/rng.wgsl", include_str!("../../shaders/lib/rng.wgsl"));
+const SAMPLING: (&str, &str) = ("lib/sampling.wgsl", include_str!("../../shaders/lib/sampling.wgsl"));
+const BVH: (&str, &str) = ("lib/bvh.wgsl", include_str!("../../shaders/lib/bvh.wgsl"));
+const SHADING: (&str, &str) = ("lib/shading.wgsl", include_str!("../../shaders/lib/shading.wgsl"));
+const WALK: (&str, &str) = ("lib/walk.wgsl", include_str!("../../shaders/lib/walk.wgsl"));
+const HASH: (&str, &str) = ("lib/hash.wgsl", include_str!("../../shaders/lib/hash.wgsl"));
+const FILM: (&str, &str) = ("lib/film.wgsl", include_str!("../../shaders/lib/film.wgsl"));
+
+/// The structs that Rust and WGSL share, as Rust lays them out.
+pub fn shared_structs() -> Vec<StructLayout> {
+    vec![
+        StructLayout::of::<contract::Params>(),
+        StructLayout::of::<contract::Material>(),
+        StructLayout::of::<contract::Emitter>(),
+        StructLayout::of::<contract::RayQuery>(),
+        StructLayout::of::<contract::GraphParams>(),
+        StructLayout::of::<contract::SortParams>(),
+        StructLayout::of::<contract::SweepParams>(),
+        StructLayout::of::<contract::HashParams>(),
+        StructLayout::of::<bvh::BvhNode>(),
+    ]
+}
+
+/// The WGSL every kernel starts with.
+pub fn prelude() -> String {
+    let mut s = String::from("// ---- prelude, generated from src/render/contract.rs and src/scene/bvh.rs\n");
+    s += &contract::constants();
+    s += &bvh::constants();
+    for layout in shared_structs() {
+        s += &layout.declaration;
+    }
+    s
+}
+
+/// A WGSL file of kernels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum KernelSource {
+    PathTrace,
+    BvhProbe,
+    PipeTrace,
+    RadixSort,
+    PipeSweep,
+    PipeHash,
+}
+
+impl KernelSource {
+    pub const ALL: [KernelSource; 6] = [
+        KernelSource::PathTrace,
+        KernelSource::BvhProbe,
+        KernelSource::PipeTrace,
+        KernelSource::RadixSort,
+        KernelSource::PipeSweep,
+        KernelSource::PipeHash,
+    ];
+
+    pub fn file(self) -> &'static str {
+        match self {
+            KernelSource::PathTrace => "path_trace.wgsl",
+            KernelSource::BvhProbe => "bvh_probe.wgsl",
+            KernelSource::PipeTrace => "pipe_trace.wgsl",
+            KernelSource::RadixSort => "radix_sort.wgsl",
+            KernelSource::PipeSweep => "pipe_sweep.wgsl",
+            KernelSource::PipeHash => "pipe_hash.wgsl",
+        }
+    }
+
+    fn text(self) -> &'static str {
+        match self {
+            KernelSource::PathTrace => include_str!("../../shaders/path_trace.wgsl"),
+            KernelSource::BvhProbe => include_str!("../../shaders/bvh_probe.wgsl"),
+            KernelSource::PipeTrace => include_str!("../../shaders/pipe_trace.wgsl"),
+            KernelSource::RadixSort => include_str!("../../shaders/radix_sort.wgsl"),
+            KernelSource::PipeSweep => include_str!("../../shaders/pipe_sweep.wgsl"),
+            KernelSource::PipeHash => include_str!("../../shaders/pipe_hash.wgsl"),
+        }
+    }
+
+    /// The file's entry points.
+    pub fn entries(self) -> &'static [&'static str] {
+        match self {
+            KernelSource::PathTrace | KernelSource::BvhProbe | KernelSource::PipeTrace => &["main"],
+            KernelSource::RadixSort => {
+                &["count", "scan_reduce", "scan_top", "scan_apply", "scatter", "mark_runs", "longest_run"]
+            }
+            KernelSource::PipeSweep => &["terms", "fold_first", "fold", "resolve"],
+            KernelSource::PipeHash => &["insert", "move_vec4", "move_scalar"],
+        }
+    }
+
+    /// True for kernels that read the scene and take `SceneFeatures` overrides.
+    pub fn traces(self) -> bool {
+        matches!(self, KernelSource::PathTrace | KernelSource::PipeTrace)
+    }
+
+    /// The library pieces the kernel uses, in dependency order.
+    fn libraries(self) -> &'static [(&'static str, &'static str)] {
+        match self {
+            KernelSource::PathTrace => &[SCENE, RNG, SAMPLING, BVH, FILM, SHADING, WALK],
+            KernelSource::BvhProbe => &[SCENE, SAMPLING, BVH],
+            KernelSource::PipeTrace => &[SCENE, RNG, SAMPLING, BVH, FILM, SHADING, WALK, HASH],
+            KernelSource::RadixSort => &[],
+            KernelSource::PipeSweep => &[FILM],
+            KernelSource::PipeHash => &[RNG, HASH],
+        }
+    }
+
+    /// The full WGSL module: the prelude, library pieces, then the kernel.
+    pub fn source(self) -> String {
+        let mut s = prelude();
+        for (name, text) in self.libraries() {
+            s.push_str(&format!("// ---- {name}\n{text}\n"));
+        }
+        s.push_str(&format!("// ---- {}\n{}", self.file(), self.text()));
+        s
+    }
+
+    /// Parses and validates the module.
+    pub fn parse(self) -> Result<(naga::Module, naga::valid::ModuleInfo)> {
+        shader::parse(self.file(), &self.source())
+    }
+
+    /// Compiles entry point `entry` with `overrides` (name, value).
+    pub fn compile(self, entry: &str, overrides: &[(&str, f64)]) -> Result<Spirv> {
+        shader::compile(self.file(), &self.parse()?, entry, overrides)
+    }
+
+    /// A pipeline for each entry point, in `entries()` order.
+    pub fn kernels(self, gpu: &Gpu, overrides: &[(&str, f64)]) -> Result<Vec<Kernel>> {
+        let parsed = self.parse()?;
+        self.entries().iter().map(|e| gpu.kernel(&shader::compile(self.file(), &parsed, e, overrides)?)).collect()
+    }
+}

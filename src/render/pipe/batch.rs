@@ -1,0 +1,170 @@
+//! A batch's buffers and the memory budget: how many paths a batch holds
+//! beside a joint table of a given size. The bytes per path and per record
+//! come from the same table that allocates the buffers.
+
+use super::MIN_BATCH_PATHS;
+use crate::gpu::{Buffer, Gpu};
+use crate::render::contract::{GraphParams, RADIX_DIGITS, SORT_CHUNK, STATUS_WORDS};
+use anyhow::{bail, Result};
+
+/// What an array of a batch is sized by.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Per {
+    Path,
+    /// A vertex record slot (light depth - 1 per path).
+    Record,
+    /// A chunk of the radix sort (SORT_CHUNK record slots).
+    SortChunk,
+}
+
+/// (array, what sizes it, bytes each, copies, read back by the host).
+type Array = (&'static str, Per, u64, usize, bool);
+
+const PIXEL_RECORDS: Array = ("the pixel records", Per::Path, 32, 1, false);
+const FILM: Array = ("the film", Per::Path, 16, 1, true);
+const REPRESENTED: Array = ("the path counts", Per::Path, 4, 1, true);
+const VERTEX_RECORDS: Array = ("the vertex records", Per::Record, 32, 1, false);
+const RECORD_JOINTS: Array = ("the records' joints", Per::Record, 4, 2, false);
+const RECORD_ORDER: Array = ("the sorted records", Per::Record, 4, 2, false);
+const HIST: Array = ("the sort histograms", Per::SortChunk, RADIX_DIGITS as u64 * 4, 1, false);
+const SCAN: Array = ("the sort scan", Per::SortChunk, 4, 1, false);
+const RUN_SUMS: Array = ("the sweeps' block sums", Per::Record, 16, 1, false);
+const RUN_UNKNOWN: Array = ("the sweeps' block counts", Per::Record, 4, 1, false);
+const SORTED_EDGES: Array = ("the sorted edges", Per::Record, 16, 1, false);
+
+const ARRAYS: [Array; 11] = [
+    PIXEL_RECORDS,
+    FILM,
+    REPRESENTED,
+    VERTEX_RECORDS,
+    RECORD_JOINTS,
+    RECORD_ORDER,
+    HIST,
+    SCAN,
+    RUN_SUMS,
+    RUN_UNKNOWN,
+    SORTED_EDGES,
+];
+
+/// The buffers of one batch of paths, each named as the kernels bind it.
+pub(super) struct BatchBuffers {
+    pub graph: Buffer,
+    pub status: Buffer,
+    pub pixel_records: Buffer,
+    pub vertex_records: Buffer,
+    /// The sort's ping-pong pairs: each record's joint and its index.
+    pub record_joints: [Buffer; 2],
+    pub record_order: [Buffer; 2],
+    pub hist: Buffer,
+    pub scan: Buffer,
+    pub run_sums: Buffer,
+    pub run_unknown: Buffer,
+    pub sorted_edges: Buffer,
+    pub film: Buffer,
+    pub represented: Buffer,
+}
+
+impl BatchBuffers {
+    /// Device bytes per path with `slots` vertex records each.
+    pub fn bytes_per_path(slots: u32) -> u64 {
+        let sum = |per: Per| -> u64 {
+            ARRAYS.iter().filter(|a| a.1 == per).map(|&(_, _, bytes, copies, _)| bytes * copies as u64).sum()
+        };
+        let records = slots as u64;
+        sum(Per::Path) + records * sum(Per::Record) + (records * sum(Per::SortChunk)).div_ceil(SORT_CHUNK as u64)
+    }
+
+    pub fn new(gpu: &Gpu, paths: u64, slots: u32) -> Result<BatchBuffers> {
+        let records = paths * slots as u64;
+        let chunks = records.div_ceil(SORT_CHUNK as u64);
+        let make = |(what, per, bytes, copies, readback): Array| -> Result<Vec<Buffer>> {
+            let n = match per {
+                Per::Path => paths,
+                Per::Record => records,
+                Per::SortChunk => chunks,
+            };
+            (0..copies)
+                .map(|_| if readback { gpu.readback_buffer(n * bytes, what) } else { gpu.buffer(n * bytes, what) })
+                .collect()
+        };
+        let one = |a: Array| -> Result<Buffer> { Ok(make(a)?.remove(0)) };
+        let two = |a: Array| -> Result<[Buffer; 2]> {
+            let mut v = make(a)?;
+            Ok([v.remove(0), v.remove(0)])
+        };
+        Ok(BatchBuffers {
+            graph: gpu.buffer(std::mem::size_of::<GraphParams>() as u64, "the graph parameters")?,
+            status: gpu.readback_buffer(STATUS_WORDS as u64 * 4, "the pipe-casting counters")?,
+            pixel_records: one(PIXEL_RECORDS)?,
+            vertex_records: one(VERTEX_RECORDS)?,
+            record_joints: two(RECORD_JOINTS)?,
+            record_order: two(RECORD_ORDER)?,
+            hist: one(HIST)?,
+            scan: one(SCAN)?,
+            run_sums: one(RUN_SUMS)?,
+            run_unknown: one(RUN_UNKNOWN)?,
+            sorted_edges: one(SORTED_EDGES)?,
+            film: one(FILM)?,
+            represented: one(REPRESENTED)?,
+        })
+    }
+}
+
+/// How the memory budget splits between the joints and a batch of paths.
+pub(super) struct Budget {
+    pub memory: u64,
+    /// The scene's buffers.
+    pub fixed: u64,
+    pub per_slot: u64,
+    pub per_path: u64,
+    /// Most paths a batch's arrays fit in one binding each.
+    pub paths_cap: u64,
+    pub table_limit: u64,
+}
+
+impl Budget {
+    /// Paths per batch beside a table of `slots` slots.
+    pub fn batch_paths(&self, slots: u64) -> Result<u64> {
+        if slots > self.table_limit {
+            bail!(
+                "a joint table of {slots} slots is more than one binding of this device holds ({})",
+                self.table_limit
+            );
+        }
+        let taken = self.fixed + self.per_slot * slots;
+        let paths = self.memory.saturating_sub(taken) / self.per_path;
+        if paths < MIN_BATCH_PATHS {
+            bail!(
+                "--memory {} MiB is too small: the scene and a table of {slots} joint slots take {} MiB; lower --grid or raise --memory",
+                self.memory >> 20,
+                taken >> 20
+            );
+        }
+        Ok(paths.min(self.paths_cap))
+    }
+
+    /// The table size after `slots` for `joints` joints: doubled until under
+    /// the load limit, within one binding and (old and new side by side
+    /// while rehashing) within the budget.
+    pub fn grown(&self, slots: u64, joints: u64) -> Result<u64> {
+        let mut next = slots * 2;
+        while joints as f64 > super::MAX_LOAD * next as f64 {
+            next *= 2;
+        }
+        if next > self.table_limit {
+            bail!(
+                "pipe casting needs more than {} joint slots (one binding of this device) for {joints}+ joints; lower --grid",
+                self.table_limit
+            );
+        }
+        let need = self.fixed + self.per_slot * (slots + next);
+        if need + MIN_BATCH_PATHS * self.per_path > self.memory {
+            bail!(
+                "pipe casting needs {} MiB for {joints}+ joints, more than --memory {} MiB; lower --grid or raise --memory",
+                need >> 20,
+                self.memory >> 20
+            );
+        }
+        Ok(next)
+    }
+}

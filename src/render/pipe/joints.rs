@@ -1,0 +1,132 @@
+//! The joints: the hash table of joint keys and, per slot, what persists
+//! across batches (N_j and the sum of D; per level d >= 1 the sums S_d and
+//! P_d) and what each batch recomputes (two levels of values, the batch's
+//! record ranges). The table grows by rehashing into a larger one.
+
+use super::passes::Kernels;
+use super::MAX_PROBE;
+use crate::gpu::{Buffer, Gpu};
+use crate::render::contract::{HashParams, STATUS_JOINTS, STATUS_LONGEST_PROBE, STATUS_TABLE_FULL, STATUS_WORDS};
+use crate::render::kernels::KernelSource;
+use anyhow::{bail, Result};
+
+/// What one slot holds: (array, bytes per slot, copies) for `levels` levels.
+/// `Joints::new` allocates from this table and the memory budget sums it.
+fn slot_arrays(levels: u32) -> [(&'static str, u64, u32); 6] {
+    let above_zero = levels.saturating_sub(1);
+    [
+        ("the joint table", 4, 1),
+        ("the joints' sums", 16, 1),
+        ("the joints' per-level sums", 16, above_zero),
+        ("the joints' path counts", 4, above_zero),
+        ("the joint values", 16, 2),
+        ("the joints' record ranges", 8, 1),
+    ]
+}
+
+pub(super) struct Joints {
+    pub slots: u64,
+    pub table: Buffer,
+    /// Per slot: (sum of D, N_j bits).
+    pub joint_d: Buffer,
+    /// Per level d >= 1: S_d with the unknown records' count, and P_d.
+    pub joint_s: Vec<Buffer>,
+    pub joint_p: Vec<Buffer>,
+    /// Two levels of values: level d is `values[d % 2]`.
+    pub values: [Buffer; 2],
+    pub ranges: Buffer,
+}
+
+impl Joints {
+    /// Device bytes per slot for `levels` levels.
+    pub fn bytes_per_slot(levels: u32) -> u64 {
+        slot_arrays(levels).iter().map(|(_, bytes, copies)| bytes * *copies as u64).sum()
+    }
+
+    pub fn new(gpu: &Gpu, slots: u64, levels: u32) -> Result<Joints> {
+        let arrays = slot_arrays(levels);
+        let make = |i: usize| -> Result<Vec<Buffer>> {
+            let (what, bytes, copies) = arrays[i];
+            (0..copies).map(|_| gpu.buffer(slots * bytes, what)).collect()
+        };
+        let one = |i: usize| -> Result<Buffer> { Ok(make(i)?.remove(0)) };
+        let mut values = make(4)?;
+        Ok(Joints {
+            slots,
+            table: one(0)?,
+            joint_d: one(1)?,
+            joint_s: make(2)?,
+            joint_p: make(3)?,
+            values: [values.remove(0), values.remove(0)],
+            ranges: one(5)?,
+        })
+    }
+
+    /// Rehashes every key into a table of `slots` slots and moves each
+    /// joint's persistent sums along, in one submission.
+    pub fn grow(&mut self, gpu: &Gpu, kernels: &Kernels, slots: u64, levels: u32) -> Result<crate::gpu::PassTimes> {
+        let mut next = Joints::new(gpu, slots, levels)?;
+        let map = gpu.buffer(self.slots * 4, "the table's rehash map")?;
+        let status = gpu.readback_buffer(STATUS_WORDS as u64 * 4, "the pipe-casting counters")?;
+        let params = HashParams { count: self.slots as u32, mask: (slots - 1) as u32, max_probe: MAX_PROBE };
+        let n = self.slots as u32;
+        let times = gpu.record(|r| {
+            r.pass("grow");
+            let keys = [("keys", &self.table), ("table", &next.table), ("slots", &map), ("status", &status)];
+            r.dispatch(&kernels.insert, &keys, &params, n)?;
+            let vec4s = std::iter::once((&self.joint_d, &next.joint_d)).chain(self.joint_s.iter().zip(&next.joint_s));
+            for (from, to) in vec4s {
+                r.dispatch(&kernels.move_vec4, &[("slots", &map), ("move_src", from), ("move_dst", to)], &params, n)?;
+            }
+            for (from, to) in self.joint_p.iter().zip(&next.joint_p) {
+                let b = [("slots", &map), ("move_scalar_src", from), ("move_scalar_dst", to)];
+                r.dispatch(&kernels.move_scalar, &b, &params, n)?;
+            }
+            Ok(())
+        })?;
+        if gpu.download_as::<u32>(&status)?[STATUS_TABLE_FULL as usize] > 0 {
+            bail!("internal error: a joint table of {slots} slots could not take {} slots' keys", self.slots);
+        }
+        std::mem::swap(self, &mut next);
+        Ok(times)
+    }
+}
+
+/// What inserting a list of keys into an empty table left (`insert_keys`).
+pub struct Insertion {
+    /// The slot of each key (`NO_SLOT` for key 0 or a full table).
+    pub slots: Vec<u32>,
+    /// The table afterwards (0 = empty).
+    pub table: Vec<u32>,
+    /// Keys that found no slot, distinct keys inserted, longest probe.
+    pub full: u32,
+    pub inserted: u32,
+    pub longest_probe: u32,
+}
+
+/// Inserts `keys` (0 = none) into an empty joint table of `slots` slots (a
+/// power of two) with the renderer's hash kernel, all keys at once: the
+/// tests' view of the table under contention.
+pub fn insert_keys(gpu: &Gpu, keys: &[u32], slots: u32) -> Result<Insertion> {
+    if !slots.is_power_of_two() {
+        bail!("a joint table has a power-of-two size, not {slots}");
+    }
+    let kernel = gpu.kernel(&KernelSource::PipeHash.compile("insert", &[])?)?;
+    let input = gpu.buffer_with(keys, "the keys")?;
+    let table = gpu.buffer(slots as u64 * 4, "the joint table")?;
+    let out = gpu.readback_buffer(keys.len() as u64 * 4, "the slots")?;
+    let status = gpu.readback_buffer(STATUS_WORDS as u64 * 4, "the pipe-casting counters")?;
+    let params = HashParams { count: keys.len() as u32, mask: slots - 1, max_probe: MAX_PROBE.min(slots) };
+    let bindings = [("keys", &input), ("table", &table), ("slots", &out), ("status", &status)];
+    gpu.dispatch(&kernel, &bindings, &params, params.count)?;
+    let s: Vec<u32> = gpu.download_as(&status)?;
+    let mut slots_out: Vec<u32> = gpu.download_as(&out)?;
+    slots_out.truncate(keys.len());
+    Ok(Insertion {
+        slots: slots_out,
+        table: gpu.download_as(&table)?,
+        full: s[STATUS_TABLE_FULL as usize],
+        inserted: s[STATUS_JOINTS as usize],
+        longest_probe: s[STATUS_LONGEST_PROBE as usize],
+    })
+}

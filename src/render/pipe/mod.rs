@@ -1,0 +1,383 @@
+//! Pipe casting (Ricks 2010, chapters 4 and 5): the path tracer's paths,
+//! recorded at joints of a spatial hash and reused through depth-ordered
+//! sweeps. docs/pipe-casting.md gives the estimator; the kernels are
+//! `pipe_trace.wgsl` (graph building, on the walk of lib/walk.wgsl),
+//! `radix_sort.wgsl` (records grouped by joint), `pipe_sweep.wgsl` (sweeps
+//! and resolve) and `pipe_hash.wgsl` (table growth). This module is the
+//! render loop; `joints` holds the table, `batch` the batch buffers and the
+//! memory budget, `passes` the recorded GPU passes.
+//!
+//! A render is a sequence of batches of camera samples, each as large as the
+//! memory budget and the device's binding limits allow. Joints persist
+//! across batches (their record counts, sums of D, and per level the sums of
+//! T L(dest) with the values of the batch that recorded them); each batch
+//! inserts, sorts, sweeps every level and resolves its own samples. So the
+//! first batches see noisier joint values than the last (a lag that fades as
+//! batches accumulate); one batch means none.
+
+mod batch;
+mod joints;
+mod passes;
+
+pub use joints::{insert_keys, Insertion};
+pub use passes::Kernels;
+
+use super::contract::{
+    GraphParams, STATUS_EDGES, STATUS_JOINTS, STATUS_LONGEST_PROBE, STATUS_LONGEST_RUN, STATUS_NONFINITE_JOINTS,
+    STATUS_RECORDS, STATUS_TABLE_FULL,
+};
+use super::film::{tracing_params, Accumulator};
+use super::gpu_scene::GpuScene;
+use super::{MethodStats, RenderSettings, RenderStats};
+use crate::gpu::Gpu;
+use crate::image::Image;
+use crate::scene::Camera;
+use anyhow::{bail, Result};
+use batch::{BatchBuffers, Budget};
+use joints::Joints;
+use passes::{SweepJob, TraceJob};
+use std::time::Instant;
+
+/// How vertices map to joints.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Grid {
+    /// Cells per axis of the cube around the scene's bounds.
+    Cells(u32),
+    /// Every vertex a joint of its own: no sharing, the path tracer's image.
+    PerVertex,
+    /// Cells per axis chosen from the render's size (`auto_grid`).
+    Auto,
+}
+
+/// The grid `Grid::Auto` picks for a render of `records` potential vertex
+/// records (pixels x spp x (depth - 1)). A cell of side h biases a joint's
+/// value by O(h) and holds O(records h^2) records, so the error
+/// bias^2 + variance ~ a h^2 + b / (records h^2) is least for
+/// h ~ records^(-1/4): the grid grows as the fourth root of the records.
+/// The constant is the benchmark suite's (bench/results/lavapipe-llvmpipe):
+/// at 128x128, 16 spp, depth 8 (1.8 M records) the fixed-time sweep's best
+/// grids were 16 to 64, 32 the most common.
+pub fn auto_grid(records: u64, max: u32) -> u32 {
+    let g = 32.0 * (records.max(1) as f64 / 1.84e6).powf(0.25);
+    (g.round() as u32).clamp(4, max.min(512))
+}
+
+/// The thesis's joint grid: 256 cells per axis.
+pub const DEFAULT_GRID: u32 = 256;
+/// Default device-memory budget.
+pub const DEFAULT_MEMORY: u64 = 1 << 30;
+
+#[derive(Clone, Debug)]
+pub struct PipeSettings {
+    pub grid: Grid,
+    /// Split cells by the normal's dominant axis and sign (6 joints a cell).
+    pub joint_normals: bool,
+    /// Resolve pixels from their first vertex's own record (final gather).
+    pub gather: bool,
+    /// Device memory the render may use, scene included.
+    pub memory: u64,
+    /// Table slots to start from (rounded up to a power of two); None sizes
+    /// the table from the scene's surface.
+    pub initial_slots: Option<u32>,
+}
+
+impl Default for PipeSettings {
+    fn default() -> PipeSettings {
+        PipeSettings {
+            grid: Grid::Cells(DEFAULT_GRID),
+            joint_normals: true,
+            gather: false,
+            memory: DEFAULT_MEMORY,
+            initial_slots: None,
+        }
+    }
+}
+
+impl PipeSettings {
+    fn normal_buckets(&self) -> u32 {
+        if self.joint_normals {
+            6
+        } else {
+            1
+        }
+    }
+
+    /// The finest grid 32-bit joint keys address: 1 + cells^3 * buckets < 2^32.
+    pub fn max_grid(&self) -> u32 {
+        let cells = (u32::MAX - 1) as f64 / self.normal_buckets() as f64;
+        let mut g = cells.cbrt() as u64;
+        while (g + 1).pow(3) * (self.normal_buckets() as u64) < u32::MAX as u64 {
+            g += 1;
+        }
+        while g.pow(3) * (self.normal_buckets() as u64) >= u32::MAX as u64 {
+            g -= 1;
+        }
+        g as u32
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        if let Grid::Cells(g) = self.grid {
+            let max = self.max_grid();
+            if g == 0 || g > max {
+                bail!(
+                    "--grid {g} is out of range: joint keys are 32 bits, which address 1 to {max} cells per axis{}",
+                    if self.joint_normals { " with --joint-normals on" } else { "" }
+                );
+            }
+        }
+        if self.memory < 16 << 20 {
+            bail!("--memory {} is too small: pipe casting needs at least 16 MiB", self.memory);
+        }
+        Ok(())
+    }
+}
+
+/// Figures of a pipe-casting render (`--stats`, EXR metadata).
+#[derive(Clone, Debug, Default)]
+pub struct PipeStats {
+    /// The settings rendered with.
+    pub settings: PipeSettings,
+    pub joints: u64,
+    /// Vertex records (diffuse vertices) and the edges among them.
+    pub records: u64,
+    pub edges: u64,
+    pub table_slots: u64,
+    pub longest_probe: u32,
+    /// Most records of one joint in one batch.
+    pub longest_run: u32,
+    /// The grid used (cells per axis; 1 for one joint per vertex).
+    pub grid: u32,
+    /// Light paths the pixel estimates average over (the thesis's paths
+    /// represented by the graph), to compare with the rays cast.
+    pub paths: f64,
+    pub batches: u32,
+    pub paths_per_batch: u32,
+    /// Joint values that overflowed to a non-finite number (dropped, counted).
+    pub nonfinite_joints: u64,
+    /// Batches traced again after the table filled, and table growths.
+    pub retraced: u32,
+    pub growths: u32,
+}
+
+impl PipeStats {
+    pub fn load_factor(&self) -> f64 {
+        self.joints as f64 / self.table_slots.max(1) as f64
+    }
+
+    /// Submissions per batch of the render whose figures these are.
+    pub fn submissions_per_batch(&self, stats: &RenderStats) -> f64 {
+        stats.submissions as f64 / self.batches.max(1) as f64
+    }
+
+    /// The settings and graph figures, as (name, value) pairs.
+    pub fn pairs(&self, stats: &RenderStats) -> Vec<(String, String)> {
+        let p = &self.settings;
+        let grid = match p.grid {
+            Grid::Cells(n) => n.to_string(),
+            Grid::PerVertex => "vertex".into(),
+            Grid::Auto => format!("auto ({})", self.grid),
+        };
+        let on_off = |b: bool| if b { "on" } else { "off" }.to_string();
+        let pairs = [
+            ("grid", grid),
+            ("joint_normals", on_off(p.joint_normals)),
+            ("gather", on_off(p.gather)),
+            ("memory_budget_bytes", p.memory.to_string()),
+            ("joints", self.joints.to_string()),
+            ("records", self.records.to_string()),
+            ("edges", self.edges.to_string()),
+            ("table_slots", self.table_slots.to_string()),
+            ("load_factor", format!("{:.3}", self.load_factor())),
+            ("longest_probe", self.longest_probe.to_string()),
+            ("longest_joint_run", self.longest_run.to_string()),
+            ("paths_represented", format!("{:.4e}", self.paths)),
+            ("paths_per_ray", format!("{:.3}", self.paths / stats.rays.max(1) as f64)),
+            ("nonfinite_joint_values", self.nonfinite_joints.to_string()),
+            ("batches", self.batches.to_string()),
+            ("paths_per_batch", self.paths_per_batch.to_string()),
+            ("submissions_per_batch", format!("{:.2}", self.submissions_per_batch(stats))),
+            ("table_growths", self.growths.to_string()),
+            ("batches_retraced", self.retraced.to_string()),
+        ];
+        pairs.into_iter().map(|(k, v)| (k.to_string(), v)).collect()
+    }
+}
+
+/// Longest probe sequence before a table counts as full.
+const MAX_PROBE: u32 = 4096;
+/// The table grows when joints fill more than this share of it.
+const MAX_LOAD: f64 = 0.5;
+const SMALLEST_TABLE: u64 = 1 << 12;
+/// Fewest paths a batch may hold before the budget counts as too small.
+const MIN_BATCH_PATHS: u64 = 64;
+
+/// Pipe casting's kernels, compiled for one scene, for any number of renders.
+pub struct PipeCaster {
+    kernels: Kernels,
+}
+
+impl PipeCaster {
+    pub fn new(gpu: &Gpu, scene: &GpuScene) -> Result<PipeCaster> {
+        Ok(PipeCaster { kernels: Kernels::new(gpu, scene)? })
+    }
+
+    /// Renders `settings.spp` samples per pixel with pipe casting. `progress`
+    /// is called after each batch with the samples per pixel done and rays
+    /// traced. Each batch is two submissions: trace and sort, then (unless
+    /// the table filled, when the table grows and the batch is traced
+    /// again) the sweeps and the resolve.
+    pub fn render(
+        &self,
+        gpu: &Gpu,
+        scene: &GpuScene,
+        camera: &Camera,
+        settings: &RenderSettings,
+        pipe: &PipeSettings,
+        mut progress: impl FnMut(u32, u64),
+    ) -> Result<(Image, RenderStats)> {
+        let kernels = &self.kernels;
+        pipe.validate()?;
+        let start = Instant::now();
+        gpu.reset_peak_memory();
+        let scene_bytes = gpu.peak_memory();
+        let pixels = settings.width as u64 * settings.height as u64;
+        let total_paths = pixels * settings.spp as u64;
+        // Levels 0 ..= depth - 2; records at the vertices of segments 1 .. depth - 1.
+        let levels = settings.depth - 1;
+        let vertex_slots = levels.max(1);
+        let per_vertex = pipe.grid == Grid::PerVertex;
+        let vertices = total_paths * (vertex_slots as u64 + 1);
+        if per_vertex && vertices >= u32::MAX as u64 {
+            bail!("--grid vertex numbers every path vertex with a 32-bit key: lower --spp, --depth or the image size");
+        }
+        // The cube around the bounds, so that cells are cubes.
+        let (lo, hi) = scene.bounds;
+        let extent = (hi - lo).max_element().max(scene.scene_eps * 1e3);
+        let grid_n = match pipe.grid {
+            Grid::Cells(g) => g,
+            Grid::PerVertex => 1,
+            Grid::Auto => auto_grid(total_paths * levels.max(1) as u64, pipe.max_grid()),
+        };
+        let mut graph = GraphParams {
+            grid_lo: [lo.x, lo.y, lo.z, 0.0],
+            grid_scale: (grid_n as f64 / extent as f64) as f32,
+            grid_n,
+            normal_buckets: pipe.normal_buckets(),
+            per_vertex: per_vertex as u32,
+            vertex_slots,
+            ..GraphParams::default()
+        };
+        let estimate = if per_vertex {
+            vertices
+        } else {
+            // Cells that the surfaces cross: one per cell area, plus their edges.
+            let cell = extent as f64 / grid_n as f64;
+            let cells = scene.area / (cell * cell) + 0.5 * scene.perimeter / cell + 64.0;
+            (cells as u64).min(vertices)
+        };
+        let table_limit = gpu.info.max_storage_buffer_range / 16;
+        let slots = match pipe.initial_slots {
+            Some(s) => (s.max(1) as u64).next_power_of_two(),
+            None => ((estimate as f64 / MAX_LOAD) as u64).next_power_of_two().clamp(SMALLEST_TABLE, table_limit),
+        };
+        // Within the budget, and within the device's memory where it is smaller.
+        let heap = gpu.info.device_local_heap;
+        let budget = Budget {
+            memory: if heap > 0 { pipe.memory.min(heap - heap / 8) } else { pipe.memory },
+            fixed: scene_bytes,
+            per_slot: Joints::bytes_per_slot(levels),
+            per_path: BatchBuffers::bytes_per_path(vertex_slots),
+            paths_cap: (gpu.info.max_storage_buffer_range / (32 * vertex_slots as u64)).min(1 << 22),
+            table_limit,
+        };
+        let mut batch_paths = budget.batch_paths(slots)?.min(total_paths);
+        let mut batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots)?);
+        let mut joints = Joints::new(gpu, slots, levels)?;
+        let mut params = tracing_params(scene, camera, settings);
+        let mut sum = Accumulator::new(pixels)?;
+        let mut stats = RenderStats::default();
+        let mut ps = PipeStats { settings: pipe.clone(), grid: grid_n, ..PipeStats::default() };
+        // Paths in sample-major order: path g is pixel g % pixels of sample g / pixels.
+        let mut next = 0u64;
+        while next < total_paths {
+            let (pixel, sample) = (next % pixels, (next / pixels) as u32);
+            let (n, count) = if pixel == 0 && batch_paths >= pixels {
+                let rows = (batch_paths / pixels) as u32;
+                (pixels as u32, settings.batch.unwrap_or(rows).min(rows).min(settings.spp - sample))
+            } else {
+                ((pixels - pixel).min(batch_paths) as u32, 1)
+            };
+            if ps.batches == 0 {
+                ps.paths_per_batch = n * count;
+            }
+            params.pixel_offset = pixel as u32;
+            params.pixel_count = n;
+            params.sample_start = sample;
+            params.sample_count = count;
+            let paths = n * count;
+            let b = batch.as_ref().expect("batch buffers between growths");
+            graph.table_mask = (joints.slots - 1) as u32;
+            graph.max_probe = MAX_PROBE.min(joints.slots as u32);
+            graph.invalid_key = joints.slots as u32;
+            let trace = TraceJob {
+                scene,
+                params: &params,
+                graph: bytemuck::bytes_of(&graph),
+                paths,
+                record_slots: paths as u64 * vertex_slots as u64,
+            };
+            let mut sorted = 0;
+            let times = gpu.record(|r| {
+                sorted = passes::record_trace_and_sort(r, kernels, b, &joints, &trace)?;
+                Ok(())
+            })?;
+            stats.passes.merge(&times);
+            let status: Vec<u32> = gpu.download_as(&b.status)?;
+            let counter = |i: u32| status[i as usize];
+            ps.joints += counter(STATUS_JOINTS) as u64;
+            ps.longest_probe = ps.longest_probe.max(counter(STATUS_LONGEST_PROBE));
+            let full = counter(STATUS_TABLE_FULL) > 0;
+            if !full {
+                ps.records += counter(STATUS_RECORDS) as u64;
+                ps.edges += counter(STATUS_EDGES) as u64;
+                ps.longest_run = ps.longest_run.max(counter(STATUS_LONGEST_RUN));
+                let job = SweepJob {
+                    sorted,
+                    records: counter(STATUS_RECORDS),
+                    longest_run: counter(STATUS_LONGEST_RUN),
+                    levels,
+                    paths,
+                    vertex_slots,
+                    gather: pipe.gather,
+                    per_vertex,
+                };
+                stats.passes.merge(&gpu.record(|r| passes::record_sweeps(r, kernels, b, &joints, &job))?);
+                ps.nonfinite_joints += gpu.download_as::<u32>(&b.status)?[STATUS_NONFINITE_JOINTS as usize] as u64;
+                sum.add(&gpu.download_as(&b.film)?, pixel, n, count, &mut stats)?;
+                let represented: Vec<f32> = gpu.download_as(&b.represented)?;
+                ps.paths += represented[..paths as usize].iter().map(|&p| p as f64).sum::<f64>();
+                ps.batches += 1;
+                next += paths as u64;
+                if next.is_multiple_of(pixels) {
+                    progress((next / pixels) as u32, stats.rays);
+                }
+            } else {
+                ps.retraced += 1;
+            }
+            if full || ps.joints as f64 > MAX_LOAD * joints.slots as f64 {
+                // Grow with the batch buffers dropped, then size them to what is left.
+                let slots = budget.grown(joints.slots, ps.joints)?;
+                drop(batch.take());
+                stats.passes.merge(&joints.grow(gpu, kernels, slots, levels)?);
+                ps.growths += 1;
+                batch_paths = budget.batch_paths(slots)?.min(total_paths);
+                batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots)?);
+            }
+        }
+        ps.table_slots = joints.slots;
+        stats.seconds = start.elapsed().as_secs_f64();
+        stats.peak_memory = gpu.peak_memory();
+        stats.method = MethodStats::Pipe(ps);
+        Ok((sum.image(settings.width, settings.height, settings.spp), stats))
+    }
+}

@@ -1,0 +1,89 @@
+//! Images from before the Rust–WGSL contract and the recorded submissions
+//! (tests/data/golden-*.exr, written by the commit before them with the
+//! command in each test): the path tracer's are the same bit for bit, and
+//! pipe casting's within float rounding (its sweeps now group each joint's
+//! records in blocks from the joint's own run start, which changes the
+//! order of some additions). Pipe casting's image is also the same, bit for
+//! bit, run after run and whatever the table's size, at a coarse grid with
+//! many batches, where every joint sums thousands of records.
+
+mod common;
+use common::*;
+use pipecast::image::{read_exr, Image};
+use pipecast::render::pipe::{Grid, PipeSettings};
+use pipecast::scene::Scene;
+use std::path::Path;
+
+fn golden(name: &str) -> Image {
+    read_exr(&Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name)).unwrap()
+}
+
+fn mirror_glass() -> Scene {
+    pipecast::app::load_scene(Some(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/mirror-glass.gltf")), None)
+        .unwrap()
+}
+
+/// `pipecast render [SCENE] --width 32 --height 32 --spp 8 --depth 8 --seed 1`.
+fn settings32() -> pipecast::render::RenderSettings {
+    settings(32, 8, 8)
+}
+
+#[test]
+fn the_path_tracer_is_bit_identical_to_before() {
+    // pipecast render --width 32 --height 32 --spp 8 --depth 8 --seed 1
+    let (img, _) = render(&cornell(), &settings32());
+    assert!(img.pixels == golden("golden-path-cornell-32.exr").pixels, "Cornell box");
+    // pipecast render scenes/mirror-glass.gltf ... --rr 3
+    let s = pipecast::render::RenderSettings { russian_roulette: Some(3), ..settings32() };
+    let (img, _) = render(&mirror_glass(), &s);
+    assert!(img.pixels == golden("golden-path-mirror-glass-32.exr").pixels, "mirror and glass, roulette");
+}
+
+/// Largest |a - b| / (|b| + 1e-3) over every pixel and channel.
+fn worst_relative(a: &Image, b: &Image) -> f32 {
+    a.pixels
+        .iter()
+        .flatten()
+        .zip(b.pixels.iter().flatten())
+        .map(|(x, y)| (x - y).abs() / (y.abs() + 1e-3))
+        .fold(0.0, f32::max)
+}
+
+#[test]
+fn pipe_casting_agrees_with_before_to_float_rounding() {
+    // pipecast render --method pipe --grid 8 --batch 2 ... (4 batches)
+    let mut s = settings32();
+    s.batch = Some(2);
+    let p = PipeSettings { grid: Grid::Cells(8), ..PipeSettings::default() };
+    let (img, stats) = render_pipe(&cornell(), &s, &p);
+    assert_eq!(stats.pipe().unwrap().batches, 4);
+    let e = worst_relative(&img, &golden("golden-pipe-cornell-32.exr"));
+    assert!(e < 1e-5, "Cornell box, grid 8: worst relative difference {e:e}");
+    // scenes/mirror-glass.gltf --method pipe --grid 16 --batch 2 --rr 3
+    s.russian_roulette = Some(3);
+    let p = PipeSettings { grid: Grid::Cells(16), ..PipeSettings::default() };
+    let (img, _) = render_pipe(&mirror_glass(), &s, &p);
+    let e = worst_relative(&img, &golden("golden-pipe-mirror-glass-32.exr"));
+    assert!(e < 1e-5, "mirror and glass, grid 16: worst relative difference {e:e}");
+}
+
+#[test]
+fn pipe_casting_is_bit_identical_run_to_run_and_whatever_the_table_size() {
+    // Grid 4: every joint sums hundreds of records in each of 4 batches, so
+    // the order in which joints win their slots (a race between
+    // invocations) would show in the last bits if it reached the sums.
+    let scene = cornell();
+    let mut s = settings(48, 16, 6);
+    s.batch = Some(4);
+    let p = PipeSettings { grid: Grid::Cells(4), ..PipeSettings::default() };
+    let (a, stats) = render_pipe(&scene, &s, &p);
+    let ps = stats.pipe().unwrap();
+    assert!(ps.batches == 4 && ps.longest_run > 256, "{} batches, longest run {}", ps.batches, ps.longest_run);
+    for run in 0..3 {
+        assert!(render_pipe(&scene, &s, &p).0.pixels == a.pixels, "run {run}");
+    }
+    let small = PipeSettings { initial_slots: Some(16), ..p };
+    let (grown, stats) = render_pipe(&scene, &s, &small);
+    assert!(stats.pipe().unwrap().growths >= 2);
+    assert!(grown.pixels == a.pixels, "a table grown from 16 slots");
+}

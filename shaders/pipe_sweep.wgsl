@@ -6,7 +6,8 @@
 //   L_d(j) = (1/N_j) sum_r D_r + (1/K_j) sum_(r known) T_r L_(d-1)(dest_r)
 // where the K_j "known" records are those whose edge ends the path or leads
 // to a joint with an estimate at level d - 1 (see `terms`).
-// Each level is two entry points. `terms` sums each joint's run of sorted
+// Each level is two entry points. `terms_first` (level 0) and `terms`
+// (level d) sum each joint's run of sorted
 // records in blocks of SWEEP_BLOCK records counted from the run's start,
 // each block in record order, into `run_sums` at the block's first
 // position; one invocation takes the blocks that start in its SWEEP_BLOCK
@@ -50,9 +51,12 @@ var<immediate> sweep: SweepParams;
 @group(0) @binding(13) var<storage, read_write> run_sums: array<vec4<f32>>;
 @group(0) @binding(14) var<storage, read_write> run_unknown: array<u32>;
 // Per sorted position: the record's edge (T bits, destination joint + 1
-// with RUN_END), gathered into sorted order at level 0 so that later levels
-// read one contiguous entry a record (llvmpipe fetches storage lane by lane).
+// with BLOCK_END), gathered into sorted order at level 0 so that later
+// levels read one contiguous entry a record (llvmpipe fetches storage lane
+// by lane).
 @group(0) @binding(15) var<storage, read_write> sorted_edges: array<vec4<u32>>;
+// Per chunk of `terms`: the positions its blocks cover.
+@group(0) @binding(16) var<storage, read_write> chunk_spans: array<vec2<u32>>;
 
 fn invocation(gid: vec3<u32>, groups: vec3<u32>) -> u32 {
     return gid.x + gid.y * groups.x * WORKGROUP_SIZE;
@@ -82,68 +86,85 @@ fn mean(sum: vec3<f32>, n: u32) -> vec3<f32> {
     return select(vec3<f32>(0.0), sum / f32(n), n > 0u);
 }
 
-// The blocks that start in sorted positions [c * SWEEP_BLOCK, (c + 1) *
-// SWEEP_BLOCK), for chunk c (sweep.count chunks).
+// Level 0, chunk c (sweep.count chunks): the blocks that start in sorted
+// positions [c * SWEEP_BLOCK, (c + 1) * SWEEP_BLOCK), their sums of D; and,
+// for the levels above, each record's edge gathered into sorted order (its
+// destination stored as slot + 1, 0 for none, with BLOCK_END on a block's
+// last record) and the chunk's span of positions, so that they read one
+// entry a record, in one loop.
 @compute @workgroup_size(WORKGROUP_SIZE)
-fn terms(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+fn terms_first(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let c = invocation(gid, groups);
     if c >= sweep.count {
         return;
     }
     let chunk_start = c * SWEEP_BLOCK;
     let chunk_end = min(sweep.records, chunk_start + SWEEP_BLOCK);
-    if chunk_start >= chunk_end {
-        return;
-    }
     // The first block start at or after chunk_start: in the run holding
     // chunk_start, or the next run's start.
     let run = ranges[sorted_joints[chunk_start]];
     var k = min(run.x + (chunk_start - run.x + SWEEP_BLOCK - 1u) / SWEEP_BLOCK * SWEEP_BLOCK, run.y);
+    let span_start = k;
     while k < chunk_end {
         let block_start = k;
         var sum = vec4<f32>(0.0);
-        var unknown = 0u;
         loop {
             var last_of_joint = k + 1u == sweep.records;
-            if sweep.level == 0u {
-                // Gather the edge into sorted order, its destination stored
-                // as slot + 1 (0: none) with RUN_END on the last record of a
-                // joint's run, so that later levels read one entry a record.
-                if !last_of_joint {
-                    last_of_joint = sorted_joints[k + 1u] != sorted_joints[k];
-                }
-                let r = 2u * record_order[k];
-                let v = vertex_records[r];
-                sum += vec4<f32>(bitcast<vec3<f32>>(v.xyz), 0.0);
-                let dest = (v.w + 1u) | select(0u, RUN_END, last_of_joint);
-                sorted_edges[k] = vec4<u32>(vertex_records[r + 1u].xyz, dest);
-            } else {
-                // An edge into a joint with no estimate at level d - 1 (no
-                // records: a joint only ever reached past some path's depth
-                // budget; or only records whose own edges lead to such
-                // joints) says nothing of what lies beyond: it is left out
-                // of the edge term's mean instead of counting as darkness.
-                // Records without an edge (the path escaped, was absorbed or
-                // ended by roulette) count, with nothing beyond.
-                let e = sorted_edges[k];
-                last_of_joint = last_of_joint || (e.w & RUN_END) != 0u;
-                let dest = e.w & ~RUN_END;
-                if dest != 0u {
-                    let v = values_prev[dest - 1u];
-                    if v.w > 0.0 {
-                        sum += vec4<f32>(bitcast<vec3<f32>>(e.xyz) * v.xyz, v.w);
-                    } else {
-                        unknown += 1u;
-                    }
-                }
+            if !last_of_joint {
+                last_of_joint = sorted_joints[k + 1u] != sorted_joints[k];
             }
+            let block_ends = last_of_joint || k + 1u == block_start + SWEEP_BLOCK;
+            let r = 2u * record_order[k];
+            let v = vertex_records[r];
+            sum += vec4<f32>(bitcast<vec3<f32>>(v.xyz), 0.0);
+            let dest = (v.w + 1u) | select(0u, BLOCK_END, block_ends);
+            sorted_edges[k] = vec4<u32>(vertex_records[r + 1u].xyz, dest);
             k += 1u;
-            if last_of_joint || k == block_start + SWEEP_BLOCK {
+            if block_ends {
                 break;
             }
         }
         run_sums[block_start] = sum;
-        run_unknown[block_start] = unknown;
+        run_unknown[block_start] = 0u;
+    }
+    chunk_spans[c] = vec2<u32>(span_start, max(k, span_start));
+}
+
+// Level d >= 1, chunk c: the blocks that start in the chunk, their sums of
+// T L_(d-1)(dest). An edge into a joint with no estimate at level d - 1 (no
+// records: a joint only ever reached past some path's depth budget; or only
+// records whose own edges lead to such joints) says nothing of what lies
+// beyond: it is left out of the edge term's mean instead of counting as
+// darkness. Records without an edge (the path escaped, was absorbed or
+// ended by roulette) count, with nothing beyond.
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn terms(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let c = invocation(gid, groups);
+    if c >= sweep.count {
+        return;
+    }
+    let span = chunk_spans[c];
+    var block_start = span.x;
+    var sum = vec4<f32>(0.0);
+    var unknown = 0u;
+    for (var k = span.x; k < span.y; k++) {
+        let e = sorted_edges[k];
+        let dest = e.w & ~BLOCK_END;
+        if dest != 0u {
+            let v = values_prev[dest - 1u];
+            if v.w > 0.0 {
+                sum += vec4<f32>(bitcast<vec3<f32>>(e.xyz) * v.xyz, v.w);
+            } else {
+                unknown += 1u;
+            }
+        }
+        if (e.w & BLOCK_END) != 0u {
+            run_sums[block_start] = sum;
+            run_unknown[block_start] = unknown;
+            block_start = k + 1u;
+            sum = vec4<f32>(0.0);
+            unknown = 0u;
+        }
     }
 }
 

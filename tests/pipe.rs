@@ -40,7 +40,7 @@ fn one_joint_per_vertex_reproduces_the_path_tracer() {
         eprintln!("depth {depth}: max rel diff {diff:e}, rays {} vs {}", pt_stats.rays, pc_stats.rays);
         assert_eq!(pt_stats.rays, pc_stats.rays, "the same paths, ray for ray");
         assert!(
-            diff < 1e-4,
+            diff < 1e-6,
             "depth {depth}: pipe casting with per-vertex joints differs from the path tracer by {diff}"
         );
     }

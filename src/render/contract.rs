@@ -182,6 +182,6 @@ gpu_constants! {
 
     /// Records per block of a joint's run in the sweeps.
     pub const SWEEP_BLOCK: u32 = 32;
-    /// In a sorted edge's destination word: the last record of its joint's run.
-    pub const RUN_END: u32 = 0x8000_0000;
+    /// In a sorted edge's destination word: the last record of a block.
+    pub const BLOCK_END: u32 = 0x8000_0000;
 }

@@ -97,7 +97,7 @@ impl KernelSource {
             KernelSource::RadixSort => {
                 &["count", "scan_reduce", "scan_top", "scan_apply", "scatter", "mark_runs", "longest_run"]
             }
-            KernelSource::PipeSweep => &["terms", "fold_first", "fold", "resolve"],
+            KernelSource::PipeSweep => &["terms_first", "terms", "fold_first", "fold", "resolve"],
             KernelSource::PipeHash => &["insert", "move_vec4", "move_scalar"],
         }
     }

@@ -4,7 +4,7 @@
 
 use super::MIN_BATCH_PATHS;
 use crate::gpu::{Buffer, Gpu};
-use crate::render::contract::{GraphParams, RADIX_DIGITS, SORT_CHUNK, STATUS_WORDS};
+use crate::render::contract::{GraphParams, RADIX_DIGITS, SORT_CHUNK, STATUS_WORDS, SWEEP_BLOCK};
 use anyhow::{bail, Result};
 
 /// What an array of a batch is sized by.
@@ -15,6 +15,8 @@ enum Per {
     Record,
     /// A chunk of the radix sort (SORT_CHUNK record slots).
     SortChunk,
+    /// A chunk of the sweeps (SWEEP_BLOCK record slots).
+    SweepChunk,
 }
 
 /// (array, what sizes it, bytes each, copies, read back by the host).
@@ -31,8 +33,9 @@ const SCAN: Array = ("the sort scan", Per::SortChunk, 4, 1, false);
 const RUN_SUMS: Array = ("the sweeps' block sums", Per::Record, 16, 1, false);
 const RUN_UNKNOWN: Array = ("the sweeps' block counts", Per::Record, 4, 1, false);
 const SORTED_EDGES: Array = ("the sorted edges", Per::Record, 16, 1, false);
+const CHUNK_SPANS: Array = ("the sweeps' chunk spans", Per::SweepChunk, 8, 1, false);
 
-const ARRAYS: [Array; 11] = [
+const ARRAYS: [Array; 12] = [
     PIXEL_RECORDS,
     FILM,
     REPRESENTED,
@@ -44,6 +47,7 @@ const ARRAYS: [Array; 11] = [
     RUN_SUMS,
     RUN_UNKNOWN,
     SORTED_EDGES,
+    CHUNK_SPANS,
 ];
 
 /// The buffers of one batch of paths, each named as the kernels bind it.
@@ -60,6 +64,7 @@ pub(super) struct BatchBuffers {
     pub run_sums: Buffer,
     pub run_unknown: Buffer,
     pub sorted_edges: Buffer,
+    pub chunk_spans: Buffer,
     pub film: Buffer,
     pub represented: Buffer,
 }
@@ -71,7 +76,10 @@ impl BatchBuffers {
             ARRAYS.iter().filter(|a| a.1 == per).map(|&(_, _, bytes, copies, _)| bytes * copies as u64).sum()
         };
         let records = slots as u64;
-        sum(Per::Path) + records * sum(Per::Record) + (records * sum(Per::SortChunk)).div_ceil(SORT_CHUNK as u64)
+        sum(Per::Path)
+            + records * sum(Per::Record)
+            + (records * sum(Per::SortChunk)).div_ceil(SORT_CHUNK as u64)
+            + (records * sum(Per::SweepChunk)).div_ceil(SWEEP_BLOCK as u64)
     }
 
     pub fn new(gpu: &Gpu, paths: u64, slots: u32) -> Result<BatchBuffers> {
@@ -82,6 +90,7 @@ impl BatchBuffers {
                 Per::Path => paths,
                 Per::Record => records,
                 Per::SortChunk => chunks,
+                Per::SweepChunk => records.div_ceil(SWEEP_BLOCK as u64),
             };
             (0..copies)
                 .map(|_| if readback { gpu.readback_buffer(n * bytes, what) } else { gpu.buffer(n * bytes, what) })
@@ -104,6 +113,7 @@ impl BatchBuffers {
             run_sums: one(RUN_SUMS)?,
             run_unknown: one(RUN_UNKNOWN)?,
             sorted_edges: one(SORTED_EDGES)?,
+            chunk_spans: one(CHUNK_SPANS)?,
             film: one(FILM)?,
             represented: one(REPRESENTED)?,
         })

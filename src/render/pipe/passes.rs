@@ -24,6 +24,7 @@ pub struct Kernels {
     pub scatter: Kernel,
     pub mark_runs: Kernel,
     pub longest_run: Kernel,
+    pub terms_first: Kernel,
     pub terms: Kernel,
     pub fold_first: Kernel,
     pub fold: Kernel,
@@ -42,7 +43,7 @@ impl Kernels {
         let trace = gpu.kernel(&KernelSource::PipeTrace.compile("main", &scene.features.overrides())?)?;
         let [count, scan_reduce, scan_top, scan_apply, scatter, mark_runs, longest_run] =
             take(KernelSource::RadixSort, gpu)?;
-        let [terms, fold_first, fold, resolve] = take(KernelSource::PipeSweep, gpu)?;
+        let [terms_first, terms, fold_first, fold, resolve] = take(KernelSource::PipeSweep, gpu)?;
         let [insert, move_vec4, move_scalar] = take(KernelSource::PipeHash, gpu)?;
         Ok(Kernels {
             trace,
@@ -53,6 +54,7 @@ impl Kernels {
             scatter,
             mark_runs,
             longest_run,
+            terms_first,
             terms,
             fold_first,
             fold,
@@ -182,18 +184,24 @@ pub(super) fn record_sweeps(
         p.level = level;
         let ranges = ("ranges", &joints.ranges);
         let (run_sums, run_unknown) = (("run_sums", &b.run_sums), ("run_unknown", &b.run_unknown));
-        let terms = [
-            ranges,
-            ("sorted_joints", &b.record_joints[job.sorted]),
-            ("record_order", &b.record_order[job.sorted]),
-            ("vertex_records", &b.vertex_records),
-            ("sorted_edges", &b.sorted_edges),
-            ("values_prev", values(level + 1)),
-            run_sums,
-            run_unknown,
-        ];
+        let (spans, edges) = (("chunk_spans", &b.chunk_spans), ("sorted_edges", &b.sorted_edges));
         p.count = chunks;
-        r.dispatch(&k.terms, &terms, &p, chunks)?;
+        if level == 0 {
+            let terms = [
+                ranges,
+                ("sorted_joints", &b.record_joints[job.sorted]),
+                ("record_order", &b.record_order[job.sorted]),
+                ("vertex_records", &b.vertex_records),
+                edges,
+                spans,
+                run_sums,
+                run_unknown,
+            ];
+            r.dispatch(&k.terms_first, &terms, &p, chunks)?;
+        } else {
+            let terms = [edges, spans, ("values_prev", values(level + 1)), run_sums, run_unknown];
+            r.dispatch(&k.terms, &terms, &p, chunks)?;
+        }
         let mut fold = vec![ranges, run_sums, run_unknown, ("joint_d", &joints.joint_d), ("values", values(level))];
         fold.push(("status", &b.status));
         let kernel = match level {

@@ -1,4 +1,4 @@
-//! The command line: `pipecast render`, `pipecast devices`; with no command
+//! The command line: `pipecast render`, `bench`, `compare` and `devices`; with no command
 //! it renders the built-in Cornell box.
 
 use clap::{Parser, Subcommand};

@@ -10,17 +10,9 @@ use anyhow::{bail, Result};
 use glam::Vec3;
 use std::time::Instant;
 
-/// The names of `GpuScene::buffers` in lib/scene.wgsl.
-const BINDINGS: [&str; 8] = [
-    "tri_verts_a",
-    "tri_verts_b",
-    "tri_shading_a",
-    "tri_shading_b",
-    "bvh_nodes_a",
-    "bvh_nodes_b",
-    "materials",
-    "emitters",
-];
+/// The names in lib/scene.wgsl of the halves of `GpuScene::arrays`.
+const ARRAY_BINDINGS: [[&str; 2]; 3] =
+    [["tri_verts_a", "tri_verts_b"], ["tri_shading_a", "tri_shading_b"], ["bvh_nodes_a", "bvh_nodes_b"]];
 
 /// What a kernel can be specialised to (its `override` constants).
 #[derive(Clone, Copy, Debug, Default)]
@@ -56,12 +48,14 @@ impl SceneFeatures {
     }
 }
 
-/// An array of vec4 entries in one binding, or two when it is larger than
-/// `limit` bytes: (first binding, second binding, index where the second starts).
-fn split_upload(gpu: &Gpu, data: &[[f32; 4]], limit: u64, what: &str) -> Result<(Buffer, Buffer, Option<u32>)> {
+/// An array of vec4 entries in one buffer, or two when it is larger than
+/// `limit` bytes (one binding): the buffers, and the index where the second
+/// starts. An array in one buffer is bound as both halves, its second
+/// never read (the kernels are specialised with its SPLIT_* off).
+fn split_upload(gpu: &Gpu, data: &[[f32; 4]], limit: u64, what: &str) -> Result<(Vec<Buffer>, Option<u32>)> {
     let per_binding = (limit / 16) as usize;
     if data.len() <= per_binding {
-        return Ok((gpu.buffer_with(data, what)?, gpu.buffer(16, "an unused binding")?, None));
+        return Ok((vec![gpu.buffer_with(data, what)?], None));
     }
     if data.len() > 2 * per_binding {
         bail!(
@@ -70,13 +64,15 @@ fn split_upload(gpu: &Gpu, data: &[[f32; 4]], limit: u64, what: &str) -> Result<
         );
     }
     let (a, b) = data.split_at(per_binding);
-    Ok((gpu.buffer_with(a, what)?, gpu.buffer_with(b, what)?, Some(per_binding as u32)))
+    Ok((vec![gpu.buffer_with(a, what)?, gpu.buffer_with(b, what)?], Some(per_binding as u32)))
 }
 
 pub struct GpuScene {
-    /// The arrays of shaders/lib/scene.wgsl, in `BINDINGS` order: vertices,
-    /// shading and nodes (two bindings each), materials, emitters.
-    buffers: [Buffer; 8],
+    /// The split arrays of shaders/lib/scene.wgsl, in `ARRAY_BINDINGS`
+    /// order (vertices, shading, nodes), in one buffer or two each.
+    arrays: [Vec<Buffer>; 3],
+    materials: Buffer,
+    emitters: Buffer,
     pub features: SceneFeatures,
     pub emitter_count: u32,
     /// Scene-relative part of the ray offset (see `offset_origin`).
@@ -98,7 +94,12 @@ impl GpuScene {
     /// The scene's buffers that `kernel` uses, by name (a kernel that
     /// traces rays but never shades reads only the triangles and nodes).
     pub fn bindings(&self, kernel: &Kernel) -> Vec<(&'static str, &Buffer)> {
-        BINDINGS.iter().zip(&self.buffers).filter(|(name, _)| kernel.has_binding(name)).map(|(n, b)| (*n, b)).collect()
+        let mut all: Vec<(&'static str, &Buffer)> = vec![("materials", &self.materials), ("emitters", &self.emitters)];
+        for (names, halves) in ARRAY_BINDINGS.iter().zip(&self.arrays) {
+            all.extend([(names[0], &halves[0]), (names[1], halves.last().expect("one buffer at least"))]);
+        }
+        all.retain(|(name, _)| kernel.has_binding(name));
+        all
     }
 
     pub fn upload(gpu: &Gpu, scene: &Scene) -> Result<GpuScene> {
@@ -159,9 +160,9 @@ impl GpuScene {
             scene.triangles.iter().any(|t| f(&scene.materials[t.material as usize]))
         };
         let nodes: &[[f32; 4]] = bytemuck::cast_slice(&bvh.nodes);
-        let (verts_a, verts_b, verts_split) = split_upload(gpu, &verts, limit, "the triangle vertices")?;
-        let (shading_a, shading_b, shading_split) = split_upload(gpu, &shading, limit, "the triangle shading data")?;
-        let (nodes_a, nodes_b, nodes_split) = split_upload(gpu, nodes, limit, "the BVH nodes")?;
+        let (verts, verts_split) = split_upload(gpu, &verts, limit, "the triangle vertices")?;
+        let (shading, shading_split) = split_upload(gpu, &shading, limit, "the triangle shading data")?;
+        let (nodes, nodes_split) = split_upload(gpu, nodes, limit, "the BVH nodes")?;
         let features = SceneFeatures {
             mirror: used(|m| m.w_mirror > 0.0),
             glass: used(|m| m.w_glass > 0.0),
@@ -172,18 +173,10 @@ impl GpuScene {
         if emitters.is_empty() {
             emitters.push(Emitter { tri: 0, cdf: 1.0 });
         }
-        let buffers = [
-            verts_a,
-            verts_b,
-            shading_a,
-            shading_b,
-            nodes_a,
-            nodes_b,
-            gpu.buffer_with(&materials, "the materials")?,
-            gpu.buffer_with(&emitters, "the emitter table")?,
-        ];
         Ok(GpuScene {
-            buffers,
+            arrays: [verts, shading, nodes],
+            materials: gpu.buffer_with(&materials, "the materials")?,
+            emitters: gpu.buffer_with(&emitters, "the emitter table")?,
             features,
             emitter_count,
             scene_eps: extent * 1e-6,

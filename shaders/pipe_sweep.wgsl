@@ -6,23 +6,23 @@
 //   L_d(j) = (1/N_j) sum_r D_r + (1/K_j) sum_(r known) T_r L_(d-1)(dest_r)
 // where the K_j "known" records are those whose edge ends the path or leads
 // to a joint with an estimate at level d - 1 (see `terms`).
-// Each level is two entry points. `terms_first` (level 0) and `terms`
-// (level d) sum each joint's run of sorted
-// records in blocks of SWEEP_BLOCK records counted from the run's start,
-// each block in record order, into `run_sums` at the block's first
-// position; one invocation takes the blocks that start in its SWEEP_BLOCK
-// positions, so SIMD lanes run similar trip counts whatever the runs'
-// lengths. `fold_first` (level 0) and `fold` (level d), one invocation per
-// joint, add its blocks' sums in order to the joint's persistent sums (the
-// sum of D and N_j at level 0, S_d at level d; past batches' terms were
-// evaluated with the values of their own batch) and write L_d. Blocks start where the run starts, wherever the
-// run lies in the sorted order (which depends on the slots the joints won
-// in the hash table), so a joint's sums are the same, bit for bit, for the
-// same seed. `resolve` turns each path's pixel record into a film sample,
-// as the path tracer's film.
+// Each level is two entry points. `terms_first` (level 0) or `terms`
+// (level d) sums each joint's run of sorted records in blocks of
+// SWEEP_BLOCK records counted from the run's start, each block in record
+// order, into `run_sums` at the block's first position; one invocation
+// takes the blocks that start in its SWEEP_BLOCK positions. `fold_first`
+// (level 0) or `fold` (level d), one invocation per joint, adds its
+// blocks' sums in order to the joint's persistent sums (the sum of D and
+// N_j at level 0, S_d at level d; past batches' terms were evaluated with
+// the values of their own batch) and writes L_d. Blocks start where the run
+// starts, wherever the run lies in the sorted order (which depends on the
+// slots the joints won in the hash table), so a joint's sums are the same,
+// bit for bit, for the same seed. `resolve` turns each path's pixel record
+// into a film sample, as the path tracer's film.
 
 var<immediate> sweep: SweepParams;
 
+// Per joint: [start, end) of its sorted records in this batch.
 @group(0) @binding(0) var<storage, read> ranges: array<vec2<u32>>;
 // Record indices in sorted order, and their joints.
 @group(0) @binding(1) var<storage, read> record_order: array<u32>;

@@ -20,7 +20,7 @@ mod joints;
 mod passes;
 
 pub use joints::{insert_keys, Insertion};
-pub use passes::Kernels;
+use passes::Kernels;
 
 use super::contract::{
     GraphParams, STATUS_EDGES, STATUS_JOINTS, STATUS_LONGEST_PROBE, STATUS_LONGEST_RUN, STATUS_NONFINITE_JOINTS,

@@ -1,11 +1,11 @@
 //! Images from before the Rust–WGSL contract and the recorded submissions
 //! (tests/data/golden-*.exr, written by the commit before them with the
 //! command in each test): the path tracer's are the same bit for bit, and
-//! pipe casting's within float rounding (its sweeps now group each joint's
+//! pipe casting's within 1e-6 relative (its sweeps now group each joint's
 //! records in blocks from the joint's own run start, which changes the
 //! order of some additions). Pipe casting's image is also the same, bit for
 //! bit, run after run and whatever the table's size, at a coarse grid with
-//! many batches, where every joint sums thousands of records.
+//! 4 batches, where every joint sums hundreds of records a batch.
 
 mod common;
 use common::*;
@@ -58,13 +58,15 @@ fn pipe_casting_agrees_with_before_to_float_rounding() {
     let (img, stats) = render_pipe(&cornell(), &s, &p);
     assert_eq!(stats.pipe().unwrap().batches, 4);
     let e = worst_relative(&img, &golden("golden-pipe-cornell-32.exr"));
-    assert!(e < 1e-5, "Cornell box, grid 8: worst relative difference {e:e}");
+    eprintln!("Cornell box, grid 8: worst relative difference {e:e}");
+    assert!(e < 1e-6, "Cornell box, grid 8: worst relative difference {e:e}");
     // scenes/mirror-glass.gltf --method pipe --grid 16 --batch 2 --rr 3
     s.russian_roulette = Some(3);
     let p = PipeSettings { grid: Grid::Cells(16), ..PipeSettings::default() };
     let (img, _) = render_pipe(&mirror_glass(), &s, &p);
     let e = worst_relative(&img, &golden("golden-pipe-mirror-glass-32.exr"));
-    assert!(e < 1e-5, "mirror and glass, grid 16: worst relative difference {e:e}");
+    eprintln!("mirror and glass, grid 16: worst relative difference {e:e}");
+    assert!(e < 1e-6, "mirror and glass, grid 16: worst relative difference {e:e}");
 }
 
 #[test]

@@ -49,8 +49,13 @@ fn joint_key(sp: SurfacePoint, path: u32, vertex: u32) -> u32 {
 }
 
 // A full table (NO_SLOT) is counted in `status`; the host then grows the
-// table and traces the batch again, so such records are never used.
+// table and traces the batch again, so such records are never used. Once
+// any invocation has found the table full, the others stop probing it
+// (each probe of a full table walks up to `max_probe` slots).
 fn joint_of(sp: SurfacePoint, path: u32, vertex: u32) -> u32 {
+    if atomicLoad(&status[STATUS_TABLE_FULL]) != 0u {
+        return NO_SLOT;
+    }
     return insert_key(joint_key(sp, path, vertex), graph.table_mask, graph.max_probe, &loop_iterations);
 }
 

@@ -89,3 +89,22 @@ fn pipe_casting_is_bit_identical_run_to_run_and_whatever_the_table_size() {
     assert!(stats.pipe().unwrap().growths >= 2);
     assert!(grown.pixels == a.pixels, "a table grown from 16 slots");
 }
+
+#[test]
+fn pipe_casting_repeats_its_bits_at_grids_4_16_and_64() {
+    // The setting the race between slot claims showed in (issue 10, item 5):
+    // two renders of the same seed, and at each grid a third whose table
+    // starts at 16 slots and grows, so that the joints win other slots.
+    let scene = cornell();
+    let mut s = settings(64, 16, 8);
+    s.seed = 7;
+    for grid in [4, 16, 64] {
+        let p = PipeSettings { grid: Grid::Cells(grid), ..PipeSettings::default() };
+        let (a, _) = render_pipe(&scene, &s, &p);
+        assert!(render_pipe(&scene, &s, &p).0.pixels == a.pixels, "grid {grid}: a second run");
+        let small = PipeSettings { initial_slots: Some(16), ..p };
+        let (grown, stats) = render_pipe(&scene, &s, &small);
+        assert!(stats.pipe().unwrap().growths >= 2, "grid {grid}");
+        assert!(grown.pixels == a.pixels, "grid {grid}: a table grown from 16 slots");
+    }
+}

@@ -50,20 +50,42 @@ fn quick_bench_writes_every_output() {
         }
         let a = &s["analysis"];
         assert_eq!(a["ratios"].as_array().unwrap().len(), 3);
+        // Every path-tracing point is either bracketed (the same ratio) or a bound.
+        let bounded = a["bounded"].as_array().unwrap();
+        assert_eq!(bounded.len(), 3);
+        for (b, r) in bounded.iter().zip(a["ratios"].as_array().unwrap()) {
+            let (kind, value) = b.as_object().unwrap().iter().next().unwrap();
+            assert!(["Exact", "AtMost", "AtLeast"].contains(&kind.as_str()) && value.as_f64().unwrap() > 0.0);
+            assert_eq!(kind == "Exact", !r.is_null());
+        }
         assert_eq!(a["path"].as_array().unwrap().len(), 3);
         assert!(s["reference_command"].as_str().unwrap().starts_with("pipecast render "));
     }
     let csv = std::fs::read_to_string(out.join("points.csv")).unwrap();
     let header = csv.lines().next().unwrap();
     assert!(header.starts_with("scene,name,method,grid,sweep,spp") && header.ends_with("rel_mse,flip"));
+    // Pipe casting's rows say how many batches made them; path tracing's leave it empty.
+    let column = header.split(',').position(|c| c == "batches").unwrap();
+    for row in csv.lines().skip(1) {
+        let cells: Vec<&str> = row.split(',').collect();
+        assert_eq!(cells[2] == "pipe", cells[column].parse::<u32>().is_ok_and(|b| b >= 1), "{row}");
+    }
     let rows = csv.lines().count() - 1;
     assert_eq!(rows, scenes.iter().map(|s| s["points"].as_array().unwrap().len()).sum::<usize>());
     let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
     assert!(summary.contains("| # | scene | depth | ratio |") && summary.contains("Suite: mean ratio"));
-    assert_eq!(
-        summary.lines().filter(|l| l.starts_with("| ") && !l.starts_with("| #") && !l.starts_with("| -")).count(),
-        12
-    );
+    // Two tables of the 12 scenes: the summary, and the ratio at every
+    // ladder point (a percentage, or a bound where it is not bracketed).
+    let rows: Vec<&str> =
+        summary.lines().filter(|l| l.starts_with("| ") && !l.starts_with("| #") && !l.starts_with("| -")).collect();
+    assert_eq!(rows.len(), 24);
+    assert!(summary.contains("| # | scene | 1 | 2 | 4 |"));
+    for row in &rows[12..] {
+        for cell in row.trim_matches('|').split('|').skip(2) {
+            let cell = cell.trim().trim_start_matches("<= ").trim_start_matches(">= ");
+            assert!(cell.ends_with('%') && cell.trim_end_matches('%').parse::<f64>().is_ok(), "{row}");
+        }
+    }
     let plots: Vec<_> = std::fs::read_dir(out.join("plots")).unwrap().flatten().collect();
     assert_eq!(plots.len(), 13);
     for p in plots {

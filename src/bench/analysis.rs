@@ -38,6 +38,45 @@ pub fn time_ratios(reference: &[CurvePoint], other: &[CurvePoint]) -> Vec<Option
     reference.iter().map(|p| time_to_reach(other, p.error).map(|t| t / p.seconds)).collect()
 }
 
+/// Pipe casting's equal-error time over path tracing's at one point of
+/// path tracing's curve: interpolated where the other curve brackets the
+/// error, else a bound. Where even the other's cheapest point has less
+/// error, it reached the error by that point's time (an upper bound); where
+/// even its most expensive point has more, it needs longer than that point's
+/// time, if it gets there at all (a lower bound).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub enum Ratio {
+    Exact(f64),
+    AtMost(f64),
+    AtLeast(f64),
+}
+
+impl Ratio {
+    pub fn exact(self) -> Option<f64> {
+        match self {
+            Ratio::Exact(r) => Some(r),
+            _ => None,
+        }
+    }
+}
+
+/// `time_ratios` with the points the other curve does not bracket given as
+/// bounds (None only when the other curve is empty).
+pub fn bounded_ratios(reference: &[CurvePoint], other: &[CurvePoint]) -> Vec<Option<Ratio>> {
+    reference
+        .iter()
+        .map(|p| {
+            let (first, last) = (other.first()?, other.last()?);
+            Some(match time_to_reach(other, p.error) {
+                Some(t) => Ratio::Exact(t / p.seconds),
+                // No segment brackets the error: every point is on one side of it.
+                None if first.error <= p.error => Ratio::AtMost(first.seconds / p.seconds),
+                None => Ratio::AtLeast(last.seconds / p.seconds),
+            })
+        })
+        .collect()
+}
+
 /// Mean of the defined values; None when there are none.
 pub fn mean(values: impl IntoIterator<Item = f64>) -> Option<f64> {
     let v: Vec<f64> = values.into_iter().collect();
@@ -133,6 +172,24 @@ mod tests {
         assert_eq!(error_at(&pipe, 3.0), Some(0.1875));
         assert_eq!(error_at(&pipe, 0.5), Some(0.5));
         assert_eq!(error_at(&pipe, 100.0), Some(0.0625));
+    }
+
+    #[test]
+    fn unbracketed_points_become_bounds() {
+        let path = curve(&[(1.0, 1.0), (2.0, 0.5), (4.0, 0.25), (8.0, 0.125)]);
+        // Already below path's first error at its cheapest point, and
+        // flattening above 0.2: the first point is an upper bound, the last
+        // a lower one.
+        let pipe = curve(&[(0.5, 0.8), (1.0, 0.4), (2.0, 0.3), (4.0, 0.2)]);
+        let r = bounded_ratios(&path, &pipe);
+        assert_eq!(r[0], Some(Ratio::AtMost(0.5)));
+        assert_eq!(r[1], Some(Ratio::Exact(0.875 / 2.0)));
+        assert_eq!(r[2], Some(Ratio::Exact(3.0 / 4.0)));
+        assert_eq!(r[3], Some(Ratio::AtLeast(0.5)));
+        // The exact ones are the thesis's ratios.
+        let exact: Vec<Option<f64>> = r.iter().map(|r| r.and_then(Ratio::exact)).collect();
+        assert_eq!(exact, time_ratios(&path, &pipe));
+        assert_eq!(bounded_ratios(&path, &[]), vec![None; 4]);
     }
 
     #[test]

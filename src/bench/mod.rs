@@ -169,6 +169,9 @@ pub struct Point {
     pub gpu_resolve: f64,
     pub rays: u64,
     pub peak_memory: u64,
+    /// Pipe casting's batches (None for path tracing): each batch reads the
+    /// joint values known when it runs, so they change the image.
+    pub batches: Option<u32>,
     pub errors: Metrics,
 }
 
@@ -333,7 +336,7 @@ fn run_scene(
     bar.set_message(format!("{number} {name}"));
     let measure = |method: &'static str, spp, repeat, sweep, out: (Image, RenderStats)| {
         let (image, stats) = out;
-        let grid = stats.pipe().map(|p| p.grid);
+        let (grid, batches) = (stats.pipe().map(|p| p.grid), stats.pipe().map(|p| p.batches));
         Ok::<Point, anyhow::Error>(Point {
             scene: number,
             method,
@@ -350,6 +353,7 @@ fn run_scene(
             gpu_resolve: stats.passes.get("resolve"),
             rays: stats.rays,
             peak_memory: stats.peak_memory,
+            batches,
             errors: Metrics::measure(&image, &reference, entry.exposure)?,
         })
     };

@@ -4,7 +4,9 @@
 //! against spp for each scene and metric, pipe casting green and path
 //! tracing red as in Appendix A; `grid-sweep.svg`).
 
-use super::analysis::{bias_floor, error_at, mean, median, std_dev, time_ratios, CurvePoint, Floor};
+use super::analysis::{
+    bias_floor, bounded_ratios, error_at, mean, median, std_dev, time_ratios, CurvePoint, Floor, Ratio,
+};
 use super::{BenchConfig, Metrics, Point, SceneRun};
 use anyhow::{Context as _, Result};
 use serde::Serialize;
@@ -62,6 +64,8 @@ pub struct SceneAnalysis {
     /// Per path-tracing spp: pipe casting's time to the same L2 RGB over
     /// path tracing's (None where pipe casting's curve does not bracket it).
     pub ratios: Vec<Option<f64>>,
+    /// The same with the points pipe casting does not bracket as bounds.
+    pub bounded: Vec<Option<Ratio>>,
     /// The per-scene mean of the defined ratios, and its spread: the
     /// standard deviation of the same mean computed repeat by repeat.
     pub ratio: Option<f64>,
@@ -80,7 +84,8 @@ pub fn analyse(run: &SceneRun) -> SceneAnalysis {
         |method: &str| -> Vec<&Point> { run.points.iter().filter(|p| p.method == method && !p.sweep).collect() };
     let (path_points, pipe_points) = (ladder("path"), ladder("pipe"));
     let (path, pipe) = (curve_stats(&path_points), curve_stats(&pipe_points));
-    let ratios = time_ratios(&curve(&path, L2_RGB), &curve(&pipe, L2_RGB));
+    let bounded = bounded_ratios(&curve(&path, L2_RGB), &curve(&pipe, L2_RGB));
+    let ratios: Vec<Option<f64>> = bounded.iter().map(|r| r.and_then(Ratio::exact)).collect();
     let ratio = mean(ratios.iter().flatten().copied());
     let repeats: Vec<u32> = {
         let mut r: Vec<u32> = path_points.iter().map(|p| p.repeat).collect();
@@ -121,6 +126,7 @@ pub fn analyse(run: &SceneRun) -> SceneAnalysis {
     let per_spp = |pts: &[&Point]| mean(pts.iter().map(|p| p.seconds / p.spp as f64)).unwrap_or(0.0);
     SceneAnalysis {
         ratios,
+        bounded,
         ratio,
         ratio_spread: std_dev(&per_repeat),
         floor,
@@ -199,7 +205,7 @@ pub fn write(config: &BenchConfig, device: &str, runs: &[SceneRun]) -> Result<()
 
 fn csv(runs: &[SceneRun]) -> String {
     let mut s = String::from(
-        "scene,name,method,grid,sweep,spp,repeat,seed,seconds,gpu_seconds,gpu_trace,gpu_sort,gpu_sweep,gpu_resolve,rays,peak_memory",
+        "scene,name,method,grid,sweep,spp,repeat,seed,seconds,gpu_seconds,gpu_trace,gpu_sort,gpu_sweep,gpu_resolve,rays,peak_memory,batches",
     );
     for m in Metrics::NAMES {
         s += &format!(",{m}");
@@ -209,7 +215,7 @@ fn csv(runs: &[SceneRun]) -> String {
         for p in &run.points {
             let _ = write!(
                 s,
-                "{},{},{},{},{},{},{},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{},{}",
+                "{},{},{},{},{},{},{},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{},{},{}",
                 p.scene,
                 run.name,
                 p.method,
@@ -225,7 +231,8 @@ fn csv(runs: &[SceneRun]) -> String {
                 p.gpu_sweep,
                 p.gpu_resolve,
                 p.rays,
-                p.peak_memory
+                p.peak_memory,
+                p.batches.map_or(String::new(), |b| b.to_string())
             );
             for m in Metrics::NAMES {
                 let _ = write!(s, ",{:.6e}", p.errors.get(m));
@@ -233,6 +240,36 @@ fn csv(runs: &[SceneRun]) -> String {
             s.push('\n');
         }
     }
+    s
+}
+
+/// The ratio at every path-tracing point: "<= x%" where pipe casting's
+/// cheapest point already had less error (its time there bounds the
+/// equal-error time from above), ">= x%" where its most expensive point
+/// still had more (a bound from below).
+fn ladder_table(config: &BenchConfig, runs: &[SceneRun], analyses: &[SceneAnalysis]) -> String {
+    let mut s = String::from("Ratio at each path-tracing point of the ladder (spp), the points pipe casting's curve does not bracket as bounds:\n\n| # | scene |");
+    for spp in &config.ladder {
+        let _ = write!(s, " {spp} |");
+    }
+    s += "\n| --- | --- |";
+    s += &" --- |".repeat(config.ladder.len());
+    s.push('\n');
+    for (run, a) in runs.iter().zip(analyses) {
+        let _ = write!(s, "| {} | {} |", run.number, run.name);
+        for spp in &config.ladder {
+            let cell = a.path.iter().position(|c| c.spp == *spp).and_then(|i| a.bounded[i]);
+            let text = match cell {
+                Some(Ratio::Exact(r)) => format!("{:.0}%", 100.0 * r),
+                Some(Ratio::AtMost(r)) => format!("<= {:.0}%", 100.0 * r),
+                Some(Ratio::AtLeast(r)) => format!(">= {:.0}%", 100.0 * r),
+                None => "-".into(),
+            };
+            let _ = write!(s, " {text} |");
+        }
+        s.push('\n');
+    }
+    s.push('\n');
     s
 }
 
@@ -289,12 +326,15 @@ fn summary(
             a.pipe_seconds_per_spp
         );
     }
+    let dropped = analyses.iter().flat_map(|a| &a.bounded).filter(|r| !matches!(r, Some(Ratio::Exact(_)))).count();
+    let total: usize = analyses.iter().map(|a| a.bounded.len()).sum();
     let _ = writeln!(
         s,
-        "\nSuite: mean ratio {}, median {} (thesis: 52% mean, 34% to 77%; the project's target: at most 25% mean, no scene above 50%).\n",
+        "\nSuite: mean ratio {}, median {} over the bracketed points (thesis: 52% mean, 34% to 77%; the project's target: at most 25% mean, no scene above 50%); {dropped} of {total} path-tracing points are not bracketed and appear below as bounds.\n",
         percent(results.suite_mean_ratio),
         percent(results.suite_median_ratio)
     );
+    s += &ladder_table(config, runs, analyses);
     s += "Files: `results.json` (every point and this analysis), `points.csv`, `plots/NN-*.svg` (each metric against time and against spp; pipe casting green, path tracing red; bars span the repeats), `plots/grid-sweep.svg`.\n";
     s
 }

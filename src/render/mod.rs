@@ -45,10 +45,10 @@ impl Method {
     }
 }
 
-/// A method's kernels, compiled for one scene.
+/// A method's kernels, compiled for one scene, with the method's settings.
 enum Kernels {
     Path(Box<PathTracer>),
-    Pipe(Box<PipeCaster>),
+    Pipe(Box<PipeCaster>, PipeSettings),
 }
 
 /// One scene on one device, ready to render with one method, as many times
@@ -57,7 +57,6 @@ enum Kernels {
 pub struct Renderer<'a> {
     gpu: &'a Gpu,
     scene: &'a GpuScene,
-    method: Method,
     kernels: Kernels,
     /// WGSL to SPIR-V and pipeline creation, in seconds.
     pub compile_seconds: f64,
@@ -65,31 +64,26 @@ pub struct Renderer<'a> {
 
 impl<'a> Renderer<'a> {
     pub fn new(gpu: &'a Gpu, scene: &'a GpuScene, method: Method) -> Result<Renderer<'a>> {
-        if let Method::Pipe(p) = &method {
-            p.validate()?;
-        }
         let start = std::time::Instant::now();
-        let kernels = match &method {
+        let kernels = match method {
             Method::Path => Kernels::Path(Box::new(PathTracer::new(gpu, scene)?)),
-            Method::Pipe(_) => Kernels::Pipe(Box::new(PipeCaster::new(gpu, scene)?)),
+            Method::Pipe(p) => {
+                p.validate()?;
+                Kernels::Pipe(Box::new(PipeCaster::new(gpu, scene)?), p)
+            }
         };
-        Ok(Renderer { gpu, scene, method, kernels, compile_seconds: start.elapsed().as_secs_f64() })
-    }
-
-    pub fn method(&self) -> &Method {
-        &self.method
+        Ok(Renderer { gpu, scene, kernels, compile_seconds: start.elapsed().as_secs_f64() })
     }
 
     /// Renders with `method` from now on, compiling only if its kind differs.
     pub fn set_method(&mut self, method: Method) -> Result<()> {
-        match (&self.kernels, &method) {
-            (Kernels::Path(_), Method::Path) | (Kernels::Pipe(_), Method::Pipe(_)) => {
-                if let Method::Pipe(p) = &method {
-                    p.validate()?;
-                }
-                self.method = method;
+        match (&mut self.kernels, method) {
+            (Kernels::Path(_), Method::Path) => {}
+            (Kernels::Pipe(_, settings), Method::Pipe(p)) => {
+                p.validate()?;
+                *settings = p;
             }
-            _ => *self = Renderer::new(self.gpu, self.scene, method)?,
+            (_, method) => *self = Renderer::new(self.gpu, self.scene, method)?,
         }
         Ok(())
     }
@@ -98,7 +92,7 @@ impl<'a> Renderer<'a> {
     pub fn kernel_files(&self) -> &'static str {
         match self.kernels {
             Kernels::Path(_) => "path_trace",
-            Kernels::Pipe(_) => "pipe_trace, radix_sort, pipe_sweep, pipe_hash",
+            Kernels::Pipe(..) => "pipe_trace, radix_sort, pipe_sweep, pipe_hash",
         }
     }
 
@@ -114,10 +108,9 @@ impl<'a> Renderer<'a> {
         settings.validate()?;
         let (gpu, scene) = (self.gpu, self.scene);
         let (submissions, dispatches) = (gpu.submissions(), gpu.dispatches());
-        let (image, mut stats) = match (&self.kernels, &self.method) {
-            (Kernels::Path(t), _) => t.render(gpu, scene, camera, settings, progress)?,
-            (Kernels::Pipe(c), Method::Pipe(p)) => c.render(gpu, scene, camera, settings, p, progress)?,
-            (Kernels::Pipe(_), Method::Path) => unreachable!("set_method recompiles when the kind changes"),
+        let (image, mut stats) = match &self.kernels {
+            Kernels::Path(t) => t.render(gpu, scene, camera, settings, progress)?,
+            Kernels::Pipe(c, p) => c.render(gpu, scene, camera, settings, p, progress)?,
         };
         stats.submissions = gpu.submissions() - submissions;
         stats.dispatches = gpu.dispatches() - dispatches;

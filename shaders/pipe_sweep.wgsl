@@ -58,10 +58,6 @@ var<immediate> sweep: SweepParams;
 // Per chunk of `terms`: the positions its blocks cover.
 @group(0) @binding(16) var<storage, read_write> chunk_spans: array<vec2<u32>>;
 
-fn invocation(gid: vec3<u32>, groups: vec3<u32>) -> u32 {
-    return gid.x + gid.y * groups.x * WORKGROUP_SIZE;
-}
-
 // Writes joint j's value at this level; a value that overflowed (sums of
 // finite records can, at absurd radiance) is counted and becomes "no
 // estimate", so it never reaches another joint or a pixel.

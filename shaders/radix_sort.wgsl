@@ -25,10 +25,6 @@ fn digit(key: u32) -> u32 {
     return (key >> sort.shift) & (RADIX_DIGITS - 1u);
 }
 
-fn invocation(gid: vec3<u32>, groups: vec3<u32>) -> u32 {
-    return gid.x + gid.y * groups.x * WORKGROUP_SIZE;
-}
-
 // Per chunk: how many of its keys have each digit.
 @compute @workgroup_size(WORKGROUP_SIZE)
 fn count(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {

@@ -74,7 +74,7 @@ struct Task {
 }
 
 fn task(gid: vec3<u32>, groups: vec3<u32>) -> Task {
-    let index = gid.x + gid.y * groups.x * WORKGROUP_SIZE;
+    let index = invocation(gid, groups);
     let valid = index < params.pixel_count * params.sample_count;
     let pixel = params.pixel_offset + index % max(params.pixel_count, 1u);
     let sample = params.sample_start + index / max(params.pixel_count, 1u);

@@ -20,6 +20,7 @@ const SHADING: (&str, &str) = ("lib/shading.wgsl", include_str!("../../shaders/l
 const WALK: (&str, &str) = ("lib/walk.wgsl", include_str!("../../shaders/lib/walk.wgsl"));
 const HASH: (&str, &str) = ("lib/hash.wgsl", include_str!("../../shaders/lib/hash.wgsl"));
 const FILM: (&str, &str) = ("lib/film.wgsl", include_str!("../../shaders/lib/film.wgsl"));
+const DISPATCH: (&str, &str) = ("lib/dispatch.wgsl", include_str!("../../shaders/lib/dispatch.wgsl"));
 
 /// The structs that Rust and WGSL share, as Rust lays them out.
 pub fn shared_structs() -> Vec<StructLayout> {
@@ -110,12 +111,12 @@ impl KernelSource {
     /// The library pieces the kernel uses, in dependency order.
     fn libraries(self) -> &'static [(&'static str, &'static str)] {
         match self {
-            KernelSource::PathTrace => &[SCENE, RNG, SAMPLING, BVH, FILM, SHADING, WALK],
-            KernelSource::BvhProbe => &[SCENE, SAMPLING, BVH],
-            KernelSource::PipeTrace => &[SCENE, RNG, SAMPLING, BVH, FILM, SHADING, WALK, HASH],
-            KernelSource::RadixSort => &[],
-            KernelSource::PipeSweep => &[FILM],
-            KernelSource::PipeHash => &[RNG, HASH],
+            KernelSource::PathTrace => &[DISPATCH, SCENE, RNG, SAMPLING, BVH, FILM, SHADING, WALK],
+            KernelSource::BvhProbe => &[DISPATCH, SCENE, SAMPLING, BVH],
+            KernelSource::PipeTrace => &[DISPATCH, SCENE, RNG, SAMPLING, BVH, FILM, SHADING, WALK, HASH],
+            KernelSource::RadixSort => &[DISPATCH],
+            KernelSource::PipeSweep => &[DISPATCH, FILM],
+            KernelSource::PipeHash => &[DISPATCH, RNG, HASH],
         }
     }
 

@@ -4,7 +4,7 @@
 use crate::gpu::{Gpu, GpuOptions};
 use crate::image::{read_exr, write_exr, write_png, Errors, Image};
 use crate::render::gpu_scene::GpuScene;
-use crate::render::{Method, RenderSettings, Renderer};
+use crate::render::{Method, RenderSettings};
 use crate::scene::{load, Scene};
 use anyhow::{bail, Result};
 use glam::Vec3;
@@ -116,10 +116,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
         bar.set_position(done as u64);
         bar.set_message(format!("{:.1} Mrays/s", rays as f64 / t0.elapsed().as_secs_f64().max(1e-9) / 1e6));
     };
-    let renderer = Renderer::new(&gpu, &gpu_scene, job.method.clone())?;
-    let (image, mut stats) = renderer.render(&scene.camera, &settings, report)?;
-    stats.compile_seconds = renderer.compile_seconds;
-    stats.seconds += renderer.compile_seconds;
+    let (image, stats) = crate::render::render(&gpu, &gpu_scene, &scene.camera, &settings, &job.method, report)?;
     bar.finish_and_clear();
     if gpu.validation_errors() > 0 {
         bail!("Vulkan validation reported {} error(s); no output written", gpu.validation_errors());
@@ -190,7 +187,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
             gpu_scene.bvh_nodes,
             gpu_scene.bvh_depth,
             gpu_scene.bvh_seconds,
-            renderer.kernel_files(),
+            job.method.kernel_files(),
             f.mirror,
             f.glass,
             f.emitters,

@@ -43,6 +43,14 @@ impl Method {
             Method::Pipe(_) => "pipe casting",
         }
     }
+
+    /// The kernel files the method runs, for `--stats`.
+    pub fn kernel_files(&self) -> &'static str {
+        match self {
+            Method::Path => "path_trace",
+            Method::Pipe(_) => "pipe_trace, radix_sort, pipe_sweep, pipe_hash",
+        }
+    }
 }
 
 /// A method's kernels, compiled for one scene, with the method's settings.
@@ -86,14 +94,6 @@ impl<'a> Renderer<'a> {
             (_, method) => *self = Renderer::new(self.gpu, self.scene, method)?,
         }
         Ok(())
-    }
-
-    /// The kernel files the method runs, for `--stats`.
-    pub fn kernel_files(&self) -> &'static str {
-        match self.kernels {
-            Kernels::Path(_) => "path_trace",
-            Kernels::Pipe(..) => "pipe_trace, radix_sort, pipe_sweep, pipe_hash",
-        }
     }
 
     /// Renders `settings.spp` samples per pixel through `camera`. `progress`

@@ -101,6 +101,9 @@ struct RenderArgs {
     /// Pipe casting: resolve each pixel from its first vertex's own record and the joints beyond it (a final gather).
     #[arg(long)]
     gather: bool,
+    /// Pipe casting: offset each vertex by up to half a cell per axis, from a hash of its path and the seed, before quantising it (jittered cells) [default: off].
+    #[arg(long, value_name = "on|off", value_parser = parse_on_off)]
+    jitter: Option<bool>,
     /// Pipe casting: device memory to stay within, in bytes (suffixes K, M, G) [default: 1G].
     #[arg(long, value_name = "BYTES", value_parser = parse_bytes)]
     memory: Option<u64>,
@@ -150,6 +153,9 @@ struct BenchArgs {
     /// Pipe casting's grid on the ladder: cells per axis or `auto` [default: 256].
     #[arg(long, value_name = "N|auto", value_parser = parse_grid)]
     pipe_grid: Option<Grid>,
+    /// Pipe casting's jittered cells (as `render --jitter`) [default: off].
+    #[arg(long, value_name = "on|off", value_parser = parse_on_off)]
+    pipe_jitter: Option<bool>,
     /// The whole pipeline on tiny images with a short ladder (seconds, not hours).
     #[arg(long)]
     quick: bool,
@@ -216,6 +222,7 @@ fn bench(a: BenchArgs) -> anyhow::Result<()> {
         }
         c.pipe_grid = g;
     }
+    c.pipe_jitter = a.pipe_jitter.unwrap_or(false);
     c.command = std::iter::once("pipecast".to_string()).chain(std::env::args().skip(1)).collect::<Vec<_>>().join(" ");
     let summary = pipecast::bench::run(&c)?;
     if !c.quiet {
@@ -311,6 +318,7 @@ fn render(a: RenderArgs) -> anyhow::Result<()> {
             grid: a.grid.unwrap_or(Grid::Cells(DEFAULT_GRID)),
             joint_normals: a.joint_normals.unwrap_or(true),
             gather: a.gather,
+            jitter: a.jitter.unwrap_or(false),
             memory: a.memory.unwrap_or(DEFAULT_MEMORY),
             initial_slots: None,
         }),
@@ -319,6 +327,7 @@ fn render(a: RenderArgs) -> anyhow::Result<()> {
                 ("--grid", a.grid.is_some()),
                 ("--joint-normals", a.joint_normals.is_some()),
                 ("--gather", a.gather),
+                ("--jitter", a.jitter.is_some()),
                 ("--memory", a.memory.is_some()),
             ];
             if let Some((flag, _)) = pipe_only.iter().find(|(_, given)| *given) {

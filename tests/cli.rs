@@ -180,6 +180,7 @@ fn impossible_flags() {
         (&["--grid", "64"], "--method pipe"),
         (&["--gather"], "--method pipe"),
         (&["--memory", "1G"], "--method pipe"),
+        (&["--jitter", "on"], "--method pipe"),
         (&["--method", "pipe", "--grid", "100000"], "--grid 100000"),
         (&["--method", "pipe", "--grid", "1000", "--joint-normals", "on"], "894"),
         (&["--method", "pipe", "--memory", "1M"], "--memory"),
@@ -218,6 +219,7 @@ fn impossible_flags() {
         &["--method", "pipe", "--grid", "0"],
         &["--method", "pipe", "--grid", "fine"],
         &["--method", "pipe", "--joint-normals", "maybe"],
+        &["--method", "pipe", "--jitter", "yes"],
         &["--method", "pipe", "--memory", "lots"],
     ] {
         let mut args = vec!["render", "-q"];

@@ -72,6 +72,32 @@ fn closed_furnace_is_exact_at_any_grid() {
 }
 
 #[test]
+fn jittered_cells_keep_the_furnace_exact_and_the_bits() {
+    // A vertex moved by up to half a cell may land in a neighbouring cell:
+    // uniform radiance still gives every joint the same value.
+    let scene = furnace(1.0, 0.6);
+    for (grid, depth) in [(4, 1), (4, 3), (4, 8), (64, 3), (16, 8), (16, 64)] {
+        let p = PipeSettings { grid: Grid::Cells(grid), jitter: true, ..PipeSettings::default() };
+        let (img, stats) = render_pipe(&scene, &settings(16, 32, depth), &p);
+        let what = format!("grid {grid}, depth {depth}, jitter");
+        check_uniform(&img, furnace_value(1.0, 0.6, depth), 0.005, 0.06, &what);
+        assert_eq!(stats.nonfinite, 0, "{what}");
+    }
+    // On the Cornell box it changes the image, the same way for a seed.
+    let s = settings(32, 8, 6);
+    let p = PipeSettings { grid: Grid::Cells(16), ..PipeSettings::default() };
+    let jittered = PipeSettings { jitter: true, ..p.clone() };
+    let (plain, _) = render_pipe(&cornell(), &s, &p);
+    let (a, _) = render_pipe(&cornell(), &s, &jittered);
+    assert!(render_pipe(&cornell(), &s, &jittered).0.pixels == a.pixels);
+    let differing = a.pixels.iter().zip(&plain.pixels).filter(|(x, y)| x != y).count();
+    assert!(differing > a.pixels.len() / 2, "jitter changed only {differing} pixels");
+    // One joint per vertex ignores it: still the path tracer's image.
+    let vertex = PipeSettings { grid: Grid::PerVertex, jitter: true, ..PipeSettings::default() };
+    assert!(max_rel_diff(&render(&cornell(), &s).0, &render_pipe(&cornell(), &s, &vertex).0) < 1e-6);
+}
+
+#[test]
 fn the_automatic_grid_grows_as_the_fourth_root_of_the_records() {
     use pipecast::render::pipe::auto_grid;
     assert_eq!(auto_grid(1_840_000, 894), 32);

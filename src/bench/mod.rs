@@ -41,8 +41,10 @@ pub struct BenchConfig {
     pub scene_files: Vec<(usize, PathBuf)>,
     pub device: Option<String>,
     pub quiet: bool,
-    /// Pipe casting's grid on the ladder.
+    /// Pipe casting's grid on the ladder and in the sweep, and whether its
+    /// cells are jittered.
     pub pipe_grid: Grid,
+    pub pipe_jitter: bool,
     /// The command line, recorded in the outputs.
     pub command: String,
 }
@@ -67,6 +69,7 @@ impl BenchConfig {
             device: None,
             quiet: false,
             pipe_grid: Grid::Cells(DEFAULT_GRID),
+            pipe_jitter: false,
             command: String::new(),
         }
     }
@@ -277,7 +280,8 @@ fn run_scene(
     bar.set_message(format!("{number} {name}"));
     let scene: Scene = load::load_file(file, None)?;
     let gpu_scene = GpuScene::upload(gpu, &scene)?;
-    let pipe_method = |grid: Grid| Method::Pipe(PipeSettings { grid, ..PipeSettings::default() });
+    let pipe_method =
+        |grid: Grid| Method::Pipe(PipeSettings { grid, jitter: config.pipe_jitter, ..PipeSettings::default() });
     let tracer = Renderer::new(gpu, &gpu_scene, Method::Path)?;
     let mut caster = Renderer::new(gpu, &gpu_scene, pipe_method(config.pipe_grid))?;
     let render = |r: &Renderer, spp: u32, seed: u32| -> Result<(Image, RenderStats)> {

@@ -87,6 +87,11 @@ gpu_struct! {
         pub vertex_slots: u32,
         /// The sort key of an unused record slot (the table's size: above every slot).
         pub invalid_key: u32,
+        /// 1: each vertex's position is offset by up to half a cell per axis
+        /// before it is quantised (jittered cells).
+        pub jitter: u32,
+        pub seed: u32,
+        pub pad: [u32; 2],
     }
 }
 

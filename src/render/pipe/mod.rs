@@ -74,6 +74,8 @@ pub struct PipeSettings {
     pub joint_normals: bool,
     /// Resolve pixels from their first vertex's own record (final gather).
     pub gather: bool,
+    /// Offset each vertex by up to half a cell per axis before quantising it.
+    pub jitter: bool,
     /// Device memory the render may use, scene included.
     pub memory: u64,
     /// Table slots to start from (rounded up to a power of two); None sizes
@@ -87,6 +89,7 @@ impl Default for PipeSettings {
             grid: Grid::Cells(DEFAULT_GRID),
             joint_normals: true,
             gather: false,
+            jitter: false,
             memory: DEFAULT_MEMORY,
             initial_slots: None,
         }
@@ -182,6 +185,7 @@ impl PipeStats {
             ("grid", grid),
             ("joint_normals", on_off(p.joint_normals)),
             ("gather", on_off(p.gather)),
+            ("jitter", on_off(p.jitter)),
             ("memory_budget_bytes", p.memory.to_string()),
             ("joints", self.joints.to_string()),
             ("records", self.records.to_string()),
@@ -265,6 +269,8 @@ impl PipeCaster {
             normal_buckets: pipe.normal_buckets(),
             per_vertex: per_vertex as u32,
             vertex_slots,
+            jitter: pipe.jitter as u32,
+            seed: settings.seed,
             ..GraphParams::default()
         };
         let estimate = if per_vertex {

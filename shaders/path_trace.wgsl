@@ -47,6 +47,10 @@ fn walk_diffuse(sp: SurfacePoint, m: Material, last: bool, rng: ptr<function, Rn
     }
 }
 
+fn walk_done() -> bool {
+    return false;
+}
+
 fn walk_specular(weight: vec3<f32>) {}
 
 @compute @workgroup_size(WORKGROUP_SIZE)

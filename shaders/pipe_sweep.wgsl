@@ -17,8 +17,8 @@
 // the values of their own batch) and writes L_d. Blocks start where the run
 // starts, wherever the run lies in the sorted order (which depends on the
 // slots the joints won in the hash table), so a joint's sums are the same,
-// bit for bit, for the same seed. `resolve` turns each path's pixel record
-// into a film sample, as the path tracer's film.
+// bit for bit, for the same seed. pipe_resolve.wgsl turns the last level's
+// values into film samples.
 
 var<immediate> sweep: SweepParams;
 
@@ -33,19 +33,14 @@ var<immediate> sweep: SweepParams;
 // Per joint: S_d, the sum of T L_(d-1)(dest) over every batch so far, and
 // in w (u32 bits) how many of its records were not known.
 @group(0) @binding(5) var<storage, read_write> joint_s: array<vec4<f32>>;
-// Per joint: the sum of P_(d-1)(dest) over every batch so far (see `represented`).
+// Per joint: the sum of P_(d-1)(dest) over every batch so far, where the
+// paths a joint's value represents are P_0(j) = N_j and
+// P_d(j) = N_j + sum_r P_(d-1)(dest_r), 0 for a joint without an estimate.
 @group(0) @binding(6) var<storage, read_write> joint_p: array<f32>;
 // The joint values of the previous level and of this one (w: paths represented).
 @group(0) @binding(7) var<storage, read> values_prev: array<vec4<f32>>;
 @group(0) @binding(8) var<storage, read_write> values: array<vec4<f32>>;
-@group(0) @binding(9) var<storage, read> pixel_records: array<vec4<u32>>;
-@group(0) @binding(10) var<storage, read_write> film: array<vec4<u32>>;
 @group(0) @binding(11) var<storage, read_write> status: array<atomic<u32>>;
-// Per path, how many light paths its estimate averages over (the thesis's
-// paths represented by the graph; w of the joint values counts them:
-// P_0(j) = N_j, P_d(j) = N_j + sum_r P_(d-1)(dest_r), 0 for a joint
-// without an estimate).
-@group(0) @binding(12) var<storage, read_write> represented: array<f32>;
 // Per sorted position that starts a block: the block's sum (rgb, paths in w)
 // and its records that were not known.
 @group(0) @binding(13) var<storage, read_write> run_sums: array<vec4<f32>>;
@@ -68,14 +63,6 @@ fn store_value(j: u32, value: vec3<f32>, represented: f32) {
         atomicAdd(&status[STATUS_NONFINITE_JOINTS], 1u);
         values[j] = vec4<f32>(0.0);
     }
-}
-
-// The previous level's value at `j` (w: paths represented), 0 for no joint.
-fn joint_value(j: u32) -> vec4<f32> {
-    if j == NO_JOINT {
-        return vec4<f32>(0.0);
-    }
-    return values_prev[j];
 }
 
 fn mean(sum: vec3<f32>, n: u32) -> vec3<f32> {
@@ -228,45 +215,4 @@ fn fold(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let has_estimate = n > 0u && (known > 0u || sweep.per_vertex != 0u);
     let value = mean(jd.xyz, n) + mean(s.xyz, known);
     store_value(j, value, select(0.0, min(f32(n) + joint_paths, 3.0e38), has_estimate));
-}
-
-// Path i's film sample (sweep.count = paths), from the last level's values
-// (`values_prev`, bound to them).
-@compute @workgroup_size(WORKGROUP_SIZE)
-fn resolve(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let i = invocation(gid, groups);
-    if i >= sweep.count {
-        return;
-    }
-    let a = pixel_records[2u * i];
-    let b = pixel_records[2u * i + 1u];
-    let j1 = a.w;
-    var l = bitcast<vec3<f32>>(a.xyz);
-    let t0 = bitcast<vec3<f32>>(b.xyz);
-    var paths = 1.0;
-    if sweep.gather != 0u {
-        // The first vertex's own record, then joints from x_2 on.
-        if (b.w & FLAG_FIRST_RECORD) != 0u {
-            let r = 2u * i * sweep.vertex_slots;
-            let v = vertex_records[r];
-            var below = bitcast<vec3<f32>>(v.xyz);
-            if sweep.level >= 2u {
-                let next = joint_value(v.w);
-                below += bitcast<vec3<f32>>(vertex_records[r + 1u].xyz) * next.xyz;
-                paths += next.w;
-            }
-            l += t0 * below;
-        }
-    } else if sweep.level >= 1u && j1 != NO_JOINT {
-        let v = values_prev[j1];
-        l += t0 * v.xyz;
-        paths = max(v.w, 1.0);
-    }
-    represented[i] = paths;
-    var w = b.w & (RAYS_MASK | FLAG_LOOP_LIMIT);
-    if (b.w & FLAG_NONFINITE) != 0u || !finite(l) {
-        w |= FLAG_NONFINITE;
-        l = vec3<f32>(0.0);
-    }
-    film[i] = vec4<u32>(bitcast<vec3<u32>>(l), w);
 }

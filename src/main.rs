@@ -104,6 +104,9 @@ struct RenderArgs {
     /// Pipe casting: offset each vertex by up to half a cell per axis, from a hash of its path and the seed, before quantising it (jittered cells) [default: off].
     #[arg(long, value_name = "on|off", value_parser = parse_on_off)]
     jitter: Option<bool>,
+    /// Pipe casting: camera samples per traced path, each resolved from the joint its ray reaches (K - 1 extra primary rays per path; 1 to 64) [default: 1].
+    #[arg(long, value_name = "K")]
+    camera_samples: Option<u32>,
     /// Pipe casting: device memory to stay within, in bytes (suffixes K, M, G) [default: 1G].
     #[arg(long, value_name = "BYTES", value_parser = parse_bytes)]
     memory: Option<u64>,
@@ -156,6 +159,9 @@ struct BenchArgs {
     /// Pipe casting's jittered cells (as `render --jitter`) [default: off].
     #[arg(long, value_name = "on|off", value_parser = parse_on_off)]
     pipe_jitter: Option<bool>,
+    /// Pipe casting's camera samples per path (as `render --camera-samples`) [default: 1].
+    #[arg(long, value_name = "K")]
+    pipe_camera_samples: Option<u32>,
     /// The whole pipeline on tiny images with a short ladder (seconds, not hours).
     #[arg(long)]
     quick: bool,
@@ -223,6 +229,7 @@ fn bench(a: BenchArgs) -> anyhow::Result<()> {
         c.pipe_grid = g;
     }
     c.pipe_jitter = a.pipe_jitter.unwrap_or(false);
+    c.pipe_camera_samples = a.pipe_camera_samples.unwrap_or(1);
     c.command = std::iter::once("pipecast".to_string()).chain(std::env::args().skip(1)).collect::<Vec<_>>().join(" ");
     let summary = pipecast::bench::run(&c)?;
     if !c.quiet {
@@ -319,6 +326,7 @@ fn render(a: RenderArgs) -> anyhow::Result<()> {
             joint_normals: a.joint_normals.unwrap_or(true),
             gather: a.gather,
             jitter: a.jitter.unwrap_or(false),
+            camera_samples: a.camera_samples.unwrap_or(1),
             memory: a.memory.unwrap_or(DEFAULT_MEMORY),
             initial_slots: None,
         }),
@@ -328,6 +336,7 @@ fn render(a: RenderArgs) -> anyhow::Result<()> {
                 ("--joint-normals", a.joint_normals.is_some()),
                 ("--gather", a.gather),
                 ("--jitter", a.jitter.is_some()),
+                ("--camera-samples", a.camera_samples.is_some()),
                 ("--memory", a.memory.is_some()),
             ];
             if let Some((flag, _)) = pipe_only.iter().find(|(_, given)| *given) {

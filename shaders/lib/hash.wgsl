@@ -44,3 +44,20 @@ fn insert_key(key: u32, mask: u32, max_probe: u32, iterations: ptr<private, u32>
     atomicAdd(&status[STATUS_TABLE_FULL], 1u);
     return NO_SLOT;
 }
+
+// The slot holding `key` in a table no invocation is inserting into, or
+// NO_SLOT when the key is not there (an empty slot ends its probe).
+fn find_key(key: u32, mask: u32, max_probe: u32) -> u32 {
+    var slot = pcg_hash(key) & mask;
+    for (var probe = 0u; probe < max_probe; probe++) {
+        let k = atomicLoad(&table[slot]);
+        if k == key {
+            return slot;
+        }
+        if k == EMPTY_KEY {
+            break;
+        }
+        slot = (slot + 1u) & mask;
+    }
+    return NO_SLOT;
+}

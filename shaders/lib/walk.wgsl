@@ -12,6 +12,7 @@
 //                                  lobe is diffuse; `last` when the light
 //                                  depth allows no further segment
 //   walk_specular(weight)          a mirror or glass bounce's throughput factor
+//   walk_done() -> bool            after walk_diffuse: true ends the walk there
 // `throughput` is the path's throughput up to the current vertex.
 
 var<private> throughput: vec3<f32>;
@@ -44,7 +45,7 @@ fn random_walk(pixel: u32, sample: u32, rng: ptr<function, Rng>) {
         if lobe == LOBE_DIFFUSE {
             walk_diffuse(a.sp, a.m, last, rng);
         }
-        if last {
+        if last || walk_done() {
             break;
         }
         let b = bounce(a.sp, a.m, lobe, dir, rng);

@@ -41,10 +41,11 @@ pub struct BenchConfig {
     pub scene_files: Vec<(usize, PathBuf)>,
     pub device: Option<String>,
     pub quiet: bool,
-    /// Pipe casting's grid on the ladder and in the sweep, and whether its
-    /// cells are jittered.
+    /// Pipe casting's grid on the ladder and in the sweep, whether its
+    /// cells are jittered, and its camera samples per path.
     pub pipe_grid: Grid,
     pub pipe_jitter: bool,
+    pub pipe_camera_samples: u32,
     /// The command line, recorded in the outputs.
     pub command: String,
 }
@@ -70,6 +71,7 @@ impl BenchConfig {
             quiet: false,
             pipe_grid: Grid::Cells(DEFAULT_GRID),
             pipe_jitter: false,
+            pipe_camera_samples: 1,
             command: String::new(),
         }
     }
@@ -280,8 +282,14 @@ fn run_scene(
     bar.set_message(format!("{number} {name}"));
     let scene: Scene = load::load_file(file, None)?;
     let gpu_scene = GpuScene::upload(gpu, &scene)?;
-    let pipe_method =
-        |grid: Grid| Method::Pipe(PipeSettings { grid, jitter: config.pipe_jitter, ..PipeSettings::default() });
+    let pipe_method = |grid: Grid| {
+        Method::Pipe(PipeSettings {
+            grid,
+            jitter: config.pipe_jitter,
+            camera_samples: config.pipe_camera_samples,
+            ..PipeSettings::default()
+        })
+    };
     let tracer = Renderer::new(gpu, &gpu_scene, Method::Path)?;
     let mut caster = Renderer::new(gpu, &gpu_scene, pipe_method(config.pipe_grid))?;
     let render = |r: &Renderer, spp: u32, seed: u32| -> Result<(Image, RenderStats)> {

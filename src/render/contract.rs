@@ -91,7 +91,14 @@ gpu_struct! {
         /// before it is quantised (jittered cells).
         pub jitter: u32,
         pub seed: u32,
-        pub pad: [u32; 2],
+        /// Camera samples per path (the resolve traces camera_samples - 1 more).
+        pub camera_samples: u32,
+        /// Samples per pixel of the render (the first extra camera sample's index).
+        pub spp: u32,
+        /// 1: the final gather (pixels read joints from their second diffuse vertex on).
+        pub gather: u32,
+        pub pad: u32,
+        pub pad2: [u32; 2],
     }
 }
 
@@ -118,16 +125,14 @@ gpu_struct! {
     /// Immediate block of pipe_sweep.wgsl.
     #[repr(C)]
     pub struct SweepParams {
-        /// Invocations: record chunks (terms), table slots (fold) or paths (resolve).
+        /// Invocations: record chunks (terms) or table slots (fold).
         pub count: u32,
         /// fold: this window covers blocks [window_start, window_start +
         /// window_len) of each joint's run.
         pub window_start: u32,
         pub window_len: u32,
-        /// The level being computed; resolve: levels computed (light depth - 1).
+        /// The level being computed.
         pub level: u32,
-        pub gather: u32,
-        pub vertex_slots: u32,
         /// 1: one joint per vertex (a joint whose records all lead to joints
         /// without an estimate still has one).
         pub per_vertex: u32,

@@ -21,6 +21,7 @@ const WALK: (&str, &str) = ("lib/walk.wgsl", include_str!("../../shaders/lib/wal
 const HASH: (&str, &str) = ("lib/hash.wgsl", include_str!("../../shaders/lib/hash.wgsl"));
 const FILM: (&str, &str) = ("lib/film.wgsl", include_str!("../../shaders/lib/film.wgsl"));
 const DISPATCH: (&str, &str) = ("lib/dispatch.wgsl", include_str!("../../shaders/lib/dispatch.wgsl"));
+const JOINTS: (&str, &str) = ("lib/joints.wgsl", include_str!("../../shaders/lib/joints.wgsl"));
 
 /// The structs that Rust and WGSL share, as Rust lays them out.
 pub fn shared_structs() -> Vec<StructLayout> {
@@ -56,16 +57,18 @@ pub enum KernelSource {
     PipeTrace,
     RadixSort,
     PipeSweep,
+    PipeResolve,
     PipeHash,
 }
 
 impl KernelSource {
-    pub const ALL: [KernelSource; 6] = [
+    pub const ALL: [KernelSource; 7] = [
         KernelSource::PathTrace,
         KernelSource::BvhProbe,
         KernelSource::PipeTrace,
         KernelSource::RadixSort,
         KernelSource::PipeSweep,
+        KernelSource::PipeResolve,
         KernelSource::PipeHash,
     ];
 
@@ -76,6 +79,7 @@ impl KernelSource {
             KernelSource::PipeTrace => "pipe_trace.wgsl",
             KernelSource::RadixSort => "radix_sort.wgsl",
             KernelSource::PipeSweep => "pipe_sweep.wgsl",
+            KernelSource::PipeResolve => "pipe_resolve.wgsl",
             KernelSource::PipeHash => "pipe_hash.wgsl",
         }
     }
@@ -87,6 +91,7 @@ impl KernelSource {
             KernelSource::PipeTrace => include_str!("../../shaders/pipe_trace.wgsl"),
             KernelSource::RadixSort => include_str!("../../shaders/radix_sort.wgsl"),
             KernelSource::PipeSweep => include_str!("../../shaders/pipe_sweep.wgsl"),
+            KernelSource::PipeResolve => include_str!("../../shaders/pipe_resolve.wgsl"),
             KernelSource::PipeHash => include_str!("../../shaders/pipe_hash.wgsl"),
         }
     }
@@ -94,18 +99,20 @@ impl KernelSource {
     /// The file's entry points.
     pub fn entries(self) -> &'static [&'static str] {
         match self {
-            KernelSource::PathTrace | KernelSource::BvhProbe | KernelSource::PipeTrace => &["main"],
+            KernelSource::PathTrace | KernelSource::BvhProbe | KernelSource::PipeTrace | KernelSource::PipeResolve => {
+                &["main"]
+            }
             KernelSource::RadixSort => {
                 &["count", "scan_reduce", "scan_top", "scan_apply", "scatter", "mark_runs", "longest_run"]
             }
-            KernelSource::PipeSweep => &["terms_first", "terms", "fold_first", "fold", "resolve"],
+            KernelSource::PipeSweep => &["terms_first", "terms", "fold_first", "fold"],
             KernelSource::PipeHash => &["insert", "move_vec4", "move_scalar"],
         }
     }
 
     /// True for kernels that read the scene and take `SceneFeatures` overrides.
     pub fn traces(self) -> bool {
-        matches!(self, KernelSource::PathTrace | KernelSource::PipeTrace)
+        matches!(self, KernelSource::PathTrace | KernelSource::PipeTrace | KernelSource::PipeResolve)
     }
 
     /// The library pieces the kernel uses, in dependency order.
@@ -113,7 +120,9 @@ impl KernelSource {
         match self {
             KernelSource::PathTrace => &[DISPATCH, SCENE, RNG, SAMPLING, BVH, FILM, SHADING, WALK],
             KernelSource::BvhProbe => &[DISPATCH, SCENE, SAMPLING, BVH],
-            KernelSource::PipeTrace => &[DISPATCH, SCENE, RNG, SAMPLING, BVH, FILM, SHADING, WALK, HASH],
+            KernelSource::PipeTrace | KernelSource::PipeResolve => {
+                &[DISPATCH, SCENE, RNG, SAMPLING, BVH, FILM, SHADING, WALK, HASH, JOINTS]
+            }
             KernelSource::RadixSort => &[DISPATCH],
             KernelSource::PipeSweep => &[DISPATCH, FILM],
             KernelSource::PipeHash => &[DISPATCH, RNG, HASH],

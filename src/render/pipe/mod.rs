@@ -64,6 +64,9 @@ pub fn auto_grid(records: u64, max: u32) -> u32 {
 
 /// The thesis's joint grid: 256 cells per axis.
 pub const DEFAULT_GRID: u32 = 256;
+/// Most camera samples per path (each invocation of the resolve traces
+/// them one after another, within llvmpipe's loop limit).
+pub const MAX_CAMERA_SAMPLES: u32 = 64;
 /// Default device-memory budget.
 pub const DEFAULT_MEMORY: u64 = 1 << 30;
 
@@ -76,6 +79,9 @@ pub struct PipeSettings {
     pub gather: bool,
     /// Offset each vertex by up to half a cell per axis before quantising it.
     pub jitter: bool,
+    /// Camera samples per traced path: the path's own and K - 1 more, each
+    /// read from the joint it reaches.
+    pub camera_samples: u32,
     /// Device memory the render may use, scene included.
     pub memory: u64,
     /// Table slots to start from (rounded up to a power of two); None sizes
@@ -90,6 +96,7 @@ impl Default for PipeSettings {
             joint_normals: true,
             gather: false,
             jitter: false,
+            camera_samples: 1,
             memory: DEFAULT_MEMORY,
             initial_slots: None,
         }
@@ -127,6 +134,12 @@ impl PipeSettings {
                     if self.joint_normals { " with --joint-normals on" } else { "" }
                 );
             }
+        }
+        if self.camera_samples == 0 || self.camera_samples > MAX_CAMERA_SAMPLES {
+            bail!("--camera-samples {} is out of range: 1 to {MAX_CAMERA_SAMPLES}", self.camera_samples);
+        }
+        if self.camera_samples > 1 && self.grid == Grid::PerVertex {
+            bail!("--camera-samples {} needs shared joints: with --grid vertex no other camera sample has a joint to read", self.camera_samples);
         }
         if self.memory < 16 << 20 {
             bail!("--memory {} is too small: pipe casting needs at least 16 MiB", self.memory);
@@ -186,6 +199,7 @@ impl PipeStats {
             ("joint_normals", on_off(p.joint_normals)),
             ("gather", on_off(p.gather)),
             ("jitter", on_off(p.jitter)),
+            ("camera_samples", p.camera_samples.to_string()),
             ("memory_budget_bytes", p.memory.to_string()),
             ("joints", self.joints.to_string()),
             ("records", self.records.to_string()),
@@ -271,6 +285,9 @@ impl PipeCaster {
             vertex_slots,
             jitter: pipe.jitter as u32,
             seed: settings.seed,
+            camera_samples: pipe.camera_samples,
+            spp: settings.spp,
+            gather: pipe.gather as u32,
             ..GraphParams::default()
         };
         let estimate = if per_vertex {
@@ -352,12 +369,11 @@ impl PipeCaster {
                     records: counter(STATUS_RECORDS),
                     longest_run: counter(STATUS_LONGEST_RUN),
                     levels,
-                    paths,
-                    vertex_slots,
                     gather: pipe.gather,
                     per_vertex,
                 };
-                stats.passes.merge(&gpu.record(|r| passes::record_sweeps(r, kernels, b, &joints, &job))?);
+                let recorded = gpu.record(|r| passes::record_sweeps_and_resolve(r, kernels, b, &joints, &job, &trace));
+                stats.passes.merge(&recorded?);
                 ps.nonfinite_joints += gpu.download_as::<u32>(&b.status)?[STATUS_NONFINITE_JOINTS as usize] as u64;
                 sum.add(&gpu.download_as(&b.film)?, pixel, n, count, &mut stats)?;
                 let represented: Vec<f32> = gpu.download_as(&b.represented)?;

@@ -43,7 +43,8 @@ impl Kernels {
         let trace = gpu.kernel(&KernelSource::PipeTrace.compile("main", &scene.features.overrides())?)?;
         let [count, scan_reduce, scan_top, scan_apply, scatter, mark_runs, longest_run] =
             take(KernelSource::RadixSort, gpu)?;
-        let [terms_first, terms, fold_first, fold, resolve] = take(KernelSource::PipeSweep, gpu)?;
+        let [terms_first, terms, fold_first, fold] = take(KernelSource::PipeSweep, gpu)?;
+        let resolve = gpu.kernel(&KernelSource::PipeResolve.compile("main", &scene.features.overrides())?)?;
         let [insert, move_vec4, move_scalar] = take(KernelSource::PipeHash, gpu)?;
         Ok(Kernels {
             trace,
@@ -152,27 +153,24 @@ pub(super) struct SweepJob {
     /// The most records of one joint.
     pub longest_run: u32,
     pub levels: u32,
-    pub paths: u32,
-    pub vertex_slots: u32,
     pub gather: bool,
     pub per_vertex: bool,
 }
 
 /// Records the sweeps that fold the batch into the joints level by level,
-/// then the resolve of its samples into the film.
-pub(super) fn record_sweeps(
+/// then the resolve of its samples (`trace`'s paths) into the film.
+pub(super) fn record_sweeps_and_resolve(
     r: &mut Recording,
     k: &Kernels,
     b: &BatchBuffers,
     joints: &Joints,
     job: &SweepJob,
+    trace: &TraceJob,
 ) -> Result<()> {
     let chunks = job.records.div_ceil(SWEEP_BLOCK);
     let windows = job.longest_run.div_ceil(SWEEP_BLOCK).div_ceil(FOLD_WINDOW).max(1);
     let mut p = SweepParams {
         window_len: FOLD_WINDOW,
-        gather: job.gather as u32,
-        vertex_slots: job.vertex_slots,
         per_vertex: job.per_vertex as u32,
         records: job.records,
         ..SweepParams::default()
@@ -221,15 +219,16 @@ pub(super) fn record_sweeps(
     // The pixel reads x_1's joint at the last level, or with a final gather
     // x_2's joint at the level before.
     r.pass("resolve");
-    p.level = job.levels;
-    p.count = job.paths;
     let read = if job.gather { levels } else { levels - 1 };
-    let bindings = [
+    let mut bindings = trace.scene.bindings(&k.resolve);
+    bindings.extend([
         ("pixel_records", &b.pixel_records),
         ("vertex_records", &b.vertex_records),
         ("values_prev", values(read)),
+        ("table", &joints.table),
+        ("graph", &b.graph),
         ("film", &b.film),
         ("represented", &b.represented),
-    ];
-    r.dispatch(&k.resolve, &bindings, &p, job.paths)
+    ]);
+    r.dispatch(&k.resolve, &bindings, trace.params, trace.paths)
 }

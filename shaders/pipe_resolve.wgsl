@@ -1,0 +1,150 @@
+// Pipe casting's resolve: each path's film sample from the joints' values
+// after the last sweep (docs/pipe-casting.md, "The pixel estimate"). One
+// invocation per path of the batch. With G = 1 (or 2 with the final
+// gather) the G-th diffuse vertex of a camera sample is the one whose
+// joint it reads, and a camera sample's estimate is
+//   E + T L(j(x_G))
+// where E is what the sample collects before x_G (the emission its
+// camera chain reaches; with the gather also x_1's next-event sample and
+// the emission x_1's BSDF ray reaches) and T its throughput to x_G, albedo
+// included. The path's own camera sample comes from its records. With
+// graph.camera_samples = K > 1 the invocation also traces K - 1 more
+// camera samples of the same pixel, through the same walk (lib/walk.wgsl)
+// up to x_G, and looks up, without inserting, the joint x_G falls in; a
+// sample whose joint is not in the table or has no estimate is left out
+// of the mean (as an unknown edge is left out of a joint's mean). The film
+// sample is the mean over the kept camera samples, the path's own always
+// kept.
+
+// Per path, two entries: (E_0 bits, j(x_1)) and (T_0 bits, rays | flags).
+@group(0) @binding(8) var<storage, read> pixel_records: array<vec4<u32>>;
+// Per vertex record, two entries: (D bits, destination joint) and (T bits, 0).
+@group(0) @binding(9) var<storage, read> vertex_records: array<vec4<u32>>;
+// The joint values the pixels read (w: paths represented, 0 = no estimate).
+@group(0) @binding(10) var<storage, read> values_prev: array<vec4<f32>>;
+@group(0) @binding(11) var<storage, read_write> table: array<atomic<u32>>;
+@group(0) @binding(12) var<storage, read_write> status: array<atomic<u32>>;
+@group(0) @binding(13) var<storage, read> graph: GraphParams;
+// Per path: the radiance (f32 bits) and, in w, the rays traced with the FLAG_* flags.
+@group(0) @binding(14) var<storage, read_write> film: array<vec4<u32>>;
+// Per path, how many light paths its estimate averages over (the thesis's
+// paths represented by the graph; w of the joint values counts them).
+@group(0) @binding(15) var<storage, read_write> represented: array<f32>;
+
+// The walk of one extra camera sample, kept by the walk's hooks: what it
+// has collected, its throughput, the diffuse vertices it has passed, and
+// x_G once reached.
+var<private> collected: vec3<f32>;
+var<private> chain: vec3<f32>;
+var<private> diffuse_vertices: u32;
+var<private> reached: bool;
+var<private> x_g: SurfacePoint;
+
+fn walk_escaped() {
+    collected += chain * params.background.xyz;
+}
+
+fn walk_emission(le: vec3<f32>) {
+    collected += chain * le;
+}
+
+fn walk_roulette(q: f32) {
+    chain /= q;
+}
+
+fn walk_specular(weight: vec3<f32>) {
+    chain *= weight;
+}
+
+fn walk_diffuse(sp: SurfacePoint, m: Material, last: bool, rng: ptr<function, Rng>) {
+    chain *= m.base_color.xyz;
+    diffuse_vertices += 1u;
+    if diffuse_vertices == 1u + graph.gather {
+        reached = true;
+        x_g = sp;
+    } else if !last && HAS_EMITTERS && params.emitter_count > 0u {
+        collected += chain * sample_direct(sp, rng);
+    }
+}
+
+fn walk_done() -> bool {
+    return reached;
+}
+
+// Whether pixels read a joint at all: x_G's joint has a value only when
+// the light depth allows a segment past it.
+fn reads_joints() -> bool {
+    return params.max_depth >= 2u + graph.gather;
+}
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let t = task(gid, groups);
+    if !t.valid {
+        return;
+    }
+    let i = t.index;
+    let a = pixel_records[2u * i];
+    let b = pixel_records[2u * i + 1u];
+    // The path's own camera sample.
+    var l = bitcast<vec3<f32>>(a.xyz);
+    let t0 = bitcast<vec3<f32>>(b.xyz);
+    var paths = 1.0;
+    if graph.gather != 0u {
+        // The first vertex's own record, then joints from x_2 on.
+        if (b.w & FLAG_FIRST_RECORD) != 0u {
+            let r = 2u * i * graph.vertex_slots;
+            let v = vertex_records[r];
+            var below = bitcast<vec3<f32>>(v.xyz);
+            if reads_joints() && v.w != NO_JOINT {
+                let next = values_prev[v.w];
+                below += bitcast<vec3<f32>>(vertex_records[r + 1u].xyz) * next.xyz;
+                paths += next.w;
+            }
+            l += t0 * below;
+        }
+    } else if reads_joints() && a.w != NO_JOINT {
+        let v = values_prev[a.w];
+        l += t0 * v.xyz;
+        paths = max(v.w, 1.0);
+    }
+    // The pixel's further camera samples, numbered after every path's
+    // (sample indices spp .. K spp - 1 of the pixel's camera sequence).
+    var kept = 1u;
+    let extra = graph.camera_samples - 1u;
+    for (var k = 0u; k < extra; k++) {
+        let sample = graph.spp + t.sample * extra + k;
+        var rng = rng_new(t.pixel, sample, params.seed);
+        collected = vec3<f32>(0.0);
+        chain = vec3<f32>(1.0);
+        diffuse_vertices = 0u;
+        reached = false;
+        random_walk(t.pixel, sample, &rng);
+        var s = collected;
+        if reached && reads_joints() {
+            let key = joint_key(x_g, sample * params.width * params.height + t.pixel, graph.gather);
+            let j = find_key(key, graph.table_mask, graph.max_probe);
+            if j == NO_SLOT {
+                continue;
+            }
+            let v = values_prev[j];
+            if v.w == 0.0 {
+                continue;
+            }
+            s += chain * v.xyz;
+        }
+        l += s;
+        kept += 1u;
+    }
+    l /= f32(kept);
+    represented[i] = paths;
+    var w = min((b.w & RAYS_MASK) + rays_traced, RAYS_MASK) | (b.w & FLAG_LOOP_LIMIT);
+    if loop_iterations > LOOP_GUARD {
+        w |= FLAG_LOOP_LIMIT;
+    }
+    if (b.w & FLAG_NONFINITE) != 0u || !finite(l) {
+        w |= FLAG_NONFINITE;
+        l = vec3<f32>(0.0);
+    }
+    film[i] = vec4<u32>(bitcast<vec3<u32>>(l), w);
+}

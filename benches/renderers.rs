@@ -34,9 +34,14 @@ fn main() -> anyhow::Result<()> {
             russian_roulette: None,
             batch: None,
         };
-        let pipe = |grid| Method::Pipe(PipeSettings { grid, ..PipeSettings::default() });
-        let methods =
-            [("path", Method::Path), ("pipe grid 256", pipe(Grid::Cells(256))), ("pipe grid auto", pipe(Grid::Auto))];
+        let pipe =
+            |grid, camera_samples| Method::Pipe(PipeSettings { grid, camera_samples, ..PipeSettings::default() });
+        let methods = [
+            ("path", Method::Path),
+            ("pipe grid 256", pipe(Grid::Cells(256), 1)),
+            ("pipe grid auto", pipe(Grid::Auto, 1)),
+            ("pipe default (grid auto, 16 camera samples)", Method::Pipe(PipeSettings::default())),
+        ];
         for (method, m) in methods {
             let renderer = Renderer::new(&gpu, &gs, m)?;
             let render = |spp: u32| -> anyhow::Result<pipecast::render::RenderStats> {

@@ -5,7 +5,7 @@ use clap::{Parser, Subcommand};
 use glam::Vec3;
 use pipecast::app::{self, RenderJob};
 use pipecast::bench::BenchConfig;
-use pipecast::render::pipe::{Grid, PipeSettings, DEFAULT_GRID, DEFAULT_MEMORY};
+use pipecast::render::pipe::{Grid, PipeSettings};
 use pipecast::render::Method;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -92,7 +92,7 @@ struct RenderArgs {
     /// Light transport algorithm: `path` (unbiased path tracing, the reference) or `pipe` (pipe casting).
     #[arg(long, value_enum, default_value_t = MethodArg::Path)]
     method: MethodArg,
-    /// Pipe casting: joint cells per axis of the scene's bounding cube, `auto` (from the image size, spp and depth), or `vertex` for one joint per path vertex [default: 256].
+    /// Pipe casting: joint cells per axis of the scene's bounding cube, `auto` (from the image size, spp and depth), or `vertex` for one joint per path vertex (256: the thesis's grid) [default: auto].
     #[arg(long, value_name = "N|auto|vertex", value_parser = parse_grid)]
     grid: Option<Grid>,
     /// Pipe casting: split joints by the normal's dominant axis and sign (`off`: the thesis's position-only cells) [default: on].
@@ -104,7 +104,7 @@ struct RenderArgs {
     /// Pipe casting: offset each vertex by up to half a cell per axis, from a hash of its path and the seed, before quantising it (jittered cells) [default: off].
     #[arg(long, value_name = "on|off", value_parser = parse_on_off)]
     jitter: Option<bool>,
-    /// Pipe casting: camera samples per traced path, each resolved from the joint its ray reaches (K - 1 extra primary rays per path; 1 to 64) [default: 1].
+    /// Pipe casting: camera samples per traced path, each resolved from the joint its ray reaches (K - 1 extra primary rays per path; 1 to 64) [default: 16].
     #[arg(long, value_name = "K")]
     camera_samples: Option<u32>,
     /// Pipe casting: device memory to stay within, in bytes (suffixes K, M, G) [default: 1G].
@@ -153,13 +153,13 @@ struct BenchArgs {
     /// Render this glTF instead of suite scene N (e.g. the real Stanford dragon for 9): N=FILE (repeatable).
     #[arg(long, value_parser = parse_numbered)]
     scene_file: Vec<(usize, PathBuf)>,
-    /// Pipe casting's grid on the ladder: cells per axis or `auto` [default: 256].
+    /// Pipe casting's grid on the ladder: cells per axis or `auto` [default: auto].
     #[arg(long, value_name = "N|auto", value_parser = parse_grid)]
     pipe_grid: Option<Grid>,
     /// Pipe casting's jittered cells (as `render --jitter`) [default: off].
     #[arg(long, value_name = "on|off", value_parser = parse_on_off)]
     pipe_jitter: Option<bool>,
-    /// Pipe casting's camera samples per path (as `render --camera-samples`) [default: 1].
+    /// Pipe casting's camera samples per path (as `render --camera-samples`) [default: 16].
     #[arg(long, value_name = "K")]
     pipe_camera_samples: Option<u32>,
     /// The whole pipeline on tiny images with a short ladder (seconds, not hours).
@@ -228,8 +228,8 @@ fn bench(a: BenchArgs) -> anyhow::Result<()> {
         }
         c.pipe_grid = g;
     }
-    c.pipe_jitter = a.pipe_jitter.unwrap_or(false);
-    c.pipe_camera_samples = a.pipe_camera_samples.unwrap_or(1);
+    c.pipe_jitter = a.pipe_jitter.unwrap_or(c.pipe_jitter);
+    c.pipe_camera_samples = a.pipe_camera_samples.unwrap_or(c.pipe_camera_samples);
     c.command = std::iter::once("pipecast".to_string()).chain(std::env::args().skip(1)).collect::<Vec<_>>().join(" ");
     let summary = pipecast::bench::run(&c)?;
     if !c.quiet {
@@ -321,15 +321,21 @@ impl RenderArgs {
 
 fn render(a: RenderArgs) -> anyhow::Result<()> {
     let method = match a.method {
-        MethodArg::Pipe => Method::Pipe(PipeSettings {
-            grid: a.grid.unwrap_or(Grid::Cells(DEFAULT_GRID)),
-            joint_normals: a.joint_normals.unwrap_or(true),
-            gather: a.gather,
-            jitter: a.jitter.unwrap_or(false),
-            camera_samples: a.camera_samples.unwrap_or(1),
-            memory: a.memory.unwrap_or(DEFAULT_MEMORY),
-            initial_slots: None,
-        }),
+        MethodArg::Pipe => {
+            let d = PipeSettings::default();
+            let grid = a.grid.unwrap_or(d.grid);
+            // One joint per vertex has no shared joint for another camera sample to read.
+            let camera_samples = if grid == Grid::PerVertex { 1 } else { d.camera_samples };
+            Method::Pipe(PipeSettings {
+                grid,
+                joint_normals: a.joint_normals.unwrap_or(d.joint_normals),
+                gather: a.gather,
+                jitter: a.jitter.unwrap_or(d.jitter),
+                camera_samples: a.camera_samples.unwrap_or(camera_samples),
+                memory: a.memory.unwrap_or(d.memory),
+                initial_slots: None,
+            })
+        }
         MethodArg::Path => {
             let pipe_only = [
                 ("--grid", a.grid.is_some()),

@@ -58,6 +58,12 @@ fn quick_bench_writes_every_output() {
             assert!(["Exact", "AtMost", "AtLeast"].contains(&kind.as_str()) && value.as_f64().unwrap() > 0.0);
             assert_eq!(kind == "Exact", !r.is_null());
         }
+        // The same for relative MSE.
+        let rel = a["rel_mse_bounded"].as_array().unwrap();
+        assert_eq!(rel.len(), 3);
+        assert!(rel
+            .iter()
+            .all(|b| ["Exact", "AtMost", "AtLeast"].contains(&b.as_object().unwrap().keys().next().unwrap().as_str())));
         assert_eq!(a["path"].as_array().unwrap().len(), 3);
         assert!(s["reference_command"].as_str().unwrap().starts_with("pipecast render "));
     }
@@ -73,12 +79,14 @@ fn quick_bench_writes_every_output() {
     let rows = csv.lines().count() - 1;
     assert_eq!(rows, scenes.iter().map(|s| s["points"].as_array().unwrap().len()).sum::<usize>());
     let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
-    assert!(summary.contains("| # | scene | depth | ratio |") && summary.contains("Suite: mean ratio"));
-    // Two tables of the 12 scenes: the summary, and the ratio at every
-    // ladder point (a percentage, or a bound where it is not bracketed).
+    assert!(summary.contains("| # | scene | depth | ratio (L2 RGB) |") && summary.contains("Suite: mean ratio"));
+    assert!(summary.contains("| ratio (rel MSE) |") && summary.contains("Relative MSE: suite mean ratio"));
+    // Three tables of the 12 scenes: the summary, and the ratio at every
+    // ladder point (a percentage, or a bound where it is not bracketed) for
+    // L2 RGB and for relative MSE.
     let rows: Vec<&str> =
         summary.lines().filter(|l| l.starts_with("| ") && !l.starts_with("| #") && !l.starts_with("| -")).collect();
-    assert_eq!(rows.len(), 24);
+    assert_eq!(rows.len(), 36);
     assert!(summary.contains("| # | scene | 1 | 2 | 4 |"));
     for row in &rows[12..] {
         for cell in row.trim_matches('|').split('|').skip(2) {

@@ -181,6 +181,10 @@ fn impossible_flags() {
         (&["--gather"], "--method pipe"),
         (&["--memory", "1G"], "--method pipe"),
         (&["--jitter", "on"], "--method pipe"),
+        (&["--camera-samples", "4"], "--method pipe"),
+        (&["--method", "pipe", "--camera-samples", "0"], "--camera-samples 0"),
+        (&["--method", "pipe", "--camera-samples", "65"], "1 to 64"),
+        (&["--method", "pipe", "--grid", "vertex", "--camera-samples", "2"], "--grid vertex"),
         (&["--method", "pipe", "--grid", "100000"], "--grid 100000"),
         (&["--method", "pipe", "--grid", "1000", "--joint-normals", "on"], "894"),
         (&["--method", "pipe", "--memory", "1M"], "--memory"),
@@ -220,6 +224,7 @@ fn impossible_flags() {
         &["--method", "pipe", "--grid", "fine"],
         &["--method", "pipe", "--joint-normals", "maybe"],
         &["--method", "pipe", "--jitter", "yes"],
+        &["--method", "pipe", "--camera-samples", "-1"],
         &["--method", "pipe", "--memory", "lots"],
     ] {
         let mut args = vec!["render", "-q"];

@@ -34,7 +34,7 @@ fn one_joint_per_vertex_reproduces_the_path_tracer() {
         s.russian_roulette = rr;
         s.background = glam::Vec3::new(0.2, 0.3, 0.4);
         let (pt, pt_stats) = render(&scene, &s);
-        let p = PipeSettings { grid: Grid::PerVertex, ..PipeSettings::default() };
+        let p = PipeSettings { grid: Grid::PerVertex, camera_samples: 1, ..PipeSettings::default() };
         let (pc, pc_stats) = render_pipe(&scene, &s, &p);
         let diff = max_rel_diff(&pt, &pc);
         eprintln!("depth {depth}: max rel diff {diff:e}, rays {} vs {}", pt_stats.rays, pc_stats.rays);
@@ -93,8 +93,97 @@ fn jittered_cells_keep_the_furnace_exact_and_the_bits() {
     let differing = a.pixels.iter().zip(&plain.pixels).filter(|(x, y)| x != y).count();
     assert!(differing > a.pixels.len() / 2, "jitter changed only {differing} pixels");
     // One joint per vertex ignores it: still the path tracer's image.
-    let vertex = PipeSettings { grid: Grid::PerVertex, jitter: true, ..PipeSettings::default() };
+    let vertex = PipeSettings { grid: Grid::PerVertex, jitter: true, camera_samples: 1, ..PipeSettings::default() };
     assert!(max_rel_diff(&render(&cornell(), &s).0, &render_pipe(&cornell(), &s, &vertex).0) < 1e-6);
+}
+
+#[test]
+fn more_camera_samples_keep_the_furnace_exact_and_the_bits() {
+    // Every camera sample of uniform radiance reads the same value, whether
+    // it reads x_1's joint or, with the final gather, x_2's.
+    let scene = furnace(1.0, 0.6);
+    for (grid, gather, jitter, depth) in [
+        (1, false, false, 1),
+        (4, false, false, 2),
+        (16, false, true, 8),
+        (64, false, false, 3),
+        (16, true, false, 2),
+        (4, true, true, 6),
+    ] {
+        let p = PipeSettings { grid: Grid::Cells(grid), gather, jitter, camera_samples: 4, ..PipeSettings::default() };
+        let (img, stats) = render_pipe(&scene, &settings(16, 32, depth), &p);
+        let what = format!("grid {grid}, gather {gather}, jitter {jitter}, depth {depth}, 4 camera samples");
+        check_uniform(&img, furnace_value(1.0, 0.6, depth), 0.005, 0.06, &what);
+        assert_eq!(stats.nonfinite, 0, "{what}");
+    }
+    // On the Cornell box: the same bits for a seed, a different image from
+    // one camera sample, and at least one more ray per extra camera sample.
+    let s = settings(32, 4, 6);
+    let one = PipeSettings { grid: Grid::Cells(16), camera_samples: 1, ..PipeSettings::default() };
+    let four = PipeSettings { camera_samples: 4, ..one.clone() };
+    let (a, a_stats) = render_pipe(&cornell(), &s, &four);
+    assert!(render_pipe(&cornell(), &s, &four).0.pixels == a.pixels);
+    let (b, b_stats) = render_pipe(&cornell(), &s, &one);
+    assert!(a.pixels != b.pixels);
+    let extra = 3 * 32 * 32 * 4;
+    assert!(
+        a_stats.rays >= b_stats.rays + extra,
+        "{} rays with 4 camera samples, {} with 1",
+        a_stats.rays,
+        b_stats.rays
+    );
+}
+
+#[test]
+fn at_depth_2_the_gather_with_k_camera_samples_is_the_path_tracer_at_k_times_the_samples() {
+    // At depth 2 the gather reads no joint: each camera sample is the path
+    // tracer's sample (emission, next-event sample and the emission its
+    // bounce reaches), and the K - 1 extra samples of path sample s are
+    // numbers spp + s (K - 1) .. of the pixel's sequence and streams, so
+    // spp x K camera samples are the path tracer's first spp x K samples.
+    for scene in [
+        cornell(),
+        pipecast::app::load_scene(
+            Some(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/mirror-glass.gltf")),
+            None,
+        )
+        .unwrap(),
+    ] {
+        let p = PipeSettings { grid: Grid::Cells(16), gather: true, camera_samples: 4, ..PipeSettings::default() };
+        let (pipe, stats) = render_pipe(&scene, &settings(32, 2, 2), &p);
+        let (path, path_stats) = render(&scene, &settings(32, 8, 2));
+        let diff = max_rel_diff(&pipe, &path);
+        eprintln!("max relative difference {diff:e}; rays {} and {}", stats.rays, path_stats.rays);
+        assert!(diff < 1e-6, "{diff}");
+        assert_eq!(stats.rays, path_stats.rays, "ray for ray");
+    }
+}
+
+#[test]
+fn more_camera_samples_take_the_outline_noise_out_of_l2_rgb() {
+    // Against Mitsuba 3's converged Cornell box (tests/data, 64x64) at 16
+    // spp and --grid auto: L2 RGB, which the antialiasing noise of the
+    // light's outline dominates, falls more than tenfold with 16 camera
+    // samples a path (measured: 29 with one, 0.79 with 16), and relative
+    // MSE, which the cells' bias dominates, does not rise (measured 1.6e-3
+    // and 1.35e-3).
+    let scene = cornell();
+    let reference = pipecast::image::read_exr(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/cornell-box-mitsuba-64.exr"),
+    )
+    .unwrap();
+    let s = settings(64, 16, 8);
+    let errors = |k: u32| {
+        let p = PipeSettings { grid: Grid::Auto, camera_samples: k, ..PipeSettings::default() };
+        pipecast::image::Errors::between(&render_pipe(&scene, &s, &p).0, &reference).unwrap()
+    };
+    let (one, many) = (errors(1), errors(16));
+    eprintln!(
+        "L2 RGB {:.3} -> {:.3}, relative MSE {:.3e} -> {:.3e}",
+        one.l2_rgb, many.l2_rgb, one.rel_mse, many.rel_mse
+    );
+    assert!(many.l2_rgb < 0.1 * one.l2_rgb);
+    assert!(many.rel_mse < one.rel_mse);
 }
 
 #[test]

@@ -9,7 +9,7 @@ pub mod report;
 use crate::gpu::{Gpu, GpuOptions};
 use crate::image::{flip, read_exr, write_exr, Errors, Image};
 use crate::render::gpu_scene::GpuScene;
-use crate::render::pipe::{Grid, PipeSettings, DEFAULT_GRID};
+use crate::render::pipe::{Grid, PipeSettings};
 use crate::render::{Method, RenderSettings, RenderStats, Renderer};
 use crate::scene::{load, Scene};
 use anyhow::{anyhow, bail, Context as _, Result};
@@ -69,9 +69,9 @@ impl BenchConfig {
             scene_files: Vec::new(),
             device: None,
             quiet: false,
-            pipe_grid: Grid::Cells(DEFAULT_GRID),
-            pipe_jitter: false,
-            pipe_camera_samples: 1,
+            pipe_grid: PipeSettings::default().grid,
+            pipe_jitter: PipeSettings::default().jitter,
+            pipe_camera_samples: PipeSettings::default().camera_samples,
             command: String::new(),
         }
     }

@@ -51,6 +51,7 @@ fn curve_stats(points: &[&Point]) -> Vec<CurveStat> {
 }
 
 const L2_RGB: usize = 3;
+const REL_MSE: usize = 5;
 
 fn curve(stats: &[CurveStat], metric: usize) -> Vec<CurvePoint> {
     stats.iter().map(|c| CurvePoint { seconds: c.seconds, error: c.mean[metric] }).collect()
@@ -66,6 +67,10 @@ pub struct SceneAnalysis {
     pub ratios: Vec<Option<f64>>,
     /// The same with the points pipe casting does not bracket as bounds.
     pub bounded: Vec<Option<Ratio>>,
+    /// The same ratios for relative MSE, with bounds, and their mean over
+    /// the bracketed points.
+    pub rel_mse_bounded: Vec<Option<Ratio>>,
+    pub rel_mse_ratio: Option<f64>,
     /// The per-scene mean of the defined ratios, and its spread: the
     /// standard deviation of the same mean computed repeat by repeat.
     pub ratio: Option<f64>,
@@ -87,6 +92,8 @@ pub fn analyse(run: &SceneRun) -> SceneAnalysis {
     let bounded = bounded_ratios(&curve(&path, L2_RGB), &curve(&pipe, L2_RGB));
     let ratios: Vec<Option<f64>> = bounded.iter().map(|r| r.and_then(Ratio::exact)).collect();
     let ratio = mean(ratios.iter().flatten().copied());
+    let rel_mse_bounded = bounded_ratios(&curve(&path, REL_MSE), &curve(&pipe, REL_MSE));
+    let rel_mse_ratio = mean(rel_mse_bounded.iter().filter_map(|r| r.and_then(Ratio::exact)));
     let repeats: Vec<u32> = {
         let mut r: Vec<u32> = path_points.iter().map(|p| p.repeat).collect();
         r.sort_unstable();
@@ -127,6 +134,8 @@ pub fn analyse(run: &SceneRun) -> SceneAnalysis {
     SceneAnalysis {
         ratios,
         bounded,
+        rel_mse_bounded,
+        rel_mse_ratio,
         ratio,
         ratio_spread: std_dev(&per_repeat),
         floor,
@@ -153,6 +162,8 @@ struct Results<'a> {
     sweep_spp: u32,
     suite_mean_ratio: Option<f64>,
     suite_median_ratio: Option<f64>,
+    suite_mean_rel_mse_ratio: Option<f64>,
+    suite_median_rel_mse_ratio: Option<f64>,
     scenes: Vec<SceneResult<'a>>,
 }
 
@@ -167,6 +178,7 @@ struct SceneResult<'a> {
 pub fn write(config: &BenchConfig, device: &str, runs: &[SceneRun]) -> Result<()> {
     let analyses: Vec<SceneAnalysis> = runs.iter().map(analyse).collect();
     let ratios: Vec<f64> = analyses.iter().filter_map(|a| a.ratio).collect();
+    let rel_mse_ratios: Vec<f64> = analyses.iter().filter_map(|a| a.rel_mse_ratio).collect();
     let results = Results {
         command: &config.command,
         device,
@@ -179,6 +191,8 @@ pub fn write(config: &BenchConfig, device: &str, runs: &[SceneRun]) -> Result<()
         sweep_spp: config.sweep_spp,
         suite_mean_ratio: mean(ratios.iter().copied()),
         suite_median_ratio: median(ratios.iter().copied()),
+        suite_mean_rel_mse_ratio: mean(rel_mse_ratios.iter().copied()),
+        suite_median_rel_mse_ratio: median(rel_mse_ratios.iter().copied()),
         scenes: runs.iter().zip(&analyses).map(|(run, a)| SceneResult { run, analysis: a.clone() }).collect(),
     };
     let out = &config.out;
@@ -247,8 +261,15 @@ fn csv(runs: &[SceneRun]) -> String {
 /// cheapest point already had less error (its time there bounds the
 /// equal-error time from above), ">= x%" where its most expensive point
 /// still had more (a bound from below).
-fn ladder_table(config: &BenchConfig, runs: &[SceneRun], analyses: &[SceneAnalysis]) -> String {
-    let mut s = String::from("Ratio at each path-tracing point of the ladder (spp), the points pipe casting's curve does not bracket as bounds:\n\n| # | scene |");
+/// Each scene's ratios at every path-tracing point (`ratios` picks a metric's).
+fn ladder_table(
+    config: &BenchConfig,
+    runs: &[SceneRun],
+    analyses: &[SceneAnalysis],
+    metric: &str,
+    ratios: impl Fn(&SceneAnalysis) -> &[Option<Ratio>],
+) -> String {
+    let mut s = format!("{metric} ratio at each path-tracing point of the ladder (spp), the points pipe casting's curve does not bracket as bounds:\n\n| # | scene |");
     for spp in &config.ladder {
         let _ = write!(s, " {spp} |");
     }
@@ -258,7 +279,7 @@ fn ladder_table(config: &BenchConfig, runs: &[SceneRun], analyses: &[SceneAnalys
     for (run, a) in runs.iter().zip(analyses) {
         let _ = write!(s, "| {} | {} |", run.number, run.name);
         for spp in &config.ladder {
-            let cell = a.path.iter().position(|c| c.spp == *spp).and_then(|i| a.bounded[i]);
+            let cell = a.path.iter().position(|c| c.spp == *spp).and_then(|i| ratios(a)[i]);
             let text = match cell {
                 Some(Ratio::Exact(r)) => format!("{:.0}%", 100.0 * r),
                 Some(Ratio::AtMost(r)) => format!("<= {:.0}%", 100.0 * r),
@@ -305,14 +326,16 @@ fn summary(
         config.sweep_spp
     );
     s += "The ratio is the thesis's (section 6.1): for each path-tracing point of the ladder (the mean over repeats), the time pipe casting needs for the same L2 RGB error, by linear interpolation between its two bracketing points, over path tracing's time; then the mean over the points pipe casting brackets. Below 100% pipe casting is faster. The spread is the standard deviation of the same mean taken repeat by repeat. \"Wins down to\" is the lowest path-tracing L2 RGB at which pipe casting is still faster; \"loses from\" the highest at which it is not (its bias floor shows as path-tracing points it cannot bracket).\n\n";
-    s += "| # | scene | depth | ratio | spread | points | wins down to | loses from | best grid | pipe peak MiB | path s/spp | pipe s/spp |\n";
-    s += "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n";
+    s += "The relative-MSE ratio is the same construction on relative MSE (each pixel's squared error over its reference value squared, which weighs dark regions as much as bright ones, where L2 RGB is dominated by the brightest pixels and edges).\n\n";
+    s += "| # | scene | depth | ratio (L2 RGB) | spread | points | ratio (rel MSE) | points (rel MSE) | wins down to | loses from | best grid | pipe peak MiB | path s/spp | pipe s/spp |\n";
+    s += "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n";
     for (run, a) in runs.iter().zip(analyses) {
         let defined = a.ratios.iter().flatten().count();
+        let rel_defined = a.rel_mse_bounded.iter().filter(|r| matches!(r, Some(Ratio::Exact(_)))).count();
         let e = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.3e}"));
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {:.0}% | {}/{} | {} | {} | {} | {:.0} | {:.4} | {:.4} |",
+            "| {} | {} | {} | {} | {:.0}% | {}/{} | {} | {}/{} | {} | {} | {} | {:.0} | {:.4} | {:.4} |",
             run.number,
             run.name,
             run.depth,
@@ -320,6 +343,9 @@ fn summary(
             100.0 * a.ratio_spread,
             defined,
             a.ratios.len(),
+            percent(a.rel_mse_ratio),
+            rel_defined,
+            a.rel_mse_bounded.len(),
             e(a.floor.wins_down_to),
             e(a.floor.loses_from),
             a.best_grid.map_or("-".into(), |g| g.to_string()),
@@ -328,7 +354,11 @@ fn summary(
             a.pipe_seconds_per_spp
         );
     }
-    let dropped = analyses.iter().flat_map(|a| &a.bounded).filter(|r| !matches!(r, Some(Ratio::Exact(_)))).count();
+    let unbracketed = |of: &dyn Fn(&SceneAnalysis) -> &[Option<Ratio>]| {
+        analyses.iter().flat_map(of).filter(|r| !matches!(r, Some(Ratio::Exact(_)))).count()
+    };
+    let dropped = unbracketed(&|a| &a.bounded);
+    let rel_dropped = unbracketed(&|a| &a.rel_mse_bounded);
     let total: usize = analyses.iter().map(|a| a.bounded.len()).sum();
     let _ = writeln!(
         s,
@@ -336,7 +366,14 @@ fn summary(
         percent(results.suite_mean_ratio),
         percent(results.suite_median_ratio)
     );
-    s += &ladder_table(config, runs, analyses);
+    let _ = writeln!(
+        s,
+        "Relative MSE: suite mean ratio {}, median {} over the bracketed points; {rel_dropped} of {total} points are not bracketed and appear below as bounds.\n",
+        percent(results.suite_mean_rel_mse_ratio),
+        percent(results.suite_median_rel_mse_ratio)
+    );
+    s += &ladder_table(config, runs, analyses, "L2 RGB", |a| &a.bounded);
+    s += &ladder_table(config, runs, analyses, "Relative-MSE", |a| &a.rel_mse_bounded);
     s += "Files: `results.json` (every point and this analysis), `points.csv`, `plots/NN-*.svg` (each metric against time and against spp; pipe casting green, path tracing red; bars span the repeats), `plots/grid-sweep.svg`.\n";
     s
 }

@@ -45,7 +45,9 @@ pub enum Grid {
     Cells(u32),
     /// Every vertex a joint of its own: no sharing, the path tracer's image.
     PerVertex,
-    /// Cells per axis chosen from the render's size (`auto_grid`).
+    /// Cells per axis chosen from the render's size (`auto_grid`): the
+    /// default, which the benchmark suite measured faster than the thesis's
+    /// 256 (bench/results/lavapipe-llvmpipe-grid-auto*).
     Auto,
 }
 
@@ -62,8 +64,10 @@ pub fn auto_grid(records: u64, max: u32) -> u32 {
     (g.round() as u32).clamp(4, max.min(512))
 }
 
-/// The thesis's joint grid: 256 cells per axis.
-pub const DEFAULT_GRID: u32 = 256;
+/// Default camera samples per path: of 1, 4 and 16 on the benchmark suite
+/// at `--grid auto`, 16 reached path tracing's L2 RGB fastest on 11 of 12
+/// scenes (bench/results/lavapipe-llvmpipe-grid-auto-camera-*).
+pub const DEFAULT_CAMERA_SAMPLES: u32 = 16;
 /// Most camera samples per path (each invocation of the resolve traces
 /// them one after another, within llvmpipe's loop limit).
 pub const MAX_CAMERA_SAMPLES: u32 = 64;
@@ -92,11 +96,11 @@ pub struct PipeSettings {
 impl Default for PipeSettings {
     fn default() -> PipeSettings {
         PipeSettings {
-            grid: Grid::Cells(DEFAULT_GRID),
+            grid: Grid::Auto,
             joint_normals: true,
             gather: false,
             jitter: false,
-            camera_samples: 1,
+            camera_samples: DEFAULT_CAMERA_SAMPLES,
             memory: DEFAULT_MEMORY,
             initial_slots: None,
         }

@@ -65,8 +65,9 @@ pub fn auto_grid(records: u64, max: u32) -> u32 {
 }
 
 /// Default camera samples per path: of 1, 4 and 16 on the benchmark suite
-/// at `--grid auto`, 16 reached path tracing's L2 RGB fastest on 11 of 12
-/// scenes (bench/results/lavapipe-llvmpipe-grid-auto-camera-*).
+/// at `--grid auto`, 16 reached path tracing's L2 RGB fastest on 10 of 12
+/// scenes and in the suite's mean and median
+/// (bench/results/lavapipe-llvmpipe-grid-auto-camera-*).
 pub const DEFAULT_CAMERA_SAMPLES: u32 = 16;
 /// Most camera samples per path (each invocation of the resolve traces
 /// them one after another, within llvmpipe's loop limit).

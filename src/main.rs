@@ -159,6 +159,9 @@ struct BenchArgs {
     /// Pipe casting's jittered cells (as `render --jitter`) [default: off].
     #[arg(long, value_name = "on|off", value_parser = parse_on_off)]
     pipe_jitter: Option<bool>,
+    /// Pipe casting's final gather (as `render --gather`) [default: off].
+    #[arg(long, value_name = "on|off", value_parser = parse_on_off)]
+    pipe_gather: Option<bool>,
     /// Pipe casting's camera samples per path (as `render --camera-samples`) [default: 16].
     #[arg(long, value_name = "K")]
     pipe_camera_samples: Option<u32>,
@@ -230,6 +233,7 @@ fn bench(a: BenchArgs) -> anyhow::Result<()> {
     }
     c.pipe_jitter = a.pipe_jitter.unwrap_or(c.pipe_jitter);
     c.pipe_camera_samples = a.pipe_camera_samples.unwrap_or(c.pipe_camera_samples);
+    c.pipe_gather = a.pipe_gather.unwrap_or(c.pipe_gather);
     c.command = std::iter::once("pipecast".to_string()).chain(std::env::args().skip(1)).collect::<Vec<_>>().join(" ");
     let summary = pipecast::bench::run(&c)?;
     if !c.quiet {

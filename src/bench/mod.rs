@@ -42,10 +42,13 @@ pub struct BenchConfig {
     pub device: Option<String>,
     pub quiet: bool,
     /// Pipe casting's grid on the ladder and in the sweep, whether its
-    /// cells are jittered, and its camera samples per path.
+    /// cells are jittered, its camera samples per path and whether it
+    /// gathers.
     pub pipe_grid: Grid,
     pub pipe_jitter: bool,
     pub pipe_camera_samples: u32,
+    /// Pipe casting's final gather.
+    pub pipe_gather: bool,
     /// The command line, recorded in the outputs.
     pub command: String,
 }
@@ -72,6 +75,7 @@ impl BenchConfig {
             pipe_grid: PipeSettings::default().grid,
             pipe_jitter: PipeSettings::default().jitter,
             pipe_camera_samples: PipeSettings::default().camera_samples,
+            pipe_gather: PipeSettings::default().gather,
             command: String::new(),
         }
     }
@@ -287,6 +291,7 @@ fn run_scene(
             grid,
             jitter: config.pipe_jitter,
             camera_samples: config.pipe_camera_samples,
+            gather: config.pipe_gather,
             ..PipeSettings::default()
         })
     };

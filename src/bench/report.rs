@@ -315,13 +315,14 @@ fn summary(
     );
     let _ = writeln!(
         s,
-        "- pipe casting on the ladder at grid {}, joint normals on, jittered cells {}, {} camera sample(s) per path; grid sweep {:?} at the time path tracing takes for {} spp\n",
+        "- pipe casting on the ladder at grid {}, joint normals on, jittered cells {}, {} camera sample(s) per path, final gather {}; grid sweep {:?} at the time path tracing takes for {} spp\n",
         match config.pipe_grid {
             crate::render::pipe::Grid::Cells(g) => g.to_string(),
             _ => "auto (from the image size, spp and depth)".into(),
         },
         if config.pipe_jitter { "on" } else { "off" },
         config.pipe_camera_samples,
+        if config.pipe_gather { "on" } else { "off" },
         config.grid_sweep,
         config.sweep_spp
     );

@@ -116,6 +116,9 @@ fn bench_flags_are_checked() {
         (&["--repeats", "0"], "--repeats"),
         (&["--grid-sweep", "4096"], "--grid-sweep 4096"),
         (&["--suite", "no-such-suite.json"], "no-such-suite.json"),
+        (&["--pipe-camera-samples", "0"], "--pipe-camera-samples 0"),
+        (&["--pipe-camera-samples", "65"], "1 to 64"),
+        (&["--pipe-gather", "maybe"], "--pipe-gather"),
     ] {
         let out = Command::new(env!("CARGO_BIN_EXE_pipecast"))
             .current_dir(env!("CARGO_MANIFEST_DIR"))

@@ -9,7 +9,7 @@ pub mod report;
 use crate::gpu::{Gpu, GpuOptions};
 use crate::image::{flip, read_exr, write_exr, Errors, Image};
 use crate::render::gpu_scene::GpuScene;
-use crate::render::pipe::{Grid, PipeSettings};
+use crate::render::pipe::{Grid, PipeSettings, MAX_CAMERA_SAMPLES};
 use crate::render::{Method, RenderSettings, RenderStats, Renderer};
 use crate::scene::{load, Scene};
 use anyhow::{anyhow, bail, Context as _, Result};
@@ -106,6 +106,10 @@ impl BenchConfig {
         }
         if self.reference_spp == 0 || self.sweep_spp == 0 {
             bail!("--reference-spp and --sweep-spp must be at least 1");
+        }
+        let k = self.pipe_camera_samples;
+        if k == 0 || k > MAX_CAMERA_SAMPLES {
+            bail!("--pipe-camera-samples {k} is out of range: 1 to {MAX_CAMERA_SAMPLES}");
         }
         let max = PipeSettings::default().max_grid();
         if let Some(g) = self.grid_sweep.iter().find(|&&g| g == 0 || g > max) {

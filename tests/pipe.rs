@@ -134,6 +134,12 @@ fn more_camera_samples_keep_the_furnace_exact_and_the_bits() {
     );
 }
 
+/// Mitsuba 3's converged 64x64 Cornell box (tests/data).
+fn mitsuba_cornell_box() -> pipecast::image::Image {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/cornell-box-mitsuba-64.exr");
+    pipecast::image::read_exr(&path).unwrap()
+}
+
 #[test]
 fn at_depth_2_the_gather_with_k_camera_samples_is_the_path_tracer_at_k_times_the_samples() {
     // At depth 2 the gather reads no joint: each camera sample is the path
@@ -164,14 +170,11 @@ fn more_camera_samples_take_the_outline_noise_out_of_l2_rgb() {
     // Against Mitsuba 3's converged Cornell box (tests/data, 64x64) at 16
     // spp and --grid auto: L2 RGB, which the antialiasing noise of the
     // light's outline dominates, falls more than tenfold with 16 camera
-    // samples a path (measured: 29 with one, 0.79 with 16), and relative
-    // MSE, which the cells' bias dominates, does not rise (measured 1.6e-3
-    // and 1.35e-3).
+    // samples a path (measured: 47 with one, 0.92 with 16), and relative
+    // MSE, which the cells' bias dominates, does not rise (measured 1.67e-3
+    // and 1.41e-3).
     let scene = cornell();
-    let reference = pipecast::image::read_exr(
-        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/cornell-box-mitsuba-64.exr"),
-    )
-    .unwrap();
+    let reference = mitsuba_cornell_box();
     let s = settings(64, 16, 8);
     let errors = |k: u32| {
         let p = PipeSettings { grid: Grid::Auto, camera_samples: k, ..PipeSettings::default() };
@@ -276,10 +279,7 @@ fn error_shrinks_as_the_grid_refines_and_beats_path_tracing_at_equal_spp() {
     // falls as they refine; at the default grid, sharing joints leaves less
     // error than path tracing the same samples.
     let scene = cornell();
-    let reference = pipecast::image::read_exr(
-        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/cornell-box-mitsuba-64.exr"),
-    )
-    .unwrap();
+    let reference = mitsuba_cornell_box();
     let mut s = settings(64, 64, 8);
     s.seed = 3;
     let error = |img: &pipecast::image::Image| pipecast::image::Errors::between(img, &reference).unwrap().rel_mse;

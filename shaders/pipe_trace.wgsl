@@ -26,6 +26,7 @@
 @group(0) @binding(9) var<storage, read_write> vertex_records: array<vec4<u32>>;
 // Per vertex record: its joint (the sort key); graph.invalid_key when unused.
 @group(0) @binding(10) var<storage, read_write> record_joints: array<u32>;
+// Two words per slot (lib/hash.wgsl).
 @group(0) @binding(11) var<storage, read_write> table: array<atomic<u32>>;
 @group(0) @binding(12) var<storage, read_write> status: array<atomic<u32>>;
 @group(0) @binding(13) var<storage, read> graph: GraphParams;

@@ -92,9 +92,15 @@ struct RenderArgs {
     /// Light transport algorithm: `path` (unbiased path tracing, the reference) or `pipe` (pipe casting).
     #[arg(long, value_enum, default_value_t = MethodArg::Path)]
     method: MethodArg,
-    /// Pipe casting: joint cells per axis of the scene's bounding cube, `auto` (from the image size, spp and depth), or `vertex` for one joint per path vertex (256: the thesis's grid) [default: auto].
-    #[arg(long, value_name = "N|auto|vertex", value_parser = parse_grid)]
+    /// Pipe casting: joint cells per axis of the scene's bounding cube (1 to 4096; 256: the thesis's grid), `auto` (from the image size, spp and depth), `adaptive` (cells sized by each vertex's footprint) or `vertex` for one joint per path vertex [default: auto].
+    #[arg(long, value_name = "N|auto|adaptive|vertex", value_parser = parse_grid)]
     grid: Option<Grid>,
+    /// Pipe casting with --grid adaptive: the pixels a cell at a camera ray's first vertex spans, or `auto` (from the image size and spp) [default: auto].
+    #[arg(long, value_name = "P|auto", value_parser = parse_cell_pixels)]
+    cell_pixels: Option<CellPixels>,
+    /// Pipe casting with --grid adaptive: the factor cells grow by at each diffuse vertex after the first (1 to 16) [default: 1].
+    #[arg(long, value_name = "F")]
+    cell_growth: Option<f32>,
     /// Pipe casting: split joints by the normal's dominant axis and sign (`off`: the thesis's position-only cells) [default: on].
     #[arg(long, value_name = "on|off", value_parser = parse_on_off)]
     joint_normals: Option<bool>,
@@ -153,9 +159,15 @@ struct BenchArgs {
     /// Render this glTF instead of suite scene N (e.g. the real Stanford dragon for 9): N=FILE (repeatable).
     #[arg(long, value_parser = parse_numbered)]
     scene_file: Vec<(usize, PathBuf)>,
-    /// Pipe casting's grid on the ladder: cells per axis or `auto` [default: auto].
-    #[arg(long, value_name = "N|auto", value_parser = parse_grid)]
+    /// Pipe casting's grid on the ladder: cells per axis, `auto` or `adaptive` [default: auto].
+    #[arg(long, value_name = "N|auto|adaptive", value_parser = parse_grid)]
     pipe_grid: Option<Grid>,
+    /// Pipe casting's first-vertex cell size with `--pipe-grid adaptive` (as `render --cell-pixels`) [default: auto].
+    #[arg(long, value_name = "P|auto", value_parser = parse_cell_pixels)]
+    pipe_cell_pixels: Option<CellPixels>,
+    /// Pipe casting's cell growth per diffuse vertex with `--pipe-grid adaptive` (as `render --cell-growth`) [default: 1].
+    #[arg(long, value_name = "F")]
+    pipe_cell_growth: Option<f32>,
     /// Pipe casting's jittered cells (as `render --jitter`) [default: off].
     #[arg(long, value_name = "on|off", value_parser = parse_on_off)]
     pipe_jitter: Option<bool>,
@@ -232,6 +244,8 @@ fn bench(a: BenchArgs) -> anyhow::Result<()> {
         c.pipe_grid = g;
     }
     c.pipe_jitter = a.pipe_jitter.unwrap_or(c.pipe_jitter);
+    c.pipe_cell_pixels = a.pipe_cell_pixels.map_or(c.pipe_cell_pixels, |p| p.0);
+    c.pipe_cell_growth = a.pipe_cell_growth.unwrap_or(c.pipe_cell_growth);
     c.pipe_camera_samples = a.pipe_camera_samples.unwrap_or(c.pipe_camera_samples);
     c.pipe_gather = a.pipe_gather.unwrap_or(c.pipe_gather);
     c.command = std::iter::once("pipecast".to_string()).chain(std::env::args().skip(1)).collect::<Vec<_>>().join(" ");
@@ -255,9 +269,26 @@ fn parse_grid(s: &str) -> Result<Grid, String> {
     if s == "auto" {
         return Ok(Grid::Auto);
     }
+    if s == "adaptive" {
+        return Ok(Grid::Adaptive);
+    }
     match s.parse::<u32>() {
         Ok(n) if n > 0 => Ok(Grid::Cells(n)),
-        _ => Err(format!("'{s}': expected a number of cells per axis (at least 1), `auto` or `vertex`")),
+        _ => Err(format!("'{s}': expected a number of cells per axis (at least 1), `auto`, `adaptive` or `vertex`")),
+    }
+}
+
+/// `--cell-pixels`: a number of pixels, or None for `auto`.
+#[derive(Clone, Copy)]
+struct CellPixels(Option<f32>);
+
+fn parse_cell_pixels(s: &str) -> Result<CellPixels, String> {
+    if s == "auto" {
+        return Ok(CellPixels(None));
+    }
+    match s.parse::<f32>() {
+        Ok(p) if p.is_finite() && p > 0.0 => Ok(CellPixels(Some(p))),
+        _ => Err(format!("'{s}': expected a positive number of pixels or `auto`")),
     }
 }
 
@@ -335,6 +366,8 @@ fn render(a: RenderArgs) -> anyhow::Result<()> {
                 joint_normals: a.joint_normals.unwrap_or(d.joint_normals),
                 gather: a.gather,
                 jitter: a.jitter.unwrap_or(d.jitter),
+                cell_pixels: a.cell_pixels.map_or(d.cell_pixels, |p| p.0),
+                cell_growth: a.cell_growth.unwrap_or(d.cell_growth),
                 camera_samples: a.camera_samples.unwrap_or(camera_samples),
                 memory: a.memory.unwrap_or(d.memory),
                 initial_slots: None,
@@ -346,6 +379,8 @@ fn render(a: RenderArgs) -> anyhow::Result<()> {
                 ("--joint-normals", a.joint_normals.is_some()),
                 ("--gather", a.gather),
                 ("--jitter", a.jitter.is_some()),
+                ("--cell-pixels", a.cell_pixels.is_some()),
+                ("--cell-growth", a.cell_growth.is_some()),
                 ("--camera-samples", a.camera_samples.is_some()),
                 ("--memory", a.memory.is_some()),
             ];

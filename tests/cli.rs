@@ -186,7 +186,13 @@ fn impossible_flags() {
         (&["--method", "pipe", "--camera-samples", "65"], "1 to 64"),
         (&["--method", "pipe", "--grid", "vertex", "--camera-samples", "2"], "--grid vertex"),
         (&["--method", "pipe", "--grid", "100000"], "--grid 100000"),
-        (&["--method", "pipe", "--grid", "1000", "--joint-normals", "on"], "894"),
+        (&["--method", "pipe", "--grid", "4097"], "1 to 4096"),
+        (&["--cell-pixels", "2"], "--method pipe"),
+        (&["--cell-growth", "2"], "--method pipe"),
+        (&["--method", "pipe", "--cell-pixels", "2"], "--grid adaptive"),
+        (&["--method", "pipe", "--grid", "adaptive", "--cell-pixels", "0"], "--cell-pixels"),
+        (&["--method", "pipe", "--grid", "adaptive", "--cell-pixels", "5000"], "--cell-pixels 5000"),
+        (&["--method", "pipe", "--grid", "adaptive", "--cell-growth", "0.5"], "--cell-growth 0.5"),
         (&["--method", "pipe", "--memory", "1M"], "--memory"),
         (
             &[

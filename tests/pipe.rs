@@ -192,31 +192,38 @@ fn more_camera_samples_take_the_outline_noise_out_of_l2_rgb() {
 #[test]
 fn the_automatic_grid_grows_as_the_fourth_root_of_the_records() {
     use pipecast::render::pipe::auto_grid;
-    assert_eq!(auto_grid(1_840_000, 894), 32);
-    assert_eq!(auto_grid(16 * 1_840_000, 894), 64);
-    assert_eq!(auto_grid(1, 894), 4);
-    assert_eq!(auto_grid(u64::MAX, 894), 512);
+    assert_eq!(auto_grid(1_840_000, 4096), 32);
+    assert_eq!(auto_grid(16 * 1_840_000, 4096), 64);
+    assert_eq!(auto_grid(1, 4096), 4);
+    assert_eq!(auto_grid(u64::MAX, 4096), 512);
     assert_eq!(auto_grid(u64::MAX, 100), 100);
     // A render with it is still exact on the furnace, and reports its grid.
     let p = PipeSettings { grid: Grid::Auto, ..PipeSettings::default() };
     let (img, stats) = render_pipe(&furnace(1.0, 0.6), &settings(16, 32, 5), &p);
     check_uniform(&img, furnace_value(1.0, 0.6, 5), 0.005, 0.06, "grid auto");
-    assert_eq!(stats.pipe().unwrap().grid, auto_grid(16 * 16 * 32 * 4, 894));
+    assert_eq!(stats.pipe().unwrap().grid, auto_grid(16 * 16 * 32 * 4, 4096));
 }
 
 #[test]
 fn the_hash_finds_every_distinct_cell_exactly_once_under_contention() {
+    use pipecast::render::pipe::{insert_keys, tagged_key, Key};
     let gpu = gpu();
     // Few cells, each inserted by thousands of threads at once; then many
-    // cells, each twice; then a table filled to the last slot.
-    let few: Vec<u32> = (0..200_000u32).map(|i| 1 + (i * 7919) % 13).collect();
-    let many: Vec<u32> = (0..300_000u32).map(|i| 1 + (i / 2).wrapping_mul(2_654_435_761) % 100_000_000).collect();
-    let full: Vec<u32> = (1..=1024u32).map(|i| i * 977).collect();
-    for (keys, slots) in [(&few, 64u32), (&many, 1 << 19), (&full, 1024)] {
-        let ins = pipecast::render::pipe::insert_keys(&gpu, keys, slots).unwrap();
-        let distinct: std::collections::HashSet<u32> = keys.iter().copied().collect();
-        let stored: Vec<u32> = ins.table.iter().copied().filter(|&k| k != 0).collect();
-        let stored_set: std::collections::HashSet<u32> = stored.iter().copied().collect();
+    // cells, each twice; then a table filled to the last slot; then keys
+    // that differ only in their high word, and keys that share their high
+    // word and differ in the low one, all at once (the two words of a slot
+    // are claimed one after the other).
+    let key = |k: u64| tagged_key(k);
+    let few: Vec<Key> = (0..200_000u64).map(|i| key(1 + (i * 7919) % 13)).collect();
+    let many: Vec<Key> = (0..300_000u64).map(|i| key(1 + (i / 2).wrapping_mul(2_654_435_761) % 100_000_000)).collect();
+    let full: Vec<Key> = (1..=1024u64).map(|i| key(i * 977)).collect();
+    let high: Vec<Key> = (0..100_000u64).map(|i| key(((i % 500) << 31) | 7)).collect();
+    let shared: Vec<Key> = (0..100_000u64).map(|i| key((((i % 7) + 1) << 31) | (i % 300))).collect();
+    for (keys, slots) in [(&few, 64u32), (&many, 1 << 19), (&full, 1024), (&high, 1024), (&shared, 4096)] {
+        let ins = insert_keys(&gpu, keys, slots).unwrap();
+        let distinct: std::collections::HashSet<Key> = keys.iter().copied().collect();
+        let stored: Vec<Key> = ins.table.iter().copied().filter(|k| k[0] != 0).collect();
+        let stored_set: std::collections::HashSet<Key> = stored.iter().copied().collect();
         assert_eq!(ins.full, 0);
         assert_eq!(stored.len(), distinct.len(), "each distinct key stored once");
         assert_eq!(stored_set, distinct);
@@ -227,10 +234,42 @@ fn the_hash_finds_every_distinct_cell_exactly_once_under_contention() {
     }
     // One key more than the table holds: exactly that one finds no slot.
     let mut over = full.clone();
-    over.push(5);
-    let ins = pipecast::render::pipe::insert_keys(&gpu, &over, 1024).unwrap();
+    over.push(key(5));
+    let ins = insert_keys(&gpu, &over, 1024).unwrap();
     assert_eq!(ins.full, 1);
     assert_eq!(ins.slots.iter().filter(|&&s| s == pipecast::render::contract::NO_SLOT).count(), 1);
+    assert_clean(&gpu);
+}
+
+#[test]
+fn the_gpu_packs_cell_keys_as_the_cpu_model_does_and_no_two_cells_share_a_key() {
+    use pipecast::render::contract::{KEY_KIND_ADAPTIVE, KEY_KIND_UNIFORM, MAX_GRID};
+    use pipecast::render::pipe::{cell_key, pack_cell_keys};
+    let gpu = gpu();
+    // The corners and edges of the largest grid, every level and bucket,
+    // both kinds, and cells that differ in one coordinate by one.
+    let edge = [0, 1, 2047, 2048, MAX_GRID - 2, MAX_GRID - 1];
+    let mut cells = Vec::new();
+    for kind in [KEY_KIND_UNIFORM, KEY_KIND_ADAPTIVE] {
+        for level in [0, 1, 8, 15] {
+            for bucket in 0..6 {
+                for &x in &edge {
+                    for &y in &edge {
+                        for &z in &edge {
+                            cells.push([x, y, z, kind << 8 | level << 4 | bucket]);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let gpu_keys = pack_cell_keys(&gpu, &cells).unwrap();
+    let cpu_keys: Vec<_> =
+        cells.iter().map(|c| cell_key(c[3] >> 8, (c[3] >> 4) & 15, [c[0], c[1], c[2]], c[3] & 15)).collect();
+    assert_eq!(gpu_keys, cpu_keys);
+    let distinct: std::collections::HashSet<_> = cpu_keys.iter().collect();
+    assert_eq!(distinct.len(), cells.len(), "distinct cells, distinct keys");
+    assert!(cpu_keys.iter().all(|k| k[0] != 0 && k[1] != 0), "no cell's key is the empty slot");
     assert_clean(&gpu);
 }
 

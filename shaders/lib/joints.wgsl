@@ -11,15 +11,49 @@ fn cell_jitter(path: u32, vertex: u32) -> vec3<f32> {
     return vec3<f32>(u) * (1.0 / 16777216.0) - 0.5;
 }
 
-// The joint key of a diffuse vertex: 1 + its cell and normal bucket, or in
-// per-vertex mode 1 + its global vertex number (`vertex` counts from 0 along
-// the path, including the one past the depth budget).
-fn joint_key(sp: SurfacePoint, path: u32, vertex: u32) -> u32 {
+// A vertex's cells on the adaptive grid: the side (a share of the cube's)
+// of cells that match the vertex's footprint, graph.footprint x (its
+// distance from the camera) x growth^vertex, within a factor of two:
+// graph.reference_footprint (the footprint at the scene's centre) times
+// 2^level_offset, level_offset the nearest integer (within -8 ..= 7, and
+// no finer than MAX_GRID cells per axis), so that a view at one distance
+// gets the cells it asks for exactly. A point's level depends on where it
+// is (and, with growth above 1, on its index along the path), not on the
+// path that reached it, so records from paths of any length share its
+// joints.
+struct Level {
+    offset: i32,
+    side: f32,
+}
+
+fn footprint_level(p: vec3<f32>, vertex: u32) -> Level {
+    let f = graph.footprint * distance(p, params.cam_origin.xyz) * pow(graph.growth, f32(vertex));
+    let r = graph.reference_footprint;
+    let finest = ceil(log2(1.0 / (f32(MAX_GRID) * r)));
+    let offset = clamp(round(log2(max(f, 1e-30) / r)), max(-8.0, finest), 7.0);
+    return Level(i32(offset), r * exp2(offset));
+}
+
+// The joint key of a diffuse vertex: its cell and normal bucket, or in
+// per-vertex mode its path and index (`vertex` counts from 0 along the
+// path, including the one past the depth budget).
+fn joint_key(sp: SurfacePoint, path: u32, vertex: u32) -> vec2<u32> {
     if graph.per_vertex != 0u {
-        return 1u + path * (graph.vertex_slots + 1u) + vertex;
+        let high = (KEY_KIND_VERTEX << KEY_KIND_SHIFT) | (path >> 20u);
+        return tagged_key(high, ((path & 0xfffffu) << 11u) | vertex);
     }
-    let g = graph.grid_n;
-    var q = (sp.p - graph.grid_lo.xyz) * graph.grid_scale;
+    var kind = KEY_KIND_UNIFORM;
+    var level = 0u;
+    var g = graph.grid_n;
+    var scale = graph.grid_scale;
+    if graph.footprint > 0.0 {
+        let l = footprint_level(sp.p, vertex);
+        kind = KEY_KIND_ADAPTIVE;
+        level = u32(l.offset + 8);
+        g = min(u32(ceil(1.0 / l.side)), MAX_GRID);
+        scale = graph.grid_scale / l.side;
+    }
+    var q = (sp.p - graph.grid_lo.xyz) * scale;
     if graph.jitter != 0u {
         q += cell_jitter(path, vertex);
     }
@@ -30,5 +64,5 @@ fn joint_key(sp: SurfacePoint, path: u32, vertex: u32) -> u32 {
         let axis = select(select(2u, 1u, a.y >= a.z), 0u, a.x >= a.y && a.x >= a.z);
         bucket = 2u * axis + select(0u, 1u, sp.ng[axis] < 0.0);
     }
-    return 1u + ((c.x * g + c.y) * g + c.z) * graph.normal_buckets + bucket;
+    return cell_key(kind, level, c, bucket);
 }

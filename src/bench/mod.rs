@@ -8,6 +8,7 @@ pub mod report;
 
 use crate::gpu::{Gpu, GpuOptions};
 use crate::image::{flip, read_exr, write_exr, Errors, Image};
+use crate::render::contract::MAX_GRID;
 use crate::render::gpu_scene::GpuScene;
 use crate::render::pipe::{Grid, PipeSettings, MAX_CAMERA_SAMPLES};
 use crate::render::{Method, RenderSettings, RenderStats, Renderer};
@@ -47,6 +48,9 @@ pub struct BenchConfig {
     pub pipe_grid: Grid,
     pub pipe_jitter: bool,
     pub pipe_camera_samples: u32,
+    /// The adaptive grid's first-vertex cell size (None: auto) and growth.
+    pub pipe_cell_pixels: Option<f32>,
+    pub pipe_cell_growth: f32,
     /// Pipe casting's final gather.
     pub pipe_gather: bool,
     /// The command line, recorded in the outputs.
@@ -64,7 +68,7 @@ impl BenchConfig {
             ladder: (0..9).map(|k| 1 << k).collect(),
             repeats: 3,
             reference_spp: 4096,
-            grid_sweep: vec![4, 8, 16, 32, 64, 128, 256, 512],
+            grid_sweep: vec![4, 8, 16, 32, 64, 128, 256, 512, 1024, 2048, 4096],
             sweep_spp: 16,
             out,
             references: PathBuf::from("bench/references"),
@@ -75,6 +79,8 @@ impl BenchConfig {
             pipe_grid: PipeSettings::default().grid,
             pipe_jitter: PipeSettings::default().jitter,
             pipe_camera_samples: PipeSettings::default().camera_samples,
+            pipe_cell_pixels: PipeSettings::default().cell_pixels,
+            pipe_cell_growth: PipeSettings::default().cell_growth,
             pipe_gather: PipeSettings::default().gather,
             command: String::new(),
         }
@@ -91,6 +97,21 @@ impl BenchConfig {
             grid_sweep: vec![4, 16],
             sweep_spp: 2,
             ..BenchConfig::full(out)
+        }
+    }
+
+    /// Pipe casting's settings on the ladder (`grid` = `pipe_grid`) or at
+    /// one grid of the sweep.
+    pub fn pipe_settings(&self, grid: Grid) -> PipeSettings {
+        let adaptive = grid == Grid::Adaptive;
+        PipeSettings {
+            grid,
+            jitter: self.pipe_jitter,
+            camera_samples: self.pipe_camera_samples,
+            gather: self.pipe_gather,
+            cell_pixels: if adaptive { self.pipe_cell_pixels } else { None },
+            cell_growth: if adaptive { self.pipe_cell_growth } else { 1.0 },
+            ..PipeSettings::default()
         }
     }
 
@@ -111,10 +132,13 @@ impl BenchConfig {
         if k == 0 || k > MAX_CAMERA_SAMPLES {
             bail!("--pipe-camera-samples {k} is out of range: 1 to {MAX_CAMERA_SAMPLES}");
         }
-        let max = PipeSettings::default().max_grid();
-        if let Some(g) = self.grid_sweep.iter().find(|&&g| g == 0 || g > max) {
-            bail!("--grid-sweep {g}: grids run from 1 to {max} cells per axis (32-bit joint keys)");
+        if let Some(g) = self.grid_sweep.iter().find(|&&g| g == 0 || g > MAX_GRID) {
+            bail!("--grid-sweep {g}: grids run from 1 to {MAX_GRID} cells per axis");
         }
+        if self.pipe_grid != Grid::Adaptive && (self.pipe_cell_pixels.is_some() || self.pipe_cell_growth != 1.0) {
+            bail!("--pipe-cell-pixels and --pipe-cell-growth size the adaptive grid's cells: add --pipe-grid adaptive");
+        }
+        self.pipe_settings(self.pipe_grid).validate()?;
         Ok(())
     }
 }
@@ -290,15 +314,7 @@ fn run_scene(
     bar.set_message(format!("{number} {name}"));
     let scene: Scene = load::load_file(file, None)?;
     let gpu_scene = GpuScene::upload(gpu, &scene)?;
-    let pipe_method = |grid: Grid| {
-        Method::Pipe(PipeSettings {
-            grid,
-            jitter: config.pipe_jitter,
-            camera_samples: config.pipe_camera_samples,
-            gather: config.pipe_gather,
-            ..PipeSettings::default()
-        })
-    };
+    let pipe_method = |grid: Grid| Method::Pipe(config.pipe_settings(grid));
     let tracer = Renderer::new(gpu, &gpu_scene, Method::Path)?;
     let mut caster = Renderer::new(gpu, &gpu_scene, pipe_method(config.pipe_grid))?;
     let render = |r: &Renderer, spp: u32, seed: u32| -> Result<(Image, RenderStats)> {

@@ -318,6 +318,11 @@ fn summary(
         "- pipe casting on the ladder at grid {}, joint normals on, jittered cells {}, {} camera sample(s) per path, final gather {}; grid sweep {:?} at the time path tracing takes for {} spp\n",
         match config.pipe_grid {
             crate::render::pipe::Grid::Cells(g) => g.to_string(),
+            crate::render::pipe::Grid::Adaptive => format!(
+                "adaptive (first-vertex cells of {} pixels, growth {} per vertex)",
+                config.pipe_cell_pixels.map_or("auto".to_string(), |p| p.to_string()),
+                config.pipe_cell_growth
+            ),
             _ => "auto (from the image size, spp and depth)".into(),
         },
         if config.pipe_jitter { "on" } else { "off" },

@@ -97,8 +97,14 @@ gpu_struct! {
         pub spp: u32,
         /// 1: the final gather (pixels read joints from their second diffuse vertex on).
         pub gather: u32,
-        pub pad: u32,
-        pub pad2: [u32; 2],
+        /// The adaptive grid (0 for the uniform one): a vertex's footprint
+        /// per unit of distance from the camera, as a share of the cube's
+        /// side; the factor it grows by per diffuse vertex along the path;
+        /// and the footprint at the scene's centre, whose power-of-two
+        /// multiples are the cell sides (lib/joints.wgsl).
+        pub footprint: f32,
+        pub growth: f32,
+        pub reference_footprint: f32,
     }
 }
 
@@ -169,8 +175,19 @@ gpu_constants! {
     pub const NO_JOINT: u32 = u32::MAX;
     /// A slot index that is no slot: a key that found none, or key 0.
     pub const NO_SLOT: u32 = u32::MAX;
-    /// The key of an empty table slot.
+    /// The word of an empty table slot.
     pub const EMPTY_KEY: u32 = 0;
+    /// Set in both stored words of a joint key (lib/hash.wgsl), which
+    /// therefore carry 31 bits each.
+    pub const KEY_TAG: u32 = 0x8000_0000;
+    /// A key's kind, in the high word from this bit: uniform-grid cells,
+    /// adaptive-grid cells, or one joint per vertex.
+    pub const KEY_KIND_SHIFT: u32 = 28;
+    pub const KEY_KIND_UNIFORM: u32 = 0;
+    pub const KEY_KIND_ADAPTIVE: u32 = 1;
+    pub const KEY_KIND_VERTEX: u32 = 2;
+    /// Most cells per axis of a grid (12 bits of each key word per coordinate).
+    pub const MAX_GRID: u32 = 4096;
 
     /// Indices of pipe casting's status counters (integer atomics).
     pub const STATUS_TABLE_FULL: u32 = 0;

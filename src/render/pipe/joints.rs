@@ -6,7 +6,9 @@
 use super::passes::Kernels;
 use super::MAX_PROBE;
 use crate::gpu::{Buffer, Gpu};
-use crate::render::contract::{HashParams, STATUS_JOINTS, STATUS_LONGEST_PROBE, STATUS_TABLE_FULL, STATUS_WORDS};
+use crate::render::contract::{
+    HashParams, KEY_KIND_SHIFT, KEY_TAG, STATUS_JOINTS, STATUS_LONGEST_PROBE, STATUS_TABLE_FULL, STATUS_WORDS,
+};
 use crate::render::kernels::KernelSource;
 use anyhow::{bail, Result};
 
@@ -15,7 +17,7 @@ use anyhow::{bail, Result};
 fn slot_arrays(levels: u32) -> [(&'static str, u64, u32); 6] {
     let above_zero = levels.saturating_sub(1);
     [
-        ("the joint table", 4, 1),
+        ("the joint table", 8, 1),
         ("the joints' sums", 16, 1),
         ("the joints' per-level sums", 16, above_zero),
         ("the joints' path counts", 4, above_zero),
@@ -92,28 +94,47 @@ impl Joints {
     }
 }
 
+/// A joint key as the table stores it (lib/hash.wgsl): two words of 31
+/// bits, each with `KEY_TAG` set; [0, 0] is no key.
+pub type Key = [u32; 2];
+
+/// The stored key of a 62-bit key number (its high 31 bits, its low 31).
+pub fn tagged_key(key: u64) -> Key {
+    assert!(key < 1 << 62, "joint keys have 62 bits");
+    [(key >> 31) as u32 | KEY_TAG, (key as u32 & !KEY_TAG) | KEY_TAG]
+}
+
+/// The key of a grid cell: the CPU model of `cell_key` in lib/hash.wgsl
+/// (coordinates below MAX_GRID, bucket below 8, level below 16, kind one
+/// of the KEY_KIND_* values).
+pub fn cell_key(kind: u32, level: u32, cell: [u32; 3], bucket: u32) -> Key {
+    let high = (kind << KEY_KIND_SHIFT) | (level << 12) | cell[0];
+    let low = (bucket << 24) | (cell[1] << 12) | cell[2];
+    [high | KEY_TAG, low | KEY_TAG]
+}
+
 /// What inserting a list of keys into an empty table left (`insert_keys`).
 pub struct Insertion {
-    /// The slot of each key (`NO_SLOT` for key 0 or a full table).
+    /// The slot of each key (`NO_SLOT` for no key or a full table).
     pub slots: Vec<u32>,
-    /// The table afterwards (0 = empty).
-    pub table: Vec<u32>,
+    /// The table afterwards, per slot ([0, 0] = empty).
+    pub table: Vec<Key>,
     /// Keys that found no slot, distinct keys inserted, longest probe.
     pub full: u32,
     pub inserted: u32,
     pub longest_probe: u32,
 }
 
-/// Inserts `keys` (0 = none) into an empty joint table of `slots` slots (a
-/// power of two) with the renderer's hash kernel, all keys at once: the
-/// tests' view of the table under contention.
-pub fn insert_keys(gpu: &Gpu, keys: &[u32], slots: u32) -> Result<Insertion> {
+/// Inserts `keys` ([0, 0] = none) into an empty joint table of `slots`
+/// slots (a power of two) with the renderer's hash kernel, all keys at
+/// once: the tests' view of the table under contention.
+pub fn insert_keys(gpu: &Gpu, keys: &[Key], slots: u32) -> Result<Insertion> {
     if !slots.is_power_of_two() {
         bail!("a joint table has a power-of-two size, not {slots}");
     }
     let kernel = gpu.kernel(&KernelSource::PipeHash.compile("insert", &[])?)?;
     let input = gpu.buffer_with(keys, "the keys")?;
-    let table = gpu.buffer(slots as u64 * 4, "the joint table")?;
+    let table = gpu.buffer(slots as u64 * 8, "the joint table")?;
     let out = gpu.readback_buffer(keys.len() as u64 * 4, "the slots")?;
     let status = gpu.readback_buffer(STATUS_WORDS as u64 * 4, "the pipe-casting counters")?;
     let params = HashParams { count: keys.len() as u32, mask: slots - 1, max_probe: MAX_PROBE.min(slots) };
@@ -122,11 +143,24 @@ pub fn insert_keys(gpu: &Gpu, keys: &[u32], slots: u32) -> Result<Insertion> {
     let s: Vec<u32> = gpu.download_as(&status)?;
     let mut slots_out: Vec<u32> = gpu.download_as(&out)?;
     slots_out.truncate(keys.len());
+    let words: Vec<u32> = gpu.download_as(&table)?;
     Ok(Insertion {
         slots: slots_out,
-        table: gpu.download_as(&table)?,
+        table: words.chunks_exact(2).map(|w| [w[0], w[1]]).collect(),
         full: s[STATUS_TABLE_FULL as usize],
         inserted: s[STATUS_JOINTS as usize],
         longest_probe: s[STATUS_LONGEST_PROBE as usize],
     })
+}
+
+/// The keys the GPU's `cell_key` packs for `cells` (x, y, z, kind << 8 |
+/// level << 4 | bucket): the key-packing test's view of the kernel.
+pub fn pack_cell_keys(gpu: &Gpu, cells: &[[u32; 4]]) -> Result<Vec<Key>> {
+    let kernel = gpu.kernel(&KernelSource::PipeHash.compile("pack", &[])?)?;
+    let input = gpu.buffer_with(cells, "the cells")?;
+    let out = gpu.readback_buffer(cells.len() as u64 * 8, "the keys")?;
+    let params = HashParams { count: cells.len() as u32, mask: 0, max_probe: 0 };
+    gpu.dispatch(&kernel, &[("cells", &input), ("keys", &out)], &params, params.count)?;
+    let words: Vec<u32> = gpu.download_as(&out)?;
+    Ok(words.chunks_exact(2).take(cells.len()).map(|w| [w[0], w[1]]).collect())
 }

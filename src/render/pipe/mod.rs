@@ -19,12 +19,12 @@ mod batch;
 mod joints;
 mod passes;
 
-pub use joints::{insert_keys, Insertion};
+pub use joints::{cell_key, insert_keys, pack_cell_keys, tagged_key, Insertion, Key};
 use passes::Kernels;
 
 use super::contract::{
-    GraphParams, STATUS_EDGES, STATUS_JOINTS, STATUS_LONGEST_PROBE, STATUS_LONGEST_RUN, STATUS_NONFINITE_JOINTS,
-    STATUS_RECORDS, STATUS_TABLE_FULL,
+    GraphParams, MAX_GRID, STATUS_EDGES, STATUS_JOINTS, STATUS_LONGEST_PROBE, STATUS_LONGEST_RUN,
+    STATUS_NONFINITE_JOINTS, STATUS_RECORDS, STATUS_TABLE_FULL,
 };
 use super::film::{tracing_params, Accumulator};
 use super::gpu_scene::GpuScene;
@@ -49,6 +49,10 @@ pub enum Grid {
     /// default, which the benchmark suite measured faster than the thesis's
     /// 256 (bench/results/lavapipe-llvmpipe-grid-auto*).
     Auto,
+    /// Cells sized by each vertex's footprint (`footprint_scale`): a
+    /// power-of-two grid per vertex, 1 to MAX_GRID cells per axis, whose
+    /// level is part of the joint's key.
+    Adaptive,
 }
 
 /// The grid `Grid::Auto` picks for a render of `records` potential vertex
@@ -62,6 +66,19 @@ pub enum Grid {
 pub fn auto_grid(records: u64, max: u32) -> u32 {
     let g = 32.0 * (records.max(1) as f64 / 1.84e6).powf(0.25);
     (g.round() as u32).clamp(4, max.min(512))
+}
+
+/// The pixels a first-vertex cell spans at `--cell-pixels auto`, for a
+/// render of `pixels` pixels at `spp` samples per pixel. The argument of
+/// `auto_grid`, in pixels: a joint at the first vertex holds about
+/// spp x c^2 records of a cell c pixels wide, and biases it by O(c / W)
+/// of the view on a W-pixel-wide image, so the error
+/// a (c / W)^2 + b / (spp c^2) is least for c ~ (pixels / spp)^(1/4).
+/// The constant: at 128x128 and 16 spp, cells of about 3 pixels at the
+/// scene's centre did about as well as the automatic grid on the suite (a
+/// screen of 1.5, 2, 2.5, 3, 4 and 6 pixels, one seed, docs/performance.md).
+pub fn auto_cell_pixels(pixels: u64, spp: u32) -> f32 {
+    (3.0 * (pixels.max(1) as f64 / spp.max(1) as f64 / 1024.0).powf(0.25)) as f32
 }
 
 /// Default camera samples per path: of 1, 4 and 16 on the benchmark suite
@@ -84,6 +101,10 @@ pub struct PipeSettings {
     pub gather: bool,
     /// Offset each vertex by up to half a cell per axis before quantising it.
     pub jitter: bool,
+    /// The adaptive grid: the pixels a first-vertex cell spans (None:
+    /// `auto_cell_pixels`), and the factor cells grow by per diffuse vertex.
+    pub cell_pixels: Option<f32>,
+    pub cell_growth: f32,
     /// Camera samples per traced path: the path's own and K - 1 more, each
     /// read from the joint it reaches.
     pub camera_samples: u32,
@@ -101,6 +122,8 @@ impl Default for PipeSettings {
             joint_normals: true,
             gather: false,
             jitter: false,
+            cell_pixels: None,
+            cell_growth: 1.0,
             camera_samples: DEFAULT_CAMERA_SAMPLES,
             memory: DEFAULT_MEMORY,
             initial_slots: None,
@@ -117,28 +140,22 @@ impl PipeSettings {
         }
     }
 
-    /// The finest grid 32-bit joint keys address: 1 + cells^3 * buckets < 2^32.
-    pub fn max_grid(&self) -> u32 {
-        let cells = (u32::MAX - 1) as f64 / self.normal_buckets() as f64;
-        let mut g = cells.cbrt() as u64;
-        while (g + 1).pow(3) * (self.normal_buckets() as u64) < u32::MAX as u64 {
-            g += 1;
-        }
-        while g.pow(3) * (self.normal_buckets() as u64) >= u32::MAX as u64 {
-            g -= 1;
-        }
-        g as u32
-    }
-
     pub fn validate(&self) -> Result<()> {
         if let Grid::Cells(g) = self.grid {
-            let max = self.max_grid();
-            if g == 0 || g > max {
-                bail!(
-                    "--grid {g} is out of range: joint keys are 32 bits, which address 1 to {max} cells per axis{}",
-                    if self.joint_normals { " with --joint-normals on" } else { "" }
-                );
+            if g == 0 || g > MAX_GRID {
+                bail!("--grid {g} is out of range: 1 to {MAX_GRID} cells per axis");
             }
+        }
+        if let Some(c) = self.cell_pixels {
+            if !(c.is_finite() && (1.0 / 64.0..=4096.0).contains(&c)) {
+                bail!("--cell-pixels {c} is out of range: 1/64 to 4096 pixels");
+            }
+        }
+        if !(self.cell_growth.is_finite() && (1.0..=16.0).contains(&self.cell_growth)) {
+            bail!("--cell-growth {} is out of range: 1 to 16", self.cell_growth);
+        }
+        if self.grid != Grid::Adaptive && (self.cell_pixels.is_some() || self.cell_growth != 1.0) {
+            bail!("--cell-pixels and --cell-growth size the adaptive grid's cells: add --grid adaptive");
         }
         if self.camera_samples == 0 || self.camera_samples > MAX_CAMERA_SAMPLES {
             bail!("--camera-samples {} is out of range: 1 to {MAX_CAMERA_SAMPLES}", self.camera_samples);
@@ -166,8 +183,10 @@ pub struct PipeStats {
     pub longest_probe: u32,
     /// Most records of one joint in one batch.
     pub longest_run: u32,
-    /// The grid used (cells per axis; 1 for one joint per vertex).
+    /// The grid used (cells per axis; 1 for one joint per vertex, 0 for
+    /// the adaptive grid, whose first-vertex cells span `cell_pixels`).
     pub grid: u32,
+    pub cell_pixels: f32,
     /// Light paths the pixel estimates average over (the thesis's paths
     /// represented by the graph), to compare with the rays cast.
     pub paths: f64,
@@ -197,6 +216,7 @@ impl PipeStats {
             Grid::Cells(n) => n.to_string(),
             Grid::PerVertex => "vertex".into(),
             Grid::Auto => format!("auto ({})", self.grid),
+            Grid::Adaptive => "adaptive".into(),
         };
         let on_off = |b: bool| if b { "on" } else { "off" }.to_string();
         let pairs = [
@@ -205,6 +225,8 @@ impl PipeStats {
             ("gather", on_off(p.gather)),
             ("jitter", on_off(p.jitter)),
             ("camera_samples", p.camera_samples.to_string()),
+            ("cell_pixels", if p.grid == Grid::Adaptive { format!("{:.3}", self.cell_pixels) } else { "-".into() }),
+            ("cell_growth", if p.grid == Grid::Adaptive { p.cell_growth.to_string() } else { "-".into() }),
             ("memory_budget_bytes", p.memory.to_string()),
             ("joints", self.joints.to_string()),
             ("records", self.records.to_string()),
@@ -270,8 +292,8 @@ impl PipeCaster {
         let vertex_slots = levels.max(1);
         let per_vertex = pipe.grid == Grid::PerVertex;
         let vertices = total_paths * (vertex_slots as u64 + 1);
-        if per_vertex && vertices >= u32::MAX as u64 {
-            bail!("--grid vertex numbers every path vertex with a 32-bit key: lower --spp, --depth or the image size");
+        if per_vertex && total_paths > u32::MAX as u64 {
+            bail!("--grid vertex numbers every path with 32 bits: lower --spp or the image size");
         }
         // The cube around the bounds, so that cells are cubes.
         let (lo, hi) = scene.bounds;
@@ -279,11 +301,20 @@ impl PipeCaster {
         let grid_n = match pipe.grid {
             Grid::Cells(g) => g,
             Grid::PerVertex => 1,
-            Grid::Auto => auto_grid(total_paths * levels.max(1) as u64, pipe.max_grid()),
+            Grid::Auto => auto_grid(total_paths * levels.max(1) as u64, MAX_GRID),
+            Grid::Adaptive => 0,
         };
+        let cell_pixels = pipe.cell_pixels.unwrap_or_else(|| auto_cell_pixels(pixels, settings.spp));
+        // A pixel's angle at the image's centre, times the pixels a cell spans.
+        let pixel_angle = 2.0 * (0.5 * camera.yfov as f64).tan() / settings.height as f64;
+        let footprint = match pipe.grid {
+            Grid::Adaptive => pixel_angle * cell_pixels as f64 / extent as f64,
+            _ => 0.0,
+        };
+        let centre = camera.origin.distance(0.5 * (lo + hi)).max(scene.scene_eps * 1e3) as f64;
         let mut graph = GraphParams {
             grid_lo: [lo.x, lo.y, lo.z, 0.0],
-            grid_scale: (grid_n as f64 / extent as f64) as f32,
+            grid_scale: (grid_n.max(1) as f64 / extent as f64) as f32,
             grid_n,
             normal_buckets: pipe.normal_buckets(),
             per_vertex: per_vertex as u32,
@@ -293,10 +324,16 @@ impl PipeCaster {
             camera_samples: pipe.camera_samples,
             spp: settings.spp,
             gather: pipe.gather as u32,
+            footprint: footprint as f32,
+            growth: pipe.cell_growth,
+            reference_footprint: (footprint * centre) as f32,
             ..GraphParams::default()
         };
         let estimate = if per_vertex {
             vertices
+        } else if pipe.grid == Grid::Adaptive {
+            // First-vertex cells of cell_pixels^2 pixels, and as many again deeper.
+            ((2.0 * pixels as f64 / (cell_pixels as f64).powi(2).max(1.0)) as u64 + 64).min(vertices)
         } else {
             // Cells that the surfaces cross: one per cell area, plus their edges.
             let cell = extent as f64 / grid_n as f64;
@@ -324,7 +361,7 @@ impl PipeCaster {
         let mut params = tracing_params(scene, camera, settings);
         let mut sum = Accumulator::new(pixels)?;
         let mut stats = RenderStats::default();
-        let mut ps = PipeStats { settings: pipe.clone(), grid: grid_n, ..PipeStats::default() };
+        let mut ps = PipeStats { settings: pipe.clone(), grid: grid_n, cell_pixels, ..PipeStats::default() };
         // Paths in sample-major order: path g is pixel g % pixels of sample g / pixels.
         let mut next = 0u64;
         while next < total_paths {

@@ -110,9 +110,9 @@ struct RenderArgs {
     /// Pipe casting: offset each vertex by up to half a cell per axis, from a hash of its path and the seed, before quantising it (jittered cells) [default: off].
     #[arg(long, value_name = "on|off", value_parser = parse_on_off)]
     jitter: Option<bool>,
-    /// Pipe casting: camera samples per traced path, each resolved from the joint its ray reaches (K - 1 extra primary rays per path; 1 to 64) [default: 16].
-    #[arg(long, value_name = "K")]
-    camera_samples: Option<u32>,
+    /// Pipe casting: camera samples per traced path, each resolved from the joint its ray reaches (K - 1 extra primary rays per path; 1 to 64), or `auto`: 2 x the light depth, at most 16 (1 with --grid vertex) [default: auto].
+    #[arg(long, value_name = "K|auto", value_parser = parse_camera_samples)]
+    camera_samples: Option<CameraSamples>,
     /// Pipe casting: device memory to stay within, in bytes (suffixes K, M, G) [default: 1G].
     #[arg(long, value_name = "BYTES", value_parser = parse_bytes)]
     memory: Option<u64>,
@@ -174,9 +174,9 @@ struct BenchArgs {
     /// Pipe casting's final gather (as `render --gather`) [default: off].
     #[arg(long, value_name = "on|off", value_parser = parse_on_off)]
     pipe_gather: Option<bool>,
-    /// Pipe casting's camera samples per path (as `render --camera-samples`) [default: 16].
-    #[arg(long, value_name = "K")]
-    pipe_camera_samples: Option<u32>,
+    /// Pipe casting's camera samples per path (as `render --camera-samples`) [default: auto].
+    #[arg(long, value_name = "K|auto", value_parser = parse_camera_samples)]
+    pipe_camera_samples: Option<CameraSamples>,
     /// The whole pipeline on tiny images with a short ladder (seconds, not hours).
     #[arg(long)]
     quick: bool,
@@ -246,7 +246,7 @@ fn bench(a: BenchArgs) -> anyhow::Result<()> {
     c.pipe_jitter = a.pipe_jitter.unwrap_or(c.pipe_jitter);
     c.pipe_cell_pixels = a.pipe_cell_pixels.map_or(c.pipe_cell_pixels, |p| p.0);
     c.pipe_cell_growth = a.pipe_cell_growth.unwrap_or(c.pipe_cell_growth);
-    c.pipe_camera_samples = a.pipe_camera_samples.unwrap_or(c.pipe_camera_samples);
+    c.pipe_camera_samples = a.pipe_camera_samples.map_or(c.pipe_camera_samples, |k| k.0);
     c.pipe_gather = a.pipe_gather.unwrap_or(c.pipe_gather);
     c.command = std::iter::once("pipecast".to_string()).chain(std::env::args().skip(1)).collect::<Vec<_>>().join(" ");
     let summary = pipecast::bench::run(&c)?;
@@ -276,6 +276,19 @@ fn parse_grid(s: &str) -> Result<Grid, String> {
         Ok(n) if n > 0 => Ok(Grid::Cells(n)),
         _ => Err(format!("'{s}': expected a number of cells per axis (at least 1), `auto`, `adaptive` or `vertex`")),
     }
+}
+
+/// `--camera-samples`: a count, or None for `auto`.
+#[derive(Clone, Copy)]
+struct CameraSamples(Option<u32>);
+
+fn parse_camera_samples(s: &str) -> Result<CameraSamples, String> {
+    if s == "auto" {
+        return Ok(CameraSamples(None));
+    }
+    s.parse::<u32>()
+        .map(|k| CameraSamples(Some(k)))
+        .map_err(|_| format!("'{s}': expected a number of camera samples or `auto`"))
 }
 
 /// `--cell-pixels`: a number of pixels, or None for `auto`.
@@ -359,8 +372,6 @@ fn render(a: RenderArgs) -> anyhow::Result<()> {
         MethodArg::Pipe => {
             let d = PipeSettings::default();
             let grid = a.grid.unwrap_or(d.grid);
-            // One joint per vertex has no shared joint for another camera sample to read.
-            let camera_samples = if grid == Grid::PerVertex { 1 } else { d.camera_samples };
             Method::Pipe(PipeSettings {
                 grid,
                 joint_normals: a.joint_normals.unwrap_or(d.joint_normals),
@@ -368,7 +379,7 @@ fn render(a: RenderArgs) -> anyhow::Result<()> {
                 jitter: a.jitter.unwrap_or(d.jitter),
                 cell_pixels: a.cell_pixels.map_or(d.cell_pixels, |p| p.0),
                 cell_growth: a.cell_growth.unwrap_or(d.cell_growth),
-                camera_samples: a.camera_samples.unwrap_or(camera_samples),
+                camera_samples: a.camera_samples.map_or(d.camera_samples, |k| k.0),
                 memory: a.memory.unwrap_or(d.memory),
                 initial_slots: None,
             })

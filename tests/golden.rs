@@ -54,7 +54,7 @@ fn pipe_casting_agrees_with_before_to_float_rounding() {
     // pipecast render --method pipe --grid 8 --batch 2 ... (4 batches)
     let mut s = settings32();
     s.batch = Some(2);
-    let p = PipeSettings { grid: Grid::Cells(8), camera_samples: 1, ..PipeSettings::default() };
+    let p = PipeSettings { grid: Grid::Cells(8), camera_samples: Some(1), ..PipeSettings::default() };
     let (img, stats) = render_pipe(&cornell(), &s, &p);
     assert_eq!(stats.pipe().unwrap().batches, 4);
     let e = worst_relative(&img, &golden("golden-pipe-cornell-32.exr"));
@@ -62,7 +62,7 @@ fn pipe_casting_agrees_with_before_to_float_rounding() {
     assert!(e < 1e-6, "Cornell box, grid 8: worst relative difference {e:e}");
     // scenes/mirror-glass.gltf --method pipe --grid 16 --batch 2 --rr 3
     s.russian_roulette = Some(3);
-    let p = PipeSettings { grid: Grid::Cells(16), camera_samples: 1, ..PipeSettings::default() };
+    let p = PipeSettings { grid: Grid::Cells(16), camera_samples: Some(1), ..PipeSettings::default() };
     let (img, _) = render_pipe(&mirror_glass(), &s, &p);
     let e = worst_relative(&img, &golden("golden-pipe-mirror-glass-32.exr"));
     eprintln!("mirror and glass, grid 16: worst relative difference {e:e}");

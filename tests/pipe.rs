@@ -34,7 +34,7 @@ fn one_joint_per_vertex_reproduces_the_path_tracer() {
         s.russian_roulette = rr;
         s.background = glam::Vec3::new(0.2, 0.3, 0.4);
         let (pt, pt_stats) = render(&scene, &s);
-        let p = PipeSettings { grid: Grid::PerVertex, camera_samples: 1, ..PipeSettings::default() };
+        let p = PipeSettings { grid: Grid::PerVertex, camera_samples: Some(1), ..PipeSettings::default() };
         let (pc, pc_stats) = render_pipe(&scene, &s, &p);
         let diff = max_rel_diff(&pt, &pc);
         eprintln!("depth {depth}: max rel diff {diff:e}, rays {} vs {}", pt_stats.rays, pc_stats.rays);
@@ -93,8 +93,84 @@ fn jittered_cells_keep_the_furnace_exact_and_the_bits() {
     let differing = a.pixels.iter().zip(&plain.pixels).filter(|(x, y)| x != y).count();
     assert!(differing > a.pixels.len() / 2, "jitter changed only {differing} pixels");
     // One joint per vertex ignores it: still the path tracer's image.
-    let vertex = PipeSettings { grid: Grid::PerVertex, jitter: true, camera_samples: 1, ..PipeSettings::default() };
+    let vertex =
+        PipeSettings { grid: Grid::PerVertex, jitter: true, camera_samples: Some(1), ..PipeSettings::default() };
     assert!(max_rel_diff(&render(&cornell(), &s).0, &render_pipe(&cornell(), &s, &vertex).0) < 1e-6);
+}
+
+#[test]
+fn the_adaptive_grid_and_the_finest_uniform_grid_keep_the_furnace_exact() {
+    // Footprint cells of every size (far below a pixel to the whole scene),
+    // growing along the path or not, jittered or not, with camera samples:
+    // uniform radiance gives every joint, at every level, the same value.
+    let scene = furnace(1.0, 0.6);
+    for (cell_pixels, growth, jitter, depth) in [
+        (Some(1.0 / 64.0), 1.0, false, 3),
+        (Some(0.5), 2.0, true, 8),
+        (None, 1.0, false, 1),
+        (None, 1.0, false, 2),
+        (None, 1.5, true, 64),
+        (Some(3.0), 16.0, false, 8),
+        (Some(4096.0), 1.0, true, 8),
+    ] {
+        let p = PipeSettings {
+            grid: Grid::Adaptive,
+            cell_pixels,
+            cell_growth: growth,
+            jitter,
+            camera_samples: Some(4),
+            ..PipeSettings::default()
+        };
+        let (img, stats) = render_pipe(&scene, &settings(16, 32, depth), &p);
+        let what = format!("adaptive, cell pixels {cell_pixels:?}, growth {growth}, jitter {jitter}, depth {depth}");
+        check_uniform(&img, furnace_value(1.0, 0.6, depth), 0.005, 0.06, &what);
+        assert_eq!(stats.nonfinite, 0, "{what}");
+        assert_eq!(stats.pipe().unwrap().records > 0, depth > 1, "{what}");
+    }
+    // The thesis's finest grid, 4096 cells per axis, which 32-bit keys
+    // could not address.
+    for (jitter, depth) in [(false, 3), (true, 8)] {
+        let p = PipeSettings { grid: Grid::Cells(4096), jitter, ..PipeSettings::default() };
+        let (img, stats) = render_pipe(&scene, &settings(16, 32, depth), &p);
+        check_uniform(&img, furnace_value(1.0, 0.6, depth), 0.005, 0.06, &format!("grid 4096, depth {depth}"));
+        let ps = stats.pipe().unwrap();
+        assert!(ps.joints as f64 > 0.9 * ps.records as f64, "grid 4096 shares few cells: {} joints", ps.joints);
+    }
+}
+
+#[test]
+fn footprint_cells_far_below_a_pixel_reproduce_the_path_tracer() {
+    // Cells of 1/64 pixel (the grid's finest, 4096 cells per axis: about
+    // 1/128 of a pixel here) share almost nothing, so each joint is one
+    // vertex's record and the image is the path tracer's, as with one joint
+    // per vertex; the few vertices that do share a cell change their pixels.
+    let s = settings(32, 4, 8);
+    let (pt, _) = render(&cornell(), &s);
+    let p = PipeSettings {
+        grid: Grid::Adaptive,
+        cell_pixels: Some(1.0 / 64.0),
+        camera_samples: Some(1),
+        ..PipeSettings::default()
+    };
+    let (pc, stats) = render_pipe(&cornell(), &s, &p);
+    let ps = stats.pipe().unwrap();
+    let shared = 1.0 - ps.joints as f64 / ps.records as f64;
+    let same = pt
+        .pixels
+        .iter()
+        .zip(&pc.pixels)
+        .filter(|(a, b)| (0..3).all(|c| (a[c] - b[c]).abs() <= 1e-6 * a[c].abs().max(b[c].abs()).max(1e-3)))
+        .count();
+    eprintln!(
+        "{} joints for {} records; {same} of {} pixels the path tracer's",
+        ps.joints,
+        ps.records,
+        pt.pixels.len()
+    );
+    assert!(shared < 0.01, "{shared} of the records share a joint");
+    assert!(same as f64 > 0.95 * pt.pixels.len() as f64, "only {same} pixels are the path tracer's");
+    let e = pipecast::image::Errors::between(&pc, &pt).unwrap();
+    assert!(e.rel_mse < 1e-3, "relative MSE {:e} against the path tracer", e.rel_mse);
 }
 
 #[test]
@@ -110,7 +186,13 @@ fn more_camera_samples_keep_the_furnace_exact_and_the_bits() {
         (16, true, false, 2),
         (4, true, true, 6),
     ] {
-        let p = PipeSettings { grid: Grid::Cells(grid), gather, jitter, camera_samples: 4, ..PipeSettings::default() };
+        let p = PipeSettings {
+            grid: Grid::Cells(grid),
+            gather,
+            jitter,
+            camera_samples: Some(4),
+            ..PipeSettings::default()
+        };
         let (img, stats) = render_pipe(&scene, &settings(16, 32, depth), &p);
         let what = format!("grid {grid}, gather {gather}, jitter {jitter}, depth {depth}, 4 camera samples");
         check_uniform(&img, furnace_value(1.0, 0.6, depth), 0.005, 0.06, &what);
@@ -119,8 +201,8 @@ fn more_camera_samples_keep_the_furnace_exact_and_the_bits() {
     // On the Cornell box: the same bits for a seed, a different image from
     // one camera sample, and at least one more ray per extra camera sample.
     let s = settings(32, 4, 6);
-    let one = PipeSettings { grid: Grid::Cells(16), camera_samples: 1, ..PipeSettings::default() };
-    let four = PipeSettings { camera_samples: 4, ..one.clone() };
+    let one = PipeSettings { grid: Grid::Cells(16), camera_samples: Some(1), ..PipeSettings::default() };
+    let four = PipeSettings { camera_samples: Some(4), ..one.clone() };
     let (a, a_stats) = render_pipe(&cornell(), &s, &four);
     assert!(render_pipe(&cornell(), &s, &four).0.pixels == a.pixels);
     let (b, b_stats) = render_pipe(&cornell(), &s, &one);
@@ -155,7 +237,8 @@ fn at_depth_2_the_gather_with_k_camera_samples_is_the_path_tracer_at_k_times_the
         )
         .unwrap(),
     ] {
-        let p = PipeSettings { grid: Grid::Cells(16), gather: true, camera_samples: 4, ..PipeSettings::default() };
+        let p =
+            PipeSettings { grid: Grid::Cells(16), gather: true, camera_samples: Some(4), ..PipeSettings::default() };
         let (pipe, stats) = render_pipe(&scene, &settings(32, 2, 2), &p);
         let (path, path_stats) = render(&scene, &settings(32, 8, 2));
         let diff = max_rel_diff(&pipe, &path);
@@ -177,7 +260,7 @@ fn more_camera_samples_take_the_outline_noise_out_of_l2_rgb() {
     let reference = mitsuba_cornell_box();
     let s = settings(64, 16, 8);
     let errors = |k: u32| {
-        let p = PipeSettings { grid: Grid::Auto, camera_samples: k, ..PipeSettings::default() };
+        let p = PipeSettings { grid: Grid::Auto, camera_samples: Some(k), ..PipeSettings::default() };
         pipecast::image::Errors::between(&render_pipe(&scene, &s, &p).0, &reference).unwrap()
     };
     let (one, many) = (errors(1), errors(16));
@@ -202,6 +285,19 @@ fn the_automatic_grid_grows_as_the_fourth_root_of_the_records() {
     let (img, stats) = render_pipe(&furnace(1.0, 0.6), &settings(16, 32, 5), &p);
     check_uniform(&img, furnace_value(1.0, 0.6, 5), 0.005, 0.06, "grid auto");
     assert_eq!(stats.pipe().unwrap().grid, auto_grid(16 * 16 * 32 * 4, 4096));
+}
+
+#[test]
+fn automatic_camera_samples_follow_the_light_depth() {
+    use pipecast::render::pipe::auto_camera_samples;
+    assert_eq!([1, 2, 6, 8, 12, 1024].map(auto_camera_samples), [2, 4, 12, 16, 16, 16]);
+    let auto = PipeSettings::default();
+    assert_eq!(auto.camera_samples_at(2), 4);
+    assert_eq!(PipeSettings { grid: Grid::PerVertex, ..auto.clone() }.camera_samples_at(8), 1);
+    assert_eq!(PipeSettings { camera_samples: Some(3), ..auto }.camera_samples_at(8), 3);
+    // A render reports the count it used.
+    let (_, stats) = render_pipe(&cornell(), &settings(8, 1, 3), &PipeSettings::default());
+    assert_eq!(stats.pipe().unwrap().camera_samples, 6);
 }
 
 #[test]

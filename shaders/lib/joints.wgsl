@@ -14,10 +14,10 @@ fn cell_jitter(path: u32, vertex: u32) -> vec3<f32> {
 // A vertex's cells on the adaptive grid: the side (a share of the cube's)
 // of cells that match the vertex's footprint, graph.footprint x (its
 // distance from the camera) x growth^vertex, within a factor of two:
-// graph.reference_footprint (the footprint at the scene's centre) times
-// 2^level_offset, level_offset the nearest integer (within -8 ..= 7, and
-// no finer than MAX_GRID cells per axis), so that a view at one distance
-// gets the cells it asks for exactly. A point's level depends on where it
+// graph.reference_footprint (the footprint at the scene's centre, within
+// 1 / MAX_GRID and 1) times 2^level_offset, level_offset the nearest
+// integer (within -8 ..= 7, and no finer than MAX_GRID cells per axis), so
+// that a view at one distance gets the cells it asks for exactly. A point's level depends on where it
 // is (and, with growth above 1, on its index along the path), not on the
 // path that reached it, so records from paths of any length share its
 // joints.

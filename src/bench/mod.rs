@@ -47,7 +47,7 @@ pub struct BenchConfig {
     /// gathers.
     pub pipe_grid: Grid,
     pub pipe_jitter: bool,
-    pub pipe_camera_samples: u32,
+    pub pipe_camera_samples: Option<u32>,
     /// The adaptive grid's first-vertex cell size (None: auto) and growth.
     pub pipe_cell_pixels: Option<f32>,
     pub pipe_cell_growth: f32,
@@ -128,8 +128,7 @@ impl BenchConfig {
         if self.reference_spp == 0 || self.sweep_spp == 0 {
             bail!("--reference-spp and --sweep-spp must be at least 1");
         }
-        let k = self.pipe_camera_samples;
-        if k == 0 || k > MAX_CAMERA_SAMPLES {
+        if let Some(k) = self.pipe_camera_samples.filter(|&k| k == 0 || k > MAX_CAMERA_SAMPLES) {
             bail!("--pipe-camera-samples {k} is out of range: 1 to {MAX_CAMERA_SAMPLES}");
         }
         if let Some(g) = self.grid_sweep.iter().find(|&&g| g == 0 || g > MAX_GRID) {

@@ -326,7 +326,7 @@ fn summary(
             _ => "auto (from the image size, spp and depth)".into(),
         },
         if config.pipe_jitter { "on" } else { "off" },
-        config.pipe_camera_samples,
+        config.pipe_camera_samples.map_or("auto (2 x the light depth, at most 16)".to_string(), |k| k.to_string()),
         if config.pipe_gather { "on" } else { "off" },
         config.grid_sweep,
         config.sweep_spp

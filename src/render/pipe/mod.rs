@@ -81,11 +81,18 @@ pub fn auto_cell_pixels(pixels: u64, spp: u32) -> f32 {
     (3.0 * (pixels.max(1) as f64 / spp.max(1) as f64 / 1024.0).powf(0.25)) as f32
 }
 
-/// Default camera samples per path: of 1, 4 and 16 on the benchmark suite
-/// at `--grid auto`, 16 reached path tracing's L2 RGB fastest on 10 of 12
-/// scenes and in the suite's mean and median
-/// (bench/results/lavapipe-llvmpipe-grid-auto-camera-*).
-pub const DEFAULT_CAMERA_SAMPLES: u32 = 16;
+/// Camera samples per path at `--camera-samples auto` for light depth
+/// `depth`: 2 x depth, at most 16, so that the K - 1 extra camera rays are
+/// at most the 2 depth - 1 rays of a path that runs its whole depth (a
+/// bounce and a shadow ray per segment but the last): camera samples pay
+/// where a path is dear and a camera ray cheap. Of 1, 4 and 16 on the
+/// benchmark suite at `--grid auto`, 16 reached path tracing's L2 RGB
+/// fastest on 10 of 12 scenes (light depths 6 to 12) and 1 or 4 on the
+/// depth-2 scene, where a path is three rays
+/// (bench/results/lavapipe-llvmpipe-grid-auto-camera-*, docs/performance.md).
+pub fn auto_camera_samples(depth: u32) -> u32 {
+    depth.saturating_mul(2).clamp(1, 16)
+}
 /// Most camera samples per path (each invocation of the resolve traces
 /// them one after another, within llvmpipe's loop limit).
 pub const MAX_CAMERA_SAMPLES: u32 = 64;
@@ -106,8 +113,9 @@ pub struct PipeSettings {
     pub cell_pixels: Option<f32>,
     pub cell_growth: f32,
     /// Camera samples per traced path: the path's own and K - 1 more, each
-    /// read from the joint it reaches.
-    pub camera_samples: u32,
+    /// read from the joint it reaches (None: `auto_camera_samples`, 1 with
+    /// one joint per vertex).
+    pub camera_samples: Option<u32>,
     /// Device memory the render may use, scene included.
     pub memory: u64,
     /// Table slots to start from (rounded up to a power of two); None sizes
@@ -124,7 +132,7 @@ impl Default for PipeSettings {
             jitter: false,
             cell_pixels: None,
             cell_growth: 1.0,
-            camera_samples: DEFAULT_CAMERA_SAMPLES,
+            camera_samples: None,
             memory: DEFAULT_MEMORY,
             initial_slots: None,
         }
@@ -137,6 +145,15 @@ impl PipeSettings {
             6
         } else {
             1
+        }
+    }
+
+    /// The camera samples per path of a render at light depth `depth`.
+    pub fn camera_samples_at(&self, depth: u32) -> u32 {
+        match (self.camera_samples, self.grid) {
+            (Some(k), _) => k,
+            (None, Grid::PerVertex) => 1,
+            (None, _) => auto_camera_samples(depth),
         }
     }
 
@@ -157,11 +174,13 @@ impl PipeSettings {
         if self.grid != Grid::Adaptive && (self.cell_pixels.is_some() || self.cell_growth != 1.0) {
             bail!("--cell-pixels and --cell-growth size the adaptive grid's cells: add --grid adaptive");
         }
-        if self.camera_samples == 0 || self.camera_samples > MAX_CAMERA_SAMPLES {
-            bail!("--camera-samples {} is out of range: 1 to {MAX_CAMERA_SAMPLES}", self.camera_samples);
-        }
-        if self.camera_samples > 1 && self.grid == Grid::PerVertex {
-            bail!("--camera-samples {} needs shared joints: with --grid vertex no other camera sample has a joint to read", self.camera_samples);
+        if let Some(k) = self.camera_samples {
+            if k == 0 || k > MAX_CAMERA_SAMPLES {
+                bail!("--camera-samples {k} is out of range: 1 to {MAX_CAMERA_SAMPLES}");
+            }
+            if k > 1 && self.grid == Grid::PerVertex {
+                bail!("--camera-samples {k} needs shared joints: with --grid vertex no other camera sample has a joint to read");
+            }
         }
         if self.memory < 16 << 20 {
             bail!("--memory {} is too small: pipe casting needs at least 16 MiB", self.memory);
@@ -187,6 +206,8 @@ pub struct PipeStats {
     /// the adaptive grid, whose first-vertex cells span `cell_pixels`).
     pub grid: u32,
     pub cell_pixels: f32,
+    /// Camera samples per path.
+    pub camera_samples: u32,
     /// Light paths the pixel estimates average over (the thesis's paths
     /// represented by the graph), to compare with the rays cast.
     pub paths: f64,
@@ -224,7 +245,7 @@ impl PipeStats {
             ("joint_normals", on_off(p.joint_normals)),
             ("gather", on_off(p.gather)),
             ("jitter", on_off(p.jitter)),
-            ("camera_samples", p.camera_samples.to_string()),
+            ("camera_samples", self.camera_samples.to_string()),
             ("cell_pixels", if p.grid == Grid::Adaptive { format!("{:.3}", self.cell_pixels) } else { "-".into() }),
             ("cell_growth", if p.grid == Grid::Adaptive { p.cell_growth.to_string() } else { "-".into() }),
             ("memory_budget_bytes", p.memory.to_string()),
@@ -311,7 +332,11 @@ impl PipeCaster {
             Grid::Adaptive => pixel_angle * cell_pixels as f64 / extent as f64,
             _ => 0.0,
         };
-        let centre = camera.origin.distance(0.5 * (lo + hi)).max(scene.scene_eps * 1e3) as f64;
+        // The footprint at the scene's centre (at least half the cube's side
+        // away, for a camera inside the scene) sets the levels' sides, within
+        // the finest and the coarsest grid.
+        let centre = camera.origin.distance(0.5 * (lo + hi)).max(0.5 * extent) as f64;
+        let reference_footprint = (footprint * centre).clamp(1.0 / MAX_GRID as f64, 1.0);
         let mut graph = GraphParams {
             grid_lo: [lo.x, lo.y, lo.z, 0.0],
             grid_scale: (grid_n.max(1) as f64 / extent as f64) as f32,
@@ -321,12 +346,12 @@ impl PipeCaster {
             vertex_slots,
             jitter: pipe.jitter as u32,
             seed: settings.seed,
-            camera_samples: pipe.camera_samples,
+            camera_samples: pipe.camera_samples_at(settings.depth),
             spp: settings.spp,
             gather: pipe.gather as u32,
             footprint: footprint as f32,
             growth: pipe.cell_growth,
-            reference_footprint: (footprint * centre) as f32,
+            reference_footprint: reference_footprint as f32,
             ..GraphParams::default()
         };
         let estimate = if per_vertex {
@@ -361,7 +386,13 @@ impl PipeCaster {
         let mut params = tracing_params(scene, camera, settings);
         let mut sum = Accumulator::new(pixels)?;
         let mut stats = RenderStats::default();
-        let mut ps = PipeStats { settings: pipe.clone(), grid: grid_n, cell_pixels, ..PipeStats::default() };
+        let mut ps = PipeStats {
+            settings: pipe.clone(),
+            grid: grid_n,
+            cell_pixels,
+            camera_samples: graph.camera_samples,
+            ..PipeStats::default()
+        };
         // Paths in sample-major order: path g is pixel g % pixels of sample g / pixels.
         let mut next = 0u64;
         while next < total_paths {

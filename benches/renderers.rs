@@ -38,9 +38,9 @@ fn main() -> anyhow::Result<()> {
             |grid, camera_samples| Method::Pipe(PipeSettings { grid, camera_samples, ..PipeSettings::default() });
         let methods = [
             ("path", Method::Path),
-            ("pipe grid 256", pipe(Grid::Cells(256), 1)),
-            ("pipe grid auto", pipe(Grid::Auto, 1)),
-            ("pipe default (grid auto, 16 camera samples)", Method::Pipe(PipeSettings::default())),
+            ("pipe grid 256", pipe(Grid::Cells(256), Some(1))),
+            ("pipe grid auto", pipe(Grid::Auto, Some(1))),
+            ("pipe default (grid adaptive, 16 camera samples at depth 8)", Method::Pipe(PipeSettings::default())),
         ];
         for (method, m) in methods {
             let renderer = Renderer::new(&gpu, &gs, m)?;

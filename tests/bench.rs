@@ -115,7 +115,7 @@ fn bench_flags_are_checked() {
         (&["--scenes", "13"], "scenes 1 to 12"),
         (&["--repeats", "0"], "--repeats"),
         (&["--grid-sweep", "4097"], "--grid-sweep 4097"),
-        (&["--pipe-cell-pixels", "2"], "--pipe-grid adaptive"),
+        (&["--pipe-grid", "64", "--pipe-cell-pixels", "2"], "--pipe-grid adaptive"),
         (&["--pipe-grid", "adaptive", "--pipe-cell-growth", "32"], "--cell-growth 32"),
         (&["--suite", "no-such-suite.json"], "no-such-suite.json"),
         (&["--pipe-camera-samples", "0"], "--pipe-camera-samples 0"),

@@ -189,7 +189,7 @@ fn impossible_flags() {
         (&["--method", "pipe", "--grid", "4097"], "1 to 4096"),
         (&["--cell-pixels", "2"], "--method pipe"),
         (&["--cell-growth", "2"], "--method pipe"),
-        (&["--method", "pipe", "--cell-pixels", "2"], "--grid adaptive"),
+        (&["--method", "pipe", "--grid", "32", "--cell-pixels", "2"], "--grid adaptive"),
         (&["--method", "pipe", "--grid", "adaptive", "--cell-pixels", "0"], "--cell-pixels"),
         (&["--method", "pipe", "--grid", "adaptive", "--cell-pixels", "5000"], "--cell-pixels 5000"),
         (&["--method", "pipe", "--grid", "adaptive", "--cell-growth", "0.5"], "--cell-growth 0.5"),
@@ -242,13 +242,13 @@ fn impossible_flags() {
 #[test]
 fn pipe_casting_renders_with_its_statistics_in_the_exr() {
     let d = dir("pipe");
-    let args =
-        ["render", "--method", "pipe", "--width", "16", "--height", "16", "--spp", "2", "--grid", "auto", "--stats"];
+    let args = ["render", "--method", "pipe", "--width", "16", "--height", "16", "--spp", "2", "--stats"];
     let r = pipecast(&d, &args);
     assert!(r.ok, "{}", r.stderr);
     assert!(r.stderr.contains("pipecast: pipe 16x16"), "{}", r.stderr);
     for line in [
-        "grid: auto (",
+        "grid: adaptive",
+        "cell_pixels:",
         "joints:",
         "records:",
         "edges:",

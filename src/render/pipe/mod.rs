@@ -45,13 +45,13 @@ pub enum Grid {
     Cells(u32),
     /// Every vertex a joint of its own: no sharing, the path tracer's image.
     PerVertex,
-    /// Cells per axis chosen from the render's size (`auto_grid`): the
-    /// default, which the benchmark suite measured faster than the thesis's
-    /// 256 (bench/results/lavapipe-llvmpipe-grid-auto*).
+    /// Cells per axis chosen from the render's size (`auto_grid`), which the
+    /// benchmark suite measured faster than the thesis's 256
+    /// (bench/results/lavapipe-llvmpipe-grid-auto*).
     Auto,
-    /// Cells sized by each vertex's footprint (`footprint_scale`): a
-    /// power-of-two grid per vertex, 1 to MAX_GRID cells per axis, whose
-    /// level is part of the joint's key.
+    /// Cells sized by each vertex's footprint (lib/joints.wgsl): the
+    /// default, which beat `Auto` on the suite by both metrics
+    /// (bench/results/lavapipe-llvmpipe-adaptive-camera-auto/).
     Adaptive,
 }
 
@@ -126,7 +126,7 @@ pub struct PipeSettings {
 impl Default for PipeSettings {
     fn default() -> PipeSettings {
         PipeSettings {
-            grid: Grid::Auto,
+            grid: Grid::Adaptive,
             joint_normals: true,
             gather: false,
             jitter: false,

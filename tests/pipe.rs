@@ -432,3 +432,30 @@ fn error_shrinks_as_the_grid_refines_and_beats_path_tracing_at_equal_spp() {
     eprintln!("default grid: relative MSE {e:.3e}");
     assert!(e < 0.8 * path_error, "pipe casting {e:.3e} vs path tracing {path_error:.3e} at 64 spp");
 }
+
+#[test]
+fn the_default_footprint_cells_converge_below_the_path_tracers_1024_spp_error() {
+    // Against Mitsuba 3's converged 64x64 Cornell box: the defaults'
+    // error falls as the samples rise, its bias floor lies below the path
+    // tracer's error at 1024 spp, and at 64 spp its relative MSE is below
+    // `--grid auto`'s (measured: L2 RGB 0.747, 0.236, 0.139 at 16, 64, 256
+    // spp against the path tracer's 0.171 at 1024; relative MSE at 64 spp
+    // 4.39e-4 against 4.59e-4, while L2 RGB ties, 0.2358 against 0.2351).
+    let scene = cornell();
+    let reference = mitsuba_cornell_box();
+    let errors = |img: &pipecast::image::Image| pipecast::image::Errors::between(img, &reference).unwrap();
+    let pipe = |spp: u32, grid: Grid| {
+        errors(&render_pipe(&scene, &settings(64, spp, 8), &PipeSettings { grid, ..PipeSettings::default() }).0)
+    };
+    let [e16, e64, e256] = [16, 64, 256].map(|spp| pipe(spp, Grid::Adaptive));
+    let path = errors(&render(&scene, &settings(64, 1024, 8)).0);
+    let auto = pipe(64, Grid::Auto);
+    eprintln!(
+        "L2 RGB {:.3} {:.3} {:.3}, path tracer at 1024 spp {:.3}; relative MSE at 64 spp {:.3e}, --grid auto {:.3e}",
+        e16.l2_rgb, e64.l2_rgb, e256.l2_rgb, path.l2_rgb, e64.rel_mse, auto.rel_mse
+    );
+    assert!(e16.l2_rgb > e64.l2_rgb && e64.l2_rgb > e256.l2_rgb);
+    assert!(e16.rel_mse > e64.rel_mse && e64.rel_mse > e256.rel_mse);
+    assert!(e256.l2_rgb < path.l2_rgb && e256.rel_mse < path.rel_mse);
+    assert!(e64.rel_mse < auto.rel_mse);
+}

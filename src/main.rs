@@ -92,7 +92,7 @@ struct RenderArgs {
     /// Light transport algorithm: `path` (unbiased path tracing, the reference) or `pipe` (pipe casting).
     #[arg(long, value_enum, default_value_t = MethodArg::Path)]
     method: MethodArg,
-    /// Pipe casting: joint cells per axis of the scene's bounding cube (1 to 4096; 256: the thesis's grid), `auto` (from the image size, spp and depth), `adaptive` (cells sized by each vertex's footprint) or `vertex` for one joint per path vertex [default: auto].
+    /// Pipe casting: joint cells per axis of the scene's bounding cube (1 to 4096; 256: the thesis's grid), `auto` (from the image size, spp and depth), `adaptive` (cells sized by each vertex's footprint) or `vertex` for one joint per path vertex [default: adaptive].
     #[arg(long, value_name = "N|auto|adaptive|vertex", value_parser = parse_grid)]
     grid: Option<Grid>,
     /// Pipe casting with --grid adaptive: the pixels a cell at a camera ray's first vertex spans, or `auto` (from the image size and spp) [default: auto].
@@ -159,7 +159,7 @@ struct BenchArgs {
     /// Render this glTF instead of suite scene N (e.g. the real Stanford dragon for 9): N=FILE (repeatable).
     #[arg(long, value_parser = parse_numbered)]
     scene_file: Vec<(usize, PathBuf)>,
-    /// Pipe casting's grid on the ladder: cells per axis, `auto` or `adaptive` [default: auto].
+    /// Pipe casting's grid on the ladder: cells per axis, `auto` or `adaptive` [default: adaptive].
     #[arg(long, value_name = "N|auto|adaptive", value_parser = parse_grid)]
     pipe_grid: Option<Grid>,
     /// Pipe casting's first-vertex cell size with `--pipe-grid adaptive` (as `render --cell-pixels`) [default: auto].

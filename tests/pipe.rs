@@ -144,6 +144,9 @@ fn footprint_cells_far_below_a_pixel_reproduce_the_path_tracer() {
     // 1/128 of a pixel here) share almost nothing, so each joint is one
     // vertex's record and the image is the path tracer's, as with one joint
     // per vertex; the few vertices that do share a cell change their pixels.
+    // (Measured: 15,725 joints for 14,734 records, the joints that only
+    // edges past the depth budget reach included; 1015 of 1024 pixels the
+    // path tracer's.)
     let s = settings(32, 4, 8);
     let (pt, _) = render(&cornell(), &s);
     let p = PipeSettings {
@@ -154,7 +157,6 @@ fn footprint_cells_far_below_a_pixel_reproduce_the_path_tracer() {
     };
     let (pc, stats) = render_pipe(&cornell(), &s, &p);
     let ps = stats.pipe().unwrap();
-    let shared = 1.0 - ps.joints as f64 / ps.records as f64;
     let same = pt
         .pixels
         .iter()
@@ -162,12 +164,13 @@ fn footprint_cells_far_below_a_pixel_reproduce_the_path_tracer() {
         .filter(|(a, b)| (0..3).all(|c| (a[c] - b[c]).abs() <= 1e-6 * a[c].abs().max(b[c].abs()).max(1e-3)))
         .count();
     eprintln!(
-        "{} joints for {} records; {same} of {} pixels the path tracer's",
+        "{} joints for {} records (longest run {}); {same} of {} pixels the path tracer's",
         ps.joints,
         ps.records,
+        ps.longest_run,
         pt.pixels.len()
     );
-    assert!(shared < 0.01, "{shared} of the records share a joint");
+    assert!(ps.joints as f64 > 0.99 * ps.records as f64, "{} joints for {} records", ps.joints, ps.records);
     assert!(same as f64 > 0.95 * pt.pixels.len() as f64, "only {same} pixels are the path tracer's");
     let e = pipecast::image::Errors::between(&pc, &pt).unwrap();
     assert!(e.rel_mse < 1e-3, "relative MSE {:e} against the path tracer", e.rel_mse);

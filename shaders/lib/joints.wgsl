@@ -17,10 +17,10 @@ fn cell_jitter(path: u32, vertex: u32) -> vec3<f32> {
 // graph.reference_footprint (the footprint at the scene's centre, within
 // 1 / MAX_GRID and 1) times 2^level_offset, level_offset the nearest
 // integer (within -8 ..= 7, and no finer than MAX_GRID cells per axis), so
-// that a view at one distance gets the cells it asks for exactly. A point's level depends on where it
-// is (and, with growth above 1, on its index along the path), not on the
-// path that reached it, so records from paths of any length share its
-// joints.
+// that a view at one distance gets the cells it asks for exactly. A
+// point's level depends on where it is (and, with growth above 1, on its
+// index along the path), not on the path that reached it, so records from
+// paths of any length share its joints.
 struct Level {
     offset: i32,
     side: f32,

@@ -87,9 +87,11 @@ pub fn auto_cell_pixels(pixels: u64, spp: u32) -> f32 {
 /// bounce and a shadow ray per segment but the last): camera samples pay
 /// where a path is dear and a camera ray cheap. Of 1, 4 and 16 on the
 /// benchmark suite at `--grid auto`, 16 reached path tracing's L2 RGB
-/// fastest on 10 of 12 scenes (light depths 6 to 12) and 1 or 4 on the
-/// depth-2 scene, where a path is three rays
-/// (bench/results/lavapipe-llvmpipe-grid-auto-camera-*, docs/performance.md).
+/// fastest on 10 of the 11 scenes of light depth 6 to 12 (not scene 7);
+/// on the depth-2 scene, where a path is three rays, 1 was fastest at
+/// `--grid auto` and 4 on the adaptive grid
+/// (bench/results/lavapipe-llvmpipe-{grid-auto-camera-*,
+/// adaptive-scene-11-camera-*, adaptive-camera-16}).
 pub fn auto_camera_samples(depth: u32) -> u32 {
     depth.saturating_mul(2).clamp(1, 16)
 }

@@ -101,10 +101,19 @@ class Gltf:
     def mesh(self, name, positions, normals, indices, material):
         self.place(name, self.geometry(positions, normals, indices), material)
 
-    def camera(self, position, yfov_deg, aspect=1.0):
+    def camera(self, position, yfov_deg, aspect=1.0, pitch_deg=0.0):
+        """A camera looking down -z, turned down by pitch_deg about x."""
         self.doc["cameras"] = [{"type": "perspective", "perspective": {
             "yfov": math.radians(yfov_deg), "aspectRatio": aspect, "znear": 0.01}}]
-        self.doc["nodes"].append({"name": "camera", "camera": 0, "translation": position})
+        node = {"name": "camera", "camera": 0, "translation": position}
+        if pitch_deg:
+            half = math.radians(-pitch_deg) / 2
+            node["rotation"] = [math.sin(half), 0.0, 0.0, math.cos(half)]
+        for i, n in enumerate(self.doc["nodes"]):
+            if n.get("camera") == 0:  # a second call moves the camera
+                self.doc["nodes"][i] = node
+                return
+        self.doc["nodes"].append(node)
         self.doc["scenes"][0]["nodes"].append(len(self.doc["nodes"]) - 1)
 
     def write(self, path):
@@ -218,6 +227,20 @@ def dense_sphere(path):
     g = Gltf()
     white = cornell_room(g)
     g.mesh("dense sphere", *sphere([0.0, -0.45, 0.0], 0.5, rings=1001, segments=1001), white)
+    g.write(path)
+
+
+def contact_shadow(path):
+    """A block on the floor and a slab 3 cm above it, seen from above under
+    a large ceiling light: contact shadows and a thin gap, where a path's
+    segment is shorter than a joint's cell (pipe casting's short segments,
+    docs/pipe-casting.md). Not in the suite: `bench/contact-shadow.json`."""
+    g = Gltf()
+    white = room(g, left=RED, right=WHITE, back=WHITE, light=False)
+    ceiling_light(g, 0.45, 0.35)
+    g.mesh("block", *block(-0.4, 0.0, 0.55, 0.55, 0.55, 20.0), white)
+    g.mesh("slab", *block(0.42, 0.1, 0.7, 0.05, 0.7, -10.0, y0=-0.97), white)
+    g.camera([0.0, 0.9, 2.2], 39.3077, pitch_deg=38.0)
     g.write(path)
 
 
@@ -446,6 +469,7 @@ if __name__ == "__main__":
         root = Path(__file__).resolve().parent.parent / "scenes"
         cornell_box(root / "cornell-box.gltf")
         mirror_glass(root / "mirror-glass.gltf")
+        contact_shadow(root / "contact-shadow.gltf")
         (root / "suite").mkdir(exist_ok=True)
         for make in SUITE:
             make(root / "suite" / (make.__name__[1:].replace("_", "-", 1).replace("_", "-") + ".gltf"))

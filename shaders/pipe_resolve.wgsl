@@ -18,7 +18,8 @@
 
 // Per path, two entries: (E_0 bits, j(x_1)) and (T_0 bits, rays | flags).
 @group(0) @binding(8) var<storage, read> pixel_records: array<vec4<u32>>;
-// Per vertex record, two entries: (D bits, destination joint) and (T bits, 0).
+// Per vertex record, two entries: (D bits, destination joint) and (T bits,
+// SHORT_EDGE | SHORT_TARGET flags).
 @group(0) @binding(9) var<storage, read> vertex_records: array<vec4<u32>>;
 // The joint values the pixels read (w: paths represented, 0 = no estimate).
 @group(0) @binding(10) var<storage, read> values_prev: array<vec4<f32>>;
@@ -30,6 +31,9 @@
 // Per path, how many light paths its estimate averages over (the thesis's
 // paths represented by the graph; w of the joint values counts them).
 @group(0) @binding(15) var<storage, read_write> represented: array<f32>;
+// Per record slot, for SHORT_TARGET records: V at the level the pixels
+// read (pipe_sweep.wgsl), for the final gather's short first edges.
+@group(0) @binding(16) var<storage, read> record_values_prev: array<vec4<f32>>;
 
 // The walk of one extra camera sample, kept by the walk's hooks: what it
 // has collected, its throughput, the diffuse vertices it has passed, and
@@ -93,12 +97,20 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     if graph.gather != 0u {
         // The first vertex's own record, then joints from x_2 on.
         if (b.w & FLAG_FIRST_RECORD) != 0u {
-            let r = 2u * i * graph.vertex_slots;
-            let v = vertex_records[r];
+            let record = i * graph.vertex_slots;
+            let v = vertex_records[2u * record];
+            let e = vertex_records[2u * record + 1u];
             var below = bitcast<vec3<f32>>(v.xyz);
             if reads_joints() && v.w != NO_JOINT {
-                let next = values_prev[v.w];
-                below += bitcast<vec3<f32>>(vertex_records[r + 1u].xyz) * next.xyz;
+                // A short first edge reads the path's next record (V), as
+                // the sweeps do.
+                var next: vec4<f32>;
+                if (e.w & SHORT_EDGE) != 0u {
+                    next = record_values_prev[record + 1u];
+                } else {
+                    next = values_prev[v.w];
+                }
+                below += bitcast<vec3<f32>>(e.xyz) * next.xyz;
                 paths += next.w;
             }
             l += t0 * below;

@@ -19,6 +19,13 @@
 // slots the joints won in the hash table), so a joint's sums are the same,
 // bit for bit, for the same seed. pipe_resolve.wgsl turns the last level's
 // values into film samples.
+//
+// Short segments (docs/pipe-casting.md): a record r whose edge is flagged
+// SHORT_EDGE takes its edge's value from the path's next record r + 1
+// instead of its destination joint,
+//   T_r V_(d-1)(r + 1),   V_0(r) = D_r,   V_d(r) = D_r + (r's edge term at d),
+// V_d known when r's edge term is; the records flagged SHORT_TARGET keep
+// V_d per level in `record_values`.
 
 var<immediate> sweep: SweepParams;
 
@@ -52,6 +59,10 @@ var<immediate> sweep: SweepParams;
 @group(0) @binding(15) var<storage, read_write> sorted_edges: array<vec4<u32>>;
 // Per chunk of `terms`: the positions its blocks cover.
 @group(0) @binding(16) var<storage, read_write> chunk_spans: array<vec2<u32>>;
+// Per record slot, for SHORT_TARGET records: V at the previous level and at
+// this one (rgb, and in w the paths it represents; 0 = not known).
+@group(0) @binding(17) var<storage, read> record_values_prev: array<vec4<f32>>;
+@group(0) @binding(18) var<storage, read_write> record_values: array<vec4<f32>>;
 
 // Writes joint j's value at this level; a value that overflowed (sums of
 // finite records can, at absurd radiance) is counted and becomes "no
@@ -97,11 +108,16 @@ fn terms_first(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workg
                 last_of_joint = sorted_joints[k + 1u] != sorted_joints[k];
             }
             let block_ends = last_of_joint || k + 1u == block_start + SWEEP_BLOCK;
-            let r = 2u * record_order[k];
-            let v = vertex_records[r];
-            sum += vec4<f32>(bitcast<vec3<f32>>(v.xyz), 0.0);
-            let dest = (v.w + 1u) | select(0u, BLOCK_END, block_ends);
-            sorted_edges[k] = vec4<u32>(vertex_records[r + 1u].xyz, dest);
+            let record = record_order[k];
+            let v = vertex_records[2u * record];
+            let e = vertex_records[2u * record + 1u];
+            let d = bitcast<vec3<f32>>(v.xyz);
+            sum += vec4<f32>(d, 0.0);
+            let dest = (v.w + 1u) | select(0u, BLOCK_END, block_ends) | (e.w & (SHORT_EDGE | SHORT_TARGET));
+            sorted_edges[k] = vec4<u32>(e.xyz, dest);
+            if (e.w & SHORT_TARGET) != 0u {
+                record_values[record] = vec4<f32>(d, 1.0);
+            }
             k += 1u;
             if block_ends {
                 break;
@@ -119,7 +135,9 @@ fn terms_first(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workg
 // records whose own edges lead to such joints) says nothing of what lies
 // beyond: it is left out of the edge term's mean instead of counting as
 // darkness. Records without an edge (the path escaped, was absorbed or
-// ended by roulette) count, with nothing beyond.
+// ended by roulette) count, with nothing beyond. A short edge's value is
+// T V_(d-1) of the path's next record, known when that is; a SHORT_TARGET
+// record keeps its own V_d for the level above.
 @compute @workgroup_size(WORKGROUP_SIZE)
 fn terms(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let c = invocation(gid, groups);
@@ -132,14 +150,30 @@ fn terms(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
     var unknown = 0u;
     for (var k = span.x; k < span.y; k++) {
         let e = sorted_edges[k];
-        let dest = e.w & ~BLOCK_END;
+        let dest = e.w & DEST_MASK;
+        var term = vec4<f32>(0.0);
+        var known = true;
         if dest != 0u {
-            let v = values_prev[dest - 1u];
-            if v.w > 0.0 {
-                sum += vec4<f32>(bitcast<vec3<f32>>(e.xyz) * v.xyz, v.w);
+            var v: vec4<f32>;
+            if (e.w & SHORT_EDGE) != 0u {
+                v = record_values_prev[record_order[k] + 1u];
             } else {
-                unknown += 1u;
+                v = values_prev[dest - 1u];
             }
+            known = v.w > 0.0;
+            if known {
+                term = vec4<f32>(bitcast<vec3<f32>>(e.xyz) * v.xyz, v.w);
+            }
+        }
+        if known {
+            sum += term;
+        } else {
+            unknown += 1u;
+        }
+        if (e.w & SHORT_TARGET) != 0u {
+            let record = record_order[k];
+            let d = bitcast<vec3<f32>>(vertex_records[2u * record].xyz);
+            record_values[record] = select(vec4<f32>(0.0), vec4<f32>(d + term.xyz, 1.0 + term.w), known);
         }
         if (e.w & BLOCK_END) != 0u {
             run_sums[block_start] = sum;

@@ -18,11 +18,17 @@
 // reaches is kept: other paths may have records at that joint.
 //
 // A path's records sit at fixed slots (path * VERTEX_SLOTS + k - 1), so the
-// later passes can sum every joint's records in a fixed order.
+// later passes can sum every joint's records in a fixed order. With short
+// segments on (graph.short_segments > 0), an edge whose next vertex has a
+// record of its own and lies within graph.short_segments cell sides of x_k
+// (the side of x_k's cell) is flagged SHORT_EDGE, and that next record
+// SHORT_TARGET: the sweeps then take the edge's value from the path's next
+// record instead of its joint (pipe_sweep.wgsl).
 
 // Per path, two entries: (E_0 bits, j(x_1)) and (T_0 bits, rays | flags).
 @group(0) @binding(8) var<storage, read_write> pixel_records: array<vec4<u32>>;
-// Per vertex record, two entries: (D bits, destination joint) and (T bits, 0).
+// Per vertex record, two entries: (D bits, destination joint) and (T bits,
+// SHORT_EDGE | SHORT_TARGET flags).
 @group(0) @binding(9) var<storage, read_write> vertex_records: array<vec4<u32>>;
 // Per vertex record: its joint (the sort key); graph.invalid_key when unused.
 @group(0) @binding(10) var<storage, read_write> record_joints: array<u32>;
@@ -59,6 +65,12 @@ var<private> t0: vec3<f32>;
 var<private> e0: vec3<f32>;
 var<private> finite_path: bool;
 var<private> edges: u32;
+var<private> short_edges: u32;
+// The open vertex's position and cell side (for short segments), and
+// whether it is the next vertex of a short edge.
+var<private> open_p: vec3<f32>;
+var<private> open_side: f32;
+var<private> short_target: bool;
 
 fn walk_escaped() {
     acc += chain * params.background.xyz;
@@ -86,19 +98,30 @@ fn walk_diffuse(sp: SurfacePoint, m: Material, last: bool, rng: ptr<function, Rn
     let j = joint_of(sp, path, vertices);
     let t = chain * m.base_color.xyz;
     finite_path = finite_path && finite(acc) && finite(t);
+    // Short: this vertex gets a record of its own and lies within
+    // graph.short_segments cell sides of the open one.
+    let short = vertices > 0u && !last && graph.short_segments > 0.0
+        && distance(sp.p, open_p) < graph.short_segments * open_side;
     if vertices == 0u {
         e0 = acc;
         t0 = t;
         j1 = j;
     } else {
         edges += 1u;
+        short_edges += u32(short);
         let r = 2u * (first_record + vertices - 1u);
+        let flags = select(0u, SHORT_EDGE, short) | select(0u, SHORT_TARGET, short_target);
         vertex_records[r] = vec4<u32>(bitcast<vec3<u32>>(acc), j);
-        vertex_records[r + 1u] = vec4<u32>(bitcast<vec3<u32>>(t), 0u);
+        vertex_records[r + 1u] = vec4<u32>(bitcast<vec3<u32>>(t), flags);
     }
     open = false;
     if last {
         return;
+    }
+    short_target = short;
+    if graph.short_segments > 0.0 {
+        open_p = sp.p;
+        open_side = cell_side(sp.p, vertices);
     }
     vertices += 1u;
     record_joints[first_record + vertices - 1u] = j;
@@ -123,6 +146,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     open = true;
     j1 = NO_JOINT;
     finite_path = true;
+    short_target = false;
     var rng = rng_new(t.pixel, t.sample, params.seed);
     random_walk(t.pixel, t.sample, &rng);
     // The open vertex ends without an edge.
@@ -133,7 +157,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         } else {
             let r = 2u * (first_record + vertices - 1u);
             vertex_records[r] = vec4<u32>(bitcast<vec3<u32>>(acc), NO_JOINT);
-            vertex_records[r + 1u] = vec4<u32>(0u);
+            vertex_records[r + 1u] = vec4<u32>(0u, 0u, 0u, select(0u, SHORT_TARGET, short_target));
         }
     }
     // Non-finite paths are counted and dropped whole: none of their records
@@ -153,6 +177,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         w |= FLAG_FIRST_RECORD;
         atomicAdd(&status[STATUS_RECORDS], used);
         atomicAdd(&status[STATUS_EDGES], edges);
+        if short_edges > 0u {
+            atomicAdd(&status[STATUS_SHORT_EDGES], short_edges);
+        }
     }
     if loop_iterations > LOOP_GUARD {
         w |= FLAG_LOOP_LIMIT;

@@ -113,6 +113,9 @@ struct RenderArgs {
     /// Pipe casting: camera samples per traced path, each resolved from the joint its ray reaches (K - 1 extra primary rays per path; 1 to 64), or `auto`: 2 x the light depth, at most 16 (1 with --grid vertex) [default: auto].
     #[arg(long, value_name = "K|auto", value_parser = parse_camera_samples)]
     camera_samples: Option<CameraSamples>,
+    /// Pipe casting: an edge whose next vertex lies within S cell sides of its own takes its value from the path (the next vertex's own record), not from the joint it reaches (0 to 64; 0: off) [default: 0].
+    #[arg(long, value_name = "S")]
+    short_segments: Option<f32>,
     /// Pipe casting: device memory to stay within, in bytes (suffixes K, M, G) [default: 1G].
     #[arg(long, value_name = "BYTES", value_parser = parse_bytes)]
     memory: Option<u64>,
@@ -177,6 +180,9 @@ struct BenchArgs {
     /// Pipe casting's camera samples per path (as `render --camera-samples`) [default: auto].
     #[arg(long, value_name = "K|auto", value_parser = parse_camera_samples)]
     pipe_camera_samples: Option<CameraSamples>,
+    /// Pipe casting's short segments (as `render --short-segments`) [default: 0].
+    #[arg(long, value_name = "S")]
+    pipe_short_segments: Option<f32>,
     /// The whole pipeline on tiny images with a short ladder (seconds, not hours).
     #[arg(long)]
     quick: bool,
@@ -247,6 +253,7 @@ fn bench(a: BenchArgs) -> anyhow::Result<()> {
     c.pipe_cell_pixels = a.pipe_cell_pixels.map_or(c.pipe_cell_pixels, |p| p.0);
     c.pipe_cell_growth = a.pipe_cell_growth.unwrap_or(c.pipe_cell_growth);
     c.pipe_camera_samples = a.pipe_camera_samples.map_or(c.pipe_camera_samples, |k| k.0);
+    c.pipe_short_segments = a.pipe_short_segments.unwrap_or(c.pipe_short_segments);
     c.pipe_gather = a.pipe_gather.unwrap_or(c.pipe_gather);
     c.command = std::iter::once("pipecast".to_string()).chain(std::env::args().skip(1)).collect::<Vec<_>>().join(" ");
     let summary = pipecast::bench::run(&c)?;
@@ -380,6 +387,7 @@ fn render(a: RenderArgs) -> anyhow::Result<()> {
                 cell_pixels: a.cell_pixels.map_or(d.cell_pixels, |p| p.0),
                 cell_growth: a.cell_growth.unwrap_or(d.cell_growth),
                 camera_samples: a.camera_samples.map_or(d.camera_samples, |k| k.0),
+                short_segments: a.short_segments.unwrap_or(d.short_segments),
                 memory: a.memory.unwrap_or(d.memory),
                 initial_slots: None,
             })
@@ -393,6 +401,7 @@ fn render(a: RenderArgs) -> anyhow::Result<()> {
                 ("--cell-pixels", a.cell_pixels.is_some()),
                 ("--cell-growth", a.cell_growth.is_some()),
                 ("--camera-samples", a.camera_samples.is_some()),
+                ("--short-segments", a.short_segments.is_some()),
                 ("--memory", a.memory.is_some()),
             ];
             if let Some((flag, _)) = pipe_only.iter().find(|(_, given)| *given) {

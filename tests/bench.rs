@@ -121,6 +121,7 @@ fn bench_flags_are_checked() {
         (&["--pipe-camera-samples", "0"], "--pipe-camera-samples 0"),
         (&["--pipe-camera-samples", "65"], "1 to 64"),
         (&["--pipe-gather", "maybe"], "--pipe-gather"),
+        (&["--pipe-short-segments", "100"], "--short-segments 100"),
     ] {
         let out = Command::new(env!("CARGO_BIN_EXE_pipecast"))
             .current_dir(env!("CARGO_MANIFEST_DIR"))

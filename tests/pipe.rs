@@ -47,6 +47,74 @@ fn one_joint_per_vertex_reproduces_the_path_tracer() {
 }
 
 #[test]
+fn short_segments_everywhere_with_the_gather_reproduce_the_path_tracer() {
+    // With every edge short (64 cell sides, at the coarsest grids), each
+    // record takes its edge's value from its own path's next record; with
+    // the final gather and one camera sample each pixel sample is then its
+    // own path's estimate, at any grid, roulette and escapes included.
+    // (Only where depth is exact: past a specular chain, levels count
+    // diffuse vertices and the path tracer segments, docs/pipe-casting.md.)
+    // Without short segments the same grids are far from it.
+    for (scene, depth, rr) in [(cornell(), 3, None), (cornell(), 8, None), (cornell(), 12, Some(3))] {
+        let mut s = settings(32, 4, depth);
+        s.russian_roulette = rr;
+        s.background = glam::Vec3::new(0.2, 0.3, 0.4);
+        let (pt, pt_stats) = render(&scene, &s);
+        for grid in [Grid::Cells(1), Grid::Cells(4), Grid::Adaptive] {
+            let p = PipeSettings {
+                grid,
+                gather: true,
+                camera_samples: Some(1),
+                short_segments: 64.0,
+                jitter: grid == Grid::Cells(4),
+                ..PipeSettings::default()
+            };
+            let (pc, pc_stats) = render_pipe(&scene, &s, &p);
+            let diff = max_rel_diff(&pt, &pc);
+            let ps = pc_stats.pipe().unwrap();
+            eprintln!("depth {depth}, {grid:?}: max rel diff {diff:e}, short edges {} of {}", ps.short_edges, ps.edges);
+            assert_eq!(pt_stats.rays, pc_stats.rays, "the same paths, ray for ray");
+            assert!(ps.short_edges > 0, "depth {depth}, {grid:?}: no short edge");
+            assert!(diff < 1e-5, "depth {depth}, {grid:?}: differs from the path tracer by {diff}");
+            if depth >= 8 && grid == Grid::Cells(1) {
+                let shared = PipeSettings { short_segments: 0.0, ..p };
+                let diff = max_rel_diff(&pt, &render_pipe(&scene, &s, &shared).0);
+                assert!(diff > 0.1, "depth {depth}: without short segments grid 1 differs by only {diff}");
+            }
+        }
+    }
+}
+
+#[test]
+fn short_segments_keep_the_furnace_exact() {
+    // Uniform radiance: a path's own continuation has the joints' value too.
+    let scene = furnace(1.0, 0.6);
+    for (grid, short, gather, jitter, k, depth) in [
+        (Grid::Cells(4), 1.0, false, false, 1, 3),
+        (Grid::Cells(4), 64.0, false, false, 1, 8),
+        (Grid::Cells(16), 0.5, true, false, 1, 6),
+        (Grid::Cells(16), 4.0, false, true, 4, 64),
+        (Grid::Adaptive, 1.0, false, false, 4, 2),
+        (Grid::Adaptive, 2.0, true, true, 4, 8),
+    ] {
+        let p = PipeSettings {
+            grid,
+            short_segments: short,
+            gather,
+            jitter,
+            camera_samples: Some(k),
+            ..PipeSettings::default()
+        };
+        let (img, stats) = render_pipe(&scene, &settings(16, 32, depth), &p);
+        let what = format!("{grid:?}, short {short}, gather {gather}, jitter {jitter}, K {k}, depth {depth}");
+        check_uniform(&img, furnace_value(1.0, 0.6, depth), 0.005, 0.06, &what);
+        let ps = stats.pipe().unwrap();
+        assert_eq!(stats.nonfinite, 0, "{what}");
+        assert_eq!(ps.short_edges > 0, depth > 2, "{what}: {} short edges", ps.short_edges);
+    }
+}
+
+#[test]
 fn closed_furnace_is_exact_at_any_grid() {
     // Uniform radiance has no spatial bias: every joint sees the same value.
     let scene = furnace(1.0, 0.6);
@@ -397,6 +465,13 @@ fn same_seed_same_image_bit_for_bit_and_batches_agree() {
     let (a, _) = render_pipe(&scene, &s, &p);
     let (b, _) = render_pipe(&scene, &s, &p);
     assert_eq!(a.pixels, b.pixels);
+    // Short segments keep their next records' values per record slot: the
+    // same bits again, and not the image without them.
+    let short = PipeSettings { short_segments: 1.0, grid: Grid::Cells(8), ..PipeSettings::default() };
+    let (e, stats) = render_pipe(&scene, &s, &short);
+    assert!(stats.pipe().unwrap().short_edges > 0);
+    assert_eq!(e.pixels, render_pipe(&scene, &s, &short).0.pixels, "short segments, same seed");
+    assert_ne!(e.pixels, render_pipe(&scene, &s, &PipeSettings { short_segments: 0.0, ..short }).0.pixels);
     // One sample per batch: joints persist across the 8 batches, the early
     // ones evaluated against fewer records, so the image differs a little.
     s.batch = Some(1);

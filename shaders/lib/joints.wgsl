@@ -34,6 +34,15 @@ fn footprint_level(p: vec3<f32>, vertex: u32) -> Level {
     return Level(i32(offset), r * exp2(offset));
 }
 
+// The side, in scene units, of the cell a vertex at p falls in (`vertex`
+// its index along the path, as for `joint_key`).
+fn cell_side(p: vec3<f32>, vertex: u32) -> f32 {
+    if graph.footprint > 0.0 {
+        return footprint_level(p, vertex).side / graph.grid_scale;
+    }
+    return 1.0 / graph.grid_scale;
+}
+
 // The joint key of a diffuse vertex: its cell and normal bucket, or in
 // per-vertex mode its path and index (`vertex` counts from 0 along the
 // path, including the one past the depth budget).

@@ -53,6 +53,8 @@ pub struct BenchConfig {
     pub pipe_cell_growth: f32,
     /// Pipe casting's final gather.
     pub pipe_gather: bool,
+    /// Pipe casting's short segments (cell sides; 0: off).
+    pub pipe_short_segments: f32,
     /// The command line, recorded in the outputs.
     pub command: String,
 }
@@ -82,6 +84,7 @@ impl BenchConfig {
             pipe_cell_pixels: PipeSettings::default().cell_pixels,
             pipe_cell_growth: PipeSettings::default().cell_growth,
             pipe_gather: PipeSettings::default().gather,
+            pipe_short_segments: PipeSettings::default().short_segments,
             command: String::new(),
         }
     }
@@ -111,6 +114,7 @@ impl BenchConfig {
             gather: self.pipe_gather,
             cell_pixels: if adaptive { self.pipe_cell_pixels } else { None },
             cell_growth: if adaptive { self.pipe_cell_growth } else { 1.0 },
+            short_segments: self.pipe_short_segments,
             ..PipeSettings::default()
         }
     }

@@ -315,7 +315,7 @@ fn summary(
     );
     let _ = writeln!(
         s,
-        "- pipe casting on the ladder at grid {}, joint normals on, jittered cells {}, {} camera sample(s) per path, final gather {}; grid sweep {:?} at the time path tracing takes for {} spp\n",
+        "- pipe casting on the ladder at grid {}, joint normals on, jittered cells {}, {} camera sample(s) per path, final gather {}, short segments {}; grid sweep {:?} at the time path tracing takes for {} spp\n",
         match config.pipe_grid {
             crate::render::pipe::Grid::Cells(g) => g.to_string(),
             crate::render::pipe::Grid::Adaptive => format!(
@@ -328,6 +328,11 @@ fn summary(
         if config.pipe_jitter { "on" } else { "off" },
         config.pipe_camera_samples.map_or("auto (2 x the light depth, at most 16)".to_string(), |k| k.to_string()),
         if config.pipe_gather { "on" } else { "off" },
+        if config.pipe_short_segments > 0.0 {
+            format!("within {} cell sides", config.pipe_short_segments)
+        } else {
+            "off".to_string()
+        },
         config.grid_sweep,
         config.sweep_spp
     );

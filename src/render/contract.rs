@@ -105,6 +105,13 @@ gpu_struct! {
         pub footprint: f32,
         pub growth: f32,
         pub reference_footprint: f32,
+        /// Short segments (0: off): an edge whose next vertex lies within
+        /// this many cell sides of its own vertex takes its value from the
+        /// path itself, not from the destination joint (pipe_sweep.wgsl).
+        pub short_segments: f32,
+        pub pad0: u32,
+        pub pad1: u32,
+        pub pad2: u32,
     }
 }
 
@@ -197,6 +204,7 @@ gpu_constants! {
     pub const STATUS_RECORDS: u32 = 4;
     pub const STATUS_EDGES: u32 = 5;
     pub const STATUS_NONFINITE_JOINTS: u32 = 6;
+    pub const STATUS_SHORT_EDGES: u32 = 7;
     pub const STATUS_WORDS: u32 = 8;
 
     /// Records per chunk of the radix sort's count and scatter.
@@ -211,4 +219,12 @@ gpu_constants! {
     pub const SWEEP_BLOCK: u32 = 32;
     /// In a sorted edge's destination word: the last record of a block.
     pub const BLOCK_END: u32 = 0x8000_0000;
+    /// In a vertex record's edge word and a sorted edge's destination
+    /// word: the edge is short (its value comes from the path's next
+    /// record, the record right after it); and the record is the next
+    /// record of a short edge (its own value is kept per level).
+    pub const SHORT_EDGE: u32 = 0x4000_0000;
+    pub const SHORT_TARGET: u32 = 0x2000_0000;
+    /// A sorted edge's destination (joint slot + 1, 0 for none) below the flags.
+    pub const DEST_MASK: u32 = 0x1fff_ffff;
 }

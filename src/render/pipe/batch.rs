@@ -34,6 +34,9 @@ const RUN_SUMS: Array = ("the sweeps' block sums", Per::Record, 16, 1, false);
 const RUN_UNKNOWN: Array = ("the sweeps' block counts", Per::Record, 4, 1, false);
 const SORTED_EDGES: Array = ("the sorted edges", Per::Record, 16, 1, false);
 const CHUNK_SPANS: Array = ("the sweeps' chunk spans", Per::SweepChunk, 8, 1, false);
+/// Only with short segments on (a 16-byte stand-in otherwise): the values
+/// the sweeps keep per level for the next records of short edges.
+const RECORD_VALUES: Array = ("the short edges' record values", Per::Record, 16, 2, false);
 
 const ARRAYS: [Array; 12] = [
     PIXEL_RECORDS,
@@ -65,15 +68,19 @@ pub(super) struct BatchBuffers {
     pub run_unknown: Buffer,
     pub sorted_edges: Buffer,
     pub chunk_spans: Buffer,
+    /// Per level's parity: V of the short edges' next records.
+    pub record_values: [Buffer; 2],
     pub film: Buffer,
     pub represented: Buffer,
 }
 
 impl BatchBuffers {
-    /// Device bytes per path with `slots` vertex records each.
-    pub fn bytes_per_path(slots: u32) -> u64 {
+    /// Device bytes per path with `slots` vertex records each, with or
+    /// without short segments.
+    pub fn bytes_per_path(slots: u32, short: bool) -> u64 {
+        let arrays = ARRAYS.iter().chain(short.then_some(&RECORD_VALUES));
         let sum = |per: Per| -> u64 {
-            ARRAYS.iter().filter(|a| a.1 == per).map(|&(_, _, bytes, copies, _)| bytes * copies as u64).sum()
+            arrays.clone().filter(|a| a.1 == per).map(|&(_, _, bytes, copies, _)| bytes * copies as u64).sum()
         };
         let records = slots as u64;
         sum(Per::Path)
@@ -82,7 +89,7 @@ impl BatchBuffers {
             + (records * sum(Per::SweepChunk)).div_ceil(SWEEP_BLOCK as u64)
     }
 
-    pub fn new(gpu: &Gpu, paths: u64, slots: u32) -> Result<BatchBuffers> {
+    pub fn new(gpu: &Gpu, paths: u64, slots: u32, short: bool) -> Result<BatchBuffers> {
         let records = paths * slots as u64;
         let chunks = records.div_ceil(SORT_CHUNK as u64);
         let make = |(what, per, bytes, copies, readback): Array| -> Result<Vec<Buffer>> {
@@ -114,6 +121,11 @@ impl BatchBuffers {
             run_unknown: one(RUN_UNKNOWN)?,
             sorted_edges: one(SORTED_EDGES)?,
             chunk_spans: one(CHUNK_SPANS)?,
+            record_values: if short {
+                two(RECORD_VALUES)?
+            } else {
+                [gpu.buffer(16, RECORD_VALUES.0)?, gpu.buffer(16, RECORD_VALUES.0)?]
+            },
             film: one(FILM)?,
             represented: one(REPRESENTED)?,
         })

@@ -23,8 +23,8 @@ pub use joints::{cell_key, insert_keys, pack_cell_keys, tagged_key, Insertion, K
 use passes::Kernels;
 
 use super::contract::{
-    GraphParams, MAX_GRID, STATUS_EDGES, STATUS_JOINTS, STATUS_LONGEST_PROBE, STATUS_LONGEST_RUN,
-    STATUS_NONFINITE_JOINTS, STATUS_RECORDS, STATUS_TABLE_FULL,
+    GraphParams, DEST_MASK, MAX_GRID, STATUS_EDGES, STATUS_JOINTS, STATUS_LONGEST_PROBE, STATUS_LONGEST_RUN,
+    STATUS_NONFINITE_JOINTS, STATUS_RECORDS, STATUS_SHORT_EDGES, STATUS_TABLE_FULL,
 };
 use super::film::{tracing_params, Accumulator};
 use super::gpu_scene::GpuScene;
@@ -98,6 +98,8 @@ pub fn auto_camera_samples(depth: u32) -> u32 {
 /// Most camera samples per path (each invocation of the resolve traces
 /// them one after another, within llvmpipe's loop limit).
 pub const MAX_CAMERA_SAMPLES: u32 = 64;
+/// Longest short segment, in cell sides (`--short-segments`).
+pub const MAX_SHORT_SEGMENTS: f32 = 64.0;
 /// Default device-memory budget.
 pub const DEFAULT_MEMORY: u64 = 1 << 30;
 
@@ -118,6 +120,10 @@ pub struct PipeSettings {
     /// read from the joint it reaches (None: `auto_camera_samples`, 1 with
     /// one joint per vertex).
     pub camera_samples: Option<u32>,
+    /// Short segments: an edge whose next vertex lies within this many
+    /// cell sides of its own takes its value from the path, not from the
+    /// destination joint (0: off).
+    pub short_segments: f32,
     /// Device memory the render may use, scene included.
     pub memory: u64,
     /// Table slots to start from (rounded up to a power of two); None sizes
@@ -135,6 +141,7 @@ impl Default for PipeSettings {
             cell_pixels: None,
             cell_growth: 1.0,
             camera_samples: None,
+            short_segments: 0.0,
             memory: DEFAULT_MEMORY,
             initial_slots: None,
         }
@@ -184,6 +191,13 @@ impl PipeSettings {
                 bail!("--camera-samples {k} needs shared joints: with --grid vertex no other camera sample has a joint to read");
             }
         }
+        let s = self.short_segments;
+        if !(s.is_finite() && (0.0..=MAX_SHORT_SEGMENTS).contains(&s)) {
+            bail!("--short-segments {s} is out of range: 0 (off) to {MAX_SHORT_SEGMENTS} cell sides");
+        }
+        if s > 0.0 && self.grid == Grid::PerVertex {
+            bail!("--short-segments needs shared joints: with --grid vertex every edge already takes its value from the path");
+        }
         if self.memory < 16 << 20 {
             bail!("--memory {} is too small: pipe casting needs at least 16 MiB", self.memory);
         }
@@ -200,6 +214,8 @@ pub struct PipeStats {
     /// Vertex records (diffuse vertices) and the edges among them.
     pub records: u64,
     pub edges: u64,
+    /// Edges that took their value from the path (`short_segments`).
+    pub short_edges: u64,
     pub table_slots: u64,
     pub longest_probe: u32,
     /// Most records of one joint in one batch.
@@ -250,10 +266,12 @@ impl PipeStats {
             ("camera_samples", self.camera_samples.to_string()),
             ("cell_pixels", if p.grid == Grid::Adaptive { format!("{:.3}", self.cell_pixels) } else { "-".into() }),
             ("cell_growth", if p.grid == Grid::Adaptive { p.cell_growth.to_string() } else { "-".into() }),
+            ("short_segments", if p.short_segments > 0.0 { p.short_segments.to_string() } else { "off".into() }),
             ("memory_budget_bytes", p.memory.to_string()),
             ("joints", self.joints.to_string()),
             ("records", self.records.to_string()),
             ("edges", self.edges.to_string()),
+            ("short_edges", self.short_edges.to_string()),
             ("table_slots", self.table_slots.to_string()),
             ("load_factor", format!("{:.3}", self.load_factor())),
             ("longest_probe", self.longest_probe.to_string()),
@@ -314,6 +332,7 @@ impl PipeCaster {
         let levels = settings.depth - 1;
         let vertex_slots = levels.max(1);
         let per_vertex = pipe.grid == Grid::PerVertex;
+        let short = pipe.short_segments > 0.0;
         let vertices = total_paths * (vertex_slots as u64 + 1);
         if per_vertex && total_paths > u32::MAX as u64 {
             bail!("--grid vertex numbers every path with 32 bits: lower --spp or the image size");
@@ -354,6 +373,7 @@ impl PipeCaster {
             footprint: footprint as f32,
             growth: pipe.cell_growth,
             reference_footprint: reference_footprint as f32,
+            short_segments: pipe.short_segments,
             ..GraphParams::default()
         };
         let estimate = if per_vertex {
@@ -367,7 +387,9 @@ impl PipeCaster {
             let cells = scene.area / (cell * cell) + 0.5 * scene.perimeter / cell + 64.0;
             (cells as u64).min(vertices)
         };
-        let table_limit = gpu.info.max_storage_buffer_range / 16;
+        // Within one binding, and within DEST_MASK (a sorted edge's
+        // destination word holds slot + 1 below its flags).
+        let table_limit = (gpu.info.max_storage_buffer_range / 16).min(DEST_MASK as u64 + 1);
         let slots = match pipe.initial_slots {
             Some(s) => (s.max(1) as u64).next_power_of_two(),
             None => ((estimate as f64 / MAX_LOAD) as u64).next_power_of_two().clamp(SMALLEST_TABLE, table_limit),
@@ -378,12 +400,12 @@ impl PipeCaster {
             memory: if heap > 0 { pipe.memory.min(heap - heap / 8) } else { pipe.memory },
             fixed: scene_bytes,
             per_slot: Joints::bytes_per_slot(levels),
-            per_path: BatchBuffers::bytes_per_path(vertex_slots),
+            per_path: BatchBuffers::bytes_per_path(vertex_slots, short),
             paths_cap: (gpu.info.max_storage_buffer_range / (32 * vertex_slots as u64)).min(1 << 22),
             table_limit,
         };
         let mut batch_paths = budget.batch_paths(slots)?.min(total_paths);
-        let mut batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots)?);
+        let mut batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots, short)?);
         let mut joints = Joints::new(gpu, slots, levels)?;
         let mut params = tracing_params(scene, camera, settings);
         let mut sum = Accumulator::new(pixels)?;
@@ -438,6 +460,7 @@ impl PipeCaster {
             if !full {
                 ps.records += counter(STATUS_RECORDS) as u64;
                 ps.edges += counter(STATUS_EDGES) as u64;
+                ps.short_edges += counter(STATUS_SHORT_EDGES) as u64;
                 ps.longest_run = ps.longest_run.max(counter(STATUS_LONGEST_RUN));
                 let job = SweepJob {
                     sorted,
@@ -468,7 +491,7 @@ impl PipeCaster {
                 stats.passes.merge(&joints.grow(gpu, kernels, slots, levels)?);
                 ps.growths += 1;
                 batch_paths = budget.batch_paths(slots)?.min(total_paths);
-                batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots)?);
+                batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots, short)?);
             }
         }
         ps.table_slots = joints.slots;

@@ -177,6 +177,7 @@ pub(super) fn record_sweeps_and_resolve(
     };
     let levels = job.levels.max(1);
     let values = |level: u32| &joints.values[level as usize % 2];
+    let record_values = |level: u32| &b.record_values[level as usize % 2];
     r.pass("sweep");
     for level in 0..levels {
         p.level = level;
@@ -194,10 +195,21 @@ pub(super) fn record_sweeps_and_resolve(
                 spans,
                 run_sums,
                 run_unknown,
+                ("record_values", record_values(level)),
             ];
             r.dispatch(&k.terms_first, &terms, &p, chunks)?;
         } else {
-            let terms = [edges, spans, ("values_prev", values(level + 1)), run_sums, run_unknown];
+            let terms = [
+                edges,
+                spans,
+                ("values_prev", values(level + 1)),
+                run_sums,
+                run_unknown,
+                ("record_order", &b.record_order[job.sorted]),
+                ("vertex_records", &b.vertex_records),
+                ("record_values_prev", record_values(level + 1)),
+                ("record_values", record_values(level)),
+            ];
             r.dispatch(&k.terms, &terms, &p, chunks)?;
         }
         let mut fold = vec![ranges, run_sums, run_unknown, ("joint_d", &joints.joint_d), ("values", values(level))];
@@ -225,6 +237,7 @@ pub(super) fn record_sweeps_and_resolve(
         ("pixel_records", &b.pixel_records),
         ("vertex_records", &b.vertex_records),
         ("values_prev", values(read)),
+        ("record_values_prev", record_values(read)),
         ("table", &joints.table),
         ("graph", &b.graph),
         ("film", &b.film),

@@ -10,7 +10,7 @@ use crate::gpu::{Gpu, GpuOptions};
 use crate::image::{flip, read_exr, write_exr, Errors, Image};
 use crate::render::contract::MAX_GRID;
 use crate::render::gpu_scene::GpuScene;
-use crate::render::pipe::{Grid, PipeSettings, MAX_CAMERA_SAMPLES};
+use crate::render::pipe::{Grid, PipeSettings};
 use crate::render::{Method, RenderSettings, RenderStats, Renderer};
 use crate::scene::{load, Scene};
 use anyhow::{anyhow, bail, Context as _, Result};
@@ -132,16 +132,17 @@ impl BenchConfig {
         if self.reference_spp == 0 || self.sweep_spp == 0 {
             bail!("--reference-spp and --sweep-spp must be at least 1");
         }
-        if let Some(k) = self.pipe_camera_samples.filter(|&k| k == 0 || k > MAX_CAMERA_SAMPLES) {
-            bail!("--pipe-camera-samples {k} is out of range: 1 to {MAX_CAMERA_SAMPLES}");
-        }
         if let Some(g) = self.grid_sweep.iter().find(|&&g| g == 0 || g > MAX_GRID) {
             bail!("--grid-sweep {g}: grids run from 1 to {MAX_GRID} cells per axis");
         }
         if self.pipe_grid != Grid::Adaptive && (self.pipe_cell_pixels.is_some() || self.pipe_cell_growth != 1.0) {
             bail!("--pipe-cell-pixels and --pipe-cell-growth size the adaptive grid's cells: add --pipe-grid adaptive");
         }
-        self.pipe_settings(self.pipe_grid).validate()?;
+        // Pipe casting's own checks, with its flags named as the bench
+        // spells them (`render --flag` is `bench --pipe-flag`).
+        self.pipe_settings(self.pipe_grid)
+            .validate()
+            .map_err(|e| anyhow!("{}", e.to_string().replace("--", "--pipe-")))?;
         Ok(())
     }
 }

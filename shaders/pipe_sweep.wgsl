@@ -151,12 +151,17 @@ fn terms(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
     for (var k = span.x; k < span.y; k++) {
         let e = sorted_edges[k];
         let dest = e.w & DEST_MASK;
+        // The record's index, needed only by the short-segment flags.
+        var record = 0u;
+        if (e.w & (SHORT_EDGE | SHORT_TARGET)) != 0u {
+            record = record_order[k];
+        }
         var term = vec4<f32>(0.0);
         var known = true;
         if dest != 0u {
             var v: vec4<f32>;
             if (e.w & SHORT_EDGE) != 0u {
-                v = record_values_prev[record_order[k] + 1u];
+                v = record_values_prev[record + 1u];
             } else {
                 v = values_prev[dest - 1u];
             }
@@ -171,7 +176,6 @@ fn terms(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
             unknown += 1u;
         }
         if (e.w & SHORT_TARGET) != 0u {
-            let record = record_order[k];
             let d = bitcast<vec3<f32>>(vertex_records[2u * record].xyz);
             record_values[record] = select(vec4<f32>(0.0), vec4<f32>(d + term.xyz, 1.0 + term.w), known);
         }

@@ -41,11 +41,11 @@
 // table and traces the batch again, so such records are never used. Once
 // any invocation has found the table full, the others stop probing it
 // (each probe of a full table walks up to `max_probe` slots).
-fn joint_of(sp: SurfacePoint, path: u32, vertex: u32) -> u32 {
+fn joint_of(sp: SurfacePoint, path: u32, vertex: u32, cells: Cells) -> u32 {
     if atomicLoad(&status[STATUS_TABLE_FULL]) != 0u {
         return NO_SLOT;
     }
-    return insert_key(joint_key(sp, path, vertex), graph.table_mask, graph.max_probe, &loop_iterations);
+    return insert_key(joint_key_in(sp, path, vertex, cells), graph.table_mask, graph.max_probe, &loop_iterations);
 }
 
 // The path's bookkeeping, kept by the walk's hooks.
@@ -95,7 +95,8 @@ fn walk_specular(weight: vec3<f32>) {
 // Closes the open vertex with an edge to this one's joint, then (unless the
 // depth allows no further segment) opens this one with its next-event sample.
 fn walk_diffuse(sp: SurfacePoint, m: Material, last: bool, rng: ptr<function, Rng>) {
-    let j = joint_of(sp, path, vertices);
+    let cells = vertex_cells(sp.p, vertices);
+    let j = joint_of(sp, path, vertices, cells);
     let t = chain * m.base_color.xyz;
     finite_path = finite_path && finite(acc) && finite(t);
     // Short: this vertex gets a record of its own and lies within
@@ -121,7 +122,7 @@ fn walk_diffuse(sp: SurfacePoint, m: Material, last: bool, rng: ptr<function, Rn
     short_target = short;
     if graph.short_segments > 0.0 {
         open_p = sp.p;
-        open_side = cell_side(sp.p, vertices);
+        open_side = 1.0 / cells.scale;
     }
     vertices += 1u;
     record_joints[first_record + vertices - 1u] = j;

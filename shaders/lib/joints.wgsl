@@ -34,44 +34,48 @@ fn footprint_level(p: vec3<f32>, vertex: u32) -> Level {
     return Level(i32(offset), r * exp2(offset));
 }
 
-// The side, in scene units, of the cell a vertex at p falls in (`vertex`
-// its index along the path, as for `joint_key`).
-fn cell_side(p: vec3<f32>, vertex: u32) -> f32 {
+// The cells a vertex at p falls in (`vertex` its index along the path, as
+// for `joint_key`): the key's kind and level, cells per axis, and the scale
+// from scene units to cells (1 / scale is a cell's side).
+struct Cells {
+    kind: u32,
+    level: u32,
+    n: u32,
+    scale: f32,
+}
+
+fn vertex_cells(p: vec3<f32>, vertex: u32) -> Cells {
     if graph.footprint > 0.0 {
-        return footprint_level(p, vertex).side / graph.grid_scale;
+        let l = footprint_level(p, vertex);
+        let n = min(u32(ceil(1.0 / l.side)), MAX_GRID);
+        return Cells(KEY_KIND_ADAPTIVE, u32(l.offset + 8), n, graph.grid_scale / l.side);
     }
-    return 1.0 / graph.grid_scale;
+    return Cells(KEY_KIND_UNIFORM, 0u, graph.grid_n, graph.grid_scale);
 }
 
 // The joint key of a diffuse vertex: its cell and normal bucket, or in
 // per-vertex mode its path and index (`vertex` counts from 0 along the
 // path, including the one past the depth budget).
 fn joint_key(sp: SurfacePoint, path: u32, vertex: u32) -> vec2<u32> {
+    return joint_key_in(sp, path, vertex, vertex_cells(sp.p, vertex));
+}
+
+// `joint_key` with the vertex's cells already known.
+fn joint_key_in(sp: SurfacePoint, path: u32, vertex: u32, cells: Cells) -> vec2<u32> {
     if graph.per_vertex != 0u {
         let high = (KEY_KIND_VERTEX << KEY_KIND_SHIFT) | (path >> 20u);
         return tagged_key(high, ((path & 0xfffffu) << 11u) | vertex);
     }
-    var kind = KEY_KIND_UNIFORM;
-    var level = 0u;
-    var g = graph.grid_n;
-    var scale = graph.grid_scale;
-    if graph.footprint > 0.0 {
-        let l = footprint_level(sp.p, vertex);
-        kind = KEY_KIND_ADAPTIVE;
-        level = u32(l.offset + 8);
-        g = min(u32(ceil(1.0 / l.side)), MAX_GRID);
-        scale = graph.grid_scale / l.side;
-    }
-    var q = (sp.p - graph.grid_lo.xyz) * scale;
+    var q = (sp.p - graph.grid_lo.xyz) * cells.scale;
     if graph.jitter != 0u {
         q += cell_jitter(path, vertex);
     }
-    let c = vec3<u32>(clamp(floor(q), vec3<f32>(0.0), vec3<f32>(f32(g - 1u))));
+    let c = vec3<u32>(clamp(floor(q), vec3<f32>(0.0), vec3<f32>(f32(cells.n - 1u))));
     var bucket = 0u;
     if graph.normal_buckets > 1u {
         let a = abs(sp.ng);
         let axis = select(select(2u, 1u, a.y >= a.z), 0u, a.x >= a.y && a.x >= a.z);
         bucket = 2u * axis + select(0u, 1u, sp.ng[axis] < 0.0);
     }
-    return cell_key(kind, level, c, bucket);
+    return cell_key(cells.kind, cells.level, c, bucket);
 }

@@ -140,9 +140,7 @@ impl BenchConfig {
         }
         // Pipe casting's own checks, with its flags named as the bench
         // spells them (`render --flag` is `bench --pipe-flag`).
-        self.pipe_settings(self.pipe_grid)
-            .validate()
-            .map_err(|e| anyhow!("{}", e.to_string().replace("--", "--pipe-")))?;
+        self.pipe_settings(self.pipe_grid).validate_as("--pipe-")?;
         Ok(())
     }
 }

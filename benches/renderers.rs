@@ -33,6 +33,8 @@ fn main() -> anyhow::Result<()> {
             background: glam::Vec3::ZERO,
             russian_roulette: None,
             batch: None,
+            time: None,
+            target_error: None,
         };
         let pipe =
             |grid, camera_samples| Method::Pipe(PipeSettings { grid, camera_samples, ..PipeSettings::default() });

@@ -34,6 +34,10 @@
 // Per record slot, for SHORT_TARGET records: V at the level the pixels
 // read (pipe_sweep.wgsl), for the final gather's short first edges.
 @group(0) @binding(16) var<storage, read> record_values_prev: array<vec4<f32>>;
+// Per path: the path tracer's estimate of the path (f32 bits, from the
+// trace), replaced here by the path's own camera sample's estimate less
+// it, whose mean is pipe casting's bias (src/render/estimate.rs).
+@group(0) @binding(17) var<storage, read_write> bias_film: array<vec4<u32>>;
 
 // The walk of one extra camera sample, kept by the walk's hooks: what it
 // has collected, its throughput, the diffuse vertices it has passed, and
@@ -120,12 +124,19 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         l += t0 * v.xyz;
         paths = max(v.w, 1.0);
     }
-    // The pixel's further camera samples, numbered after every path's
-    // (sample indices spp .. K spp - 1 of the pixel's camera sequence).
+    let own = l;
+    // The pixel's further camera samples, numbered after every path's and
+    // in the path's own half (lib/shading.wgsl: the even and the odd
+    // numbers are two independent camera sequences): path sample s, half
+    // h = s % 2 (0 without halves), takes numbers 2 m + h for
+    // m = ceil(spp / 2) + (s / 2) (K - 1) + k, so that with an even spp the
+    // K spp camera samples of a pixel are its numbers 0 .. K spp - 1.
     var kept = 1u;
     let extra = graph.camera_samples - 1u;
+    let half = sample_half(t.sample);
+    let first = (graph.spp + 1u) / 2u + (t.sample >> 1u) * extra;
     for (var k = 0u; k < extra; k++) {
-        let sample = graph.spp + t.sample * extra + k;
+        let sample = 2u * (first + k) + half;
         var rng = rng_new(t.pixel, sample, params.seed);
         collected = vec3<f32>(0.0);
         chain = vec3<f32>(1.0);
@@ -134,7 +145,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         random_walk(t.pixel, sample, &rng);
         var s = collected;
         if reached && reads_joints() {
-            let key = joint_key(x_g, sample * params.width * params.height + t.pixel, graph.gather);
+            let key = joint_key(x_g, sample * params.width * params.height + t.pixel, graph.gather, half);
             let j = find_key(key, graph.table_mask, graph.max_probe);
             if j == NO_SLOT {
                 continue;
@@ -154,9 +165,14 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     if loop_iterations > LOOP_GUARD {
         w |= FLAG_LOOP_LIMIT;
     }
+    var difference = own - bitcast<vec3<f32>>(bias_film[i].xyz);
     if (b.w & FLAG_NONFINITE) != 0u || !finite(l) {
         w |= FLAG_NONFINITE;
         l = vec3<f32>(0.0);
     }
+    if (b.w & FLAG_NONFINITE) != 0u || !finite(difference) {
+        difference = vec3<f32>(0.0);
+    }
     film[i] = vec4<u32>(bitcast<vec3<u32>>(l), w);
+    bias_film[i] = vec4<u32>(bitcast<vec3<u32>>(difference), 0u);
 }

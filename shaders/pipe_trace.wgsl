@@ -36,21 +36,27 @@
 @group(0) @binding(11) var<storage, read_write> table: array<atomic<u32>>;
 @group(0) @binding(12) var<storage, read_write> status: array<atomic<u32>>;
 @group(0) @binding(13) var<storage, read> graph: GraphParams;
+// Per path: the path tracer's estimate of this very path (f32 bits; w 0),
+// E_0 + sum_k (T_0 ... T_(k-1)) D_k, unbiased, which the resolve turns
+// into the bias estimate's film (pipe_resolve.wgsl).
+@group(0) @binding(14) var<storage, read_write> bias_film: array<vec4<u32>>;
 
 // A full table (NO_SLOT) is counted in `status`; the host then grows the
 // table and traces the batch again, so such records are never used. Once
 // any invocation has found the table full, the others stop probing it
 // (each probe of a full table walks up to `max_probe` slots).
-fn joint_of(sp: SurfacePoint, path: u32, vertex: u32, cells: Cells) -> u32 {
+fn joint_of(sp: SurfacePoint, vertex: u32, cells: Cells) -> u32 {
     if atomicLoad(&status[STATUS_TABLE_FULL]) != 0u {
         return NO_SLOT;
     }
-    return insert_key(joint_key_in(sp, path, vertex, cells), graph.table_mask, graph.max_probe, &loop_iterations);
+    return insert_key(joint_key_in(sp, path, vertex, half, cells), graph.table_mask, graph.max_probe, &loop_iterations);
 }
 
 // The path's bookkeeping, kept by the walk's hooks.
-// Its global number and its first record slot.
+// Its global number, the half of the samples it belongs to, and its
+// first record slot.
 var<private> path: u32;
+var<private> half: u32;
 var<private> first_record: u32;
 // Throughput since the open vertex (the camera first), and what that
 // vertex has collected so far.
@@ -64,6 +70,10 @@ var<private> j1: u32;
 var<private> t0: vec3<f32>;
 var<private> e0: vec3<f32>;
 var<private> finite_path: bool;
+// The throughput from the camera to the open vertex (T_0 ... T_(k-1)) and
+// the path tracer's sum so far.
+var<private> beta: vec3<f32>;
+var<private> l_path: vec3<f32>;
 var<private> edges: u32;
 var<private> short_edges: u32;
 // The open vertex's position and cell side (for short segments), and
@@ -96,7 +106,7 @@ fn walk_specular(weight: vec3<f32>) {
 // depth allows no further segment) opens this one with its next-event sample.
 fn walk_diffuse(sp: SurfacePoint, m: Material, last: bool, rng: ptr<function, Rng>) {
     let cells = vertex_cells(sp.p, vertices);
-    let j = joint_of(sp, path, vertices, cells);
+    let j = joint_of(sp, vertices, cells);
     let t = chain * m.base_color.xyz;
     finite_path = finite_path && finite(acc) && finite(t);
     // Short: this vertex gets a record of its own and lies within
@@ -107,7 +117,9 @@ fn walk_diffuse(sp: SurfacePoint, m: Material, last: bool, rng: ptr<function, Rn
         e0 = acc;
         t0 = t;
         j1 = j;
+        l_path = acc;
     } else {
+        l_path += beta * acc;
         edges += 1u;
         short_edges += u32(short);
         let r = 2u * (first_record + vertices - 1u);
@@ -115,6 +127,7 @@ fn walk_diffuse(sp: SurfacePoint, m: Material, last: bool, rng: ptr<function, Rn
         vertex_records[r] = vec4<u32>(bitcast<vec3<u32>>(acc), j);
         vertex_records[r + 1u] = vec4<u32>(bitcast<vec3<u32>>(t), flags);
     }
+    beta = select(t, beta * t, vertices > 0u);
     open = false;
     if last {
         return;
@@ -142,6 +155,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     }
     let index = t.index;
     path = t.sample * params.width * params.height + t.pixel;
+    half = sample_half(t.sample);
     first_record = index * graph.vertex_slots;
     chain = vec3<f32>(1.0);
     open = true;
@@ -155,7 +169,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         finite_path = finite_path && finite(acc);
         if vertices == 0u {
             e0 = acc;
+            l_path = acc;
         } else {
+            l_path += beta * acc;
             let r = 2u * (first_record + vertices - 1u);
             vertex_records[r] = vec4<u32>(bitcast<vec3<u32>>(acc), NO_JOINT);
             vertex_records[r + 1u] = vec4<u32>(0u, 0u, 0u, select(0u, SHORT_TARGET, short_target));
@@ -170,6 +186,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         used = 0u;
         e0 = vec3<f32>(0.0);
         j1 = NO_JOINT;
+    }
+    if !finite_path || !finite(l_path) {
+        l_path = vec3<f32>(0.0);
     }
     for (var k = used; k < graph.vertex_slots; k++) {
         record_joints[first_record + k] = graph.invalid_key;
@@ -188,4 +207,5 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     flush_probe_length();
     pixel_records[2u * index] = vec4<u32>(bitcast<vec3<u32>>(e0), j1);
     pixel_records[2u * index + 1u] = vec4<u32>(bitcast<vec3<u32>>(t0), w);
+    bias_film[index] = vec4<u32>(bitcast<vec3<u32>>(l_path), 0u);
 }

@@ -25,6 +25,10 @@ pub struct RenderJob {
     pub background: Vec3,
     pub russian_roulette: Option<u32>,
     pub batch: Option<u32>,
+    /// Stop after this many seconds of rendering (`--time`).
+    pub time: Option<f64>,
+    /// Stop at this estimated relative MSE (`--target-error`).
+    pub target_error: Option<f64>,
     pub exr: PathBuf,
     /// None: the EXR's path with a .png extension.
     pub png: Option<PathBuf>,
@@ -86,6 +90,8 @@ pub fn render(job: &RenderJob) -> Result<String> {
         background: job.background,
         russian_roulette: job.russian_roulette,
         batch: job.batch,
+        time: job.time,
+        target_error: job.target_error,
     };
     settings.validate()?;
     let reference = match &job.reference {
@@ -133,7 +139,9 @@ pub fn render(job: &RenderJob) -> Result<String> {
     let mut metadata = vec![
         ("method".to_string(), job.method.name().to_string()),
         ("scene".into(), scene_name),
-        ("spp".into(), settings.spp.to_string()),
+        ("spp".into(), stats.spp.to_string()),
+        ("spp_limit".into(), settings.spp.to_string()),
+        ("stopped_by".into(), stats.stopped.name().to_string()),
         ("depth".into(), settings.depth.to_string()),
         ("seed".into(), settings.seed.to_string()),
         ("russian_roulette".into(), settings.russian_roulette.map_or("off".into(), |d| format!("from segment {d}"))),
@@ -149,6 +157,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
         ("version".into(), env!("CARGO_PKG_VERSION").into()),
     ];
     metadata.extend(stats.passes.0.iter().map(|(pass, s)| (format!("gpu_seconds_{pass}"), format!("{s:.6}"))));
+    metadata.extend(stats.estimate.iter().flat_map(|e| e.pairs()));
     metadata.extend(stats.method.pairs(&stats));
     if let (Some(e), Some(path)) = (&errors, &job.reference) {
         metadata.push(("reference".into(), path.display().to_string()));
@@ -165,15 +174,33 @@ pub fn render(job: &RenderJob) -> Result<String> {
         job.method.name(),
         width,
         height,
-        settings.spp,
+        stats.spp,
         settings.depth,
         stats.seconds,
-        stats.seconds / settings.spp as f64,
+        stats.seconds / stats.spp.max(1) as f64,
         stats.rays as f64 / stats.seconds / 1e6,
         stats.gpu_seconds,
         stats.peak_memory as f64 / (1 << 20) as f64,
         outputs
     );
+    if stats.stopped != crate::render::stop::StopReason::Samples {
+        summary += &format!(
+            "\npipecast: stopped by --{} at {} of at most {} spp",
+            stats.stopped.name(),
+            stats.spp,
+            settings.spp
+        );
+    }
+    if let Some(e) = &stats.estimate {
+        summary += &format!(
+            "\npipecast: estimated error: rel_mse {:.6e} (variance {:.6e}, bias {:.6e} +- {:.1e}), l2_rgb {:.6e}",
+            e.rel_mse(),
+            e.rel_mse_variance,
+            e.rel_mse_bias,
+            e.rel_mse_bias_error,
+            e.l2_rgb()
+        );
+    }
     if let Some(e) = errors {
         summary += &format!("\n{}", format_errors(&e));
     }
@@ -195,7 +222,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
             stats.submissions,
             stats.dispatches,
             stats.rays,
-            stats.rays as f64 / (width as f64 * height as f64 * settings.spp as f64),
+            stats.rays as f64 / (width as f64 * height as f64 * stats.spp.max(1) as f64),
             stats.gpu_seconds,
             stats.seconds,
             passes.join(", "),

@@ -65,6 +65,12 @@ struct RenderArgs {
     /// Samples per pixel in one GPU dispatch (default: chosen from the image size).
     #[arg(long)]
     batch: Option<u32>,
+    /// Stop when the next sample per pixel would not fit in this many seconds of rendering (--spp stays the most taken).
+    #[arg(long, value_name = "SECONDS")]
+    time: Option<f64>,
+    /// Stop when the render's own estimate of its relative MSE is at most this (--spp stays the most taken).
+    #[arg(long, value_name = "RELMSE")]
+    target_error: Option<f64>,
     /// Output EXR (linear RGB, float32).
     #[arg(short = 'o', long = "output", default_value = "render.exr")]
     output: PathBuf,
@@ -422,6 +428,8 @@ fn render(a: RenderArgs) -> anyhow::Result<()> {
         background: a.background,
         russian_roulette: a.rr,
         batch: a.batch,
+        time: a.time,
+        target_error: a.target_error,
         exr: a.output,
         png: a.png,
         no_png: a.no_png,

@@ -69,7 +69,15 @@ fn quick_bench_writes_every_output() {
     }
     let csv = std::fs::read_to_string(out.join("points.csv")).unwrap();
     let header = csv.lines().next().unwrap();
-    assert!(header.starts_with("scene,name,method,grid,sweep,spp") && header.ends_with("rel_mse,flip"));
+    assert!(header.starts_with("scene,name,method,grid,sweep,spp"));
+    assert!(header.ends_with("rel_mse,flip,estimated_rel_mse,estimated_rel_mse_bias"), "{header}");
+    // Every render of 2 spp or more estimates its own error.
+    let (spp, estimated) = (5, header.split(',').position(|c| c == "estimated_rel_mse").unwrap());
+    for row in csv.lines().skip(1) {
+        let cells: Vec<&str> = row.split(',').collect();
+        let has = cells[estimated].parse::<f64>().is_ok_and(|e| e.is_finite());
+        assert_eq!(has, cells[spp].parse::<u32>().unwrap() >= 2, "{row}");
+    }
     // Pipe casting's rows say how many batches made them; path tracing's leave it empty.
     let column = header.split(',').position(|c| c == "batches").unwrap();
     for row in csv.lines().skip(1) {
@@ -84,9 +92,23 @@ fn quick_bench_writes_every_output() {
     // Three tables of the 12 scenes: the summary, and the ratio at every
     // ladder point (a percentage, or a bound where it is not bracketed) for
     // L2 RGB and for relative MSE.
-    let rows: Vec<&str> =
-        summary.lines().filter(|l| l.starts_with("| ") && !l.starts_with("| #") && !l.starts_with("| -")).collect();
+    let estimates = |l: &&str| ["| path |", "| pipe |", "| method |"].iter().any(|p| l.starts_with(p));
+    let rows: Vec<&str> = summary
+        .lines()
+        .filter(|l| l.starts_with("| ") && !l.starts_with("| #") && !l.starts_with("| -") && !estimates(l))
+        .collect();
     assert_eq!(rows.len(), 36);
+    // The error estimates' table: each method on each scene, estimated over
+    // measured at the ladder's points from 2 spp (a number, or - where the
+    // measured error does not exceed the reference's own).
+    let table: Vec<&str> = summary.lines().filter(|l| l.starts_with("| path |") || l.starts_with("| pipe |")).collect();
+    assert_eq!(table.len(), 24);
+    for row in &table {
+        let cells: Vec<&str> = row.trim_matches('|').split('|').skip(3).map(str::trim).collect();
+        assert_eq!(cells.len(), 2, "{row}");
+        assert!(cells.iter().all(|c| *c == "-" || c.parse::<f64>().is_ok_and(|r| r > 0.0)), "{row}");
+    }
+    assert!(summary.contains("within a factor of 1.5"));
     assert!(summary.contains("| # | scene | 1 | 2 | 4 |"));
     for row in &rows[12..] {
         for cell in row.trim_matches('|').split('|').skip(2) {

@@ -172,6 +172,12 @@ fn impossible_flags() {
         (&["--width", "20000", "--height", "20000"], "pixels"),
         (&["--batch", "0"], "--batch"),
         (&["--rr", "0"], "--rr"),
+        (&["--time", "0"], "--time 0"),
+        (&["--time=-1"], "--time -1"),
+        (&["--time", "inf"], "--time inf"),
+        (&["--target-error", "0"], "--target-error 0"),
+        (&["--target-error", "nan"], "--target-error NaN"),
+        (&["--target-error=-0.5"], "--target-error -0.5"),
         (&["--exposure", "nan"], "--exposure"),
         (&["-o", "no-such-folder/x.exr"], "no-such-folder"),
         (&["-o", "picture.jpg"], ".exr"),
@@ -236,6 +242,8 @@ fn impossible_flags() {
         &["--method", "pipe", "--jitter", "yes"],
         &["--method", "pipe", "--camera-samples", "-1"],
         &["--method", "pipe", "--memory", "lots"],
+        &["--time", "soon"],
+        &["--target-error", "small"],
     ] {
         let mut args = vec!["render", "-q"];
         args.extend_from_slice(flags);
@@ -303,9 +311,14 @@ fn default_render_writes_exr_with_metadata_and_png() {
         "pipecast:seed",
         "pipecast:render_seconds",
         "pipecast:device",
+        "pipecast:stopped_by",
+        "pipecast:spp_limit",
+        "pipecast:estimated_rel_mse",
+        "pipecast:estimated_l2_rgb_variance",
     ] {
         assert!(text.contains(key), "EXR metadata lacks {key}");
     }
+    assert!(r.stderr.contains("estimated error: rel_mse"), "{}", r.stderr);
     // The render against itself has no error; a size mismatch is one clear line.
     let same = Command::new(env!("CARGO_BIN_EXE_pipecast"))
         .args(["compare", "render.exr", "render.exr"])
@@ -325,4 +338,17 @@ fn default_render_writes_exr_with_metadata_and_png() {
     assert!(exr.contains("pipecast:error_l2_rgb"));
     let devices = Command::new(env!("CARGO_BIN_EXE_pipecast")).arg("devices").output().unwrap();
     assert!(devices.status.success() && String::from_utf8_lossy(&devices.stdout).contains("maxStorageBufferRange"));
+}
+
+#[test]
+fn a_target_error_stops_the_render_and_says_so() {
+    let d = dir("target");
+    for method in ["path", "pipe"] {
+        let args = ["render", "--width", "16", "--spp", "4096", "--target-error", "0.02", "--method", method];
+        let r = pipecast(&d, &args);
+        assert!(r.ok, "{}", r.stderr);
+        assert!(r.stderr.contains("stopped by --target-error at"), "{method}: {}", r.stderr);
+        let text = String::from_utf8_lossy(&std::fs::read(d.join("render.exr")).unwrap()).to_string();
+        assert!(text.contains("target-error"), "{method}: the EXR says what stopped it");
+    }
 }

@@ -1,9 +1,8 @@
-//! Images from before the Rust–WGSL contract and the recorded submissions
-//! (tests/data/golden-*.exr, written by the commit before them with the
-//! command in each test): the path tracer's are the same bit for bit, and
-//! pipe casting's within 1e-6 relative (its sweeps now group each joint's
-//! records in blocks from the joint's own run start, which changes the
-//! order of some additions). Pipe casting's image is also the same, bit for
+//! Images written with the command in each test (tests/data/golden-*.exr,
+//! last rewritten by the commit that gave each half of a pixel's samples
+//! its own camera sequence and pipe casting's halves their own joints,
+//! docs/error-estimate.md, which changes every image): the path tracer's
+//! are the same bit for bit, and pipe casting's within 1e-6 relative. Pipe casting's image is also the same, bit for
 //! bit, run after run and whatever the table's size, at a coarse grid with
 //! 4 batches, where every joint sums hundreds of records a batch.
 

@@ -17,6 +17,13 @@ fn max_rel_diff(a: &pipecast::image::Image, b: &pipecast::image::Image) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// A furnace pixel's largest deviation: a joint's value is the mean of its
+/// records' noisy next-event and emission samples (exact in expectation),
+/// and at fine grids a joint holds few records, fewer still since each half
+/// of the samples builds its own joints (render/estimate.rs); the image's
+/// mean is held to 0.5%.
+const FURNACE_PIXEL_TOL: f64 = 0.08;
+
 #[test]
 fn one_joint_per_vertex_reproduces_the_path_tracer() {
     let mirror_glass =
@@ -107,7 +114,7 @@ fn short_segments_keep_the_furnace_exact() {
         };
         let (img, stats) = render_pipe(&scene, &settings(16, 32, depth), &p);
         let what = format!("{grid:?}, short {short}, gather {gather}, jitter {jitter}, K {k}, depth {depth}");
-        check_uniform(&img, furnace_value(1.0, 0.6, depth), 0.005, 0.06, &what);
+        check_uniform(&img, furnace_value(1.0, 0.6, depth), 0.005, FURNACE_PIXEL_TOL, &what);
         let ps = stats.pipe().unwrap();
         assert_eq!(stats.nonfinite, 0, "{what}");
         assert_eq!(ps.short_edges > 0, depth > 2, "{what}: {} short edges", ps.short_edges);
@@ -131,7 +138,7 @@ fn closed_furnace_is_exact_at_any_grid() {
         let p = PipeSettings { grid: Grid::Cells(grid), joint_normals: normals, gather, ..PipeSettings::default() };
         let (img, stats) = render_pipe(&scene, &settings(16, 32, depth), &p);
         let what = format!("grid {grid}, normals {normals}, gather {gather}, depth {depth}");
-        check_uniform(&img, furnace_value(1.0, 0.6, depth), 0.005, 0.06, &what);
+        check_uniform(&img, furnace_value(1.0, 0.6, depth), 0.005, FURNACE_PIXEL_TOL, &what);
         let ps = stats.pipe().unwrap();
         assert_eq!(stats.nonfinite, 0, "{what}");
         // Depth 1 sees emitters only: no diffuse vertex records anything.
@@ -148,7 +155,7 @@ fn jittered_cells_keep_the_furnace_exact_and_the_bits() {
         let p = PipeSettings { grid: Grid::Cells(grid), jitter: true, ..PipeSettings::default() };
         let (img, stats) = render_pipe(&scene, &settings(16, 32, depth), &p);
         let what = format!("grid {grid}, depth {depth}, jitter");
-        check_uniform(&img, furnace_value(1.0, 0.6, depth), 0.005, 0.06, &what);
+        check_uniform(&img, furnace_value(1.0, 0.6, depth), 0.005, FURNACE_PIXEL_TOL, &what);
         assert_eq!(stats.nonfinite, 0, "{what}");
     }
     // On the Cornell box it changes the image, the same way for a seed.
@@ -191,7 +198,7 @@ fn the_adaptive_grid_and_the_finest_uniform_grid_keep_the_furnace_exact() {
         };
         let (img, stats) = render_pipe(&scene, &settings(16, 32, depth), &p);
         let what = format!("adaptive, cell pixels {cell_pixels:?}, growth {growth}, jitter {jitter}, depth {depth}");
-        check_uniform(&img, furnace_value(1.0, 0.6, depth), 0.005, 0.06, &what);
+        check_uniform(&img, furnace_value(1.0, 0.6, depth), 0.005, FURNACE_PIXEL_TOL, &what);
         assert_eq!(stats.nonfinite, 0, "{what}");
         assert_eq!(stats.pipe().unwrap().records > 0, depth > 1, "{what}");
     }
@@ -200,7 +207,13 @@ fn the_adaptive_grid_and_the_finest_uniform_grid_keep_the_furnace_exact() {
     for (jitter, depth) in [(false, 3), (true, 8)] {
         let p = PipeSettings { grid: Grid::Cells(4096), jitter, ..PipeSettings::default() };
         let (img, stats) = render_pipe(&scene, &settings(16, 32, depth), &p);
-        check_uniform(&img, furnace_value(1.0, 0.6, depth), 0.005, 0.06, &format!("grid 4096, depth {depth}"));
+        check_uniform(
+            &img,
+            furnace_value(1.0, 0.6, depth),
+            0.005,
+            FURNACE_PIXEL_TOL,
+            &format!("grid 4096, depth {depth}"),
+        );
         let ps = stats.pipe().unwrap();
         assert!(ps.joints as f64 > 0.9 * ps.records as f64, "grid 4096 shares few cells: {} joints", ps.joints);
     }
@@ -266,7 +279,7 @@ fn more_camera_samples_keep_the_furnace_exact_and_the_bits() {
         };
         let (img, stats) = render_pipe(&scene, &settings(16, 32, depth), &p);
         let what = format!("grid {grid}, gather {gather}, jitter {jitter}, depth {depth}, 4 camera samples");
-        check_uniform(&img, furnace_value(1.0, 0.6, depth), 0.005, 0.06, &what);
+        check_uniform(&img, furnace_value(1.0, 0.6, depth), 0.005, FURNACE_PIXEL_TOL, &what);
         assert_eq!(stats.nonfinite, 0, "{what}");
     }
     // On the Cornell box: the same bits for a seed, a different image from
@@ -354,7 +367,7 @@ fn the_automatic_grid_grows_as_the_fourth_root_of_the_records() {
     // A render with it is still exact on the furnace, and reports its grid.
     let p = PipeSettings { grid: Grid::Auto, ..PipeSettings::default() };
     let (img, stats) = render_pipe(&furnace(1.0, 0.6), &settings(16, 32, 5), &p);
-    check_uniform(&img, furnace_value(1.0, 0.6, 5), 0.005, 0.06, "grid auto");
+    check_uniform(&img, furnace_value(1.0, 0.6, 5), 0.005, FURNACE_PIXEL_TOL, "grid auto");
     assert_eq!(stats.pipe().unwrap().grid, auto_grid(16 * 16 * 32 * 4, 4096));
 }
 

@@ -53,15 +53,22 @@ fn vertex_cells(p: vec3<f32>, vertex: u32) -> Cells {
     return Cells(KEY_KIND_UNIFORM, 0u, graph.grid_n, graph.grid_scale);
 }
 
-// The joint key of a diffuse vertex: its cell and normal bucket, or in
-// per-vertex mode its path and index (`vertex` counts from 0 along the
-// path, including the one past the depth budget).
-fn joint_key(sp: SurfacePoint, path: u32, vertex: u32) -> vec2<u32> {
-    return joint_key_in(sp, path, vertex, vertex_cells(sp.p, vertex));
+// The joint key of a diffuse vertex: its cell and normal bucket, and the
+// half of the samples its path belongs to (`half`: 0 or 1, the sample's
+// parity with graph.halves; KEY_HALF in the key), or in per-vertex mode its
+// path and index (`vertex` counts from 0 along the path, including the one
+// past the depth budget).
+fn joint_key(sp: SurfacePoint, path: u32, vertex: u32, half: u32) -> vec2<u32> {
+    return joint_key_in(sp, path, vertex, half, vertex_cells(sp.p, vertex));
+}
+
+// The half of the samples sample `sample`'s path belongs to.
+fn sample_half(sample: u32) -> u32 {
+    return select(0u, sample & 1u, graph.halves != 0u);
 }
 
 // `joint_key` with the vertex's cells already known.
-fn joint_key_in(sp: SurfacePoint, path: u32, vertex: u32, cells: Cells) -> vec2<u32> {
+fn joint_key_in(sp: SurfacePoint, path: u32, vertex: u32, half: u32, cells: Cells) -> vec2<u32> {
     if graph.per_vertex != 0u {
         let high = (KEY_KIND_VERTEX << KEY_KIND_SHIFT) | (path >> 20u);
         return tagged_key(high, ((path & 0xfffffu) << 11u) | vertex);
@@ -77,5 +84,5 @@ fn joint_key_in(sp: SurfacePoint, path: u32, vertex: u32, cells: Cells) -> vec2<
         let axis = select(select(2u, 1u, a.y >= a.z), 0u, a.x >= a.y && a.x >= a.z);
         bucket = 2u * axis + select(0u, 1u, sp.ng[axis] < 0.0);
     }
-    return cell_key(cells.kind, cells.level, c, bucket);
+    return cell_key(cells.kind, cells.level, c, bucket) | vec2<u32>(half * KEY_HALF, 0u);
 }

@@ -106,19 +106,25 @@ fn sample_direct(sp: SurfacePoint, rng: ptr<function, Rng>) -> vec3<f32> {
 }
 
 // The camera ray through a point of pixel `pixel` (box filter) for its
-// sample `sample`; y grows downwards. The points of one pixel follow the R2
-// sequence (Roberts 2018: n * (1/phi2, 1/phi2^2) mod 1, phi2 the plastic
-// number) shifted by a random offset per pixel and seed (a Cranley-Patterson
+// sample `sample`; y grows downwards. The even- and the odd-numbered
+// samples of a pixel each follow the R2 sequence (Roberts 2018:
+// n * (1/phi2, 1/phi2^2) mod 1, phi2 the plastic number, n = sample / 2)
+// shifted by a random offset per pixel, seed and half (a Cranley-Patterson
 // rotation): each point is uniform in the pixel, so the estimate stays
 // unbiased, while any number of them covers the pixel evenly, which cuts
-// the noise of pixels that straddle an edge (a light's outline above all).
+// the noise of pixels that straddle an edge (a light's outline above all);
+// and the two halves are independent, so their difference estimates the
+// image's variance (src/render/estimate.rs; one sequence for both halves
+// made the halves agree more closely than independent renders do: the
+// estimate came out at 0.77 of the spread over 32 seeds).
 // Fixed point in u32, so the sequence keeps its 24 bits at any sample count.
 fn camera_ray(pixel: u32, sample: u32) -> vec3<f32> {
     let px = pixel % params.width;
     let py = pixel / params.width;
-    let h = pcg_hash(pixel ^ pcg_hash(params.seed ^ 0x9e3779b9u));
-    let jx = (pcg_hash(h) + sample * 3242174889u) >> 8u;
-    let jy = (pcg_hash(h ^ 0x85ebca6bu) + sample * 2447445413u) >> 8u;
+    let h = pcg_hash(pixel ^ pcg_hash(params.seed ^ 0x9e3779b9u ^ ((sample & 1u) * 0x6a09e667u)));
+    let n = sample >> 1u;
+    let jx = (pcg_hash(h) + n * 3242174889u) >> 8u;
+    let jy = (pcg_hash(h ^ 0x85ebca6bu) + n * 2447445413u) >> 8u;
     let fx = (f32(px) + f32(jx) * (1.0 / 16777216.0)) / f32(params.width) * 2.0 - 1.0;
     let fy = 1.0 - (f32(py) + f32(jy) * (1.0 / 16777216.0)) / f32(params.height) * 2.0;
     return normalize(params.cam_forward.xyz + fx * params.cam_right.xyz + fy * params.cam_up.xyz);

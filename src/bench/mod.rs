@@ -212,6 +212,10 @@ pub struct Point {
     /// joint values known when it runs, so they change the image.
     pub batches: Option<u32>,
     pub errors: Metrics,
+    /// The render's own estimate of its relative MSE, and its squared-bias
+    /// part (None below 2 spp).
+    pub estimated_rel_mse: Option<f64>,
+    pub estimated_rel_mse_bias: Option<f64>,
 }
 
 /// What a scene's run produced.
@@ -286,6 +290,8 @@ fn settings(config: &BenchConfig, depth: u32, spp: u32, seed: u32) -> RenderSett
         background: Vec3::ZERO,
         russian_roulette: None,
         batch: None,
+        time: None,
+        target_error: None,
     }
 }
 
@@ -394,6 +400,8 @@ fn run_scene(
             peak_memory: stats.peak_memory,
             batches,
             errors: Metrics::measure(&image, &reference, entry.exposure)?,
+            estimated_rel_mse: stats.estimate.map(|e| e.rel_mse()),
+            estimated_rel_mse_bias: stats.estimate.map(|e| e.rel_mse_bias),
         })
     };
     // Warm up both pipelines (lavapipe compiles further at a kernel's first

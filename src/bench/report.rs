@@ -224,6 +224,7 @@ fn csv(runs: &[SceneRun]) -> String {
     for m in Metrics::NAMES {
         s += &format!(",{m}");
     }
+    s += ",estimated_rel_mse,estimated_rel_mse_bias";
     s.push('\n');
     for run in runs {
         for p in &run.points {
@@ -251,6 +252,8 @@ fn csv(runs: &[SceneRun]) -> String {
             for m in Metrics::NAMES {
                 let _ = write!(s, ",{:.6e}", p.errors.get(m));
             }
+            let e = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.6e}"));
+            let _ = write!(s, ",{},{}", e(p.estimated_rel_mse), e(p.estimated_rel_mse_bias));
             s.push('\n');
         }
     }
@@ -291,6 +294,70 @@ fn ladder_table(
         s.push('\n');
     }
     s.push('\n');
+    s
+}
+
+/// Each render's own relative-MSE estimate (render/estimate.rs) over its
+/// measured relative MSE, per method, scene and spp (the mean over
+/// repeats of each). The measured error includes the reference's own
+/// variance, which the table takes out, from the measured errors alone: at
+/// n spp the path tracer's is V / n + V / N for a reference of N spp, so
+/// the reference's V / N is its error times n / (N + n), taken as the mean
+/// over the path tracer's points from 16 spp on.
+fn estimate_table(config: &BenchConfig, runs: &[SceneRun]) -> String {
+    let ladder: Vec<u32> = config.ladder.iter().copied().filter(|&spp| spp >= 2).collect();
+    let mut s = String::from("The renderers' own error estimates: estimated relative MSE over measured (less the reference's own variance, from the path tracer's measured errors), mean over repeats:\n\n| method | # | scene |");
+    for spp in &ladder {
+        let _ = write!(s, " {spp} |");
+    }
+    s += "\n| --- | --- | --- |";
+    s += &" --- |".repeat(ladder.len());
+    s.push('\n');
+    let mut ratios = Vec::new();
+    let n_ref = config.reference_spp as f64;
+    for method in ["path", "pipe"] {
+        for run in runs {
+            let at = |method: &str, spp: u32| -> Vec<&Point> {
+                run.points.iter().filter(|p| !p.sweep && p.method == method && p.spp == spp).collect()
+            };
+            let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+            let shares: Vec<f64> = run
+                .points
+                .iter()
+                .filter(|p| !p.sweep && p.method == "path" && p.spp >= 16)
+                .map(|p| p.errors.pixel.rel_mse * p.spp as f64 / (n_ref + p.spp as f64))
+                .collect();
+            let reference_variance = mean(&shares);
+            let _ = write!(s, "| {method} | {} | {} |", run.number, run.name);
+            for &spp in &ladder {
+                let points = at(method, spp);
+                let estimated: Vec<f64> = points.iter().filter_map(|p| p.estimated_rel_mse).collect();
+                let measured: Vec<f64> = points.iter().map(|p| p.errors.pixel.rel_mse - reference_variance).collect();
+                if estimated.is_empty() || mean(&measured) <= 0.0 {
+                    s += " - |";
+                    continue;
+                }
+                let r = mean(&estimated) / mean(&measured);
+                ratios.push((method, r));
+                let _ = write!(s, " {r:.2} |");
+            }
+            s.push('\n');
+        }
+    }
+    for method in ["path", "pipe"] {
+        let mut r: Vec<f64> = ratios.iter().filter(|(m, _)| *m == method).map(|(_, r)| *r).collect();
+        r.sort_by(f64::total_cmp);
+        let within = r.iter().filter(|&&x| (1.0 / 1.5..=1.5).contains(&x)).count();
+        if let (Some(lo), Some(hi)) = (r.first(), r.last()) {
+            let _ = write!(
+                s,
+                "\n{method}: {within} of {} within a factor of 1.5; median {:.2}, range {lo:.2} to {hi:.2}.",
+                r.len(),
+                r[r.len() / 2]
+            );
+        }
+    }
+    s += "\n\n";
     s
 }
 
@@ -385,6 +452,7 @@ fn summary(
     );
     s += &ladder_table(config, runs, analyses, "L2 RGB", |a| &a.bounded);
     s += &ladder_table(config, runs, analyses, "Relative-MSE", |a| &a.rel_mse_bounded);
+    s += &estimate_table(config, runs);
     s += "Files: `results.json` (every point and this analysis), `points.csv`, `plots/NN-*.svg` (each metric against time and against spp; pipe casting green, path tracing red; bars span the repeats), `plots/grid-sweep.svg`.\n";
     s
 }

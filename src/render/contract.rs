@@ -109,7 +109,10 @@ gpu_struct! {
         /// this many cell sides of its own vertex takes its value from the
         /// path itself, not from the destination joint (pipe_sweep.wgsl).
         pub short_segments: f32,
-        pub pad0: u32,
+        /// 1: the even- and the odd-numbered samples build separate joints
+        /// (KEY_HALF in their keys), two independent halves whose
+        /// difference estimates the image's variance (render/estimate.rs).
+        pub halves: u32,
         pub pad1: u32,
         pub pad2: u32,
     }
@@ -193,6 +196,9 @@ gpu_constants! {
     pub const KEY_KIND_UNIFORM: u32 = 0;
     pub const KEY_KIND_ADAPTIVE: u32 = 1;
     pub const KEY_KIND_VERTEX: u32 = 2;
+    /// In a cell key's high word: the key belongs to the odd-numbered
+    /// samples' joints (`GraphParams::halves`).
+    pub const KEY_HALF: u32 = 1 << 16;
     /// Most cells per axis of a grid (12 bits of each key word per coordinate).
     pub const MAX_GRID: u32 = 4096;
 

@@ -35,29 +35,48 @@ pub fn tracing_params(scene: &GpuScene, camera: &Camera, settings: &RenderSettin
     }
 }
 
-/// Per-pixel f64 sums of film samples.
+/// Per-pixel sums of film samples: of every sample in f64, and of the
+/// odd-numbered samples (sample index odd) in f32, the two halves whose
+/// difference estimates the image's variance (`estimate.rs`).
 pub struct Accumulator {
     sum: Vec<[f64; 3]>,
+    odd: Vec<[f32; 3]>,
 }
 
 impl Accumulator {
     pub fn new(pixels: u64) -> Result<Accumulator> {
+        let too_big = || anyhow!("cannot allocate the {} MiB accumulator for {pixels} pixels", (pixels * 36) >> 20);
         let mut sum: Vec<[f64; 3]> = Vec::new();
-        sum.try_reserve_exact(pixels as usize)
-            .map_err(|_| anyhow!("cannot allocate the {} MiB accumulator for {pixels} pixels", (pixels * 24) >> 20))?;
+        sum.try_reserve_exact(pixels as usize).map_err(|_| too_big())?;
         sum.resize(pixels as usize, [0.0; 3]);
-        Ok(Accumulator { sum })
+        let mut odd: Vec<[f32; 3]> = Vec::new();
+        odd.try_reserve_exact(pixels as usize).map_err(|_| too_big())?;
+        odd.resize(pixels as usize, [0.0; 3]);
+        Ok(Accumulator { sum, odd })
     }
 
-    /// Adds a dispatch's film: `count` rows of samples, each of the `n`
-    /// pixels from `offset`, counting rays and dropped samples into `stats`.
-    pub fn add(&mut self, film: &[[u32; 4]], offset: u64, n: u32, count: u32, stats: &mut RenderStats) -> Result<()> {
-        let tile = &mut self.sum[offset as usize..offset as usize + n as usize];
+    /// Adds a dispatch's film: `count` rows of samples `first_sample`,
+    /// `first_sample + 1`, ..., each of the `n` pixels from `offset`,
+    /// counting rays and dropped samples into `stats`.
+    pub fn add(
+        &mut self,
+        film: &[[u32; 4]],
+        offset: u64,
+        n: u32,
+        (first_sample, count): (u32, u32),
+        stats: &mut RenderStats,
+    ) -> Result<()> {
+        let range = offset as usize..offset as usize + n as usize;
         let mut near_loop_limit = 0u64;
-        for row in film.chunks_exact(n as usize).take(count as usize) {
-            for (acc, s) in tile.iter_mut().zip(row) {
+        for (row, sample) in film.chunks_exact(n as usize).take(count as usize).zip(first_sample..) {
+            let odd = sample % 2 == 1;
+            for ((acc, half), s) in self.sum[range.clone()].iter_mut().zip(&mut self.odd[range.clone()]).zip(row) {
                 for c in 0..3 {
-                    acc[c] += f32::from_bits(s[c]) as f64;
+                    let v = f32::from_bits(s[c]);
+                    acc[c] += v as f64;
+                    if odd {
+                        half[c] += v;
+                    }
                 }
                 stats.rays += (s[3] & RAYS_MASK) as u64;
                 stats.nonfinite += (s[3] & FLAG_NONFINITE != 0) as u64;
@@ -70,6 +89,15 @@ impl Accumulator {
             );
         }
         Ok(())
+    }
+
+    /// Pixel `i`'s sums: of every sample, and of the odd-numbered ones.
+    pub fn sums(&self, i: usize) -> ([f64; 3], [f64; 3]) {
+        (self.sum[i], self.odd[i].map(|v| v as f64))
+    }
+
+    pub fn pixels(&self) -> usize {
+        self.sum.len()
     }
 
     /// The mean of `spp` samples per pixel.

@@ -4,21 +4,25 @@
 //! into kernels by `kernels`) and return their samples through `film`.
 
 pub mod contract;
+pub mod estimate;
 pub mod film;
 pub mod gpu_scene;
 pub mod kernels;
 pub mod path;
 pub mod pipe;
 pub mod probe;
+pub mod stop;
 
 use crate::gpu::{Gpu, PassTimes};
 use crate::image::Image;
 use crate::scene::{Camera, Scene};
 use anyhow::{bail, Result};
+use estimate::ErrorEstimate;
 use glam::Vec3;
 use gpu_scene::GpuScene;
 use path::PathTracer;
 use pipe::{PipeCaster, PipeSettings, PipeStats};
+use stop::StopReason;
 
 /// The light transport algorithm of a render.
 #[derive(Clone, Debug)]
@@ -142,6 +146,8 @@ pub fn render(
 pub struct RenderSettings {
     pub width: u32,
     pub height: u32,
+    /// Samples per pixel: the render's, or with `time` or `target_error`
+    /// the most it may take.
     pub spp: u32,
     /// Light depth: the most segments in a path, camera ray included.
     pub depth: u32,
@@ -152,12 +158,17 @@ pub struct RenderSettings {
     pub russian_roulette: Option<u32>,
     /// Samples per pixel in one dispatch; None = chosen from the image size.
     pub batch: Option<u32>,
+    /// Stop once this many seconds of rendering are spent (`--time`).
+    pub time: Option<f64>,
+    /// Stop once the estimated relative MSE is at most this (`--target-error`).
+    pub target_error: Option<f64>,
 }
 
 /// Largest image side accepted.
 pub const MAX_SIDE: u32 = 65536;
-/// Most pixels in one image: the host keeps 24 bytes of f64 sums per
-/// pixel, 6 GiB at this size.
+/// Most pixels in one image: the host keeps 36 bytes of sums per pixel
+/// (both halves of the samples, film.rs; twice that for pipe casting, which
+/// also sums the path tracer's film), 9 GiB at this size.
 pub const MAX_PIXELS: u64 = 1 << 28;
 /// Largest light depth accepted.
 pub const MAX_DEPTH: u32 = 1024;
@@ -189,6 +200,12 @@ impl RenderSettings {
         }
         if self.batch == Some(0) {
             bail!("--batch must be at least 1");
+        }
+        if let Some(t) = self.time.filter(|t| !(t.is_finite() && *t > 0.0)) {
+            bail!("--time {t} must be a positive number of seconds");
+        }
+        if let Some(e) = self.target_error.filter(|e| !(e.is_finite() && *e > 0.0)) {
+            bail!("--target-error {e} must be a positive relative MSE");
         }
         Ok(())
     }
@@ -224,6 +241,11 @@ pub struct RenderStats {
     /// WGSL to SPIR-V and pipeline creation (one-off renders).
     pub compile_seconds: f64,
     pub peak_memory: u64,
+    /// Samples per pixel taken, and why the render stopped there.
+    pub spp: u32,
+    pub stopped: StopReason,
+    /// The render's estimate of its own error (None below 2 spp).
+    pub estimate: Option<ErrorEstimate>,
     /// The method's own figures.
     pub method: MethodStats,
 }

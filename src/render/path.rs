@@ -6,9 +6,11 @@
 //! binding and its work stays bounded; the film returns each sample's
 //! radiance to the host's accumulator (`film.rs`).
 
+use super::estimate::estimate;
 use super::film::{tracing_params, Accumulator};
 use super::gpu_scene::GpuScene;
 use super::kernels::KernelSource;
+use super::stop::Stopper;
 use super::{MethodStats, RenderSettings, RenderStats};
 use crate::gpu::{Gpu, Kernel};
 use crate::image::Image;
@@ -56,8 +58,9 @@ impl PathTracer {
         Ok(PathTracer { kernel: gpu.kernel(&spirv)? })
     }
 
-    /// Renders `settings.spp` samples per pixel. `progress` is called after
-    /// each batch with the samples per pixel done so far and the rays traced.
+    /// Renders up to `settings.spp` samples per pixel (fewer when its time
+    /// or target error stops it first). `progress` is called after each
+    /// batch with the samples per pixel done so far and the rays traced.
     pub fn render(
         &self,
         gpu: &Gpu,
@@ -79,9 +82,9 @@ impl PathTracer {
         };
         let mut bindings = scene.bindings(&self.kernel);
         bindings.push(("film", &film));
+        let mut stop = Stopper::new(settings, start);
         let mut done = 0u32;
-        while done < settings.spp {
-            let count = batch.min(settings.spp - done);
+        while let Some(count) = stop.next(done, batch, || estimate(&sum, None, done, settings.width)) {
             let mut offset = 0u64;
             while offset < pixels {
                 let n = (pixels - offset).min(tile as u64) as u32;
@@ -94,7 +97,7 @@ impl PathTracer {
                     r.dispatch(&self.kernel, &bindings, &params, n * count)
                 })?;
                 stats.passes.merge(&times);
-                sum.add(&gpu.download_as(&film)?, offset, n, count, &mut stats)?;
+                sum.add(&gpu.download_as(&film)?, offset, n, (done, count), &mut stats)?;
                 offset += n as u64;
             }
             done += count;
@@ -102,6 +105,9 @@ impl PathTracer {
         }
         stats.seconds = start.elapsed().as_secs_f64();
         stats.peak_memory = gpu.peak_memory();
-        Ok((sum.image(settings.width, settings.height, settings.spp), stats))
+        stats.spp = done;
+        stats.stopped = stop.reason;
+        stats.estimate = estimate(&sum, None, done, settings.width);
+        Ok((sum.image(settings.width, settings.height, done), stats))
     }
 }

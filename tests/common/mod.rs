@@ -31,6 +31,8 @@ pub fn settings(size: u32, spp: u32, depth: u32) -> RenderSettings {
         background: Vec3::ZERO,
         russian_roulette: None,
         batch: None,
+        time: None,
+        target_error: None,
     }
 }
 

@@ -24,6 +24,7 @@ type Array = (&'static str, Per, u64, usize, bool);
 
 const PIXEL_RECORDS: Array = ("the pixel records", Per::Path, 32, 1, false);
 const FILM: Array = ("the film", Per::Path, 16, 1, true);
+const BIAS_FILM: Array = ("the bias estimate's film", Per::Path, 16, 1, true);
 const REPRESENTED: Array = ("the path counts", Per::Path, 4, 1, true);
 const VERTEX_RECORDS: Array = ("the vertex records", Per::Record, 32, 1, false);
 const RECORD_JOINTS: Array = ("the records' joints", Per::Record, 4, 2, false);
@@ -38,9 +39,10 @@ const CHUNK_SPANS: Array = ("the sweeps' chunk spans", Per::SweepChunk, 8, 1, fa
 /// the sweeps keep per level for the next records of short edges.
 const RECORD_VALUES: Array = ("the short edges' record values", Per::Record, 16, 2, false);
 
-const ARRAYS: [Array; 12] = [
+const ARRAYS: [Array; 13] = [
     PIXEL_RECORDS,
     FILM,
+    BIAS_FILM,
     REPRESENTED,
     VERTEX_RECORDS,
     RECORD_JOINTS,
@@ -71,6 +73,9 @@ pub(super) struct BatchBuffers {
     /// Per level's parity: V of the short edges' next records.
     pub record_values: [Buffer; 2],
     pub film: Buffer,
+    /// Per path: its own camera sample's estimate less the path tracer's
+    /// (the bias estimate's).
+    pub bias_film: Buffer,
     pub represented: Buffer,
 }
 
@@ -127,6 +132,7 @@ impl BatchBuffers {
                 [gpu.buffer(16, RECORD_VALUES.0)?, gpu.buffer(16, RECORD_VALUES.0)?]
             },
             film: one(FILM)?,
+            bias_film: one(BIAS_FILM)?,
             represented: one(REPRESENTED)?,
         })
     }

@@ -26,8 +26,10 @@ use super::contract::{
     GraphParams, DEST_MASK, MAX_GRID, STATUS_EDGES, STATUS_JOINTS, STATUS_LONGEST_PROBE, STATUS_LONGEST_RUN,
     STATUS_NONFINITE_JOINTS, STATUS_RECORDS, STATUS_SHORT_EDGES, STATUS_TABLE_FULL,
 };
+use super::estimate::estimate;
 use super::film::{tracing_params, Accumulator};
 use super::gpu_scene::GpuScene;
+use super::stop::Stopper;
 use super::{MethodStats, RenderSettings, RenderStats};
 use crate::gpu::Gpu;
 use crate::image::Image;
@@ -380,25 +382,30 @@ impl PipeCaster {
             growth: pipe.cell_growth,
             reference_footprint: reference_footprint as f32,
             short_segments: pipe.short_segments,
+            halves: (settings.spp >= 2) as u32,
             ..GraphParams::default()
         };
-        let estimate = if per_vertex {
+        // Each half of the samples has joints of its own.
+        let halves = 1 + graph.halves as u64;
+        let joints_estimate = if per_vertex {
             vertices
         } else if pipe.grid == Grid::Adaptive {
-            // First-vertex cells of cell_pixels^2 pixels, and as many again deeper.
-            ((2.0 * pixels as f64 / (cell_pixels as f64).powi(2).max(1.0)) as u64 + 64).min(vertices)
+            // First-vertex cells of cell_pixels^2 pixels, and three times as
+            // many deeper (3.4 and 3.5 times on the Cornell box and the
+            // suite's diffuse spheres at 16 spp).
+            ((halves as f64 * 4.0 * pixels as f64 / (cell_pixels as f64).powi(2).max(1.0)) as u64 + 64).min(vertices)
         } else {
             // Cells that the surfaces cross: one per cell area, plus their edges.
             let cell = extent as f64 / grid_n as f64;
             let cells = scene.area / (cell * cell) + 0.5 * scene.perimeter / cell + 64.0;
-            (cells as u64).min(vertices)
+            (halves * cells as u64).min(vertices)
         };
         // Within one binding, and within DEST_MASK (a sorted edge's
         // destination word holds slot + 1 below its flags).
         let table_limit = (gpu.info.max_storage_buffer_range / 16).min(DEST_MASK as u64 + 1);
         let slots = match pipe.initial_slots {
             Some(s) => (s.max(1) as u64).next_power_of_two(),
-            None => ((estimate as f64 / MAX_LOAD) as u64).next_power_of_two().clamp(SMALLEST_TABLE, table_limit),
+            None => ((joints_estimate as f64 / MAX_LOAD) as u64).next_power_of_two().clamp(SMALLEST_TABLE, table_limit),
         };
         // Within the budget, and within the device's memory where it is smaller.
         let heap = gpu.info.device_local_heap;
@@ -415,6 +422,7 @@ impl PipeCaster {
         let mut joints = Joints::new(gpu, slots, levels)?;
         let mut params = tracing_params(scene, camera, settings);
         let mut sum = Accumulator::new(pixels)?;
+        let mut bias_sum = Accumulator::new(pixels)?;
         let mut stats = RenderStats::default();
         let mut ps = PipeStats {
             settings: pipe.clone(),
@@ -423,13 +431,25 @@ impl PipeCaster {
             camera_samples: graph.camera_samples,
             ..PipeStats::default()
         };
-        // Paths in sample-major order: path g is pixel g % pixels of sample g / pixels.
+        // Paths in sample-major order: path g is pixel g % pixels of sample
+        // g / pixels. The stopper is asked at each whole sample how many
+        // more it allows.
+        let mut stop = Stopper::new(settings, start);
+        let mut allowed = 0u32;
         let mut next = 0u64;
-        while next < total_paths {
+        loop {
             let (pixel, sample) = (next % pixels, (next / pixels) as u32);
+            let rows = if batch_paths >= pixels { (batch_paths / pixels) as u32 } else { 1 };
+            let rows = settings.batch.unwrap_or(rows).min(rows);
+            if pixel == 0 && sample == allowed {
+                let error = || estimate(&sum, Some(&bias_sum), sample, settings.width);
+                match stop.next(sample, rows, error) {
+                    Some(c) => allowed = sample + c,
+                    None => break,
+                }
+            }
             let (n, count) = if pixel == 0 && batch_paths >= pixels {
-                let rows = (batch_paths / pixels) as u32;
-                (pixels as u32, settings.batch.unwrap_or(rows).min(rows).min(settings.spp - sample))
+                (pixels as u32, rows.min(allowed - sample))
             } else {
                 ((pixels - pixel).min(batch_paths) as u32, 1)
             };
@@ -479,7 +499,8 @@ impl PipeCaster {
                 let recorded = gpu.record(|r| passes::record_sweeps_and_resolve(r, kernels, b, &joints, &job, &trace));
                 stats.passes.merge(&recorded?);
                 ps.nonfinite_joints += gpu.download_as::<u32>(&b.status)?[STATUS_NONFINITE_JOINTS as usize] as u64;
-                sum.add(&gpu.download_as(&b.film)?, pixel, n, count, &mut stats)?;
+                sum.add(&gpu.download_as(&b.film)?, pixel, n, (sample, count), &mut stats)?;
+                bias_sum.add(&gpu.download_as(&b.bias_film)?, pixel, n, (sample, count), &mut stats)?;
                 let represented: Vec<f32> = gpu.download_as(&b.represented)?;
                 ps.paths += represented[..paths as usize].iter().map(|&p| p as f64).sum::<f64>();
                 ps.batches += 1;
@@ -501,9 +522,13 @@ impl PipeCaster {
             }
         }
         ps.table_slots = joints.slots;
+        let done = (next / pixels) as u32;
         stats.seconds = start.elapsed().as_secs_f64();
         stats.peak_memory = gpu.peak_memory();
+        stats.spp = done;
+        stats.stopped = stop.reason;
+        stats.estimate = estimate(&sum, Some(&bias_sum), done, settings.width);
         stats.method = MethodStats::Pipe(ps);
-        Ok((sum.image(settings.width, settings.height, settings.spp), stats))
+        Ok((sum.image(settings.width, settings.height, done), stats))
     }
 }

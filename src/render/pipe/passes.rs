@@ -96,6 +96,7 @@ pub(super) fn record_trace_and_sort(
         ("table", &joints.table),
         ("status", &b.status),
         ("graph", &b.graph),
+        ("bias_film", &b.bias_film),
     ]);
     r.dispatch(&k.trace, &bindings, job.params, job.paths)?;
     r.pass("sort");
@@ -242,6 +243,7 @@ pub(super) fn record_sweeps_and_resolve(
         ("graph", &b.graph),
         ("film", &b.film),
         ("represented", &b.represented),
+        ("bias_film", &b.bias_film),
     ]);
     r.dispatch(&k.resolve, &bindings, trace.params, trace.paths)
 }

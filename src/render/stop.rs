@@ -1,0 +1,114 @@
+//! When a render stops: at `--spp` samples per pixel, when its wall-clock
+//! budget (`--time`) is spent, or when its own error estimate
+//! (`estimate.rs`) falls below `--target-error`, whichever comes first.
+//! Renders take samples in batches and ask `Stopper::next` before each how
+//! many to take; they stop only between whole samples of every pixel.
+
+use super::estimate::ErrorEstimate;
+use super::RenderSettings;
+use std::time::Instant;
+
+/// What ended a render.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum StopReason {
+    /// It took `--spp` samples per pixel.
+    #[default]
+    Samples,
+    /// The next sample would not have fitted in `--time`.
+    Time,
+    /// The estimated relative MSE reached `--target-error`.
+    TargetError,
+}
+
+impl StopReason {
+    pub fn name(self) -> &'static str {
+        match self {
+            StopReason::Samples => "spp",
+            StopReason::Time => "time",
+            StopReason::TargetError => "target-error",
+        }
+    }
+}
+
+pub struct Stopper {
+    start: Instant,
+    /// When the last step began, and the samples done then.
+    step: (f64, u32),
+    spp: u32,
+    time: Option<f64>,
+    target: Option<f64>,
+    pub reason: StopReason,
+}
+
+impl Stopper {
+    /// A stopper whose `--time` counts from `start` (the render's).
+    pub fn new(settings: &RenderSettings, start: Instant) -> Stopper {
+        Stopper {
+            start,
+            step: (0.0, 0),
+            spp: settings.spp,
+            time: settings.time,
+            target: settings.target_error,
+            reason: StopReason::Samples,
+        }
+    }
+
+    /// Whether the render asks for its error estimate between batches.
+    pub fn wants_estimate(&self) -> bool {
+        self.target.is_some()
+    }
+
+    /// The samples per pixel to take next, at most `batch`, with `done`
+    /// taken and `estimate` their error estimate (asked for only with a
+    /// target); None: stop, with `reason` set. With a time budget the first
+    /// step is one sample and each later one what still fits at the slower
+    /// of the mean time per sample and the last step's. With a target error
+    /// the first is two samples (an estimate needs both halves) and each
+    /// later one what the estimate's variance part, falling as 1/spp, says
+    /// is still needed, at most half the samples done (so a render stops
+    /// within a factor of 1.5 of the target where its error falls as 1/spp,
+    /// whatever the estimate's early misjudgements).
+    pub fn next(&mut self, done: u32, batch: u32, estimate: impl FnOnce() -> Option<ErrorEstimate>) -> Option<u32> {
+        let elapsed = self.start.elapsed().as_secs_f64();
+        let (step_start, step_done) = std::mem::replace(&mut self.step, (elapsed, done));
+        if done >= self.spp {
+            self.reason = StopReason::Samples;
+            return None;
+        }
+        let mut count = batch.clamp(1, self.spp - done);
+        if let Some(target) = self.target {
+            match estimate() {
+                Some(e) if e.rel_mse() <= target => {
+                    self.reason = StopReason::TargetError;
+                    return None;
+                }
+                Some(e) => {
+                    let bias = e.rel_mse_bias.max(0.0);
+                    let needed = if target > bias {
+                        (done as f64 * e.rel_mse_variance / (target - bias)).ceil()
+                    } else {
+                        f64::INFINITY
+                    };
+                    let more = (needed - done as f64).clamp(1.0, (done / 2).max(1) as f64);
+                    count = count.min(more as u32);
+                }
+                None => count = count.min(2u32.saturating_sub(done).max(1)),
+            }
+        }
+        if let Some(budget) = self.time {
+            if done == 0 {
+                count = 1;
+            } else {
+                let mean = elapsed / done as f64;
+                let last = (elapsed - step_start) / (done - step_done).max(1) as f64;
+                let fit = ((budget - elapsed) / mean.max(last)).floor();
+                if fit < 1.0 {
+                    self.reason = StopReason::Time;
+                    return None;
+                }
+                count = count.min(fit.min(u32::MAX as f64) as u32);
+            }
+        }
+        Some(count)
+    }
+}

@@ -1,0 +1,32 @@
+//! `--time`: a render ends within a tenth of its budget. A test binary of
+//! its own, so that no other test shares the machine while it runs.
+
+mod common;
+use common::*;
+use pipecast::render::gpu_scene::GpuScene;
+use pipecast::render::pipe::PipeSettings;
+use pipecast::render::stop::StopReason;
+use pipecast::render::{Method, RenderSettings, Renderer};
+
+#[test]
+fn a_time_budget_ends_the_render_within_a_tenth_of_it() {
+    // A ratio of the render's own reported time (kernels compiled before
+    // it) to its budget; the machine may be loaded, so the lower bound
+    // allows for a slow last sample.
+    let budget = 1.5;
+    let s = RenderSettings { time: Some(budget), ..settings(32, 4096, 8) };
+    for method in [Method::Path, Method::Pipe(PipeSettings::default())] {
+        let gpu = gpu();
+        let scene = cornell();
+        let gs = GpuScene::upload(&gpu, &scene).unwrap();
+        let renderer = Renderer::new(&gpu, &gs, method.clone()).unwrap();
+        let (_, stats) = renderer.render(&scene.camera, &s, |_, _| {}).unwrap();
+        drop(renderer);
+        drop(gs);
+        assert_clean(&gpu);
+        let ratio = stats.seconds / budget;
+        eprintln!("{}: {} spp in {:.3} s of {budget} s (ratio {ratio:.3})", method.name(), stats.spp, stats.seconds);
+        assert_eq!(stats.stopped, StopReason::Time, "{}", method.name());
+        assert!((0.7..=1.1).contains(&ratio), "{}: {:.3} s for a {budget} s budget", method.name(), stats.seconds);
+    }
+}

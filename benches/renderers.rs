@@ -47,7 +47,7 @@ fn main() -> anyhow::Result<()> {
         for (method, m) in methods {
             let renderer = Renderer::new(&gpu, &gs, m)?;
             let render = |spp: u32| -> anyhow::Result<pipecast::render::RenderStats> {
-                Ok(renderer.render(&scene.camera, &RenderSettings { spp, ..settings.clone() }, |_, _| {})?.1)
+                Ok(renderer.render(&scene.camera, &RenderSettings { spp, ..settings.clone() }, |_| {})?.1)
             };
             render(1)?;
             let mut per_spp = Vec::new();

@@ -40,6 +40,8 @@ pub struct RenderJob {
     pub stats: bool,
     /// An EXR of the same size to measure the render's error against.
     pub reference: Option<PathBuf>,
+    /// An EXR or PNG rewritten with the image so far as the render goes.
+    pub progress_image: Option<PathBuf>,
 }
 
 /// `PIPECAST_VALIDATION=1` turns on the Khronos validation layer.
@@ -72,6 +74,10 @@ pub fn render(job: &RenderJob) -> Result<String> {
     let png = if job.no_png { None } else { Some(job.png.clone().unwrap_or_else(|| job.exr.with_extension("png"))) };
     if let Some(p) = &png {
         check_output(p, "png", "--png")?;
+    }
+    if let Some(p) = &job.progress_image {
+        let ext = p.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase());
+        check_output(p, if ext.as_deref() == Some("png") { "png" } else { "exr" }, "--progress-image")?;
     }
     if !job.exposure.is_finite() {
         bail!("--exposure must be a finite number of stops");
@@ -118,12 +124,31 @@ pub fn render(job: &RenderJob) -> Result<String> {
         indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} spp  {msg}  ETA {eta}").expect("static template"),
     );
     let t0 = std::time::Instant::now();
-    let report = |done: u32, rays: u64| {
-        bar.set_position(done as u64);
-        bar.set_message(format!("{:.1} Mrays/s", rays as f64 / t0.elapsed().as_secs_f64().max(1e-9) / 1e6));
+    // The progress image is rewritten at most once a second (each write
+    // goes to a temporary name first, so a viewer never reads half a file).
+    let mut written = None::<std::time::Instant>;
+    let mut progress_error = None;
+    let report = |p: &crate::render::Progress| {
+        bar.set_position(p.spp as u64);
+        bar.set_message(format!("{:.1} Mrays/s", p.rays as f64 / t0.elapsed().as_secs_f64().max(1e-9) / 1e6));
+        if let Some(path) = &job.progress_image {
+            if progress_error.is_none() && written.is_none_or(|w| w.elapsed().as_secs_f64() >= 1.0) {
+                let image = (p.image)();
+                let spp = [("spp".to_string(), p.spp.to_string())];
+                let result = match path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()) {
+                    Some(e) if e == "png" => write_png(path, &image, job.exposure),
+                    _ => write_exr(path, &image, &spp),
+                };
+                written = Some(std::time::Instant::now());
+                progress_error = result.err();
+            }
+        }
     };
     let (image, stats) = crate::render::render(&gpu, &gpu_scene, &scene.camera, &settings, &job.method, report)?;
     bar.finish_and_clear();
+    if let Some(e) = progress_error {
+        bail!("--progress-image: {e:#}");
+    }
     if gpu.validation_errors() > 0 {
         bail!("Vulkan validation reported {} error(s); no output written", gpu.validation_errors());
     }

@@ -71,6 +71,9 @@ struct RenderArgs {
     /// Stop when the render's own estimate of its relative MSE is at most this (--spp stays the most taken).
     #[arg(long, value_name = "RELMSE")]
     target_error: Option<f64>,
+    /// Rewrite this EXR or PNG with the image so far as the render goes (at most once a second).
+    #[arg(long, value_name = "FILE")]
+    progress_image: Option<PathBuf>,
     /// Output EXR (linear RGB, float32).
     #[arg(short = 'o', long = "output", default_value = "render.exr")]
     output: PathBuf,
@@ -438,6 +441,7 @@ fn render(a: RenderArgs) -> anyhow::Result<()> {
         quiet: a.quiet,
         reference: a.reference,
         stats: a.stats,
+        progress_image: a.progress_image,
     };
     let summary = app::render(&job)?;
     if !job.quiet {

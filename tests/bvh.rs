@@ -190,7 +190,7 @@ fn arrays_split_over_two_bindings_give_the_same_image() {
     assert!(whole.features.splits.iter().all(|s| s.is_none()));
     assert!(split.features.splits.iter().all(|s| s.is_some()), "{:?}", split.features.splits);
     let render = |gs: &GpuScene| {
-        pipecast::render::render(&gpu, gs, &scene.camera, &s, &pipecast::render::Method::Path, |_, _| {}).unwrap().0
+        pipecast::render::render(&gpu, gs, &scene.camera, &s, &pipecast::render::Method::Path, |_| {}).unwrap().0
     };
     assert_eq!(render(&whole).pixels, render(&split).pixels);
     // More than two bindings' worth is a clear error.

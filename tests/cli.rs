@@ -172,6 +172,8 @@ fn impossible_flags() {
         (&["--width", "20000", "--height", "20000"], "pixels"),
         (&["--batch", "0"], "--batch"),
         (&["--rr", "0"], "--rr"),
+        (&["--progress-image", "watch.jpg"], "--progress-image watch.jpg"),
+        (&["--progress-image", "no-such-folder/watch.png"], "no-such-folder"),
         (&["--time", "0"], "--time 0"),
         (&["--time=-1"], "--time -1"),
         (&["--time", "inf"], "--time inf"),
@@ -351,4 +353,26 @@ fn a_target_error_stops_the_render_and_says_so() {
         let text = String::from_utf8_lossy(&std::fs::read(d.join("render.exr")).unwrap()).to_string();
         assert!(text.contains("target-error"), "{method}: the EXR says what stopped it");
     }
+}
+
+#[test]
+fn a_progress_image_shows_the_render_so_far() {
+    let d = dir("progress");
+    for (file, magic) in [("watch.exr", &b"\x76\x2f\x31\x01"[..]), ("watch.png", &b"\x89PNG"[..])] {
+        for method in ["path", "pipe"] {
+            let args =
+                ["render", "--width", "16", "--spp", "8", "--batch", "1", "--method", method, "--progress-image", file];
+            let r = pipecast(&d, &args);
+            assert!(r.ok, "{}", r.stderr);
+            let bytes = std::fs::read(d.join(file)).unwrap();
+            assert_eq!(&bytes[..4], magic, "{method}: {file} is an image");
+            std::fs::remove_file(d.join(file)).unwrap();
+        }
+    }
+    // The EXR's written image is a render of some of the samples.
+    let r = pipecast(&d, &["render", "--width", "16", "--spp", "4", "--progress-image", "watch.exr", "--no-png"]);
+    assert!(r.ok, "{}", r.stderr);
+    let img = pipecast::image::read_exr(&d.join("watch.exr")).unwrap();
+    assert_eq!((img.width, img.height), (16, 16));
+    assert!(img.mean().iter().all(|&m| m > 0.0));
 }

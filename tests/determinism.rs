@@ -37,9 +37,8 @@ fn staged_transfers_give_the_same_image() {
     let image = |staged| {
         let gpu = Gpu::new(&GpuOptions { validation: true, staged, ..GpuOptions::default() }).unwrap();
         let gs = GpuScene::upload(&gpu, &scene).unwrap();
-        let img = pipecast::render::render(&gpu, &gs, &scene.camera, &s, &pipecast::render::Method::Path, |_, _| {})
-            .unwrap()
-            .0;
+        let img =
+            pipecast::render::render(&gpu, &gs, &scene.camera, &s, &pipecast::render::Method::Path, |_| {}).unwrap().0;
         drop(gs);
         assert_clean(&gpu);
         img

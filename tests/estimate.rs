@@ -19,7 +19,7 @@ fn seeds(scene: &Scene, s: &RenderSettings, method: Method, n: u32) -> Vec<(Imag
     let gs = GpuScene::upload(&gpu, scene).unwrap();
     let renderer = Renderer::new(&gpu, &gs, method).unwrap();
     let out = (1..=n)
-        .map(|seed| renderer.render(&scene.camera, &RenderSettings { seed, ..s.clone() }, |_, _| {}).unwrap())
+        .map(|seed| renderer.render(&scene.camera, &RenderSettings { seed, ..s.clone() }, |_| {}).unwrap())
         .collect();
     drop(renderer);
     drop(gs);

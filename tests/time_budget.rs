@@ -20,7 +20,7 @@ fn a_time_budget_ends_the_render_within_a_tenth_of_it() {
         let scene = cornell();
         let gs = GpuScene::upload(&gpu, &scene).unwrap();
         let renderer = Renderer::new(&gpu, &gs, method.clone()).unwrap();
-        let (_, stats) = renderer.render(&scene.camera, &s, |_, _| {}).unwrap();
+        let (_, stats) = renderer.render(&scene.camera, &s, |_| {}).unwrap();
         drop(renderer);
         drop(gs);
         assert_clean(&gpu);

@@ -326,7 +326,7 @@ fn run_scene(
     let tracer = Renderer::new(gpu, &gpu_scene, Method::Path)?;
     let mut caster = Renderer::new(gpu, &gpu_scene, pipe_method(config.pipe_grid))?;
     let render = |r: &Renderer, spp: u32, seed: u32| -> Result<(Image, RenderStats)> {
-        r.render(&scene.camera, &settings(config, entry.depth, spp, seed), |_, _| {})
+        r.render(&scene.camera, &settings(config, entry.depth, spp, seed), |_| {})
     };
     // The reference: the user's, or a converged path-traced image, reused
     // while the scene file and the settings that made it are unchanged.

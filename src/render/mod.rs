@@ -101,13 +101,12 @@ impl<'a> Renderer<'a> {
     }
 
     /// Renders `settings.spp` samples per pixel through `camera`. `progress`
-    /// is called as samples complete with the samples per pixel done so far
-    /// and the rays traced.
+    /// is called as samples complete (`Progress`).
     pub fn render(
         &self,
         camera: &Camera,
         settings: &RenderSettings,
-        progress: impl FnMut(u32, u64),
+        progress: impl FnMut(&Progress),
     ) -> Result<(Image, RenderStats)> {
         settings.validate()?;
         let (gpu, scene) = (self.gpu, self.scene);
@@ -131,7 +130,7 @@ pub fn render(
     camera: &Camera,
     settings: &RenderSettings,
     method: &Method,
-    progress: impl FnMut(u32, u64),
+    progress: impl FnMut(&Progress),
 ) -> Result<(Image, RenderStats)> {
     settings.validate()?;
     let renderer = Renderer::new(gpu, scene, method.clone())?;
@@ -139,6 +138,15 @@ pub fn render(
     stats.compile_seconds = renderer.compile_seconds;
     stats.seconds += renderer.compile_seconds;
     Ok((image, stats))
+}
+
+/// A render's progress, after each batch of whole samples per pixel.
+pub struct Progress<'a> {
+    /// Samples per pixel done, and the rays traced so far.
+    pub spp: u32,
+    pub rays: u64,
+    /// The image so far (the mean of the samples done; computed on call).
+    pub image: &'a dyn Fn() -> Image,
 }
 
 /// What to render, independent of the algorithm.

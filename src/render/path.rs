@@ -11,7 +11,7 @@ use super::film::{tracing_params, Accumulator};
 use super::gpu_scene::GpuScene;
 use super::kernels::KernelSource;
 use super::stop::Stopper;
-use super::{MethodStats, RenderSettings, RenderStats};
+use super::{MethodStats, Progress, RenderSettings, RenderStats};
 use crate::gpu::{Gpu, Kernel};
 use crate::image::Image;
 use crate::scene::Camera;
@@ -60,14 +60,14 @@ impl PathTracer {
 
     /// Renders up to `settings.spp` samples per pixel (fewer when its time
     /// or target error stops it first). `progress` is called after each
-    /// batch with the samples per pixel done so far and the rays traced.
+    /// batch (`Progress`).
     pub fn render(
         &self,
         gpu: &Gpu,
         scene: &GpuScene,
         camera: &Camera,
         settings: &RenderSettings,
-        mut progress: impl FnMut(u32, u64),
+        mut progress: impl FnMut(&Progress),
     ) -> Result<(Image, RenderStats)> {
         let start = Instant::now();
         gpu.reset_peak_memory();
@@ -101,7 +101,8 @@ impl PathTracer {
                 offset += n as u64;
             }
             done += count;
-            progress(done, stats.rays);
+            let image = || sum.image(settings.width, settings.height, done);
+            progress(&Progress { spp: done, rays: stats.rays, image: &image });
         }
         stats.seconds = start.elapsed().as_secs_f64();
         stats.peak_memory = gpu.peak_memory();

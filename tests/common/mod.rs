@@ -40,7 +40,7 @@ pub fn settings(size: u32, spp: u32, depth: u32) -> RenderSettings {
 pub fn render(scene: &Scene, s: &RenderSettings) -> (Image, RenderStats) {
     let gpu = gpu();
     let gs = GpuScene::upload(&gpu, scene).expect("upload");
-    let out = pipecast::render::render(&gpu, &gs, &scene.camera, s, &Method::Path, |_, _| {}).expect("render");
+    let out = pipecast::render::render(&gpu, &gs, &scene.camera, s, &Method::Path, |_| {}).expect("render");
     drop(gs);
     assert_clean(&gpu);
     out
@@ -51,7 +51,7 @@ pub fn render_pipe(scene: &Scene, s: &RenderSettings, p: &PipeSettings) -> (Imag
     let gpu = gpu();
     let gs = GpuScene::upload(&gpu, scene).expect("upload");
     let method = Method::Pipe(p.clone());
-    let out = pipecast::render::render(&gpu, &gs, &scene.camera, s, &method, |_, _| {}).expect("pipe render");
+    let out = pipecast::render::render(&gpu, &gs, &scene.camera, s, &method, |_| {}).expect("pipe render");
     drop(gs);
     assert_clean(&gpu);
     out

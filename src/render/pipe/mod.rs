@@ -30,7 +30,7 @@ use super::estimate::estimate;
 use super::film::{tracing_params, Accumulator};
 use super::gpu_scene::GpuScene;
 use super::stop::Stopper;
-use super::{MethodStats, RenderSettings, RenderStats};
+use super::{MethodStats, Progress, RenderSettings, RenderStats};
 use crate::gpu::Gpu;
 use crate::image::Image;
 use crate::scene::Camera;
@@ -315,9 +315,10 @@ impl PipeCaster {
         Ok(PipeCaster { kernels: Kernels::new(gpu, scene)? })
     }
 
-    /// Renders `settings.spp` samples per pixel with pipe casting. `progress`
-    /// is called after each batch with the samples per pixel done and rays
-    /// traced. Each batch is two submissions: trace and sort, then (unless
+    /// Renders up to `settings.spp` samples per pixel with pipe casting
+    /// (fewer when its time or target error stops it first). `progress` is
+    /// called after each batch that completes a sample of every pixel
+    /// (`Progress`). Each batch is two submissions: trace and sort, then (unless
     /// the table filled, when the table grows and the batch is traced
     /// again) the sweeps and the resolve.
     pub fn render(
@@ -327,7 +328,7 @@ impl PipeCaster {
         camera: &Camera,
         settings: &RenderSettings,
         pipe: &PipeSettings,
-        mut progress: impl FnMut(u32, u64),
+        mut progress: impl FnMut(&Progress),
     ) -> Result<(Image, RenderStats)> {
         let kernels = &self.kernels;
         pipe.validate()?;
@@ -506,7 +507,9 @@ impl PipeCaster {
                 ps.batches += 1;
                 next += paths as u64;
                 if next.is_multiple_of(pixels) {
-                    progress((next / pixels) as u32, stats.rays);
+                    let done = (next / pixels) as u32;
+                    let image = || sum.image(settings.width, settings.height, done);
+                    progress(&Progress { spp: done, rays: stats.rays, image: &image });
                 }
             } else {
                 ps.retraced += 1;

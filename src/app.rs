@@ -217,14 +217,16 @@ pub fn render(job: &RenderJob) -> Result<String> {
         );
     }
     if let Some(e) = &stats.estimate {
-        summary += &format!(
-            "\npipecast: estimated error: rel_mse {:.6e} (variance {:.6e}, bias {:.6e} +- {:.1e}), l2_rgb {:.6e}",
-            e.rel_mse(),
-            e.rel_mse_variance,
-            e.rel_mse_bias,
-            e.rel_mse_bias_error,
-            e.l2_rgb()
-        );
+        // The path tracer is unbiased: its estimate is all variance.
+        let parts = match job.method {
+            Method::Path => "variance".to_string(),
+            Method::Pipe(_) => format!(
+                "variance {:.6e}, bias {:.6e} +- {:.1e}",
+                e.rel_mse_variance, e.rel_mse_bias, e.rel_mse_bias_error
+            ),
+        };
+        summary +=
+            &format!("\npipecast: estimated error: rel_mse {:.6e} ({parts}), l2_rgb {:.6e}", e.rel_mse(), e.l2_rgb());
     }
     if let Some(e) = errors {
         summary += &format!("\n{}", format_errors(&e));

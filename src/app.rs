@@ -56,6 +56,11 @@ pub fn load_scene(path: Option<&Path>, camera: Option<usize>) -> Result<Scene> {
     }
 }
 
+/// Whether `path` names a PNG (by its extension, in any case).
+fn is_png(path: &Path) -> bool {
+    path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("png"))
+}
+
 fn check_output(path: &Path, ext: &str, flag: &str) -> Result<()> {
     if path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()) != Some(ext.into()) {
         bail!("{flag} {}: the file name must end in .{ext}", path.display());
@@ -76,8 +81,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
         check_output(p, "png", "--png")?;
     }
     if let Some(p) = &job.progress_image {
-        let ext = p.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase());
-        check_output(p, if ext.as_deref() == Some("png") { "png" } else { "exr" }, "--progress-image")?;
+        check_output(p, if is_png(p) { "png" } else { "exr" }, "--progress-image")?;
     }
     if !job.exposure.is_finite() {
         bail!("--exposure must be a finite number of stops");
@@ -135,10 +139,8 @@ pub fn render(job: &RenderJob) -> Result<String> {
             if progress_error.is_none() && written.is_none_or(|w| w.elapsed().as_secs_f64() >= 1.0) {
                 let image = (p.image)();
                 let spp = [("spp".to_string(), p.spp.to_string())];
-                let result = match path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()) {
-                    Some(e) if e == "png" => write_png(path, &image, job.exposure),
-                    _ => write_exr(path, &image, &spp),
-                };
+                let result =
+                    if is_png(path) { write_png(path, &image, job.exposure) } else { write_exr(path, &image, &spp) };
                 written = Some(std::time::Instant::now());
                 progress_error = result.err();
             }

@@ -110,7 +110,7 @@ pub fn estimate(film: &Accumulator, bias: Option<&Accumulator>, spp: u32, width:
 /// relative MSE's stand-in for the reference value, independent of the
 /// pixel's own noise. The pixel's own value in its place made a firefly
 /// (or any pixel's noise) inflate its own denominator, so that the
-/// estimate came out at 0.03 to 0.3 of the measured error at 4 spp on the
+/// estimate came out at 0.03 to 0.18 of the measured error at 4 spp on the
 /// suite's scenes with mirrors and glass; its 3 x 3 median overstated it
 /// up to 6 times (docs/error-estimate.md).
 fn neighbourhood_means(means: &[[f64; 3]], width: usize) -> Vec<[f64; 3]> {

@@ -53,11 +53,6 @@ impl Stopper {
         }
     }
 
-    /// Whether the render asks for its error estimate between batches.
-    pub fn wants_estimate(&self) -> bool {
-        self.target.is_some()
-    }
-
     /// The samples per pixel to take next, at most `batch`, with `done`
     /// taken and `estimate` their error estimate (asked for only with a
     /// target); None: stop, with `reason` set. With a time budget the first

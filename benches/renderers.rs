@@ -35,6 +35,8 @@ fn main() -> anyhow::Result<()> {
             batch: None,
             time: None,
             target_error: None,
+            min_spp: 0,
+            abort: None,
         };
         let pipe =
             |grid, camera_samples| Method::Pipe(PipeSettings { grid, camera_samples, ..PipeSettings::default() });

@@ -4,16 +4,24 @@
 use crate::gpu::{Gpu, GpuOptions};
 use crate::image::{read_exr, write_exr, write_png, Errors, Image};
 use crate::render::gpu_scene::GpuScene;
-use crate::render::{Method, RenderSettings};
+use crate::render::pipe::PipeSettings;
+use crate::render::{auto, Method, RenderSettings, Renderer};
 use crate::scene::{load, Scene};
 use anyhow::{bail, Result};
 use glam::Vec3;
 use std::path::{Path, PathBuf};
 
+/// The method of a render: one the user named, or `--method auto`'s choice.
+#[derive(Clone, Debug)]
+pub enum JobMethod {
+    Fixed(Method),
+    Auto,
+}
+
 /// Everything `pipecast render` takes.
 #[derive(Clone, Debug)]
 pub struct RenderJob {
-    pub method: Method,
+    pub method: JobMethod,
     /// None renders the built-in Cornell box.
     pub scene: Option<PathBuf>,
     pub camera: Option<usize>,
@@ -102,8 +110,13 @@ pub fn render(job: &RenderJob) -> Result<String> {
         batch: job.batch,
         time: job.time,
         target_error: job.target_error,
+        min_spp: 0,
+        abort: None,
     };
     settings.validate()?;
+    if let JobMethod::Auto = job.method {
+        auto::validate(&settings)?;
+    }
     let reference = match &job.reference {
         Some(path) => {
             let r = read_exr(path)?;
@@ -146,7 +159,42 @@ pub fn render(job: &RenderJob) -> Result<String> {
             }
         }
     };
-    let (image, stats) = crate::render::render(&gpu, &gpu_scene, &scene.camera, &settings, &job.method, report)?;
+    let (method, auto_pairs, image, stats) = match &job.method {
+        JobMethod::Fixed(method) => {
+            let (image, stats) = crate::render::render(&gpu, &gpu_scene, &scene.camera, &settings, method, report)?;
+            (method.clone(), Vec::new(), image, stats)
+        }
+        JobMethod::Auto => {
+            // Both methods' kernels, compiled and warmed up before the
+            // pilots (which, as a render's --time, count from the first
+            // sample; --stats reports the compile time apart).
+            let start = std::time::Instant::now();
+            let tracer = Renderer::new(&gpu, &gpu_scene, Method::Path)?;
+            let mut caster = Renderer::new(&gpu, &gpu_scene, Method::Pipe(PipeSettings::default()))?;
+            auto::warm_up(&[&tracer, &caster], &scene.camera, &settings)?;
+            let compile_seconds = start.elapsed().as_secs_f64();
+            if !job.quiet {
+                eprintln!("pipecast: --method auto: piloting path tracing and pipe casting");
+            }
+            let choice = auto::pilot(&tracer, &mut caster, &scene.camera, &settings)?;
+            if !job.quiet {
+                eprintln!("{}", choice.describe(&settings));
+            }
+            let outcome = auto::render(&tracer, &mut caster, &scene.camera, &choice, report)?;
+            if let (Some(a), false) = (&outcome.abandoned, job.quiet) {
+                eprintln!("pipecast: --method auto: abandoned {} for the path tracer", a.describe());
+            }
+            let mut pairs = choice.pairs();
+            pairs.push(("auto_abandoned".into(), outcome.abandoned.as_ref().map_or("none".into(), |a| a.describe())));
+            // The render's time is the pilots', the race's and the rest's;
+            // the compile time is reported apart, as for a one-off render.
+            let race = outcome.race_seconds();
+            let mut stats = outcome.stats;
+            stats.seconds += choice.pilot_seconds + race + compile_seconds;
+            stats.compile_seconds = compile_seconds;
+            (outcome.method, pairs, outcome.image, stats)
+        }
+    };
     bar.finish_and_clear();
     if let Some(e) = progress_error {
         bail!("--progress-image: {e:#}");
@@ -164,7 +212,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
     let scene_name =
         job.scene.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| crate::DEFAULT_SCENE_NAME.into());
     let mut metadata = vec![
-        ("method".to_string(), job.method.name().to_string()),
+        ("method".to_string(), method.name().to_string()),
         ("scene".into(), scene_name),
         ("spp".into(), stats.spp.to_string()),
         ("spp_limit".into(), settings.spp.to_string()),
@@ -186,6 +234,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
     metadata.extend(stats.passes.0.iter().map(|(pass, s)| (format!("gpu_seconds_{pass}"), format!("{s:.6}"))));
     metadata.extend(stats.estimate.iter().flat_map(|e| e.pairs()));
     metadata.extend(stats.method.pairs(&stats));
+    metadata.extend(auto_pairs);
     if let (Some(e), Some(path)) = (&errors, &job.reference) {
         metadata.push(("reference".into(), path.display().to_string()));
         metadata.extend(e.named().iter().map(|(k, v)| (format!("error_{k}"), format!("{v:.6e}"))));
@@ -198,7 +247,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
     }
     let mut summary = format!(
         "pipecast: {} {}x{}, {} spp, depth {} in {:.2} s ({:.4} s/spp, {:.1} Mrays/s, GPU {:.2} s, {:.1} MiB device memory) -> {}",
-        job.method.name(),
+        method.name(),
         width,
         height,
         stats.spp,
@@ -220,7 +269,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
     }
     if let Some(e) = &stats.estimate {
         // The path tracer is unbiased: its estimate is all variance.
-        let parts = match job.method {
+        let parts = match method {
             Method::Path => "variance".to_string(),
             Method::Pipe(_) => format!(
                 "variance {:.6e}, bias {:.6e} +- {:.1e}",
@@ -243,7 +292,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
             gpu_scene.bvh_nodes,
             gpu_scene.bvh_depth,
             gpu_scene.bvh_seconds,
-            job.method.kernel_files(),
+            method.kernel_files(),
             f.mirror,
             f.glass,
             f.emitters,
@@ -257,7 +306,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
             passes.join(", "),
             stats.nonfinite,
             stats.peak_memory as f64 / (1 << 20) as f64,
-            job.method.title(),
+            method.title(),
         );
         for (k, v) in stats.method.pairs(&stats) {
             summary += &format!("\n    {k}: {v}");

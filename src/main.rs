@@ -3,7 +3,7 @@
 
 use clap::{Parser, Subcommand};
 use glam::Vec3;
-use pipecast::app::{self, RenderJob};
+use pipecast::app::{self, JobMethod, RenderJob};
 use pipecast::bench::BenchConfig;
 use pipecast::render::pipe::{Grid, PipeSettings};
 use pipecast::render::Method;
@@ -98,7 +98,7 @@ struct RenderArgs {
     /// Measure the render's error against this EXR (same size) and report it.
     #[arg(long, value_name = "EXR")]
     reference: Option<PathBuf>,
-    /// Light transport algorithm: `path` (unbiased path tracing, the reference) or `pipe` (pipe casting).
+    /// Light transport algorithm: `path` (unbiased path tracing, the reference), `pipe` (pipe casting) or `auto` (pilots both, with --time or --target-error, and renders with the one that reaches the error first or is most accurate in the time).
     #[arg(long, value_enum, default_value_t = MethodArg::Path)]
     method: MethodArg,
     /// Pipe casting: joint cells per axis of the scene's bounding cube (1 to 4096; 256: the thesis's grid), `auto` (from the image size, spp and depth), `adaptive` (cells sized by each vertex's footprint) or `vertex` for one joint per path vertex [default: adaptive].
@@ -159,6 +159,9 @@ struct BenchArgs {
     /// The sweep's time budget: path tracing's time for this many spp [default: 16; 2 with --quick].
     #[arg(long)]
     sweep_spp: Option<u32>,
+    /// `--method auto`'s target on each scene: path tracing's measured relative MSE at this spp of the ladder (mean over repeats); 0 skips it [default: 256; 4 with --quick].
+    #[arg(long, value_name = "SPP")]
+    auto_spp: Option<u32>,
     /// Output folder [default: bench/runs/<date>-<time>].
     #[arg(short = 'o', long = "output")]
     output: Option<PathBuf>,
@@ -247,6 +250,7 @@ fn bench(a: BenchArgs) -> anyhow::Result<()> {
         c.grid_sweep = a.grid_sweep.into_iter().filter(|&g| g != 0).collect();
     }
     c.sweep_spp = a.sweep_spp.unwrap_or(c.sweep_spp);
+    c.auto_spp = a.auto_spp.unwrap_or(c.auto_spp);
     c.references = a.references;
     c.reference_files = a.reference_file;
     c.scene_files = a.scene_file;
@@ -276,6 +280,7 @@ fn bench(a: BenchArgs) -> anyhow::Result<()> {
 enum MethodArg {
     Path,
     Pipe,
+    Auto,
 }
 
 fn parse_grid(s: &str) -> Result<Grid, String> {
@@ -384,12 +389,23 @@ impl RenderArgs {
 }
 
 fn render(a: RenderArgs) -> anyhow::Result<()> {
+    let pipe_only = [
+        ("--grid", a.grid.is_some()),
+        ("--joint-normals", a.joint_normals.is_some()),
+        ("--gather", a.gather),
+        ("--jitter", a.jitter.is_some()),
+        ("--cell-pixels", a.cell_pixels.is_some()),
+        ("--cell-growth", a.cell_growth.is_some()),
+        ("--camera-samples", a.camera_samples.is_some()),
+        ("--short-segments", a.short_segments.is_some()),
+        ("--memory", a.memory.is_some()),
+    ];
+    let pipe_flag = pipe_only.iter().find(|(_, given)| *given).map(|(flag, _)| flag);
     let method = match a.method {
         MethodArg::Pipe => {
             let d = PipeSettings::default();
-            let grid = a.grid.unwrap_or(d.grid);
-            Method::Pipe(PipeSettings {
-                grid,
+            JobMethod::Fixed(Method::Pipe(PipeSettings {
+                grid: a.grid.unwrap_or(d.grid),
                 joint_normals: a.joint_normals.unwrap_or(d.joint_normals),
                 gather: a.gather,
                 jitter: a.jitter.unwrap_or(d.jitter),
@@ -399,25 +415,18 @@ fn render(a: RenderArgs) -> anyhow::Result<()> {
                 short_segments: a.short_segments.unwrap_or(d.short_segments),
                 memory: a.memory.unwrap_or(d.memory),
                 initial_slots: None,
-            })
+            }))
         }
-        MethodArg::Path => {
-            let pipe_only = [
-                ("--grid", a.grid.is_some()),
-                ("--joint-normals", a.joint_normals.is_some()),
-                ("--gather", a.gather),
-                ("--jitter", a.jitter.is_some()),
-                ("--cell-pixels", a.cell_pixels.is_some()),
-                ("--cell-growth", a.cell_growth.is_some()),
-                ("--camera-samples", a.camera_samples.is_some()),
-                ("--short-segments", a.short_segments.is_some()),
-                ("--memory", a.memory.is_some()),
-            ];
-            if let Some((flag, _)) = pipe_only.iter().find(|(_, given)| *given) {
-                anyhow::bail!("{flag} applies to pipe casting only: add --method pipe");
-            }
-            Method::Path
-        }
+        MethodArg::Path => match pipe_flag {
+            Some(flag) => anyhow::bail!("{flag} applies to pipe casting only: add --method pipe"),
+            None => JobMethod::Fixed(Method::Path),
+        },
+        MethodArg::Auto => match pipe_flag {
+            Some(flag) => anyhow::bail!(
+                "{flag} applies to pipe casting only, whose settings --method auto chooses: use --method pipe to set them"
+            ),
+            None => JobMethod::Auto,
+        },
     };
     let job = RenderJob {
         method,

@@ -48,6 +48,11 @@ fn quick_bench_writes_every_output() {
             assert!(p["errors"]["flip"].as_f64().unwrap() <= 1.0);
             assert!(p["seconds"].as_f64().unwrap() > 0.0 && p["rays"].as_u64().unwrap() > 0);
         }
+        // --method auto at path tracing's 4-spp error: its pilots and its render.
+        let auto = &s["auto"];
+        assert!(auto["seconds"].as_f64().unwrap() >= auto["pilot_seconds"].as_f64().unwrap());
+        assert!((1..=3).contains(&auto["pilots"].as_array().unwrap().len()), "{auto}");
+        assert_eq!(auto["fixed"].as_array().unwrap().len(), 2, "path and pipe with the same target");
         let a = &s["analysis"];
         assert_eq!(a["ratios"].as_array().unwrap().len(), 3);
         // Every path-tracing point is either bracketed (the same ratio) or a bound.
@@ -97,7 +102,8 @@ fn quick_bench_writes_every_output() {
         .lines()
         .filter(|l| l.starts_with("| ") && !l.starts_with("| #") && !l.starts_with("| -") && !estimates(l))
         .collect();
-    assert_eq!(rows.len(), 36);
+    // And a fourth: `--method auto` against the best fixed choice.
+    assert_eq!(rows.len(), 48);
     // The error estimates' table: each method on each scene, estimated over
     // measured at the ladder's points from 2 spp (a number, or - where the
     // measured error does not exceed the reference's own).
@@ -110,7 +116,16 @@ fn quick_bench_writes_every_output() {
     }
     assert!(summary.contains("within a factor of 1.5"));
     assert!(summary.contains("| # | scene | 1 | 2 | 4 |"));
-    for row in &rows[12..] {
+    assert!(summary.contains("| # | scene | target | auto's choice |"));
+    for row in &rows[36..] {
+        let cells: Vec<&str> = row.trim_matches('|').split('|').map(str::trim).collect();
+        assert_eq!(cells.len(), 15, "{row}");
+        assert!(cells[3].starts_with("path") || cells[3].starts_with("pipe (cells "), "{row}");
+        let positive = |c: &str| c.parse::<f64>().is_ok_and(|v| v > 0.0);
+        assert!(positive(cells[5]) && positive(cells[7]), "{row}");
+    }
+    assert!(summary.contains("Auto over the best fixed choice"));
+    for row in &rows[12..36] {
         for cell in row.trim_matches('|').split('|').skip(2) {
             let cell = cell.trim().trim_start_matches("<= ").trim_start_matches(">= ");
             assert!(cell.ends_with('%') && cell.trim_end_matches('%').parse::<f64>().is_ok(), "{row}");

@@ -180,6 +180,10 @@ fn impossible_flags() {
         (&["--target-error", "0"], "--target-error 0"),
         (&["--target-error", "nan"], "--target-error NaN"),
         (&["--target-error=-0.5"], "--target-error -0.5"),
+        (&["--method", "auto"], "--method auto needs --time or --target-error"),
+        (&["--method", "auto", "--time", "1", "--grid", "64"], "whose settings --method auto chooses"),
+        (&["--method", "auto", "--target-error", "0.01", "--memory", "1G"], "--memory applies to pipe casting only"),
+        (&["--method", "auto", "--target-error", "0.01", "--spp", "4"], "--spp of at least 8"),
         (&["--exposure", "nan"], "--exposure"),
         (&["-o", "no-such-folder/x.exr"], "no-such-folder"),
         (&["-o", "picture.jpg"], ".exr"),
@@ -345,13 +349,21 @@ fn default_render_writes_exr_with_metadata_and_png() {
 #[test]
 fn a_target_error_stops_the_render_and_says_so() {
     let d = dir("target");
-    for method in ["path", "pipe"] {
+    for method in ["path", "pipe", "auto"] {
         let args = ["render", "--width", "16", "--spp", "4096", "--target-error", "0.02", "--method", method];
         let r = pipecast(&d, &args);
         assert!(r.ok, "{}", r.stderr);
         assert!(r.stderr.contains("stopped by --target-error at"), "{method}: {}", r.stderr);
         let text = String::from_utf8_lossy(&std::fs::read(d.join("render.exr")).unwrap()).to_string();
         assert!(text.contains("target-error"), "{method}: the EXR says what stopped it");
+        if method == "auto" {
+            // The pilots and the choice, on the terminal and in the EXR.
+            // (fewer than three pilots where one already met the target).
+            assert!(r.stderr.contains("--method auto"), "{}", r.stderr);
+            let pilots = r.stderr.matches(" spp in ").count();
+            assert!((1..=3).contains(&pilots), "one line per pilot: {}", r.stderr);
+            assert!(text.contains("auto_choice") && text.contains("auto_pilot path"), "the EXR records the choice");
+        }
     }
 }
 

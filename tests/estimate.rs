@@ -9,7 +9,7 @@ use pipecast::image::{read_exr, Errors, Image};
 use pipecast::render::gpu_scene::GpuScene;
 use pipecast::render::pipe::{Grid, PipeSettings};
 use pipecast::render::stop::StopReason;
-use pipecast::render::{Method, RenderSettings, RenderStats, Renderer};
+use pipecast::render::{auto, Method, RenderSettings, RenderStats, Renderer};
 use pipecast::scene::Scene;
 use std::path::Path;
 
@@ -163,4 +163,48 @@ fn a_target_error_stops_at_that_error_for_both_methods() {
         assert!(estimated <= target);
         assert!(measured / target < 1.5 && target / measured < 1.5, "{}: measured {measured:e}", method.name());
     }
+}
+
+#[test]
+fn auto_with_a_target_error_stops_at_that_error_whatever_it_chooses() {
+    // Which method wins the pilots depends on their timing, so the test
+    // holds for either: the render ends at the target by its own estimate
+    // and within 1.5x of it by Mitsuba's image, and says what it chose.
+    let reference = mitsuba_cornell_box();
+    let target = 2e-3;
+    let scene = cornell();
+    let s = RenderSettings { target_error: Some(target), ..settings(64, 256, 8) };
+    let gpu = gpu();
+    let gs = GpuScene::upload(&gpu, &scene).unwrap();
+    let tracer = Renderer::new(&gpu, &gs, Method::Path).unwrap();
+    let mut caster = Renderer::new(&gpu, &gs, Method::Pipe(PipeSettings::default())).unwrap();
+    auto::warm_up(&[&tracer, &caster], &scene.camera, &s).unwrap();
+    let choice = auto::pilot(&tracer, &mut caster, &scene.camera, &s).unwrap();
+    eprintln!("{}", choice.describe(&s));
+    // Three pilots, or fewer where one already met the target.
+    match choice.finished {
+        Some(_) => assert_eq!(choice.chosen, choice.pilots.len() - 1, "the pilot that met the target"),
+        None => assert_eq!(choice.pilots.len(), 3),
+    }
+    for p in &choice.pilots {
+        assert!(p.spp >= auto::PILOT_MIN_SPP && p.prediction.timing.per_spp > 0.0, "{}", p.summary());
+    }
+    let outcome = auto::render(&tracer, &mut caster, &scene.camera, &choice, |_| {}).unwrap();
+    let (img, stats) = (outcome.image, outcome.stats);
+    drop(tracer);
+    drop(caster);
+    drop(gs);
+    assert_clean(&gpu);
+    let measured = Errors::between(&img, &reference).unwrap().rel_mse;
+    let estimated = stats.estimate.unwrap().rel_mse();
+    eprintln!(
+        "auto chose {} (abandoned: {:?}): stopped by {:?} at {} spp, estimated {estimated:.3e}, measured {measured:.3e} (target {target:e})",
+        choice.pilots[choice.chosen].candidate.label,
+        outcome.abandoned.map(|a| a.describe()),
+        stats.stopped,
+        stats.spp
+    );
+    assert_eq!(stats.stopped, StopReason::TargetError);
+    assert!(estimated <= target);
+    assert!(measured / target < 1.5 && target / measured < 1.5, "measured {measured:e}");
 }

@@ -6,7 +6,7 @@ use common::*;
 use pipecast::render::gpu_scene::GpuScene;
 use pipecast::render::pipe::PipeSettings;
 use pipecast::render::stop::StopReason;
-use pipecast::render::{Method, RenderSettings, Renderer};
+use pipecast::render::{auto, Method, RenderSettings, Renderer};
 
 #[test]
 fn a_time_budget_ends_the_render_within_a_tenth_of_it() {
@@ -29,4 +29,31 @@ fn a_time_budget_ends_the_render_within_a_tenth_of_it() {
         assert_eq!(stats.stopped, StopReason::Time, "{}", method.name());
         assert!((0.7..=1.1).contains(&ratio), "{}: {:.3} s for a {budget} s budget", method.name(), stats.seconds);
     }
+    // --method auto: the pilots and the chosen method's render together.
+    let budget = 3.0;
+    let s = RenderSettings { time: Some(budget), ..s };
+    let gpu = gpu();
+    let scene = cornell();
+    let gs = GpuScene::upload(&gpu, &scene).unwrap();
+    let tracer = Renderer::new(&gpu, &gs, Method::Path).unwrap();
+    let mut caster = Renderer::new(&gpu, &gs, Method::Pipe(PipeSettings::default())).unwrap();
+    auto::warm_up(&[&tracer, &caster], &scene.camera, &s).unwrap();
+    let choice = auto::pilot(&tracer, &mut caster, &scene.camera, &s).unwrap();
+    eprintln!("{}", choice.describe(&s));
+    let outcome = auto::render(&tracer, &mut caster, &scene.camera, &choice, |_| {}).unwrap();
+    drop(tracer);
+    drop(caster);
+    drop(gs);
+    assert_clean(&gpu);
+    let stats = &outcome.stats;
+    let seconds = choice.pilot_seconds + outcome.race_seconds() + stats.seconds;
+    eprintln!(
+        "auto: pilots {:.3} s, then {} spp in {:.3} s: {:.3} of {budget} s",
+        choice.pilot_seconds,
+        stats.spp,
+        stats.seconds,
+        seconds / budget
+    );
+    assert_eq!(stats.stopped, StopReason::Time);
+    assert!((0.7..=1.1).contains(&(seconds / budget)), "auto: {seconds:.3} s for a {budget} s budget");
 }

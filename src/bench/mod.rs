@@ -11,7 +11,7 @@ use crate::image::{flip, read_exr, write_exr, Errors, Image};
 use crate::render::contract::MAX_GRID;
 use crate::render::gpu_scene::GpuScene;
 use crate::render::pipe::{Grid, PipeSettings};
-use crate::render::{Method, RenderSettings, RenderStats, Renderer};
+use crate::render::{auto, Method, RenderSettings, RenderStats, Renderer};
 use crate::scene::{load, Scene};
 use anyhow::{anyhow, bail, Context as _, Result};
 use glam::Vec3;
@@ -34,6 +34,9 @@ pub struct BenchConfig {
     /// `sweep_spp` samples per pixel; empty skips the sweep.
     pub grid_sweep: Vec<u32>,
     pub sweep_spp: u32,
+    /// `--method auto`'s target error on each scene: path tracing's
+    /// measured relative MSE at this ladder spp; 0 skips it.
+    pub auto_spp: u32,
     pub out: PathBuf,
     pub references: PathBuf,
     /// (scene number, EXR) references given by the user.
@@ -72,6 +75,7 @@ impl BenchConfig {
             reference_spp: 4096,
             grid_sweep: vec![4, 8, 16, 32, 64, 128, 256, 512, 1024, 2048, 4096],
             sweep_spp: 16,
+            auto_spp: 256,
             out,
             references: PathBuf::from("bench/references"),
             reference_files: Vec::new(),
@@ -99,6 +103,7 @@ impl BenchConfig {
             reference_spp: 64,
             grid_sweep: vec![4, 16],
             sweep_spp: 2,
+            auto_spp: 4,
             ..BenchConfig::full(out)
         }
     }
@@ -131,6 +136,13 @@ impl BenchConfig {
         }
         if self.reference_spp == 0 || self.sweep_spp == 0 {
             bail!("--reference-spp and --sweep-spp must be at least 1");
+        }
+        if self.auto_spp > 0 && !self.ladder.contains(&self.auto_spp) {
+            bail!(
+                "--auto-spp {} is not on the ladder {:?}: the target is path tracing's error there",
+                self.auto_spp,
+                self.ladder
+            );
         }
         if let Some(g) = self.grid_sweep.iter().find(|&&g| g == 0 || g > MAX_GRID) {
             bail!("--grid-sweep {g}: grids run from 1 to {MAX_GRID} cells per axis");
@@ -233,6 +245,44 @@ pub struct SceneRun {
     pub points: Vec<Point>,
     /// The time budget of the grid sweep (path tracing at sweep_spp).
     pub sweep_seconds: Option<f64>,
+    /// `--method auto` at path tracing's error at `auto_spp` (None: skipped).
+    pub auto: Option<AutoRun>,
+}
+
+/// One `--method auto` render with a target error (seed 1), pilots
+/// included, for the comparison with the best fixed choice in hindsight.
+#[derive(Clone, Debug, Serialize)]
+pub struct AutoRun {
+    /// The target relative MSE: path tracing's measured at `target_spp`.
+    pub target: f64,
+    pub target_spp: u32,
+    /// `--spp`: the most samples the render may take.
+    pub spp_limit: u32,
+    /// The candidate chosen, the pipe-casting race abandoned for the path
+    /// tracer (if any), the pilots' time, and every candidate's pilot.
+    pub choice: String,
+    pub abandoned: Option<String>,
+    pub pilot_seconds: f64,
+    pub pilots: Vec<String>,
+    /// Pilots, race and the final render together.
+    pub seconds: f64,
+    pub spp: u32,
+    pub stopped_by: &'static str,
+    pub errors: Metrics,
+    pub estimated_rel_mse: Option<f64>,
+    /// Each fixed method with the same `--target-error` (pipe casting at
+    /// the ladder's settings): what a user who picked it would have got.
+    pub fixed: Vec<FixedRun>,
+}
+
+/// A fixed method's render with the auto run's target error.
+#[derive(Clone, Debug, Serialize)]
+pub struct FixedRun {
+    pub method: &'static str,
+    pub seconds: f64,
+    pub spp: u32,
+    pub stopped_by: &'static str,
+    pub rel_mse: f64,
 }
 
 /// Runs the benchmark and writes its outputs; returns the summary's path.
@@ -254,7 +304,8 @@ pub fn run(config: &BenchConfig) -> Result<PathBuf> {
     let gpu = Gpu::new(&GpuOptions { device: config.device.clone(), validation, staged: false })?;
     let renders_per_scene = 2 * config.ladder.len() as u64 * config.repeats as u64
         + config.grid_sweep.len() as u64 * config.ladder.len() as u64 / 2
-        + 1;
+        + 1
+        + 3 * (config.auto_spp > 0) as u64;
     let bar = if config.quiet {
         indicatif::ProgressBar::hidden()
     } else {
@@ -292,6 +343,8 @@ fn settings(config: &BenchConfig, depth: u32, spp: u32, seed: u32) -> RenderSett
         batch: None,
         time: None,
         target_error: None,
+        min_spp: 0,
+        abort: None,
     }
 }
 
@@ -418,6 +471,53 @@ fn run_scene(
             bar.inc(1);
         }
     }
+    let auto = if config.auto_spp > 0 {
+        bar.set_message(format!("{number} {name}: --method auto"));
+        let at: Vec<f64> = points
+            .iter()
+            .filter(|p| p.method == "path" && p.spp == config.auto_spp)
+            .map(|p| p.errors.pixel.rel_mse)
+            .collect();
+        let target = at.iter().sum::<f64>() / at.len() as f64;
+        // Room above the ladder's top, where the target may lie.
+        let spp_limit = 2 * config.ladder.iter().copied().max().unwrap_or(0).max(auto::MIN_SPP);
+        let s = RenderSettings { target_error: Some(target), ..settings(config, entry.depth, spp_limit, 1) };
+        let choice = auto::pilot(&tracer, &mut caster, &scene.camera, &s)?;
+        let outcome = auto::render(&tracer, &mut caster, &scene.camera, &choice, |_| {})?;
+        let (image, stats) = (&outcome.image, &outcome.stats);
+        caster.set_method(pipe_method(config.pipe_grid))?;
+        let mut fixed = Vec::new();
+        for (method, renderer) in [("path", &tracer), ("pipe", &caster)] {
+            let (image, stats) = renderer.render(&scene.camera, &s, |_| {})?;
+            let rel_mse = Errors::between(&image, &reference)?.rel_mse;
+            fixed.push(FixedRun {
+                method,
+                seconds: stats.seconds,
+                spp: stats.spp,
+                stopped_by: stats.stopped.name(),
+                rel_mse,
+            });
+        }
+        bar.inc(3);
+        bar.set_message(format!("{number} {name}"));
+        Some(AutoRun {
+            target,
+            target_spp: config.auto_spp,
+            spp_limit,
+            choice: choice.pilots[choice.chosen].candidate.label.clone(),
+            abandoned: outcome.abandoned.as_ref().map(|a| a.describe()),
+            pilot_seconds: choice.pilot_seconds,
+            pilots: choice.pilots.iter().map(|p| format!("{}: {}", p.candidate.label, p.summary())).collect(),
+            seconds: choice.pilot_seconds + outcome.race_seconds() + stats.seconds,
+            spp: stats.spp,
+            stopped_by: stats.stopped.name(),
+            errors: Metrics::measure(image, &reference, entry.exposure)?,
+            estimated_rel_mse: stats.estimate.map(|e| e.rel_mse()),
+            fixed,
+        })
+    } else {
+        None
+    };
     // The grid sweep at fixed time: each grid up the ladder until it has
     // used path tracing's time for sweep_spp (one seed).
     let mut sweep_seconds = None;
@@ -449,5 +549,6 @@ fn run_scene(
         reference_command: command,
         points,
         sweep_seconds,
+        auto,
     })
 }

@@ -361,6 +361,99 @@ fn estimate_table(config: &BenchConfig, runs: &[SceneRun]) -> String {
     s
 }
 
+/// `--method auto` at a target error against the best fixed choice in
+/// hindsight (of the ladder's two curves, path tracing's and pipe casting's
+/// at the ladder's settings, the one whose mean relative MSE reaches the
+/// target first, by the thesis's interpolation; a bound where the curve
+/// does not bracket it) and against each fixed method given the same
+/// `--target-error`. Auto's time includes its pilots and any race.
+fn auto_table(runs: &[SceneRun], analyses: &[SceneAnalysis]) -> String {
+    let Some(first) = runs.iter().find_map(|r| r.auto.as_ref()) else {
+        return String::new();
+    };
+    let mut s = format!(
+        "`--method auto` with `--target-error` at path tracing's measured relative MSE at {} spp (seed 1, `--spp {}`), its time (pilots included) against the best fixed choice in hindsight (the ladder's curve that reaches the target first; `<=`/`>=` where a curve does not bracket it) and against each fixed method given the same `--target-error` (seconds, and measured error over the target):\n\n",
+        first.target_spp, first.spp_limit
+    );
+    s += "| # | scene | target | auto's choice | pilots s | auto s | spp, stopped by | measured / target | ladder: path s | ladder: pipe s | best | auto / best | `--target-error`: path s | pipe s | auto / better of them |\n";
+    s += "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n";
+    let (mut ratios, mut fixed_ratios) = (Vec::new(), Vec::new());
+    let (mut within, mut total) = (0, 0);
+    let bound = |r: Option<Ratio>, f: &dyn Fn(f64) -> String| match r {
+        Some(Ratio::Exact(t)) => f(t),
+        Some(Ratio::AtMost(t)) => format!("<= {}", f(t)),
+        Some(Ratio::AtLeast(t)) => format!(">= {}", f(t)),
+        None => "-".into(),
+    };
+    for (run, a) in runs.iter().zip(analyses) {
+        let Some(auto) = &run.auto else { continue };
+        let reach =
+            |c: &[CurveStat]| bounded_ratios(&[CurvePoint { seconds: 1.0, error: auto.target }], &curve(c, REL_MSE))[0];
+        let value = |r: Ratio| match r {
+            Ratio::Exact(t) | Ratio::AtMost(t) | Ratio::AtLeast(t) => t,
+        };
+        let (path, pipe) = (reach(&a.path), reach(&a.pipe));
+        let best = [("path", path), ("pipe", pipe)]
+            .into_iter()
+            .filter_map(|(m, r)| r.map(|r| (m, r)))
+            .min_by(|x, y| value(x.1).total_cmp(&value(y.1)));
+        // A bound on the best time is the opposite bound on auto over it.
+        let ratio = best.map(|(_, r)| match r {
+            Ratio::Exact(t) => Ratio::Exact(auto.seconds / t),
+            Ratio::AtMost(t) => Ratio::AtLeast(auto.seconds / t),
+            Ratio::AtLeast(t) => Ratio::AtMost(auto.seconds / t),
+        });
+        if let Some(Ratio::Exact(r)) = ratio {
+            ratios.push(r);
+        }
+        let fixed = |m: &str| {
+            auto.fixed
+                .iter()
+                .find(|f| f.method == m)
+                .map_or("-".into(), |f| format!("{:.3} ({:.2})", f.seconds, f.rel_mse / auto.target))
+        };
+        let better = auto.fixed.iter().map(|f| f.seconds).fold(f64::INFINITY, f64::min);
+        if better.is_finite() {
+            fixed_ratios.push(auto.seconds / better);
+        }
+        let measured = auto.errors.pixel.rel_mse / auto.target;
+        total += 1;
+        within += (measured <= 1.5) as usize;
+        let _ = writeln!(
+            s,
+            "| {} | {} | {:.3e} | {} | {:.3} | {:.3} | {}, {} | {measured:.2} | {} | {} | {} | {} | {} | {} | {} |",
+            run.number,
+            run.name,
+            auto.target,
+            match &auto.abandoned {
+                Some(a) => format!("path (abandoned {a})"),
+                None => auto.choice.clone(),
+            },
+            auto.pilot_seconds,
+            auto.seconds,
+            auto.spp,
+            auto.stopped_by,
+            bound(path, &|t| format!("{t:.3}")),
+            bound(pipe, &|t| format!("{t:.3}")),
+            best.map_or("-", |b| b.0),
+            bound(ratio, &|r| format!("{:.0}%", 100.0 * r)),
+            fixed("path"),
+            fixed("pipe"),
+            if better.is_finite() { format!("{:.0}%", 100.0 * auto.seconds / better) } else { "-".into() }
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\nAuto over the best fixed choice in hindsight: mean {}, median {} over the {} scenes where both are exact; over the better fixed method given the same `--target-error`: mean {}, median {}; auto's measured error within 1.5x of the target on {within} of {total}.\n",
+        percent(mean(ratios.iter().copied())),
+        percent(median(ratios.iter().copied())),
+        ratios.len(),
+        percent(mean(fixed_ratios.iter().copied())),
+        percent(median(fixed_ratios.iter().copied())),
+    );
+    s
+}
+
 fn percent(r: Option<f64>) -> String {
     r.map_or("n/a".into(), |r| format!("{:.0}%", 100.0 * r))
 }
@@ -453,6 +546,7 @@ fn summary(
     s += &ladder_table(config, runs, analyses, "L2 RGB", |a| &a.bounded);
     s += &ladder_table(config, runs, analyses, "Relative-MSE", |a| &a.rel_mse_bounded);
     s += &estimate_table(config, runs);
+    s += &auto_table(runs, analyses);
     s += "Files: `results.json` (every point and this analysis), `points.csv`, `plots/NN-*.svg` (each metric against time and against spp; pipe casting green, path tracing red; bars span the repeats), `plots/grid-sweep.svg`.\n";
     s
 }

@@ -69,6 +69,22 @@ pub fn mean_and_variance(all: f64, odd: f64, spp: u32) -> (f64, f64) {
     (all / n, (a - b).powi(2) / (1.0 / n_even + 1.0 / n_odd) / n)
 }
 
+/// From the sums of every difference d from the path tracer and of the
+/// odd-numbered ones (`spp` >= 2): the product of the two halves' mean
+/// differences, unbiased for bias^2 as the halves are independent. For an
+/// even spp it equals mean(d)^2 - Var_est(mean d); for an odd one that
+/// form would also assume the halves' variances fall as 1/n, which QMC
+/// camera points do not: at 3, 5 and 7 spp it swung by +-0.1, +-0.02 and
+/// +-0.01 (relative MSE, suite scene 1 at 128x128, seeds 1 and 2; the
+/// measured errors 0.013, 0.008 and 0.006), where the product came out at
+/// -3.5e-3 to 7e-4, within about two of its standard errors of the small
+/// true bias (docs/error-estimate.md).
+pub fn squared_bias(all: f64, odd: f64, spp: u32) -> f64 {
+    let n_odd = (spp / 2) as f64;
+    let n_even = spp as f64 - n_odd;
+    (all - odd) / n_even * (odd / n_odd)
+}
+
 /// The estimate for `film` (`width` pixels wide) at `spp` samples per
 /// pixel; `bias`: pipe casting's per-sample differences from the path
 /// tracer, whose mean is its bias. None below 2 spp (no odd half).
@@ -85,11 +101,7 @@ pub fn estimate(film: &Accumulator, bias: Option<&Accumulator>, spp: u32, width:
         let difference = bias.map(|b| b.sums(i));
         for c in 0..3 {
             let variance = mean_and_variance(all[c], odd[c], spp).1;
-            // E[d^2] = bias^2 + Var(d) for d the mean difference.
-            let bias2 = difference.map_or(0.0, |(d_all, d_odd)| {
-                let (d, d_variance) = mean_and_variance(d_all[c], d_odd[c], spp);
-                d * d - d_variance
-            });
+            let bias2 = difference.map_or(0.0, |(d_all, d_odd)| squared_bias(d_all[c], d_odd[c], spp));
             let denominator = around[c] * around[c] + 0.01;
             e.l2_rgb_variance += variance;
             e.l2_rgb_bias += bias2;
@@ -152,6 +164,17 @@ mod tests {
         // 3 samples: 2 even, 1 odd; s^2 (1/2 + 1) = (a - b)^2, over n.
         let (_, variance) = mean_and_variance(4.0, 1.0, 3);
         assert!((variance - (1.5f64 - 1.0).powi(2) / 1.5 / 3.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn the_squared_bias_is_the_product_of_the_halves() {
+        // 4 differences: even ones sum to 2 (mean 1), odd ones to 6 (mean 3);
+        // the same as mean^2 - Var_est = 4 - 1.
+        assert_eq!(squared_bias(8.0, 6.0, 4), 3.0);
+        let (d, v) = mean_and_variance(8.0, 6.0, 4);
+        assert_eq!(squared_bias(8.0, 6.0, 4), d * d - v);
+        // 3: two even (mean 1.5), one odd (1).
+        assert_eq!(squared_bias(4.0, 1.0, 3), 1.5);
     }
 
     #[test]

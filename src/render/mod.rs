@@ -3,6 +3,7 @@
 //! through `GpuScene`, share the Rust–WGSL contract (`contract`, assembled
 //! into kernels by `kernels`) and return their samples through `film`.
 
+pub mod auto;
 pub mod contract;
 pub mod estimate;
 pub mod film;
@@ -170,6 +171,27 @@ pub struct RenderSettings {
     pub time: Option<f64>,
     /// Stop once the estimated relative MSE is at most this (`--target-error`).
     pub target_error: Option<f64>,
+    /// The fewest samples per pixel `time` or `target_error` may stop at
+    /// (`--method auto`'s pilots, which need two steps to time a sample).
+    pub min_spp: u32,
+    /// Asked between steps, with the samples done, the seconds spent and
+    /// the error estimate: true abandons the render (`--method auto`'s
+    /// race of pipe casting against the path tracer's forecast).
+    pub abort: Option<Abort>,
+}
+
+/// `RenderSettings::abort`'s test: (samples done, seconds spent, the
+/// error estimate) to abandon.
+pub type AbortTest = dyn Fn(u32, f64, Option<&ErrorEstimate>) -> bool + Send + Sync;
+
+/// `RenderSettings::abort`'s test, shared.
+#[derive(Clone)]
+pub struct Abort(pub std::sync::Arc<AbortTest>);
+
+impl std::fmt::Debug for Abort {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Abort")
+    }
 }
 
 /// Largest image side accepted.

@@ -5,7 +5,7 @@
 //! many to take; they stop only between whole samples of every pixel.
 
 use super::estimate::ErrorEstimate;
-use super::RenderSettings;
+use super::{Abort, RenderSettings};
 use std::time::Instant;
 
 /// What ended a render.
@@ -18,6 +18,8 @@ pub enum StopReason {
     Time,
     /// The estimated relative MSE reached `--target-error`.
     TargetError,
+    /// `RenderSettings::abort` said so (`--method auto`'s race).
+    Abandoned,
 }
 
 impl StopReason {
@@ -26,6 +28,7 @@ impl StopReason {
             StopReason::Samples => "spp",
             StopReason::Time => "time",
             StopReason::TargetError => "target-error",
+            StopReason::Abandoned => "abandoned",
         }
     }
 }
@@ -35,8 +38,10 @@ pub struct Stopper {
     /// When the last step began, and the samples done then.
     step: (f64, u32),
     spp: u32,
+    min_spp: u32,
     time: Option<f64>,
     target: Option<f64>,
+    abort: Option<Abort>,
     pub reason: StopReason,
 }
 
@@ -47,22 +52,29 @@ impl Stopper {
             start,
             step: (0.0, 0),
             spp: settings.spp,
+            min_spp: settings.min_spp.min(settings.spp),
             time: settings.time,
             target: settings.target_error,
+            abort: settings.abort.clone(),
             reason: StopReason::Samples,
         }
     }
 
     /// The samples per pixel to take next, at most `batch`, with `done`
     /// taken and `estimate` their error estimate (asked for only with a
-    /// target); None: stop, with `reason` set. With a time budget the first
-    /// step is one sample and each later one what still fits at the slower
-    /// of the mean time per sample and the last step's. With a target error
+    /// target or an abort test); None: stop, with `reason` set. With a time budget the first
+    /// step is two samples (the fewest an error estimate needs, so that a
+    /// render stopped by time always has one) and each later one what
+    /// still fits at the slower of the mean time per sample and the last
+    /// step's. With a target error
     /// the first is two samples (an estimate needs both halves) and each
     /// later one what the estimate's variance part, falling as 1/spp, says
     /// is still needed, at most half the samples done (so a render stops
     /// within a factor of 1.5 of the target where its error falls as 1/spp,
-    /// whatever the estimate's early misjudgements).
+    /// whatever the estimate's early misjudgements). Neither stops a render
+    /// before `min_spp` samples. Either way the steps keep the samples even
+    /// (below). `RenderSettings::abort`, when given, is asked first, after
+    /// every step.
     pub fn next(&mut self, done: u32, batch: u32, estimate: impl FnOnce() -> Option<ErrorEstimate>) -> Option<u32> {
         let elapsed = self.start.elapsed().as_secs_f64();
         let (step_start, step_done) = std::mem::replace(&mut self.step, (elapsed, done));
@@ -71,9 +83,18 @@ impl Stopper {
             return None;
         }
         let mut count = batch.clamp(1, self.spp - done);
+        let may_stop = done >= self.min_spp;
+        let mut time_limited = false;
+        let estimate = if self.target.is_some() || self.abort.is_some() { estimate() } else { None };
+        if let Some(abort) = self.abort.as_ref().filter(|_| done > 0) {
+            if (abort.0)(done, elapsed, estimate.as_ref()) {
+                self.reason = StopReason::Abandoned;
+                return None;
+            }
+        }
         if let Some(target) = self.target {
-            match estimate() {
-                Some(e) if e.rel_mse() <= target => {
+            match estimate {
+                Some(e) if e.rel_mse() <= target && may_stop => {
                     self.reason = StopReason::TargetError;
                     return None;
                 }
@@ -92,16 +113,38 @@ impl Stopper {
         }
         if let Some(budget) = self.time {
             if done == 0 {
-                count = 1;
+                count = count.min(2);
             } else {
                 let mean = elapsed / done as f64;
                 let last = (elapsed - step_start) / (done - step_done).max(1) as f64;
                 let fit = ((budget - elapsed) / mean.max(last)).floor();
-                if fit < 1.0 {
+                if fit >= 1.0 {
+                    let fits = fit.min(u32::MAX as f64) as u32;
+                    time_limited = fits <= count;
+                    count = count.min(fits);
+                } else if may_stop {
                     self.reason = StopReason::Time;
                     return None;
+                } else {
+                    count = count.min(self.min_spp - done);
                 }
-                count = count.min(fit.min(u32::MAX as f64) as u32);
+            }
+        }
+        // Whole pairs of samples, so that the halves stay equal: pipe
+        // casting's halves build joints of their own, so at an odd count
+        // they are different estimators (the odd half's joints sparser) and
+        // its bias estimate is off (docs/error-estimate.md); the variance
+        // formula is exact only for an even count. Not with `--batch 1`,
+        // nor at `--spp` itself.
+        let paired = (self.target.is_some() || self.time.is_some()) && batch >= 2 && done.is_multiple_of(2);
+        if paired && (done + count) % 2 == 1 && done + count < self.spp {
+            if count >= 2 {
+                count -= 1;
+            } else if time_limited && may_stop {
+                self.reason = StopReason::Time;
+                return None;
+            } else {
+                count = 2;
             }
         }
         Some(count)

@@ -33,6 +33,8 @@ pub fn settings(size: u32, spp: u32, depth: u32) -> RenderSettings {
         batch: None,
         time: None,
         target_error: None,
+        min_spp: 0,
+        abort: None,
     }
 }
 

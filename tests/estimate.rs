@@ -174,13 +174,7 @@ fn auto_with_a_target_error_stops_at_that_error_whatever_it_chooses() {
     let target = 2e-3;
     let scene = cornell();
     let s = RenderSettings { target_error: Some(target), ..settings(64, 256, 8) };
-    let gpu = gpu();
-    let gs = GpuScene::upload(&gpu, &scene).unwrap();
-    let tracer = Renderer::new(&gpu, &gs, Method::Path).unwrap();
-    let mut caster = Renderer::new(&gpu, &gs, Method::Pipe(PipeSettings::default())).unwrap();
-    auto::warm_up(&[&tracer, &caster], &scene.camera, &s).unwrap();
-    let choice = auto::pilot(&tracer, &mut caster, &scene.camera, &s).unwrap();
-    eprintln!("{}", choice.describe(&s));
+    let (choice, outcome) = render_auto(&scene, &s);
     // Three pilots, or fewer where one already met the target.
     match choice.finished {
         Some(_) => assert_eq!(choice.chosen, choice.pilots.len() - 1, "the pilot that met the target"),
@@ -189,12 +183,7 @@ fn auto_with_a_target_error_stops_at_that_error_whatever_it_chooses() {
     for p in &choice.pilots {
         assert!(p.spp >= auto::PILOT_MIN_SPP && p.prediction.timing.per_spp > 0.0, "{}", p.summary());
     }
-    let outcome = auto::render(&tracer, &mut caster, &scene.camera, &choice, |_| {}).unwrap();
     let (img, stats) = (outcome.image, outcome.stats);
-    drop(tracer);
-    drop(caster);
-    drop(gs);
-    assert_clean(&gpu);
     let measured = Errors::between(&img, &reference).unwrap().rel_mse;
     let estimated = stats.estimate.unwrap().rel_mse();
     eprintln!(

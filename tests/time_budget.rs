@@ -6,7 +6,7 @@ use common::*;
 use pipecast::render::gpu_scene::GpuScene;
 use pipecast::render::pipe::PipeSettings;
 use pipecast::render::stop::StopReason;
-use pipecast::render::{auto, Method, RenderSettings, Renderer};
+use pipecast::render::{Method, RenderSettings, Renderer};
 
 #[test]
 fn a_time_budget_ends_the_render_within_a_tenth_of_it() {
@@ -32,19 +32,7 @@ fn a_time_budget_ends_the_render_within_a_tenth_of_it() {
     // --method auto: the pilots and the chosen method's render together.
     let budget = 3.0;
     let s = RenderSettings { time: Some(budget), ..s };
-    let gpu = gpu();
-    let scene = cornell();
-    let gs = GpuScene::upload(&gpu, &scene).unwrap();
-    let tracer = Renderer::new(&gpu, &gs, Method::Path).unwrap();
-    let mut caster = Renderer::new(&gpu, &gs, Method::Pipe(PipeSettings::default())).unwrap();
-    auto::warm_up(&[&tracer, &caster], &scene.camera, &s).unwrap();
-    let choice = auto::pilot(&tracer, &mut caster, &scene.camera, &s).unwrap();
-    eprintln!("{}", choice.describe(&s));
-    let outcome = auto::render(&tracer, &mut caster, &scene.camera, &choice, |_| {}).unwrap();
-    drop(tracer);
-    drop(caster);
-    drop(gs);
-    assert_clean(&gpu);
+    let (choice, outcome) = render_auto(&cornell(), &s);
     let stats = &outcome.stats;
     let seconds = choice.pilot_seconds + outcome.race_seconds() + stats.seconds;
     eprintln!(

@@ -166,6 +166,26 @@ fn a_target_error_stops_at_that_error_for_both_methods() {
 }
 
 #[test]
+fn a_render_stopped_by_its_target_holds_buffers_for_its_steps_not_its_spp_cap() {
+    // Pipe casting's batch buffers grow with the steps of a render stopped
+    // by time or target, so --spp (the most it may take) costs no device
+    // memory: the peak stays within a fixed render of the samples taken.
+    let p = PipeSettings { cell_pixels: Some(2.0), ..PipeSettings::default() };
+    let stepped = RenderSettings { target_error: Some(2e-3), ..settings(64, 4096, 8) };
+    let (_, s) = seeds(&cornell(), &stepped, Method::Pipe(p.clone()), 1).remove(0);
+    let (_, fixed) = seeds(&cornell(), &settings(64, s.spp, 8), Method::Pipe(p), 1).remove(0);
+    let mib = |b: u64| b as f64 / (1 << 20) as f64;
+    eprintln!(
+        "stopped at {} of 4096 spp: peak {:.1} MiB; a fixed render of {} spp: {:.1} MiB",
+        s.spp,
+        mib(s.peak_memory),
+        fixed.spp,
+        mib(fixed.peak_memory)
+    );
+    assert!(s.peak_memory <= fixed.peak_memory, "{:.1} MiB against {:.1}", mib(s.peak_memory), mib(fixed.peak_memory));
+}
+
+#[test]
 fn auto_with_a_target_error_stops_at_that_error_whatever_it_chooses() {
     // Which method wins the pilots depends on their timing, so the test
     // holds for either: the render ends at the target by its own estimate

@@ -418,7 +418,13 @@ impl PipeCaster {
             paths_cap: (gpu.info.max_storage_buffer_range / (32 * vertex_slots as u64)).min(1 << 22),
             table_limit,
         };
-        let mut batch_paths = budget.batch_paths(slots)?.min(total_paths);
+        // A render stopped by time or target takes its samples in steps
+        // (stop.rs), the first of two: its batch buffers hold the largest
+        // step so far, grown as steps grow, not the whole --spp (at
+        // 128x128 and --spp 512, 392 MiB whose setup took 0.1 to 0.2 s).
+        let stepped = settings.time.is_some() || settings.target_error.is_some();
+        let mut step_paths = if stepped { (2 * pixels).min(total_paths) } else { total_paths };
+        let mut batch_paths = budget.batch_paths(slots)?.min(step_paths);
         let mut batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots, short)?);
         let mut joints = Joints::new(gpu, slots, levels)?;
         let mut params = tracing_params(scene, camera, settings);
@@ -438,17 +444,33 @@ impl PipeCaster {
         let mut stop = Stopper::new(settings, start);
         let mut allowed = 0u32;
         let mut next = 0u64;
+        // Samples per batch that `paths` batch paths hold (within --batch).
+        let rows_in = |paths: u64| {
+            let rows = if paths >= pixels { (paths / pixels) as u32 } else { 1 };
+            settings.batch.unwrap_or(rows).min(rows)
+        };
         loop {
             let (pixel, sample) = (next % pixels, (next / pixels) as u32);
-            let rows = if batch_paths >= pixels { (batch_paths / pixels) as u32 } else { 1 };
-            let rows = settings.batch.unwrap_or(rows).min(rows);
             if pixel == 0 && sample == allowed {
                 let error = || estimate(&sum, Some(&bias_sum), sample, settings.width);
-                match stop.next(sample, rows, error) {
+                // A step as large as the budget allows, whatever the buffers hold now.
+                let most = rows_in(budget.batch_paths(joints.slots)?.min(total_paths));
+                match stop.next(sample, most, error) {
                     Some(c) => allowed = sample + c,
                     None => break,
                 }
+                let wanted = (allowed - sample) as u64 * pixels;
+                if wanted > step_paths {
+                    step_paths = wanted.max(2 * step_paths).min(total_paths);
+                    let grown = budget.batch_paths(joints.slots)?.min(step_paths);
+                    if grown > batch_paths {
+                        drop(batch.take());
+                        batch_paths = grown;
+                        batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots, short)?);
+                    }
+                }
             }
+            let rows = rows_in(batch_paths);
             let (n, count) = if pixel == 0 && batch_paths >= pixels {
                 (pixels as u32, rows.min(allowed - sample))
             } else {
@@ -520,7 +542,7 @@ impl PipeCaster {
                 drop(batch.take());
                 stats.passes.merge(&joints.grow(gpu, kernels, slots, levels)?);
                 ps.growths += 1;
-                batch_paths = budget.batch_paths(slots)?.min(total_paths);
+                batch_paths = budget.batch_paths(slots)?.min(step_paths);
                 batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots, short)?);
             }
         }

@@ -13,7 +13,9 @@
 //! the path tracer's noise more than anything), so the pilots choose with
 //! the variance alone: the candidate that reaches the target first (or,
 //! with no target or none that reaches it, whose modelled error is least
-//! at the time budget or at `--spp`). A pipe-casting choice then renders
+//! at the time budget or at `--spp`), pipe casting's forecast taken at
+//! `PIPE_MARGIN` times (its variance-only forecast is optimistic). A
+//! pipe-casting choice then renders
 //! as a race: between its steps it forecasts again from its own estimate,
 //! bias included once it stands out of its noise, and it is abandoned for
 //! the path tracer as soon as the path tracer would finish first (or, with
@@ -52,6 +54,15 @@ pub const BIAS_SIGNIFICANCE: f64 = 2.0;
 /// the path tracer's time. The price: where pipe casting does lose, auto
 /// takes up to this much longer than the path tracer alone, pilots apart.
 pub const RACE_GRACE: f64 = 0.25;
+/// The factor by which the choice inflates pipe casting's forecast time
+/// (and, with `--time` alone, its forecast error) against the path
+/// tracer's. The variance-only forecast leaves out the bias pipe casting
+/// shows as its joints fill, and its per-step graph passes: on the suite
+/// at 128x128 (two runs of `bench/results/lavapipe-llvmpipe-auto*`), the
+/// chosen pipe candidate's render took 1.13 to 3.42 times its forecast,
+/// median 1.86, where the path tracer's forecast holds within the noise.
+/// Chosen on the suite; the held-out run at 256x256 is its check.
+pub const PIPE_MARGIN: f64 = 2.0;
 /// A second pipe-casting candidate is piloted only when its cells differ
 /// from the first's by more than this factor.
 pub const CELL_STEP: f32 = 1.2;
@@ -316,7 +327,18 @@ pub fn pilot<'a>(
             Pilot { candidate, spp, seconds, estimate, prediction }
         })
         .collect();
-    let predictions: Vec<Prediction> = pilots.iter().map(|p| p.prediction).collect();
+    // Pipe casting's forecasts, judged with PIPE_MARGIN.
+    let predictions: Vec<Prediction> = pilots
+        .iter()
+        .map(|p| match p.candidate.method {
+            Method::Path => p.prediction,
+            Method::Pipe(_) => Prediction {
+                seconds: PIPE_MARGIN * p.prediction.seconds,
+                error: PIPE_MARGIN * p.prediction.error,
+                ..p.prediction
+            },
+        })
+        .collect();
     let chosen = if finished.is_some() { pilots.len() - 1 } else { choose(&predictions).expect("a candidate") };
     let method = pilots[chosen].candidate.method.clone();
     // What is left of the budget; a budget the pilots spent still gets the
@@ -481,7 +503,9 @@ impl Choice {
         let label = &self.pilots[self.chosen].candidate.label;
         out + &match self.finished {
             Some(_) => format!("\npipecast: --method auto: the {label} pilot met the target; its image is the render"),
-            None => format!("\npipecast: --method auto chose {label}"),
+            None => {
+                format!("\npipecast: --method auto chose {label} (pipe casting's forecasts counted at {PIPE_MARGIN}x)")
+            }
         }
     }
 

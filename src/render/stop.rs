@@ -65,8 +65,10 @@ impl Stopper {
     /// target or an abort test); None: stop, with `reason` set. With a time budget the first
     /// step is two samples (the fewest an error estimate needs, so that a
     /// render stopped by time always has one) and each later one what
-    /// still fits at the slower of the mean time per sample and the last
-    /// step's. With a target error
+    /// fits in half of what is left (all of it once that is under two
+    /// samples) at the slower of the mean time per sample and the last
+    /// step's: a 1.5 s budget once overran by 17% when one step took all
+    /// that was left and the machine slowed during it. With a target error
     /// the first is two samples (an estimate needs both halves) and each
     /// later one what the estimate's variance part, falling as 1/spp, says
     /// is still needed, at most half the samples done (so a render stops
@@ -117,7 +119,12 @@ impl Stopper {
             } else {
                 let mean = elapsed / done as f64;
                 let last = (elapsed - step_start) / (done - step_done).max(1) as f64;
-                let fit = ((budget - elapsed) / mean.max(last)).floor();
+                // Half of what is left while that is two samples or more
+                // (so a slow step near the end overruns by a share of a
+                // shrinking step), then all of it.
+                let per = mean.max(last);
+                let half = (0.5 * (budget - elapsed) / per).floor();
+                let fit = if half >= 2.0 { half } else { ((budget - elapsed) / per).floor() };
                 if fit >= 1.0 {
                     let fits = fit.min(u32::MAX as f64) as u32;
                     time_limited = fits <= count;

@@ -4,8 +4,7 @@
 use crate::gpu::{Gpu, GpuOptions};
 use crate::image::{read_exr, write_exr, write_png, Errors, Image};
 use crate::render::gpu_scene::GpuScene;
-use crate::render::pipe::PipeSettings;
-use crate::render::{auto, Method, RenderSettings, Renderer};
+use crate::render::{auto, Method, RenderSettings};
 use crate::scene::{load, Scene};
 use anyhow::{bail, Result};
 use glam::Vec3;
@@ -169,9 +168,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
             // pilots (which, as a render's --time, count from the first
             // sample; --stats reports the compile time apart).
             let start = std::time::Instant::now();
-            let tracer = Renderer::new(&gpu, &gpu_scene, Method::Path)?;
-            let mut caster = Renderer::new(&gpu, &gpu_scene, Method::Pipe(PipeSettings::default()))?;
-            auto::warm_up(&[&tracer, &caster], &scene.camera, &settings)?;
+            let (tracer, mut caster) = auto::renderers(&gpu, &gpu_scene, &scene.camera, &settings)?;
             let compile_seconds = start.elapsed().as_secs_f64();
             if !job.quiet {
                 eprintln!("pipecast: --method auto: piloting path tracing and pipe casting");

@@ -23,9 +23,11 @@
 //! rule and its measured record.
 
 use super::estimate::ErrorEstimate;
+use super::gpu_scene::GpuScene;
 use super::pipe::{auto_cell_pixels, Grid, PipeSettings};
 use super::stop::StopReason;
 use super::{Abort, Method, Progress, RenderSettings, RenderStats, Renderer};
+use crate::gpu::Gpu;
 use crate::image::Image;
 use crate::scene::Camera;
 use anyhow::{bail, Result};
@@ -47,20 +49,23 @@ pub const MIN_SPP: u32 = 2 * PILOT_SPP;
 pub const BIAS_SIGNIFICANCE: f64 = 2.0;
 /// The share of the path tracer's forecast time a pipe-casting race runs
 /// before it may be abandoned. Pipe casting's bias falls with its samples
-/// at first (sparse joints are biased): on suite scene 2 at 128x128 its
-/// estimate with cells of 2.5 pixels was about 1.2e-3 at 8 spp and 2e-4 to
-/// 3e-4 from 16 spp on, and a race judged from the start gave up at 8 spp
-/// on a target of 5.9e-4 that it reaches at about 32 spp in less than half
-/// the path tracer's time. The price: where pipe casting does lose, auto
-/// takes up to this much longer than the path tracer alone, pilots apart.
+/// at first (sparse joints are biased: on suite scene 2's ladder its
+/// squared-bias estimate was 1.2e-3 to 1.8e-3 at 2 to 8 spp and 6e-5 to
+/// 3.1e-4 from 16 spp on, bench/results/lavapipe-llvmpipe-auto/), and a
+/// development build that judged the race from the start gave scene 2 up
+/// at 8 spp on a target (5.9e-4) that the race, with the grace, reaches at
+/// 42 spp: 6.5 s with the pilots, against 9.9 s for the path tracer given
+/// the same target (same run). The price: where pipe casting does lose,
+/// auto takes up to this much longer than the path tracer alone, pilots
+/// apart.
 pub const RACE_GRACE: f64 = 0.25;
 /// The factor by which the choice inflates pipe casting's forecast time
 /// (and, with `--time` alone, its forecast error) against the path
 /// tracer's. The variance-only forecast leaves out the bias pipe casting
 /// shows as its joints fill, and its per-step graph passes: on the suite
-/// at 128x128 (two runs of `bench/results/lavapipe-llvmpipe-auto*`), the
-/// chosen pipe candidate's render took 1.13 to 3.42 times its forecast,
-/// median 1.86, where the path tracer's forecast holds within the noise.
+/// at 128x128 (`bench/results/lavapipe-llvmpipe-auto-before-margin/` and
+/// `-auto/`), the chosen pipe candidate's render took 1.14 to 3.42 times
+/// its forecast, median 1.86.
 /// Chosen on the suite; the held-out run at 256x256 is its check.
 pub const PIPE_MARGIN: f64 = 2.0;
 /// A second pipe-casting candidate is piloted only when its cells differ
@@ -184,8 +189,8 @@ pub fn predict(
     target: Option<f64>,
 ) -> Prediction {
     let variance = estimate.rel_mse_variance.max(0.0) * estimate.spp as f64;
-    // A pilot's squared bias is mostly the path tracer's noise (its
-    // standard error on the Cornell box at 2 to 6 spp is 2 to 4 times the
+    // A pilot's squared bias is mostly the path tracer's noise (on the
+    // Cornell box at 2 to 6 spp its spread over seeds is 2 to 4.5 times the
     // bias itself): it counts only where it is more than BIAS_SIGNIFICANCE
     // standard errors, so that noise alone never rules pipe casting out.
     let significant = estimate.rel_mse_bias > BIAS_SIGNIFICANCE * estimate.rel_mse_bias_error;
@@ -222,9 +227,8 @@ pub struct Choice {
     pub chosen: usize,
     /// The pilots' rendering time in all (kernels compiled apart).
     pub pilot_seconds: f64,
-    /// The chosen method, and the settings of the rest of the render: the
-    /// user's, with what is left of `--time`.
-    pub method: Method,
+    /// The settings of the rest of the render: the user's, with what is
+    /// left of `--time`.
     pub settings: RenderSettings,
     /// The chosen candidate's pilot, when it already met the target: the
     /// render (`pilot_seconds` then counts the other pilots alone).
@@ -243,15 +247,24 @@ pub fn validate(settings: &RenderSettings) -> Result<()> {
     Ok(())
 }
 
-/// Renders one sample of an 8x8 image with each of `renderers`, so that
-/// no pilot pays for what a driver compiles at a kernel's first dispatch
-/// (lavapipe does), which would make the first pilot's method look slower.
-pub fn warm_up(renderers: &[&Renderer], camera: &Camera, settings: &RenderSettings) -> Result<()> {
+/// Both methods' renderers for `pilot` (the path tracer, and pipe casting
+/// at its defaults until a candidate sets it), each warmed up on one
+/// sample of an 8x8 image so that no pilot pays for what a driver compiles
+/// at a kernel's first dispatch (lavapipe does), which would make the
+/// first pilot's method look slower.
+pub fn renderers<'a>(
+    gpu: &'a Gpu,
+    scene: &'a GpuScene,
+    camera: &Camera,
+    settings: &RenderSettings,
+) -> Result<(Renderer<'a>, Renderer<'a>)> {
+    let tracer = Renderer::new(gpu, scene, Method::Path)?;
+    let caster = Renderer::new(gpu, scene, Method::Pipe(PipeSettings::default()))?;
     let tiny = RenderSettings { width: 8, height: 8, spp: 1, time: None, target_error: None, ..settings.clone() };
-    for r in renderers {
+    for r in [&tracer, &caster] {
         r.render(camera, &tiny, |_| {})?;
     }
-    Ok(())
+    Ok((tracer, caster))
 }
 
 /// Pilots every candidate on `tracer` (the path tracer's kernels) and
@@ -340,18 +353,10 @@ pub fn pilot<'a>(
         })
         .collect();
     let chosen = if finished.is_some() { pilots.len() - 1 } else { choose(&predictions).expect("a candidate") };
-    let method = pilots[chosen].candidate.method.clone();
     // What is left of the budget; a budget the pilots spent still gets the
     // chosen method's first step.
     let time = seconds_left.map(|s| s.max(1e-3));
-    Ok(Choice {
-        pilots,
-        chosen,
-        pilot_seconds,
-        method,
-        settings: RenderSettings { time, ..settings.clone() },
-        finished,
-    })
+    Ok(Choice { pilots, chosen, pilot_seconds, settings: RenderSettings { time, ..settings.clone() }, finished })
 }
 
 /// The renderer of `method`: `tracer`, or `caster` set to its settings.

@@ -76,9 +76,9 @@ pub fn mean_and_variance(all: f64, odd: f64, spp: u32) -> (f64, f64) {
 /// form would also assume the halves' variances fall as 1/n, which QMC
 /// camera points do not: at 3, 5 and 7 spp it swung by +-0.1, +-0.02 and
 /// +-0.01 (relative MSE, suite scene 1 at 128x128, seeds 1 and 2; the
-/// measured errors 0.013, 0.008 and 0.006), where the product came out at
-/// -3.5e-3 to 7e-4, within about two of its standard errors of the small
-/// true bias (docs/error-estimate.md).
+/// measured errors 0.013, 0.008 and 0.006), where the product comes out
+/// at -3.5e-3 to 7e-4, within about two of its standard errors of the
+/// small true bias (docs/error-estimate.md).
 pub fn squared_bias(all: f64, odd: f64, spp: u32) -> f64 {
     let n_odd = (spp / 2) as f64;
     let n_even = spp as f64 - n_odd;

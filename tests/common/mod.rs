@@ -7,7 +7,7 @@ use pipecast::gpu::{Gpu, GpuOptions};
 use pipecast::image::Image;
 use pipecast::render::gpu_scene::GpuScene;
 use pipecast::render::pipe::PipeSettings;
-use pipecast::render::{auto, Method, RenderSettings, RenderStats, Renderer};
+use pipecast::render::{auto, Method, RenderSettings, RenderStats};
 use pipecast::scene::{Camera, Material, Scene, Triangle};
 
 /// A device with the Khronos validation layer on; every test that uses it
@@ -53,9 +53,7 @@ pub fn render(scene: &Scene, s: &RenderSettings) -> (Image, RenderStats) {
 pub fn render_auto(scene: &Scene, s: &RenderSettings) -> (auto::Choice, auto::Outcome) {
     let gpu = gpu();
     let gs = GpuScene::upload(&gpu, scene).unwrap();
-    let tracer = Renderer::new(&gpu, &gs, Method::Path).unwrap();
-    let mut caster = Renderer::new(&gpu, &gs, Method::Pipe(PipeSettings::default())).unwrap();
-    auto::warm_up(&[&tracer, &caster], &scene.camera, s).unwrap();
+    let (tracer, mut caster) = auto::renderers(&gpu, &gs, &scene.camera, s).unwrap();
     let choice = auto::pilot(&tracer, &mut caster, &scene.camera, s).unwrap();
     eprintln!("{}", choice.describe(s));
     let outcome = auto::render(&tracer, &mut caster, &scene.camera, &choice, |_| {}).unwrap();

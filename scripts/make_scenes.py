@@ -46,16 +46,25 @@ class Gltf:
         self.blob += data
         return len(self.doc["bufferViews"]) - 1
 
-    def material(self, name, color, emission=None, strength=1.0, metallic=0.0, transmission=0.0, ior=None):
+    def material(self, name, color, emission=None, strength=1.0, metallic=0.0, transmission=0.0, ior=None,
+                 roughness=None, layer=False):
+        """Without `roughness`, a smooth metal or glass, or a Lambertian
+        dielectric (no specular layer); `layer` keeps the dielectric's
+        specular layer (glTF's default)."""
+        if roughness is None:
+            roughness = 0.0 if metallic > 0 or transmission > 0 else 1.0
         m = {
             "name": name,
             "pbrMetallicRoughness": {
                 "baseColorFactor": color + [1.0],
                 "metallicFactor": metallic,
-                "roughnessFactor": 0.0 if metallic > 0 else 1.0,
+                "roughnessFactor": roughness,
             },
         }
         ext = {}
+        if metallic == 0 and transmission == 0 and not layer:
+            # Lambertian: the dielectric without its specular layer.
+            ext["KHR_materials_specular"] = {"specularFactor": 0.0}
         if emission:
             m["emissiveFactor"] = emission
             if strength != 1.0:
@@ -275,6 +284,28 @@ def ceiling_light(g, hx, hz, z=-0.03, y=0.99, power=1.0):
     g.mesh("light", *quad([-hx, y, z - hz], [hx, y, z - hz], [hx, y, z + hz], [-hx, y, z + hz]), light)
 
 
+def material_grid(path):
+    """Two rows of spheres of roughness 0, 0.25, 0.5, 0.75 and 1 on a grey
+    floor before a grey wall, under a large ceiling light: metals (copper
+    base colour) at the back, red dielectrics with their specular layer
+    (IOR 1.5) in front."""
+    g = Gltf()
+    grey = g.material("grey", [0.5, 0.5, 0.5])
+    g.mesh("floor", *quad([-3, -1, 3], [3, -1, 3], [3, -1, -3], [-3, -1, -3]), grey)
+    g.mesh("back", *quad([-3, -1, -1.6], [3, -1, -1.6], [3, 2, -1.6], [-3, 2, -1.6]), grey)
+    light = g.material("light", [0.0, 0.0, 0.0], emission=[1.0, 0.95, 0.85], strength=6.0)
+    g.mesh("light", *quad([-1.6, 1.6, -1.2], [1.6, 1.6, -1.2], [1.6, 1.6, 0.4], [-1.6, 1.6, 0.4]), light)
+    ball = g.geometry(*sphere([0, 0, 0], 1.0, 32, 64))
+    for i, r in enumerate([0.0, 0.25, 0.5, 0.75, 1.0]):
+        x = -1.2 + 0.6 * i
+        metal = g.material(f"metal r{r}", [0.955, 0.638, 0.538], metallic=1.0, roughness=r)
+        g.place(f"metal sphere r{r}", ball, metal, (x, -0.75, -0.9), 0.25)
+        plastic = g.material(f"dielectric r{r}", [0.6, 0.06, 0.05], roughness=r, layer=True)
+        g.place(f"dielectric sphere r{r}", ball, plastic, (x, -0.75, 0.3), 0.25)
+    g.camera([0.0, 1.3, 3.4], 34.0, aspect=1.5, pitch_deg=28.0)
+    g.write(path)
+
+
 def s01_red_room_mirror(path):
     """The corner of a red room with a blue-tinged wall mirror."""
     g = Gltf()
@@ -470,6 +501,7 @@ if __name__ == "__main__":
         cornell_box(root / "cornell-box.gltf")
         mirror_glass(root / "mirror-glass.gltf")
         contact_shadow(root / "contact-shadow.gltf")
+        material_grid(root / "material-grid.gltf")
         (root / "suite").mkdir(exist_ok=True)
         for make in SUITE:
             make(root / "suite" / (make.__name__[1:].replace("_", "-", 1).replace("_", "-") + ".gltf"))

@@ -41,17 +41,21 @@ fn walk_emission(le: vec3<f32>) {
 
 fn walk_roulette(q: f32) {}
 
-fn walk_diffuse(sp: SurfacePoint, m: Material, last: bool, rng: ptr<function, Rng>) {
+fn walk_diffuse(sp: SurfacePoint, m: Material, dir: vec3<f32>, last: bool, rng: ptr<function, Rng>) {
     if !last && HAS_EMITTERS && params.emitter_count > 0u {
-        radiance += throughput * m.base_color.xyz * sample_direct(sp, rng);
+        radiance += throughput * m.base_color.xyz * sample_direct(sp, m, LOBE_DIFFUSE, dir, rng);
     }
+}
+
+fn walk_light(l: vec3<f32>) {
+    radiance += throughput * l;
 }
 
 fn walk_done() -> bool {
     return false;
 }
 
-fn walk_specular(weight: vec3<f32>) {}
+fn walk_chain(factor: vec3<f32>) {}
 
 @compute @workgroup_size(WORKGROUP_SIZE)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {

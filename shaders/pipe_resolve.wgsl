@@ -47,6 +47,10 @@ var<private> chain: vec3<f32>;
 var<private> diffuse_vertices: u32;
 var<private> reached: bool;
 var<private> x_g: SurfacePoint;
+// x_G was reached by the last segment the light depth allows: nothing
+// leaves it, so the sample reads no joint (as the path's own, whose trace
+// leaves j(x_1) out then).
+var<private> x_g_last: bool;
 
 fn walk_escaped() {
     collected += chain * params.background.xyz;
@@ -60,18 +64,23 @@ fn walk_roulette(q: f32) {
     chain /= q;
 }
 
-fn walk_specular(weight: vec3<f32>) {
-    chain *= weight;
+fn walk_chain(factor: vec3<f32>) {
+    chain *= factor;
 }
 
-fn walk_diffuse(sp: SurfacePoint, m: Material, last: bool, rng: ptr<function, Rng>) {
+fn walk_light(l: vec3<f32>) {
+    collected += chain * l;
+}
+
+fn walk_diffuse(sp: SurfacePoint, m: Material, dir: vec3<f32>, last: bool, rng: ptr<function, Rng>) {
     chain *= m.base_color.xyz;
     diffuse_vertices += 1u;
     if diffuse_vertices == 1u + graph.gather {
         reached = true;
         x_g = sp;
+        x_g_last = last;
     } else if !last && HAS_EMITTERS && params.emitter_count > 0u {
-        collected += chain * sample_direct(sp, rng);
+        collected += chain * sample_direct(sp, m, LOBE_DIFFUSE, dir, rng);
     }
 }
 
@@ -119,7 +128,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
             }
             l += t0 * below;
         }
-    } else if reads_joints() && a.w != NO_JOINT {
+    } else if a.w != NO_JOINT {
         let v = values_prev[a.w];
         l += t0 * v.xyz;
         paths = max(v.w, 1.0);
@@ -144,7 +153,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         reached = false;
         random_walk(t.pixel, sample, &rng);
         var s = collected;
-        if reached && reads_joints() {
+        if reached && !x_g_last {
             let key = joint_key(x_g, sample * params.width * params.height + t.pixel, graph.gather, half);
             let j = find_key(key, graph.table_mask, graph.max_probe);
             if j == NO_SLOT {

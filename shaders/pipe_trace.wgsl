@@ -98,13 +98,17 @@ fn walk_done() -> bool {
     return false;
 }
 
-fn walk_specular(weight: vec3<f32>) {
-    chain *= weight;
+fn walk_chain(factor: vec3<f32>) {
+    chain *= factor;
+}
+
+fn walk_light(l: vec3<f32>) {
+    acc += chain * l;
 }
 
 // Closes the open vertex with an edge to this one's joint, then (unless the
 // depth allows no further segment) opens this one with its next-event sample.
-fn walk_diffuse(sp: SurfacePoint, m: Material, last: bool, rng: ptr<function, Rng>) {
+fn walk_diffuse(sp: SurfacePoint, m: Material, dir: vec3<f32>, last: bool, rng: ptr<function, Rng>) {
     let cells = vertex_cells(sp.p, vertices);
     let j = joint_of(sp, vertices, cells);
     let t = chain * m.base_color.xyz;
@@ -116,7 +120,9 @@ fn walk_diffuse(sp: SurfacePoint, m: Material, last: bool, rng: ptr<function, Rn
     if vertices == 0u {
         e0 = acc;
         t0 = t;
-        j1 = j;
+        // Reached by the last segment (after a specular chain), x_1 sends
+        // nothing on within the light depth: the pixel reads no joint.
+        j1 = select(j, NO_JOINT, last);
         l_path = acc;
     } else {
         l_path += beta * acc;
@@ -143,7 +149,7 @@ fn walk_diffuse(sp: SurfacePoint, m: Material, last: bool, rng: ptr<function, Rn
     chain = vec3<f32>(1.0);
     acc = vec3<f32>(0.0);
     if HAS_EMITTERS && params.emitter_count > 0u {
-        acc = sample_direct(sp, rng);
+        acc = sample_direct(sp, m, LOBE_DIFFUSE, dir, rng);
     }
 }
 

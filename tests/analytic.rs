@@ -40,8 +40,9 @@ fn in_background(material: Material, smooth: bool, spp: u32, depth: u32) -> Imag
 #[test]
 fn perfect_mirror_in_a_uniform_background_renders_the_background() {
     let mut mirror = Material::diffuse("mirror", Vec3::ONE);
-    mirror.w_diffuse = 0.0;
-    mirror.w_mirror = 1.0;
+    mirror.w_dielectric = 0.0;
+    mirror.w_metal = 1.0;
+    mirror.roughness = 0.0;
     // A convex mirror reflects each camera ray once: exact at any depth >= 2.
     check_uniform(&in_background(mirror.clone(), false, 4, 2), 0.75, 1e-5, 1e-5, "flat-shaded mirror sphere");
     // Smooth shading normals can send a reflection below the geometric
@@ -53,7 +54,7 @@ fn perfect_mirror_in_a_uniform_background_renders_the_background() {
 fn glass_sphere_in_a_uniform_background_renders_the_background() {
     for ior in [1.01f32, 1.5, 2.4] {
         let mut glass = Material::diffuse("glass", Vec3::ONE);
-        glass.w_diffuse = 0.0;
+        glass.w_dielectric = 0.0;
         glass.w_glass = 1.0;
         glass.ior = ior;
         // Paths still inside after the last segment are lost: with smooth

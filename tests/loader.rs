@@ -34,10 +34,15 @@ fn materials_map_as_documented() {
             {"name": "lambert", "pbrMetallicRoughness": {"baseColorFactor": [0.5, 0.25, 0.125, 1.0], "metallicFactor": 0.0},
              "extensions": {"KHR_materials_specular": {"specularFactor": 0.0}}},
             {"name": "mirror", "pbrMetallicRoughness": {"baseColorFactor": [0.9, 0.8, 0.7, 1.0], "metallicFactor": 1.0, "roughnessFactor": 0.0}},
-            {"name": "glass", "pbrMetallicRoughness": {"metallicFactor": 0.0},
+            {"name": "glass", "pbrMetallicRoughness": {"metallicFactor": 0.0, "roughnessFactor": 0.0},
              "extensions": {"KHR_materials_transmission": {"transmissionFactor": 1.0}, "KHR_materials_ior": {"ior": 1.33}}},
             {"name": "mixture", "pbrMetallicRoughness": {"metallicFactor": 0.25, "roughnessFactor": 0.0},
              "extensions": {"KHR_materials_transmission": {"transmissionFactor": 0.5}}},
+            {"name": "rough metal", "pbrMetallicRoughness": {"metallicFactor": 1.0, "roughnessFactor": 0.5}},
+            {"name": "plastic", "pbrMetallicRoughness": {"metallicFactor": 0.0, "roughnessFactor": 0.25},
+             "extensions": {"KHR_materials_ior": {"ior": 1.4}}},
+            {"name": "half layer", "pbrMetallicRoughness": {"metallicFactor": 0.0},
+             "extensions": {"KHR_materials_specular": {"specularFactor": 0.5}}},
             {"name": "lamp", "emissiveFactor": [1.0, 0.5, 0.25], "doubleSided": true, "pbrMetallicRoughness": {"metallicFactor": 0.0},
              "extensions": {"KHR_materials_emissive_strength": {"emissiveStrength": 8.0}}}
         ]),
@@ -52,22 +57,32 @@ fn materials_map_as_documented() {
     assert!(scene.warnings.is_empty(), "nothing here needs a warning: {:?}", scene.warnings);
     let m = |name: &str| scene.materials.iter().find(|m| m.name == name).unwrap().clone();
     let lambert = m("lambert");
-    assert_eq!((lambert.w_diffuse, lambert.w_mirror, lambert.w_glass), (1.0, 0.0, 0.0));
+    assert_eq!((lambert.w_dielectric, lambert.w_metal, lambert.w_glass), (1.0, 0.0, 0.0));
+    assert_eq!(lambert.specular, 0.0, "specularFactor 0: pure Lambert");
+    assert!(!lambert.has_coat() && !lambert.has_microfacets());
     assert_eq!(lambert.base_color, Vec3::new(0.5, 0.25, 0.125));
     let mirror = m("mirror");
-    assert_eq!((mirror.w_diffuse, mirror.w_mirror, mirror.w_glass), (0.0, 1.0, 0.0));
+    assert_eq!((mirror.w_dielectric, mirror.w_metal, mirror.w_glass), (0.0, 1.0, 0.0));
     assert_eq!(mirror.base_color, Vec3::new(0.9, 0.8, 0.7));
     let glass = m("glass");
-    assert_eq!((glass.w_diffuse, glass.w_mirror, glass.w_glass, glass.ior), (0.0, 0.0, 1.0, 1.33));
+    assert_eq!((glass.w_dielectric, glass.w_metal, glass.w_glass, glass.ior), (0.0, 0.0, 1.0, 1.33));
     let mix = m("mixture");
-    assert_eq!((mix.w_mirror, mix.w_glass, mix.w_diffuse), (0.25, 0.375, 0.375));
+    assert_eq!((mix.w_metal, mix.w_glass, mix.w_dielectric), (0.25, 0.375, 0.375));
     assert_eq!(mix.ior, 1.5, "default IOR");
+    let rough = m("rough metal");
+    assert_eq!((rough.w_metal, rough.roughness), (1.0, 0.5));
+    assert!(rough.has_microfacets() && !rough.has_coat());
+    let plastic = m("plastic");
+    assert_eq!((plastic.w_dielectric, plastic.roughness, plastic.specular, plastic.ior), (1.0, 0.25, 1.0, 1.4));
+    assert!(plastic.has_coat() && plastic.has_microfacets());
+    assert_eq!((m("half layer").specular, m("half layer").roughness), (0.5, 1.0), "glTF's default roughness is 1");
+    assert!(!m("mirror").has_microfacets(), "roughness 0: a perfect mirror");
     let lamp = m("lamp");
     assert_eq!(lamp.emission, Vec3::new(8.0, 4.0, 2.0));
     assert!(lamp.double_sided);
     // Every triangle kept its material, through its node's transform.
     let used: Vec<u32> = scene.triangles.iter().map(|t| t.material).collect();
-    assert_eq!(used, vec![0, 1, 2, 3, 4]);
+    assert_eq!(used, vec![0, 1, 2, 3, 4, 5, 6, 7]);
 }
 
 #[test]
@@ -75,11 +90,12 @@ fn what_is_not_modelled_is_reported_once() {
     let mut bytes_doc: serde_json::Value = {
         let b = with_materials(
             json!([
-                {"name": "rough metal", "pbrMetallicRoughness": {"metallicFactor": 1.0, "roughnessFactor": 0.5}},
-                {"name": "specular", "pbrMetallicRoughness": {"metallicFactor": 0.0},
-                 "extensions": {"KHR_materials_specular": {"specularFactor": 0.5}}}
+                {"name": "rough glass", "pbrMetallicRoughness": {"metallicFactor": 0.0, "roughnessFactor": 0.5},
+                 "extensions": {"KHR_materials_transmission": {"transmissionFactor": 1.0}}},
+                {"name": "tinted", "pbrMetallicRoughness": {"metallicFactor": 0.0},
+                 "extensions": {"KHR_materials_specular": {"specularFactor": 0.5, "specularColorFactor": [1.0, 0.5, 0.5]}}}
             ]),
-            &["KHR_lights_punctual", "KHR_materials_specular", "KHR_materials_clearcoat"],
+            &["KHR_lights_punctual", "KHR_materials_specular", "KHR_materials_transmission", "KHR_materials_clearcoat"],
         );
         // Unwrap the GLB's JSON chunk to edit it.
         let len = u32::from_le_bytes(b[12..16].try_into().unwrap()) as usize;
@@ -90,9 +106,14 @@ fn what_is_not_modelled_is_reported_once() {
     let (_, bin) = triangle_gltf(&TRI, [0.0; 3]);
     let scene = load_slice(&glb(&bytes_doc, &bin), "w.glb", None, None).unwrap();
     let all = scene.warnings.join("\n");
-    for needle in
-        ["KHR_lights_punctual", "KHR_materials_clearcoat", "textures", "roughness", "specular layer", "no emissive"]
-    {
+    for needle in [
+        "KHR_lights_punctual",
+        "KHR_materials_clearcoat",
+        "textures",
+        "rough transmission",
+        "specular colour",
+        "no emissive",
+    ] {
         assert_eq!(
             scene.warnings.iter().filter(|w| w.contains(needle)).count(),
             1,

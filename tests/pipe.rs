@@ -26,8 +26,11 @@ const FURNACE_PIXEL_TOL: f64 = 0.08;
 
 #[test]
 fn one_joint_per_vertex_reproduces_the_path_tracer() {
-    let mirror_glass =
-        pipecast::scene::load::load_file(std::path::Path::new("scenes/mirror-glass.gltf"), None).unwrap();
+    let load = |f: &str| pipecast::scene::load::load_file(std::path::Path::new(f), None).unwrap();
+    let mirror_glass = load("scenes/mirror-glass.gltf");
+    // Rough metals and layered dielectrics: microfacet vertices fold into
+    // the edges like mirrors, with their next-event samples.
+    let material_grid = load("scenes/material-grid.gltf");
     let cases = [
         (cornell(), 1, None),
         (cornell(), 2, None),
@@ -35,6 +38,8 @@ fn one_joint_per_vertex_reproduces_the_path_tracer() {
         (cornell(), 8, None),
         (cornell(), 12, Some(3)),
         (mirror_glass, 8, None),
+        (material_grid.clone(), 2, None),
+        (material_grid, 8, Some(3)),
     ];
     for (scene, depth, rr) in cases {
         let mut s = settings(32, 4, depth);

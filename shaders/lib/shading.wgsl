@@ -5,6 +5,10 @@
 
 override HAS_MIRROR: bool = true;
 override HAS_GLASS: bool = true;
+// Some dielectric has a specular layer (docs/materials.md).
+override HAS_COAT: bool = true;
+// Some metal or specular layer is rough (GGX, lib/microfacet.wgsl).
+override HAS_GGX: bool = true;
 override HAS_EMITTERS: bool = true;
 
 // `Params` comes from the prelude (src/render/contract.rs).
@@ -69,9 +73,12 @@ fn pick_emitter(u: f32) -> u32 {
     return lo;
 }
 
-// Next-event estimation from a diffuse point: the radiance arriving from one
-// emitter sample times the BRDF's cosine term and MIS weight, per albedo.
-fn sample_direct(sp: SurfacePoint, rng: ptr<function, Rng>) -> vec3<f32> {
+// Next-event estimation at a vertex whose chosen lobe is `lobe` (diffuse
+// or microfacet) for a ray arriving along `dir`: the radiance arriving
+// from one emitter sample times the lobe's f cos / p(lobe) (lobe_eval) and
+// the power heuristic against the lobe's own sampling; per unit albedo at
+// a diffuse vertex.
+fn sample_direct(sp: SurfacePoint, m: Material, lobe: u32, dir: vec3<f32>, rng: ptr<function, Rng>) -> vec3<f32> {
     let e = emitters[pick_emitter(rng_next(rng))];
     let b = sample_triangle(rng_next(rng), rng_next(rng));
     let q0 = tri_vert(3u * e.tri).xyz;
@@ -93,6 +100,10 @@ fn sample_direct(sp: SurfacePoint, rng: ptr<function, Rng>) -> vec3<f32> {
     if cos_x <= 0.0 || dot(sp.ng, wi) <= 0.0 || cos_l == 0.0 || all(le == vec3<f32>(0.0)) {
         return vec3<f32>(0.0);
     }
+    let f = lobe_eval(sp, m, lobe, -dir, wi);
+    if all(f.xyz == vec3<f32>(0.0)) {
+        return vec3<f32>(0.0);
+    }
     // Stop short of the emitter by the same relative margin as the origin.
     let y_off = offset_origin(y, select(-nl, nl, cos_l > 0.0), params.scene_eps);
     let t_max = length(y_off - org);
@@ -101,8 +112,7 @@ fn sample_direct(sp: SurfacePoint, rng: ptr<function, Rng>) -> vec3<f32> {
         return vec3<f32>(0.0);
     }
     let pdf_light = emitter_pdf_area * dist2 / abs(cos_l);
-    let pdf_bsdf = cos_x * INV_PI;
-    return le * (INV_PI * cos_x / pdf_light) * power_heuristic(pdf_light, pdf_bsdf);
+    return le * (f.xyz / pdf_light) * power_heuristic(pdf_light, f.w);
 }
 
 // The camera ray through a point of pixel `pixel` (box filter) for its
@@ -179,27 +189,92 @@ fn survival(segment: u32, beta: vec3<f32>) -> f32 {
 }
 
 const LOBE_DIFFUSE: u32 = 0u;
+// A smooth metal: a perfect mirror of reflectance base colour.
 const LOBE_MIRROR: u32 = 1u;
 const LOBE_GLASS: u32 = 2u;
+// A rough metal: GGX with Schlick's Fresnel from the base colour.
+const LOBE_METAL: u32 = 3u;
+// A dielectric's specular layer, smooth (a mirror) or rough (GGX).
+const LOBE_LAYER_MIRROR: u32 = 4u;
+const LOBE_LAYER: u32 = 5u;
 
-// One lobe, chosen with probability equal to its weight.
-fn choose_lobe(m: Material, u: f32) -> u32 {
-    if HAS_MIRROR && u < m.lobes.x {
-        return LOBE_MIRROR;
+// The lobes sampled with a density (next-event estimation and MIS apply).
+fn is_microfacet(lobe: u32) -> bool {
+    return HAS_GGX && (lobe == LOBE_METAL || lobe == LOBE_LAYER);
+}
+
+// The dielectric's layer weight times its Fresnel reflectance at cosine c:
+// the specification's fresnel_mix weight, with F0 from the IOR.
+fn layer_fresnel(m: Material, c: f32) -> f32 {
+    let r = (m.lobes.z - 1.0) / (m.lobes.z + 1.0);
+    return m.lobes.w * schlick(vec3<f32>(r * r), c).x;
+}
+
+// One lobe for a ray arriving at cosine `cos_v` to the shading normal: the
+// metal and the glass with probability equal to their weights; the
+// dielectric's weight split between its layer, in proportion to the
+// layer's Fresnel weight at cos_v, and its Lambertian base.
+fn choose_lobe(m: Material, cos_v: f32, u: f32) -> u32 {
+    if (HAS_MIRROR || HAS_GGX) && u < m.lobes.x {
+        return select(LOBE_MIRROR, LOBE_METAL, HAS_GGX && m.base_color.w > 0.0);
     }
     if HAS_GLASS && u < m.lobes.x + m.lobes.y {
         return LOBE_GLASS;
     }
+    if HAS_COAT && u < m.lobes.x + m.lobes.y + (1.0 - m.lobes.x - m.lobes.y) * layer_fresnel(m, cos_v) {
+        return select(LOBE_LAYER_MIRROR, LOBE_LAYER, HAS_GGX && m.base_color.w > 0.0);
+    }
     return LOBE_DIFFUSE;
 }
 
+// The Lambertian base's weight beside its layer, k = (1 - s F(v.h)) /
+// (1 - s F(n.v)): f_base cos / (p(base) cos / pi) = base colour times k.
+fn base_factor(m: Material, v: vec3<f32>, l: vec3<f32>, ns: vec3<f32>) -> f32 {
+    if !HAS_COAT {
+        return 1.0;
+    }
+    let h = normalize(v + l);
+    return (1.0 - layer_fresnel(m, dot(v, h))) / max(1.0 - layer_fresnel(m, dot(v, ns)), 1e-7);
+}
+
+// A microfacet lobe's Fresnel factor over its selection probability's
+// share: Schlick from the base colour for the metal; F(v.h) / F(n.v) for
+// the layer (its probability carries F(n.v)).
+fn microfacet_fresnel(m: Material, lobe: u32, cos_vh: f32, cos_v: f32) -> vec3<f32> {
+    if lobe == LOBE_METAL {
+        return schlick(m.base_color.xyz, cos_vh);
+    }
+    return vec3<f32>(layer_fresnel(m, cos_vh) / max(layer_fresnel(m, cos_v), 1e-30));
+}
+
+// The chosen lobe at (v, l) for next-event estimation: rgb = f cos / p(lobe)
+// (per unit albedo for the diffuse base), w = the lobe's solid-angle pdf.
+fn lobe_eval(sp: SurfacePoint, m: Material, lobe: u32, v: vec3<f32>, l: vec3<f32>) -> vec4<f32> {
+    let cos_l = dot(sp.ns, l);
+    if is_microfacet(lobe) {
+        let frame = basis(sp.ns);
+        let lv = v * frame;
+        let ll = l * frame;
+        if lv.z <= 0.0 || ll.z <= 0.0 {
+            return vec4<f32>(0.0);
+        }
+        let e = ggx_eval(lv, ll, m.base_color.w);
+        let f = microfacet_fresnel(m, lobe, dot(lv, normalize(lv + ll)), lv.z);
+        return vec4<f32>(f * e.x, e.y);
+    }
+    return vec4<f32>(vec3<f32>(INV_PI * cos_l * base_factor(m, v, l, sp.ns)), cos_l * INV_PI);
+}
+
 // A sampled continuation: direction, origin, throughput factor (f cos / pdf
-// divided by the lobe's selection probability = the lobe's reflectance) and
-// solid-angle pdf (0 for specular). `ok` is false when the path ends here.
+// divided by the lobe's selection probability), the part of it that pipe
+// casting's chain takes (all of it but at a diffuse vertex, whose albedo
+// its incoming edge carries: there the base factor k), and solid-angle pdf
+// (0 for specular). `ok` is false when the path ends here.
 struct Bounce {
     dir: vec3<f32>,
     org: vec3<f32>,
     weight: vec3<f32>,
+    chain: vec3<f32>,
     pdf: f32,
     ok: bool,
 }
@@ -209,9 +284,11 @@ struct Bounce {
 // the path, as in Mitsuba.
 fn bounce(sp: SurfacePoint, m: Material, lobe: u32, dir: vec3<f32>, rng: ptr<function, Rng>) -> Bounce {
     let up = offset_origin(sp.p, sp.ng, params.scene_eps);
-    if lobe == LOBE_MIRROR {
+    if lobe == LOBE_MIRROR || lobe == LOBE_LAYER_MIRROR {
+        // The layer's F(n.v) is its selection probability: weight 1.
         let r = reflect(dir, sp.ns);
-        return Bounce(r, up, m.base_color.xyz, 0.0, dot(r, sp.ng) > 0.0);
+        let w = select(vec3<f32>(1.0), m.base_color.xyz, lobe == LOBE_MIRROR);
+        return Bounce(r, up, w, w, 0.0, dot(r, sp.ng) > 0.0);
     }
     if lobe == LOBE_GLASS {
         // Relative IOR eta = eta_t / eta_i of the side the ray enters.
@@ -220,15 +297,28 @@ fn bounce(sp: SurfacePoint, m: Material, lobe: u32, dir: vec3<f32>, rng: ptr<fun
         let f = fresnel_dielectric(cos_i, eta);
         if rng_next(rng) < f.x {
             let r = reflect(dir, sp.ns);
-            return Bounce(r, up, vec3<f32>(1.0), 0.0, dot(r, sp.ng) > 0.0);
+            return Bounce(r, up, vec3<f32>(1.0), vec3<f32>(1.0), 0.0, dot(r, sp.ng) > 0.0);
         }
         let t = normalize(dir / eta + (cos_i / eta - f.y) * sp.ns);
         // Radiance is compressed into the denser medium's solid angle.
         let down = offset_origin(sp.p, -sp.ng, params.scene_eps);
-        return Bounce(t, down, m.base_color.xyz / (eta * eta), 0.0, dot(t, sp.ng) < 0.0);
+        let w = m.base_color.xyz / (eta * eta);
+        return Bounce(t, down, w, w, 0.0, dot(t, sp.ng) < 0.0);
+    }
+    if is_microfacet(lobe) {
+        // f cos / pdf = F G2 / G1(v) for visible-normal sampling.
+        let frame = basis(sp.ns);
+        let v = -dir * frame;
+        let h = ggx_sample_visible(v, m.base_color.w, rng_next(rng), rng_next(rng));
+        let l = reflect(-v, h);
+        let r = frame * l;
+        let e = ggx_eval(v, l, m.base_color.w);
+        let w = microfacet_fresnel(m, lobe, dot(v, h), v.z) * (e.x / e.y);
+        return Bounce(r, up, w, w, e.y, v.z > 0.0 && l.z > 0.0 && dot(r, sp.ng) > 0.0);
     }
     // Diffuse: albedo = f * cos / pdf for cosine sampling.
     let d = sample_cosine(sp.ns, rng_next(rng), rng_next(rng));
     let cos_o = dot(d, sp.ns);
-    return Bounce(d, up, m.base_color.xyz, cos_o * INV_PI, dot(d, sp.ng) > 0.0 && cos_o > 0.0);
+    let k = base_factor(m, -dir, d, sp.ns);
+    return Bounce(d, up, m.base_color.xyz * k, vec3<f32>(k), cos_o * INV_PI, dot(d, sp.ng) > 0.0 && cos_o > 0.0);
 }

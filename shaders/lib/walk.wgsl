@@ -8,10 +8,14 @@
 //   walk_escaped()                 the segment left the scene
 //   walk_emission(le)              emission the segment reached (MIS-weighted)
 //   walk_roulette(q)               the path survived roulette with probability q
-//   walk_diffuse(sp, m, last, rng) the segment reached a vertex whose chosen
-//                                  lobe is diffuse; `last` when the light
-//                                  depth allows no further segment
-//   walk_specular(weight)          a mirror or glass bounce's throughput factor
+//   walk_diffuse(sp, m, dir, last, rng)
+//                                  the segment (along `dir`) reached a vertex
+//                                  whose chosen lobe is diffuse; `last` when
+//                                  the light depth allows no further segment
+//   walk_light(l)                  a microfacet vertex's next-event sample
+//                                  (f cos / p(lobe) included)
+//   walk_chain(factor)             a bounce's throughput factor but the
+//                                  albedo of a diffuse vertex (Bounce.chain)
 //   walk_done() -> bool            after walk_diffuse: true ends the walk there
 // `throughput` is the path's throughput up to the current vertex.
 
@@ -41,9 +45,11 @@ fn random_walk(pixel: u32, sample: u32, rng: ptr<function, Rng>) {
                 walk_roulette(q);
             }
         }
-        let lobe = choose_lobe(a.m, rng_next(rng));
+        let lobe = choose_lobe(a.m, dot(a.sp.ns, -dir), rng_next(rng));
         if lobe == LOBE_DIFFUSE {
-            walk_diffuse(a.sp, a.m, last, rng);
+            walk_diffuse(a.sp, a.m, dir, last, rng);
+        } else if is_microfacet(lobe) && !last && HAS_EMITTERS && params.emitter_count > 0u {
+            walk_light(sample_direct(a.sp, a.m, lobe, dir, rng));
         }
         if last || walk_done() {
             break;
@@ -53,8 +59,8 @@ fn random_walk(pixel: u32, sample: u32, rng: ptr<function, Rng>) {
             break;
         }
         throughput *= b.weight;
-        if lobe != LOBE_DIFFUSE {
-            walk_specular(b.weight);
+        if lobe != LOBE_DIFFUSE || HAS_COAT {
+            walk_chain(b.chain);
         }
         dir = b.dir;
         org = b.org;

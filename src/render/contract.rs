@@ -40,11 +40,12 @@ gpu_struct! {
     /// A material as the kernels read it (`materials` in lib/scene.wgsl).
     #[repr(C, align(16))]
     pub struct Material {
-        /// rgb: baseColorFactor; w: diffuse lobe weight.
+        /// rgb: baseColorFactor; w: GGX alpha (0: smooth).
         pub base_color: [f32; 4],
         /// rgb: emitted radiance; w: 1 when emitting from both faces.
         pub emission: [f32; 4],
-        /// x: mirror lobe weight, y: glass lobe weight, z: IOR.
+        /// x: metal weight, y: glass weight, z: IOR, w: the specular
+        /// layer's weight over the rest (the dielectric; 0: pure Lambert).
         pub lobes: [f32; 4],
     }
 }

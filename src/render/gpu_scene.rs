@@ -17,8 +17,13 @@ const ARRAY_BINDINGS: [[&str; 2]; 3] =
 /// What a kernel can be specialised to (its `override` constants).
 #[derive(Clone, Copy, Debug, Default)]
 pub struct SceneFeatures {
+    /// Some metal is smooth (a perfect mirror).
     pub mirror: bool,
     pub glass: bool,
+    /// Some dielectric has a specular layer.
+    pub coat: bool,
+    /// Some metal or layer is rough (GGX).
+    pub microfacets: bool,
     pub emitters: bool,
     /// Where the vertex, shading and node arrays continue in their second
     /// binding (in vec4 entries), for arrays larger than one binding.
@@ -29,8 +34,13 @@ impl SceneFeatures {
     /// Every override of a shading kernel (path_trace.wgsl).
     pub fn overrides(&self) -> Vec<(&'static str, f64)> {
         let b = |v: bool| if v { 1.0 } else { 0.0 };
-        let mut o =
-            vec![("HAS_MIRROR", b(self.mirror)), ("HAS_GLASS", b(self.glass)), ("HAS_EMITTERS", b(self.emitters))];
+        let mut o = vec![
+            ("HAS_MIRROR", b(self.mirror)),
+            ("HAS_GLASS", b(self.glass)),
+            ("HAS_COAT", b(self.coat)),
+            ("HAS_GGX", b(self.microfacets)),
+            ("HAS_EMITTERS", b(self.emitters)),
+        ];
         o.extend(self.layout_overrides());
         o
     }
@@ -45,6 +55,19 @@ impl SceneFeatures {
             o.push((*at, split.unwrap_or(0) as f64));
         }
         o
+    }
+}
+
+/// Smallest GGX alpha of a rough lobe, as in Mitsuba: below it the
+/// distribution's peak (1 / (pi alpha^2)) nears single precision's range.
+const ALPHA_MIN: f32 = 1e-4;
+
+/// The GGX alpha of glTF roughness `r` (0 for a smooth, delta lobe).
+fn ggx_alpha(r: f32) -> f32 {
+    if r > 0.0 {
+        (r * r).max(ALPHA_MIN)
+    } else {
+        0.0
     }
 }
 
@@ -151,9 +174,9 @@ impl GpuScene {
             .materials
             .iter()
             .map(|m| Material {
-                base_color: [m.base_color.x, m.base_color.y, m.base_color.z, m.w_diffuse],
+                base_color: [m.base_color.x, m.base_color.y, m.base_color.z, ggx_alpha(m.roughness)],
                 emission: [m.emission.x, m.emission.y, m.emission.z, if m.double_sided { 1.0 } else { 0.0 }],
-                lobes: [m.w_mirror, m.w_glass, m.ior, 0.0],
+                lobes: [m.w_metal, m.w_glass, m.ior, if m.has_coat() { m.specular } else { 0.0 }],
             })
             .collect();
         let used = |f: fn(&crate::scene::Material) -> bool| {
@@ -164,8 +187,10 @@ impl GpuScene {
         let (shading, shading_split) = split_upload(gpu, &shading, limit, "the triangle shading data")?;
         let (nodes, nodes_split) = split_upload(gpu, nodes, limit, "the BVH nodes")?;
         let features = SceneFeatures {
-            mirror: used(|m| m.w_mirror > 0.0),
+            mirror: used(|m| m.w_metal > 0.0 && m.roughness == 0.0),
             glass: used(|m| m.w_glass > 0.0),
+            coat: used(|m| m.has_coat()),
+            microfacets: used(|m| m.has_microfacets()),
             emitters: !emitters.is_empty(),
             splits: [verts_split, shading_split, nodes_split],
         };

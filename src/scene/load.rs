@@ -9,13 +9,19 @@
 //! points into: a malformed file is an error naming the file, never a panic,
 //! and no allocation is larger than the file's own data justifies.
 //!
-//! Material mapping (the README carries the same table):
+//! Material mapping (the README carries the same table; docs/materials.md
+//! the BRDF):
 //! - emission = `emissiveFactor` x `KHR_materials_emissive_strength`, from the
 //!   front face, both faces when `doubleSided`;
-//! - w_mirror = `metallicFactor`, reflectance `baseColorFactor`;
-//! - w_glass = (1 - metallic) x `KHR_materials_transmission`, IOR from
+//! - w_metal = `metallicFactor`: Schlick's Fresnel from `baseColorFactor`
+//!   with GGX of roughness `roughnessFactor`, a perfect mirror of
+//!   reflectance `baseColorFactor` at roughness 0;
+//! - w_glass = (1 - metallic) x `KHR_materials_transmission`, smooth, IOR from
 //!   `KHR_materials_ior` (1.5 by default), transmission tinted by `baseColorFactor`;
-//! - w_diffuse = the rest, albedo `baseColorFactor`.
+//! - w_dielectric = the rest: Lambertian of albedo `baseColorFactor` under
+//!   the specification's Fresnel mix with a specular layer (the same
+//!   roughness; F0 from the IOR) of weight `KHR_materials_specular`'s
+//!   `specularFactor` (1 by default, 0 leaves pure Lambert).
 
 use super::{Camera, Material, Scene, Triangle};
 use anyhow::{anyhow, bail, Result};
@@ -297,18 +303,22 @@ impl<'a> Loader<'a> {
             let transmission = m.transmission().map_or(0.0, |t| t.transmission_factor()).clamp(0.0, 1.0);
             let strength = m.emissive_strength().unwrap_or(1.0).max(0.0);
             let emission = Vec3::from(m.emissive_factor()).max(Vec3::ZERO) * strength;
-            let w_mirror = metallic;
+            let w_metal = metallic;
             let w_glass = (1.0 - metallic) * transmission;
-            if metallic > 0.0 && pbr.roughness_factor() > 0.0 {
+            let roughness = pbr.roughness_factor();
+            let roughness = if roughness.is_finite() { roughness.clamp(0.0, 1.0) } else { 1.0 };
+            if w_glass > 0.0 && roughness > 0.0 {
                 self.warnings.insert(format!(
-                    "material '{name}': metallic with roughness {}: roughness is not modelled, rendered as a perfect mirror",
-                    pbr.roughness_factor()
+                    "material '{name}': rough transmission (roughness {roughness}) is not modelled, rendered as smooth glass"
                 ));
             }
+            let mut specular = 1.0;
             if let Some(s) = m.specular() {
-                if s.specular_factor() != 0.0 {
+                let f = s.specular_factor();
+                specular = if f.is_finite() { f.clamp(0.0, 1.0) } else { 1.0 };
+                if specular > 0.0 && s.specular_color_factor() != [1.0; 3] {
                     self.warnings.insert(format!(
-                        "material '{name}': the dielectric specular layer (KHR_materials_specular) is not modelled"
+                        "material '{name}': the specular colour (KHR_materials_specular) is not modelled: the layer is white"
                     ));
                 }
             }
@@ -325,10 +335,12 @@ impl<'a> Loader<'a> {
                 base_color,
                 emission: if emission.is_finite() { emission } else { Vec3::ZERO },
                 double_sided: m.double_sided(),
-                w_diffuse: (1.0 - w_mirror - w_glass).max(0.0),
-                w_mirror,
+                w_dielectric: (1.0 - w_metal - w_glass).max(0.0),
+                w_metal,
                 w_glass,
                 ior,
+                roughness,
+                specular,
             });
         }
         out

@@ -7,8 +7,12 @@ pub mod procedural;
 
 use glam::Vec3;
 
-/// A material as pipecast models it: a weighted mixture of a Lambertian
-/// lobe, a perfect mirror and a smooth dielectric, plus emission.
+/// A material as pipecast models it: glTF's metallic-roughness BRDF with
+/// smooth transmission (docs/materials.md), a mixture of a metal (a perfect
+/// mirror at roughness 0, else GGX with Schlick's Fresnel from the base
+/// colour), a smooth glass, and the rest a dielectric (a Lambertian base
+/// under a specular layer of weight `specular`, smooth or GGX, whose
+/// Fresnel has F0 = ((ior - 1) / (ior + 1))^2), plus emission.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Material {
     pub name: String,
@@ -17,24 +21,44 @@ pub struct Material {
     pub emission: Vec3,
     /// Emits from the back face too.
     pub double_sided: bool,
-    pub w_diffuse: f32,
-    pub w_mirror: f32,
+    pub w_dielectric: f32,
+    pub w_metal: f32,
     pub w_glass: f32,
     pub ior: f32,
+    /// glTF's perceptual roughness in [0, 1] (GGX alpha = roughness^2) of
+    /// the metal and of the dielectric's specular layer.
+    pub roughness: f32,
+    /// Weight in [0, 1] of the dielectric's specular layer
+    /// (`KHR_materials_specular`'s factor, 1 by default); 0 leaves a pure
+    /// Lambertian dielectric.
+    pub specular: f32,
 }
 
 impl Material {
+    /// A Lambertian material: a dielectric without a specular layer.
     pub fn diffuse(name: &str, albedo: Vec3) -> Material {
         Material {
             name: name.into(),
             base_color: albedo,
             emission: Vec3::ZERO,
             double_sided: false,
-            w_diffuse: 1.0,
-            w_mirror: 0.0,
+            w_dielectric: 1.0,
+            w_metal: 0.0,
             w_glass: 0.0,
             ior: 1.5,
+            roughness: 1.0,
+            specular: 0.0,
         }
+    }
+
+    /// The dielectric part has a specular layer.
+    pub fn has_coat(&self) -> bool {
+        self.w_dielectric > 0.0 && self.specular > 0.0
+    }
+
+    /// Some lobe is a GGX microfacet lobe (a rough metal or a rough layer).
+    pub fn has_microfacets(&self) -> bool {
+        self.roughness > 0.0 && (self.w_metal > 0.0 || self.has_coat())
     }
 
     pub fn is_emitter(&self) -> bool {

@@ -1,0 +1,185 @@
+//! glTF's metallic-roughness BRDF (docs/materials.md) against its directional
+//! albedo, integrated here on the CPU by quadrature from the specification's
+//! formulas (Appendix B: D, V_GGX, Schlick, fresnel_mix): a flat sample seen
+//! at a fixed angle through a narrow camera, lit by a uniform white
+//! surround, renders its albedo at that angle, rho(v) = int f(v, l) cos dl,
+//! with single-scattering GGX's energy loss included. The surround is the
+//! background (every light path found by BSDF sampling) or an emissive cube
+//! (next-event estimation and MIS as well). Both methods, at depth 2.
+
+mod common;
+
+use common::*;
+use glam::{DVec3, Vec3};
+use pipecast::render::pipe::{Grid, PipeSettings};
+use pipecast::scene::{Material, Scene, Triangle};
+use std::f64::consts::PI;
+
+/// The specification's V_GGX = G2 / (4 |n.l| |n.v|), height-correlated Smith.
+fn v_ggx(nl: f64, nv: f64, alpha: f64) -> f64 {
+    let a2 = alpha * alpha;
+    0.5 / (nl * (nv * nv * (1.0 - a2) + a2).sqrt() + nv * (nl * nl * (1.0 - a2) + a2).sqrt())
+}
+
+fn schlick(f0: f64, c: f64) -> f64 {
+    f0 + (1.0 - f0) * (1.0 - c.abs()).powi(5)
+}
+
+/// The directional albedo of `m` (no glass) for a view at cosine `cos_v`,
+/// per channel, by midpoint quadrature: the microfacet part over half
+/// vectors distributed as D cos (l = reflect(v, h), dl = 4 v.h dh), the
+/// diffuse part over cosine-distributed directions.
+fn albedo(m: &Material, cos_v: f64) -> [f64; 3] {
+    const N: usize = 1024;
+    let v = DVec3::new((1.0 - cos_v * cos_v).sqrt(), 0.0, cos_v);
+    let c = m.base_color.as_dvec3();
+    let alpha = (m.roughness as f64).powi(2);
+    let f0 = ((m.ior as f64 - 1.0) / (m.ior as f64 + 1.0)).powi(2);
+    let s = m.specular as f64;
+    let (metal, dielectric) = (m.w_metal as f64, m.w_dielectric as f64);
+    let mut total = DVec3::ZERO;
+    for i in 0..N {
+        let xi = (i as f64 + 0.5) / N as f64;
+        for j in 0..N {
+            let phi = 2.0 * PI * (j as f64 + 0.5) / N as f64;
+            // Half vector with density D(h) cos(theta_h).
+            let ch = ((1.0 - xi) / (1.0 + (alpha * alpha - 1.0) * xi)).sqrt();
+            let sh = (1.0 - ch * ch).max(0.0).sqrt();
+            let h = DVec3::new(sh * phi.cos(), sh * phi.sin(), ch);
+            let vh = v.dot(h);
+            let l = 2.0 * vh * h - v;
+            if l.z > 0.0 && vh > 0.0 {
+                // f cos / (D cos_h) dl/dh with f = F V D.
+                let w = v_ggx(l.z, cos_v, alpha) * l.z * 4.0 * vh / ch;
+                let fm = DVec3::new(schlick(c.x, vh), schlick(c.y, vh), schlick(c.z, vh));
+                total += (metal * fm + DVec3::splat(dielectric * s * schlick(f0, vh))) * w;
+            }
+            // Diffuse: cosine-distributed l, f cos / pdf = (1 - s F(v.h)) c.
+            let r = xi.sqrt();
+            let l = DVec3::new(r * phi.cos(), r * phi.sin(), (1.0 - xi).sqrt());
+            let hv = (v + l).normalize();
+            total += dielectric * (1.0 - s * schlick(f0, v.dot(hv))) * c;
+        }
+    }
+    (total / (N * N) as f64).to_array()
+}
+
+/// A 2 x 2 square of `material` through the origin, its normal tilted from
+/// +z (towards the camera) by `theta` about x, seen from 10 units along z
+/// with a 2 degree field of view; inside an emissive cube when `cube`.
+fn sample_scene(material: Material, theta: f64, cube: bool) -> Scene {
+    let (s, c) = (theta.sin() as f32, theta.cos() as f32);
+    let p = |x: f32, y: f32| Vec3::new(x, y * c, -y * s);
+    let mut triangles: Vec<Triangle> = quad(p(-1., -1.), p(1., -1.), p(1., 1.), p(-1., 1.), 0).to_vec();
+    let mut surround = Material::diffuse("surround", Vec3::ZERO);
+    surround.emission = Vec3::ONE;
+    if cube {
+        triangles.extend(inward_cube(40.0, 1));
+    }
+    Scene {
+        triangles,
+        materials: vec![material, surround],
+        camera: camera(Vec3::new(0.0, 0.0, 10.0), Vec3::ZERO, 2.0),
+        warnings: vec![],
+    }
+}
+
+fn metal(color: Vec3, roughness: f32) -> Material {
+    let mut m = Material::diffuse("metal", color);
+    m.w_dielectric = 0.0;
+    m.w_metal = 1.0;
+    m.roughness = roughness;
+    m
+}
+
+fn layered(color: Vec3, roughness: f32, specular: f32, ior: f32) -> Material {
+    let mut m = Material::diffuse("layered", color);
+    m.roughness = roughness;
+    m.specular = specular;
+    m.ior = ior;
+    m
+}
+
+/// Renders the sample with both methods in both surrounds and holds each
+/// image's mean, per channel, to `tol` (relative) of the quadrature.
+fn check(material: Material, theta_deg: f64, tol: f64, what: &str) {
+    let theta = theta_deg.to_radians();
+    let expect = albedo(&material, theta.cos());
+    for cube in [false, true] {
+        let scene = sample_scene(material.clone(), theta, cube);
+        let mut s = settings(16, 1024, 2);
+        if !cube {
+            s.background = Vec3::ONE;
+        }
+        let pipe = PipeSettings { grid: Grid::Cells(16), ..PipeSettings::default() };
+        for (method, img) in [("path", render(&scene, &s).0), ("pipe", render_pipe(&scene, &s, &pipe).0)] {
+            let got = img.mean();
+            eprintln!("{what} at {theta_deg} deg, cube {cube}, {method}: {got:?} vs {expect:?}");
+            for ch in 0..3 {
+                let rel = (got[ch] - expect[ch]).abs() / expect[ch];
+                assert!(
+                    rel <= tol,
+                    "{what} at {theta_deg} deg (cube {cube}, {method}), channel {ch}: {} vs albedo {} ({rel:.2e} off)",
+                    got[ch],
+                    expect[ch]
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn quadrature_of_the_lambertian_and_smooth_cases_is_exact() {
+    // The quadrature itself: a Lambertian base integrates to its colour,
+    // and a white metal of tiny roughness to 1.
+    let a = albedo(&Material::diffuse("l", Vec3::new(0.5, 0.25, 1.0)), 0.6);
+    assert!((a[0] - 0.5).abs() < 1e-9 && (a[1] - 0.25).abs() < 1e-9 && (a[2] - 1.0).abs() < 1e-9, "{a:?}");
+    let m = albedo(&metal(Vec3::ONE, 0.01), 0.6);
+    assert!((m[0] - 1.0).abs() < 1e-4, "{m:?}");
+}
+
+#[test]
+fn white_rough_metal_renders_its_single_scattering_albedo() {
+    // Single-scattering GGX loses what would reflect again off other
+    // microfacets. At 30 degrees the albedo is 0.9949, 0.9041, 0.6280 and
+    // 0.3352 at roughness 0.25, 0.5, 0.75 and 1 (alpha = roughness^2); at
+    // roughness 1 (alpha = 1: D = 1/pi, V = 1 / (2 (n.l + n.v))) it is
+    // exactly 1 - mu ln((1 + mu) / mu), mu = cos 30 degrees.
+    let mu = 30f64.to_radians().cos();
+    let exact = 1.0 - mu * ((1.0 + mu) / mu).ln();
+    for (r, stated) in [(0.25f32, 0.9949), (0.5, 0.9041), (0.75, 0.6280), (1.0, 0.3352)] {
+        let a = albedo(&metal(Vec3::ONE, r), mu)[0];
+        eprintln!("roughness {r}: albedo {a:.6}");
+        assert!((a - stated).abs() < 1e-4, "roughness {r}: albedo {a}, stated {stated}");
+        if r == 1.0 {
+            assert!((a - exact).abs() < 1e-6, "roughness 1: quadrature {a} vs closed form {exact}");
+        }
+        check(metal(Vec3::ONE, r), 30.0, 5e-3, &format!("white metal, roughness {r}"));
+    }
+}
+
+#[test]
+fn coloured_rough_metal_follows_schlick_at_grazing_views() {
+    // Schlick's Fresnel from the base colour brightens the darker channels
+    // towards white as the view grazes.
+    let copper = Vec3::new(0.955, 0.638, 0.538);
+    for theta in [0.0, 60.0, 75.0] {
+        check(metal(copper, 0.5), theta, 5e-3, "copper, roughness 0.5");
+    }
+}
+
+#[test]
+fn layered_dielectric_renders_its_fresnel_mix() {
+    // The Lambertian base under a GGX (and a smooth) specular layer, F0 =
+    // 0.04 at IOR 1.5; a half-weight layer; and a high IOR.
+    let red = Vec3::new(0.6, 0.06, 0.05);
+    for (m, theta, what) in [
+        (layered(red, 0.5, 1.0, 1.5), 30.0, "red plastic, roughness 0.5"),
+        (layered(red, 0.5, 1.0, 1.5), 70.0, "red plastic, roughness 0.5"),
+        (layered(red, 0.2, 0.5, 2.0), 45.0, "half layer, IOR 2, roughness 0.2"),
+        (layered(Vec3::splat(0.8), 1.0, 1.0, 1.5), 60.0, "white plastic, roughness 1"),
+        (layered(red, 0.0, 1.0, 1.5), 60.0, "red plastic, smooth layer"),
+    ] {
+        check(m, theta, 5e-3, what);
+    }
+}

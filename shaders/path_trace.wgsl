@@ -41,9 +41,9 @@ fn walk_emission(le: vec3<f32>) {
 
 fn walk_roulette(q: f32) {}
 
-fn walk_diffuse(sp: SurfacePoint, m: Material, dir: vec3<f32>, last: bool, rng: ptr<function, Rng>) {
+fn walk_diffuse(sp: SurfacePoint, m: Material, albedo: vec3<f32>, dir: vec3<f32>, last: bool, rng: ptr<function, Rng>) {
     if !last && HAS_EMITTERS && params.emitter_count > 0u {
-        radiance += throughput * m.base_color.xyz * sample_direct(sp, m, LOBE_DIFFUSE, dir, rng);
+        radiance += throughput * albedo * sample_direct(sp, m, LOBE_DIFFUSE, dir, rng);
     }
 }
 

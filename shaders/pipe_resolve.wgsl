@@ -72,8 +72,8 @@ fn walk_light(l: vec3<f32>) {
     collected += chain * l;
 }
 
-fn walk_diffuse(sp: SurfacePoint, m: Material, dir: vec3<f32>, last: bool, rng: ptr<function, Rng>) {
-    chain *= m.base_color.xyz;
+fn walk_diffuse(sp: SurfacePoint, m: Material, albedo: vec3<f32>, dir: vec3<f32>, last: bool, rng: ptr<function, Rng>) {
+    chain *= albedo;
     diffuse_vertices += 1u;
     if diffuse_vertices == 1u + graph.gather {
         reached = true;

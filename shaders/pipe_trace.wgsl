@@ -108,10 +108,10 @@ fn walk_light(l: vec3<f32>) {
 
 // Closes the open vertex with an edge to this one's joint, then (unless the
 // depth allows no further segment) opens this one with its next-event sample.
-fn walk_diffuse(sp: SurfacePoint, m: Material, dir: vec3<f32>, last: bool, rng: ptr<function, Rng>) {
+fn walk_diffuse(sp: SurfacePoint, m: Material, albedo: vec3<f32>, dir: vec3<f32>, last: bool, rng: ptr<function, Rng>) {
     let cells = vertex_cells(sp.p, vertices);
     let j = joint_of(sp, vertices, cells);
-    let t = chain * m.base_color.xyz;
+    let t = chain * albedo;
     finite_path = finite_path && finite(acc) && finite(t);
     // Short: this vertex gets a record of its own and lies within
     // graph.short_segments cell sides of the open one.

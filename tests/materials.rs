@@ -183,3 +183,132 @@ fn layered_dielectric_renders_its_fresnel_mix() {
         check(m, theta, 5e-3, what);
     }
 }
+
+/// The dielectric's layer weight s F(n.v) at a view of cosine `cos_v`, and
+/// the layer's share of its samples: s F(n.v) against the base's
+/// (1 - s F(n.v)) mean(base colour).
+fn layer_share(m: &Material, cos_v: f32) -> (f64, f64) {
+    let f0 = ((m.ior as f64 - 1.0) / (m.ior as f64 + 1.0)).powi(2);
+    let f = m.specular as f64 * schlick(f0, cos_v as f64);
+    (f, f / (f + (1.0 - f) * m.base_color.element_sum() as f64 / 3.0))
+}
+
+const THETA_BINS: usize = 24;
+const PHI_BINS: usize = 48;
+/// Midpoint quadrature points per bin and axis for the expected counts.
+const SUB: usize = 10;
+
+/// The bin (uniform in cos theta and in phi) of an upper-hemisphere direction.
+fn bin_of(d: Vec3) -> usize {
+    let t = (((1.0 - d.z) * THETA_BINS as f32) as usize).min(THETA_BINS - 1);
+    let phi = d.y.atan2(d.x).rem_euclid(std::f32::consts::TAU);
+    let p = ((phi / std::f32::consts::TAU * PHI_BINS as f32) as usize).min(PHI_BINS - 1);
+    t * PHI_BINS + p
+}
+
+/// Pearson's chi-square of `lobe`'s samples at a view of cosine `cos_v`
+/// against its own density (`lobe_eval`'s pdf, integrated over each bin),
+/// bins expecting under 5 samples pooled, as a Wilson-Hilferty normal
+/// deviate (about 4.3 at p = 1e-5). Also checks that the lobe is chosen
+/// with probability `p_lobe`, and that every sample's pdf and weight are
+/// the evaluation's density and f cos / pdf at its direction.
+/// The density is `density`'s, `m`'s unless a test asks for a wrong one.
+fn lobe_chi_square(
+    gpu: &pipecast::gpu::Gpu,
+    m: &Material,
+    density: &Material,
+    cos_v: f32,
+    lobe: u32,
+    p_lobe: f64,
+) -> f64 {
+    use pipecast::render::probe::{bsdf_samples, BsdfProbe};
+    let n = 1 << 20;
+    let v = Vec3::new((1.0 - cos_v * cos_v).sqrt(), 0.0, cos_v);
+    let samples = bsdf_samples(gpu, m, &vec![BsdfProbe { v, l: Vec3::Z, lobe }; n], 1).unwrap();
+    let chosen: Vec<_> = samples.iter().filter(|s| s.lobe == lobe).collect();
+    let share = chosen.len() as f64 / n as f64;
+    let sd = (p_lobe * (1.0 - p_lobe) / n as f64).sqrt();
+    assert!((share - p_lobe).abs() <= 5.0 * sd + 1e-9, "lobe {lobe} chosen {share}, expected {p_lobe}");
+    let mut observed = vec![0f64; THETA_BINS * PHI_BINS];
+    for s in chosen.iter().filter(|s| s.ok) {
+        observed[bin_of(s.dir)] += 1.0;
+    }
+    // Each sample's pdf and weight against the evaluation at its direction.
+    let kept: Vec<_> = chosen.iter().filter(|s| s.ok).take(4096).collect();
+    let at: Vec<BsdfProbe> = kept.iter().map(|s| BsdfProbe { v, l: s.dir, lobe }).collect();
+    for (s, e) in kept.iter().zip(bsdf_samples(gpu, m, &at, 2).unwrap()) {
+        assert!((s.pdf - e.eval_pdf).abs() <= 1e-3 * e.eval_pdf, "pdf {} vs {}", s.pdf, e.eval_pdf);
+        // The diffuse base's evaluation is per unit albedo: the base colour
+        // times (1 - s F(n.v)) / (1 - layer share).
+        let albedo = if lobe == pipecast::render::contract::LOBE_DIFFUSE {
+            let (f, share) = layer_share(m, cos_v);
+            m.base_color * ((1.0 - f) / (1.0 - share)) as f32
+        } else {
+            Vec3::ONE
+        };
+        let w = albedo * e.eval / e.eval_pdf;
+        assert!((s.weight - w).abs().max_element() <= 1e-3 * w.max_element(), "weight {} vs {w}", s.weight);
+    }
+    // Expected counts from the density by midpoint quadrature in (cos theta, phi).
+    let mut points = Vec::with_capacity(THETA_BINS * PHI_BINS * SUB * SUB);
+    for t in 0..THETA_BINS {
+        for p in 0..PHI_BINS {
+            for a in 0..SUB {
+                for b in 0..SUB {
+                    let z = 1.0 - (t as f32 + (a as f32 + 0.5) / SUB as f32) / THETA_BINS as f32;
+                    let phi = std::f32::consts::TAU * (p as f32 + (b as f32 + 0.5) / SUB as f32) / PHI_BINS as f32;
+                    let r = (1.0 - z * z).max(0.0).sqrt();
+                    points.push(BsdfProbe { v, l: Vec3::new(r * phi.cos(), r * phi.sin(), z), lobe });
+                }
+            }
+        }
+    }
+    let d_omega = (1.0 / THETA_BINS as f64) * (2.0 * PI / PHI_BINS as f64) / (SUB * SUB) as f64;
+    let mut expected = vec![0f64; THETA_BINS * PHI_BINS];
+    for (i, e) in bsdf_samples(gpu, density, &points, 3).unwrap().iter().enumerate() {
+        expected[i / (SUB * SUB)] += e.eval_pdf as f64 * d_omega * chosen.len() as f64;
+    }
+    let (mut chi2, mut cells, mut pooled_o, mut pooled_e) = (0.0, 0usize, 0.0, 0.0);
+    for (o, e) in observed.iter().zip(&expected) {
+        if *e < 5.0 {
+            pooled_o += o;
+            pooled_e += e;
+        } else {
+            chi2 += (o - e).powi(2) / e;
+            cells += 1;
+        }
+    }
+    if pooled_e > 0.0 {
+        chi2 += (pooled_o - pooled_e).powi(2) / pooled_e.max(5.0);
+        cells += 1;
+    }
+    let k = (cells - 1) as f64;
+    let z = ((chi2 / k).powf(1.0 / 3.0) - (1.0 - 2.0 / (9.0 * k))) / (2.0 / (9.0 * k)).sqrt();
+    eprintln!("lobe {lobe}, cos_v {cos_v}: chi2 {chi2:.1} over {cells} cells, z {z:.2}");
+    z
+}
+
+#[test]
+fn each_lobe_samples_its_own_density() {
+    use pipecast::render::contract::{LOBE_DIFFUSE, LOBE_LAYER, LOBE_METAL};
+    let gpu = gpu();
+    let red = Vec3::new(0.6, 0.06, 0.05);
+    let share = |s: f32, cos: f32| layer_share(&layered(red, 0.5, s, 1.5), cos).1;
+    for (m, cos_v, lobe, p) in [
+        (metal(Vec3::ONE, 0.5), 0.8, LOBE_METAL, 1.0),
+        (metal(Vec3::new(0.955, 0.638, 0.538), 0.3), 0.3, LOBE_METAL, 1.0),
+        (metal(Vec3::ONE, 1.0), 0.95, LOBE_METAL, 1.0),
+        (layered(red, 0.6, 1.0, 1.5), 0.5, LOBE_LAYER, share(1.0, 0.5)),
+        (layered(red, 0.6, 1.0, 1.5), 0.5, LOBE_DIFFUSE, 1.0 - share(1.0, 0.5)),
+        (layered(red, 0.4, 0.5, 1.5), 0.15, LOBE_LAYER, share(0.5, 0.15)),
+    ] {
+        let z = lobe_chi_square(&gpu, &m, &m, cos_v, lobe, p);
+        assert!(z < 4.3, "lobe {lobe} of {m:?} at cos_v {cos_v}: chi-square deviate {z:.2} (p < 1e-5)");
+    }
+    // The test sees a density 10% too narrow or too wide.
+    for r in [0.45, 0.55] {
+        let z = lobe_chi_square(&gpu, &metal(Vec3::ONE, 0.5), &metal(Vec3::ONE, r), 0.8, LOBE_METAL, 1.0);
+        assert!(z > 10.0, "roughness 0.5 sampled, roughness {r}'s density: deviate only {z:.2}");
+    }
+    assert_clean(&gpu);
+}

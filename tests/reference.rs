@@ -1,6 +1,6 @@
-//! The Cornell box agrees with an independent renderer: Mitsuba 3's
-//! converged image of the same scene (tests/data/cornell-box-mitsuba-64.exr,
-//! made by scripts/mitsuba_reference.py with the command in its docstring).
+//! The bundled scenes agree with an independent renderer: Mitsuba 3's
+//! converged images of the same scenes (tests/data/*-mitsuba-64.exr, made
+//! by scripts/mitsuba_reference.py with the commands in its docstring).
 
 mod common;
 use common::*;
@@ -86,6 +86,69 @@ fn mirror_and_glass_match_mitsuba() {
     // The noise alone puts the median near 0.065 at 512 spp; a flipped or
     // shifted image would be far above this bound.
     assert!(median < 0.1, "median per-pixel relative difference {median}");
+}
+
+/// Per-channel means over the pixels whose centre's camera ray passes
+/// within `inner` of each sphere's angular radius from its centre, for the
+/// spheres of the materials named `prefix...`, in material order.
+fn sphere_means(scene: &pipecast::scene::Scene, img: &Image, prefix: &str, inner: f32) -> Vec<(String, [f64; 3])> {
+    let cam = &scene.camera;
+    let tan_half = (0.5 * cam.yfov).tan();
+    let right = cam.forward.cross(cam.up).normalize() * tan_half * img.width as f32 / img.height as f32;
+    let up = cam.up * tan_half;
+    let mut out = Vec::new();
+    for (index, m) in scene.materials.iter().enumerate().filter(|(_, m)| m.name.starts_with(prefix)) {
+        let points: Vec<glam::Vec3> =
+            scene.triangles.iter().filter(|t| t.material == index as u32).flat_map(|t| t.p).collect();
+        let center = points.iter().copied().sum::<glam::Vec3>() / points.len() as f32;
+        let radius = points.iter().map(|p| p.distance(center)).fold(0.0, f32::max);
+        let to = center - cam.origin;
+        let limit = inner * (radius / to.length()).asin();
+        let (mut sum, mut n) = ([0.0f64; 3], 0);
+        for y in 0..img.height {
+            for x in 0..img.width {
+                let fx = (x as f32 + 0.5) / img.width as f32 * 2.0 - 1.0;
+                let fy = 1.0 - (y as f32 + 0.5) / img.height as f32 * 2.0;
+                let dir = (cam.forward + fx * right + fy * up).normalize();
+                if dir.angle_between(to) < limit {
+                    let p = img.at(x, y);
+                    (0..3).for_each(|c| sum[c] += p[c] as f64);
+                    n += 1;
+                }
+            }
+        }
+        assert!(n >= 12, "{}: only {n} pixels", m.name);
+        out.push((m.name.clone(), sum.map(|s| s / n as f64)));
+    }
+    out
+}
+
+#[test]
+fn material_grid_matches_mitsuba() {
+    // Rough metals and layered dielectrics (glTF's metallic-roughness BRDF)
+    // against Mitsuba 3 rendering the specification's formulas with its own
+    // sampling (scripts/mitsuba_reference.py's `gltf` BSDF).
+    let scene =
+        load_scene(Some(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/material-grid.gltf")), None).unwrap();
+    let mut s = settings(64, 1024, 8);
+    s.width = 96;
+    let (img, stats) = render(&scene, &s);
+    assert_eq!(stats.nonfinite, 0);
+    let reference = reference("material-grid-mitsuba-64.exr");
+    let rel = compare(&img, &reference, 0.005, 8, 0.03);
+    let median = rel[rel.len() / 2];
+    eprintln!("median relative per-pixel difference {median:.4}");
+    assert!(median < 0.05, "median per-pixel relative difference {median}");
+    // Each sphere's inner disk (its silhouette left out), per channel.
+    for prefix in ["metal", "dielectric"] {
+        let ours = sphere_means(&scene, &img, prefix, 0.7);
+        let theirs = sphere_means(&scene, &reference, prefix, 0.7);
+        for ((name, a), (_, b)) in ours.iter().zip(&theirs) {
+            let worst = (0..3).map(|c| (a[c] - b[c]).abs() / b[c]).fold(0.0, f64::max);
+            eprintln!("{name}: {a:.4?} vs Mitsuba {b:.4?}, worst channel {worst:.4}");
+            assert!(worst < 0.02, "{name}: {a:?} vs Mitsuba {b:?}");
+        }
+    }
 }
 
 #[test]

@@ -188,15 +188,10 @@ fn survival(segment: u32, beta: vec3<f32>) -> f32 {
     return 1.0;
 }
 
-const LOBE_DIFFUSE: u32 = 0u;
-// A smooth metal: a perfect mirror of reflectance base colour.
-const LOBE_MIRROR: u32 = 1u;
-const LOBE_GLASS: u32 = 2u;
-// A rough metal: GGX with Schlick's Fresnel from the base colour.
-const LOBE_METAL: u32 = 3u;
-// A dielectric's specular layer, smooth (a mirror) or rough (GGX).
-const LOBE_LAYER_MIRROR: u32 = 4u;
-const LOBE_LAYER: u32 = 5u;
+// The lobes (LOBE_*) come from the prelude: the Lambertian base, a smooth
+// metal (a perfect mirror of reflectance base colour), glass, a rough metal
+// (GGX, Schlick's Fresnel from the base colour), and a dielectric's
+// specular layer, smooth (a mirror) or rough (GGX).
 
 // The lobes sampled with a density (next-event estimation and MIS apply).
 fn is_microfacet(lobe: u32) -> bool {
@@ -210,10 +205,20 @@ fn layer_fresnel(m: Material, c: f32) -> f32 {
     return m.lobes.w * schlick(vec3<f32>(r * r), c).x;
 }
 
+// The layer's share of the dielectric's samples for a view at cosine
+// cos_v, in proportion to the two lobes' reflectance estimates there
+// (Mitsuba's roughplastic does the same): s F(n.v) for the layer,
+// (1 - s F(n.v)) mean(base colour) for the base.
+fn layer_share(m: Material, cos_v: f32) -> f32 {
+    let f = layer_fresnel(m, cos_v);
+    let base = (1.0 - f) * (m.base_color.x + m.base_color.y + m.base_color.z) * (1.0 / 3.0);
+    return select(0.0, f / (f + base), f > 0.0);
+}
+
 // One lobe for a ray arriving at cosine `cos_v` to the shading normal: the
 // metal and the glass with probability equal to their weights; the
-// dielectric's weight split between its layer, in proportion to the
-// layer's Fresnel weight at cos_v, and its Lambertian base.
+// dielectric's weight split between its layer (layer_share) and its
+// Lambertian base.
 fn choose_lobe(m: Material, cos_v: f32, u: f32) -> u32 {
     if (HAS_MIRROR || HAS_GGX) && u < m.lobes.x {
         return select(LOBE_MIRROR, LOBE_METAL, HAS_GGX && m.base_color.w > 0.0);
@@ -221,14 +226,24 @@ fn choose_lobe(m: Material, cos_v: f32, u: f32) -> u32 {
     if HAS_GLASS && u < m.lobes.x + m.lobes.y {
         return LOBE_GLASS;
     }
-    if HAS_COAT && u < m.lobes.x + m.lobes.y + (1.0 - m.lobes.x - m.lobes.y) * layer_fresnel(m, cos_v) {
+    if HAS_COAT && u < m.lobes.x + m.lobes.y + (1.0 - m.lobes.x - m.lobes.y) * layer_share(m, cos_v) {
         return select(LOBE_LAYER_MIRROR, LOBE_LAYER, HAS_GGX && m.base_color.w > 0.0);
     }
     return LOBE_DIFFUSE;
 }
 
-// The Lambertian base's weight beside its layer, k = (1 - s F(v.h)) /
-// (1 - s F(n.v)): f_base cos / (p(base) cos / pi) = base colour times k.
+// The Lambertian base's weight f_base cos / (p(base) cos / pi) is
+// a k: a = base colour (1 - s F(n.v)) / (1 - layer share), which depends
+// on the view alone (pipe casting puts it on the vertex's incoming edge, as
+// the albedo), and k = (1 - s F(v.h)) / (1 - s F(n.v)), near 1 (in the
+// vertex's records; base_factor).
+fn base_albedo(m: Material, cos_v: f32) -> vec3<f32> {
+    if !HAS_COAT {
+        return m.base_color.xyz;
+    }
+    return m.base_color.xyz * ((1.0 - layer_fresnel(m, cos_v)) / max(1.0 - layer_share(m, cos_v), 1e-7));
+}
+
 fn base_factor(m: Material, v: vec3<f32>, l: vec3<f32>, ns: vec3<f32>) -> f32 {
     if !HAS_COAT {
         return 1.0;
@@ -238,13 +253,13 @@ fn base_factor(m: Material, v: vec3<f32>, l: vec3<f32>, ns: vec3<f32>) -> f32 {
 }
 
 // A microfacet lobe's Fresnel factor over its selection probability's
-// share: Schlick from the base colour for the metal; F(v.h) / F(n.v) for
-// the layer (its probability carries F(n.v)).
+// share: Schlick from the base colour for the metal; s F(v.h) / layer
+// share for the layer.
 fn microfacet_fresnel(m: Material, lobe: u32, cos_vh: f32, cos_v: f32) -> vec3<f32> {
     if lobe == LOBE_METAL {
         return schlick(m.base_color.xyz, cos_vh);
     }
-    return vec3<f32>(layer_fresnel(m, cos_vh) / max(layer_fresnel(m, cos_v), 1e-30));
+    return vec3<f32>(layer_fresnel(m, cos_vh) / max(layer_share(m, cos_v), 1e-30));
 }
 
 // The chosen lobe at (v, l) for next-event estimation: rgb = f cos / p(lobe)
@@ -268,7 +283,7 @@ fn lobe_eval(sp: SurfacePoint, m: Material, lobe: u32, v: vec3<f32>, l: vec3<f32
 // A sampled continuation: direction, origin, throughput factor (f cos / pdf
 // divided by the lobe's selection probability), the part of it that pipe
 // casting's chain takes (all of it but at a diffuse vertex, whose albedo
-// its incoming edge carries: there the base factor k), and solid-angle pdf
+// a (base_albedo) its incoming edge carries: there k), and solid-angle pdf
 // (0 for specular). `ok` is false when the path ends here.
 struct Bounce {
     dir: vec3<f32>,
@@ -285,9 +300,13 @@ struct Bounce {
 fn bounce(sp: SurfacePoint, m: Material, lobe: u32, dir: vec3<f32>, rng: ptr<function, Rng>) -> Bounce {
     let up = offset_origin(sp.p, sp.ng, params.scene_eps);
     if lobe == LOBE_MIRROR || lobe == LOBE_LAYER_MIRROR {
-        // The layer's F(n.v) is its selection probability: weight 1.
+        // The smooth layer reflects s F(n.v) of the light, chosen with its share.
         let r = reflect(dir, sp.ns);
-        let w = select(vec3<f32>(1.0), m.base_color.xyz, lobe == LOBE_MIRROR);
+        var w = m.base_color.xyz;
+        if HAS_COAT && lobe == LOBE_LAYER_MIRROR {
+            let c = dot(-dir, sp.ns);
+            w = vec3<f32>(layer_fresnel(m, c) / max(layer_share(m, c), 1e-30));
+        }
         return Bounce(r, up, w, w, 0.0, dot(r, sp.ng) > 0.0);
     }
     if lobe == LOBE_GLASS {
@@ -320,5 +339,6 @@ fn bounce(sp: SurfacePoint, m: Material, lobe: u32, dir: vec3<f32>, rng: ptr<fun
     let d = sample_cosine(sp.ns, rng_next(rng), rng_next(rng));
     let cos_o = dot(d, sp.ns);
     let k = base_factor(m, -dir, d, sp.ns);
-    return Bounce(d, up, m.base_color.xyz * k, vec3<f32>(k), cos_o * INV_PI, dot(d, sp.ng) > 0.0 && cos_o > 0.0);
+    let a = base_albedo(m, dot(-dir, sp.ns));
+    return Bounce(d, up, a * k, vec3<f32>(k), cos_o * INV_PI, dot(d, sp.ng) > 0.0 && cos_o > 0.0);
 }

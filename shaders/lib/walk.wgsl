@@ -8,10 +8,11 @@
 //   walk_escaped()                 the segment left the scene
 //   walk_emission(le)              emission the segment reached (MIS-weighted)
 //   walk_roulette(q)               the path survived roulette with probability q
-//   walk_diffuse(sp, m, dir, last, rng)
+//   walk_diffuse(sp, m, albedo, dir, last, rng)
 //                                  the segment (along `dir`) reached a vertex
-//                                  whose chosen lobe is diffuse; `last` when
-//                                  the light depth allows no further segment
+//                                  whose chosen lobe is diffuse, of albedo
+//                                  `albedo` (base_albedo); `last` when the
+//                                  light depth allows no further segment
 //   walk_light(l)                  a microfacet vertex's next-event sample
 //                                  (f cos / p(lobe) included)
 //   walk_chain(factor)             a bounce's throughput factor but the
@@ -47,7 +48,7 @@ fn random_walk(pixel: u32, sample: u32, rng: ptr<function, Rng>) {
         }
         let lobe = choose_lobe(a.m, dot(a.sp.ns, -dir), rng_next(rng));
         if lobe == LOBE_DIFFUSE {
-            walk_diffuse(a.sp, a.m, dir, last, rng);
+            walk_diffuse(a.sp, a.m, base_albedo(a.m, dot(a.sp.ns, -dir)), dir, last, rng);
         } else if is_microfacet(lobe) && !last && HAS_EMITTERS && params.emitter_count > 0u {
             walk_light(sample_direct(a.sp, a.m, lobe, dir, rng));
         }

@@ -61,6 +61,22 @@ gpu_struct! {
 }
 
 gpu_struct! {
+    /// A query of bsdf_probe.wgsl: a material (`Material`'s fields), the
+    /// direction towards the viewer and a direction to evaluate, in a frame
+    /// whose normal is +z.
+    #[repr(C, align(16))]
+    pub struct BsdfQuery {
+        pub base_color: [f32; 4],
+        pub emission: [f32; 4],
+        pub lobes: [f32; 4],
+        /// xyz: towards the viewer; w: the random stream (bits).
+        pub v: [f32; 4],
+        /// xyz: the direction to evaluate; w: the lobe to evaluate (bits).
+        pub l: [f32; 4],
+    }
+}
+
+gpu_struct! {
     /// A closest-hit query of bvh_probe.wgsl.
     #[repr(C, align(16))]
     pub struct RayQuery {
@@ -179,6 +195,19 @@ gpu_constants! {
     pub const FLAG_FIRST_RECORD: u32 = 0x2000_0000;
     pub const FLAG_NONFINITE: u32 = 0x4000_0000;
     pub const FLAG_LOOP_LIMIT: u32 = 0x8000_0000;
+
+    /// The BSDF lobes of lib/shading.wgsl (`choose_lobe`): the Lambertian
+    /// base, a smooth metal (a perfect mirror), glass, a rough metal (GGX),
+    /// and the dielectric's specular layer, smooth or rough (GGX).
+    pub const LOBE_DIFFUSE: u32 = 0;
+    pub const LOBE_MIRROR: u32 = 1;
+    pub const LOBE_GLASS: u32 = 2;
+    pub const LOBE_METAL: u32 = 3;
+    pub const LOBE_LAYER_MIRROR: u32 = 4;
+    pub const LOBE_LAYER: u32 = 5;
+
+    /// In bsdf_probe's lobe word: the bounce continues the path.
+    pub const BOUNCE_OK: u32 = 0x8000_0000;
 
     /// A closest hit that found nothing (bvh_probe's triangle word).
     pub const NO_HIT: u32 = u32::MAX;

@@ -71,6 +71,15 @@ fn ggx_alpha(r: f32) -> f32 {
     }
 }
 
+/// A material as the kernels read it.
+pub fn gpu_material(m: &crate::scene::Material) -> Material {
+    Material {
+        base_color: [m.base_color.x, m.base_color.y, m.base_color.z, ggx_alpha(m.roughness)],
+        emission: [m.emission.x, m.emission.y, m.emission.z, if m.double_sided { 1.0 } else { 0.0 }],
+        lobes: [m.w_metal, m.w_glass, m.ior, if m.has_coat() { m.specular } else { 0.0 }],
+    }
+}
+
 /// An array of vec4 entries in one buffer, or two when it is larger than
 /// `limit` bytes (one binding): the buffers, and the index where the second
 /// starts. An array in one buffer is bound as both halves, its second
@@ -170,15 +179,7 @@ impl GpuScene {
         if let Some(last) = emitters.last_mut() {
             last.cdf = 1.0;
         }
-        let materials: Vec<Material> = scene
-            .materials
-            .iter()
-            .map(|m| Material {
-                base_color: [m.base_color.x, m.base_color.y, m.base_color.z, ggx_alpha(m.roughness)],
-                emission: [m.emission.x, m.emission.y, m.emission.z, if m.double_sided { 1.0 } else { 0.0 }],
-                lobes: [m.w_metal, m.w_glass, m.ior, if m.has_coat() { m.specular } else { 0.0 }],
-            })
-            .collect();
+        let materials: Vec<Material> = scene.materials.iter().map(gpu_material).collect();
         let used = |f: fn(&crate::scene::Material) -> bool| {
             scene.triangles.iter().any(|t| f(&scene.materials[t.material as usize]))
         };

@@ -31,6 +31,7 @@ pub fn shared_structs() -> Vec<StructLayout> {
         StructLayout::of::<contract::Material>(),
         StructLayout::of::<contract::Emitter>(),
         StructLayout::of::<contract::RayQuery>(),
+        StructLayout::of::<contract::BsdfQuery>(),
         StructLayout::of::<contract::GraphParams>(),
         StructLayout::of::<contract::SortParams>(),
         StructLayout::of::<contract::SweepParams>(),
@@ -55,6 +56,7 @@ pub fn prelude() -> String {
 pub enum KernelSource {
     PathTrace,
     BvhProbe,
+    BsdfProbe,
     PipeTrace,
     RadixSort,
     PipeSweep,
@@ -63,9 +65,10 @@ pub enum KernelSource {
 }
 
 impl KernelSource {
-    pub const ALL: [KernelSource; 7] = [
+    pub const ALL: [KernelSource; 8] = [
         KernelSource::PathTrace,
         KernelSource::BvhProbe,
+        KernelSource::BsdfProbe,
         KernelSource::PipeTrace,
         KernelSource::RadixSort,
         KernelSource::PipeSweep,
@@ -77,6 +80,7 @@ impl KernelSource {
         match self {
             KernelSource::PathTrace => "path_trace.wgsl",
             KernelSource::BvhProbe => "bvh_probe.wgsl",
+            KernelSource::BsdfProbe => "bsdf_probe.wgsl",
             KernelSource::PipeTrace => "pipe_trace.wgsl",
             KernelSource::RadixSort => "radix_sort.wgsl",
             KernelSource::PipeSweep => "pipe_sweep.wgsl",
@@ -89,6 +93,7 @@ impl KernelSource {
         match self {
             KernelSource::PathTrace => include_str!("../../shaders/path_trace.wgsl"),
             KernelSource::BvhProbe => include_str!("../../shaders/bvh_probe.wgsl"),
+            KernelSource::BsdfProbe => include_str!("../../shaders/bsdf_probe.wgsl"),
             KernelSource::PipeTrace => include_str!("../../shaders/pipe_trace.wgsl"),
             KernelSource::RadixSort => include_str!("../../shaders/radix_sort.wgsl"),
             KernelSource::PipeSweep => include_str!("../../shaders/pipe_sweep.wgsl"),
@@ -100,9 +105,11 @@ impl KernelSource {
     /// The file's entry points.
     pub fn entries(self) -> &'static [&'static str] {
         match self {
-            KernelSource::PathTrace | KernelSource::BvhProbe | KernelSource::PipeTrace | KernelSource::PipeResolve => {
-                &["main"]
-            }
+            KernelSource::PathTrace
+            | KernelSource::BvhProbe
+            | KernelSource::BsdfProbe
+            | KernelSource::PipeTrace
+            | KernelSource::PipeResolve => &["main"],
             KernelSource::RadixSort => {
                 &["count", "scan_reduce", "scan_top", "scan_apply", "scatter", "mark_runs", "longest_run"]
             }
@@ -121,6 +128,7 @@ impl KernelSource {
         match self {
             KernelSource::PathTrace => &[DISPATCH, SCENE, RNG, SAMPLING, BVH, FILM, MICROFACET, SHADING, WALK],
             KernelSource::BvhProbe => &[DISPATCH, SCENE, SAMPLING, BVH],
+            KernelSource::BsdfProbe => &[DISPATCH, SCENE, RNG, SAMPLING, BVH, FILM, MICROFACET, SHADING],
             KernelSource::PipeTrace | KernelSource::PipeResolve => {
                 &[DISPATCH, SCENE, RNG, SAMPLING, BVH, FILM, MICROFACET, SHADING, WALK, HASH, JOINTS]
             }

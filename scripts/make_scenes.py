@@ -110,6 +110,22 @@ class Gltf:
     def mesh(self, name, positions, normals, indices, material):
         self.place(name, self.geometry(positions, normals, indices), material)
 
+    def light(self, name, kind, color, intensity, translation, rotation=None, cone=None):
+        """A KHR_lights_punctual light at a node of its own; `cone` is a
+        spot's (inner, outer) half-angles in degrees."""
+        light = {"name": name, "type": kind, "color": color, "intensity": intensity}
+        if cone:
+            light["spot"] = {"innerConeAngle": math.radians(cone[0]), "outerConeAngle": math.radians(cone[1])}
+        lights = self.doc.setdefault("extensions", {}).setdefault("KHR_lights_punctual", {"lights": []})["lights"]
+        lights.append(light)
+        self.extensions.add("KHR_lights_punctual")
+        node = {"name": name, "translation": list(translation),
+                "extensions": {"KHR_lights_punctual": {"light": len(lights) - 1}}}
+        if rotation:
+            node["rotation"] = rotation
+        self.doc["nodes"].append(node)
+        self.doc["scenes"][0]["nodes"].append(len(self.doc["nodes"]) - 1)
+
     def camera(self, position, yfov_deg, aspect=1.0, pitch_deg=0.0):
         """A camera looking down -z, turned down by pitch_deg about x."""
         self.doc["cameras"] = [{"type": "perspective", "perspective": {
@@ -306,6 +322,36 @@ def material_grid(path):
     g.write(path)
 
 
+def look_rotation(direction):
+    """The quaternion turning -z to the unit `direction` (about the axis
+    -z x direction)."""
+    norm = math.sqrt(sum(c * c for c in direction))
+    d = [c / norm for c in direction]
+    axis = [d[1], -d[0], 0.0]  # (-z) x d
+    s = math.sqrt(sum(a * a for a in axis))
+    angle = math.acos(max(-1.0, min(1.0, -d[2])))
+    if s < 1e-9:
+        return [0.0, 0.0, 0.0, 1.0]
+    h = angle / 2
+    return [axis[0] / s * math.sin(h), axis[1] / s * math.sin(h), 0.0, math.cos(h)]
+
+
+def punctual_lights(path):
+    """The Cornell room and blocks without the ceiling light, lit by a warm
+    spot light near the ceiling aimed at the tall block and a dim blue point
+    light low by the left wall: KHR_lights_punctual only."""
+    g = Gltf()
+    white = room(g, light=False)
+    g.mesh("short block", *block(0.33, 0.3, 0.6, 0.6, 0.6, -18.0), white)
+    g.mesh("tall block", *block(-0.33, -0.3, 0.6, 1.2, 0.6, 15.0), white)
+    spot_at = [0.55, 0.9, 0.5]
+    target = [-0.33, -0.3, -0.3]
+    aim = [target[k] - spot_at[k] for k in range(3)]
+    g.light("spot", "spot", [1.0, 0.85, 0.6], 6.0, spot_at, look_rotation(aim), cone=(18.0, 32.0))
+    g.light("point", "point", [0.4, 0.55, 1.0], 0.8, [-0.8, -0.75, 0.6])
+    g.write(path)
+
+
 def s01_red_room_mirror(path):
     """The corner of a red room with a blue-tinged wall mirror."""
     g = Gltf()
@@ -483,6 +529,10 @@ MANIFEST = [
     ("10-flipped-mesh.gltf", 12, 0.0, "A.10 a figure seen flipped through a glass sphere, beside a mirror sphere"),
     ("11-complicated-shadow.gltf", 2, 0.0, "A.11 spheres casting a complicated shadow from a large area light"),
     ("12-slit.gltf", 8, 0.0, "A.12 spheres lit by an area light seen only through a slit"),
+    ("../material-grid.gltf", 8, 0.0, "(not in the thesis) rough copper and layered red dielectric spheres, "
+     "roughness 0 to 1 (glTF metallic-roughness)"),
+    ("../punctual-lights.gltf", 8, 0.0, "(not in the thesis) the Cornell room lit only by a spot and a point "
+     "light (KHR_lights_punctual)"),
 ]
 
 
@@ -502,6 +552,7 @@ if __name__ == "__main__":
         mirror_glass(root / "mirror-glass.gltf")
         contact_shadow(root / "contact-shadow.gltf")
         material_grid(root / "material-grid.gltf")
+        punctual_lights(root / "punctual-lights.gltf")
         (root / "suite").mkdir(exist_ok=True)
         for make in SUITE:
             make(root / "suite" / (make.__name__[1:].replace("_", "-", 1).replace("_", "-") + ".gltf"))

@@ -7,26 +7,28 @@
 //
 // Estimator (light depth D = most segments per path, camera ray included,
 // as Mitsuba's max_depth): for segments k = 1..D the path x0 (camera),
-// x1, ..., xk is extended by sampling one BSDF lobe at each vertex, the lobe
-// chosen with probability equal to its weight, so throughput picks up
-// f cos / pdf = the lobe's reflectance. Emission reached by segment k is
-// added with throughput; after a diffuse vertex it is weighted by the power
-// heuristic against next-event estimation. At each diffuse vertex x_j with
-// j < D, next-event estimation samples an emitter point y (triangle chosen by
-// emitted power, point uniform on it) and adds
-//     beta * albedo/pi * Le(y) * cos_x * cos_y / |x - y|^2 / p_A(y) * w_light,
-// a path of j + 1 segments. So D = 1 sees emitters only, D = 2 adds direct
-// light, and each further unit one more bounce. Escaping rays collect the
-// constant background radiance (with MIS weight 1: it is never light-sampled).
-// Specular (mirror, glass) vertices get no next-event sample and pass the
-// emission that their ray reaches with weight 1; a specular direction below
-// the geometric surface (possible with shading normals) ends the path.
+// x1, ..., xk is extended by sampling one BSDF lobe at each vertex
+// (choose_lobe; docs/materials.md), so throughput picks up f cos / (p(lobe)
+// pdf). Emission reached by segment k is added with throughput; after a
+// lobe with a density (a Lambertian base, a rough metal or layer) it is
+// weighted by the power heuristic against next-event estimation, with that
+// lobe's density. At each such vertex x_j with j < D, next-event estimation
+// samples an emitter point y (triangle chosen by emitted power, point
+// uniform on it) and adds
+//     beta * f_l cos_x / p(l) * Le(y) * cos_y / |x - y|^2 / p_A(y) * w_light,
+// (f_l / p(l) = albedo k / pi at the base), a path of j + 1 segments. So
+// D = 1 sees emitters only, D = 2 adds direct light, and each further unit
+// one more bounce. Escaping rays collect the constant background radiance
+// (with MIS weight 1: it is never light-sampled). Delta vertices (mirrors,
+// smooth layers, glass) get no next-event sample and pass the emission
+// that their ray reaches with weight 1; a sampled direction below the
+// geometric surface (possible with shading normals) ends the path.
 // Russian roulette (off unless rr_depth > 0), from segment rr_depth on,
 // continues with probability q = min(max(beta), 0.95) and divides beta by q.
 
 // Per invocation: the radiance (f32 bits) and, in w, the rays it traced
 // (RAYS_MASK) with the FLAG_* flags.
-@group(0) @binding(8) var<storage, read_write> film: array<vec4<u32>>;
+@group(0) @binding(9) var<storage, read_write> film: array<vec4<u32>>;
 
 // The sample's radiance so far.
 var<private> radiance: vec3<f32>;

@@ -284,7 +284,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
         let emitters = gpu_scene.emitter_count;
         let passes: Vec<String> = stats.passes.0.iter().map(|(p, s)| format!("{p} {s:.3} s")).collect();
         summary += &format!(
-            "\npipecast: statistics\n  scene: {} triangles ({emitters} emissive), BVH of {} nodes, depth {}, built in {:.3} s\n  kernels: {} for mirror {}, glass {}, specular layer {}, GGX {}, emitters {}; compiled in {:.3} s (lavapipe compiles further at the first dispatch)\n  submissions: {}, dispatches: {}\n  rays: {} ({:.2} per sample: path segments and shadow rays)\n  GPU time: {:.3} s of {:.3} s ({})\n  non-finite samples dropped: {}\n  peak device memory: {:.1} MiB\n  {}:",
+            "\npipecast: statistics\n  scene: {} triangles ({emitters} emissive), BVH of {} nodes, depth {}, built in {:.3} s\n  kernels: {} for mirror {}, glass {}, specular layer {}, GGX {}, emitters {}, punctual lights {}; compiled in {:.3} s (lavapipe compiles further at the first dispatch)\n  submissions: {}, dispatches: {}\n  rays: {} ({:.2} per sample: path segments and shadow rays)\n  GPU time: {:.3} s of {:.3} s ({})\n  non-finite samples dropped: {}\n  peak device memory: {:.1} MiB\n  {}:",
             gpu_scene.triangles,
             gpu_scene.bvh_nodes,
             gpu_scene.bvh_depth,
@@ -295,6 +295,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
             f.coat,
             f.microfacets,
             f.emitters,
+            f.lights,
             stats.compile_seconds,
             stats.submissions,
             stats.dispatches,

@@ -30,6 +30,7 @@ fn in_background(material: Material, smooth: bool, spp: u32, depth: u32) -> Imag
         triangles: sphere(Vec3::ZERO, 1.0, 48, 96, smooth, 0),
         materials: vec![material],
         camera: camera(Vec3::new(0.0, 0.3, 3.0), Vec3::ZERO, 50.0),
+        lights: vec![],
         warnings: vec![],
     };
     let mut s = settings(24, spp, depth);

@@ -22,18 +22,19 @@ fn quick_bench_writes_every_output() {
     };
     let first = run();
     assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
-    // Twelve scenes, each with a cached reference and its command.
+    // Fourteen scenes (the thesis's twelve, the material grid and the
+    // punctual lights), each with a cached reference and its command.
     let exrs: Vec<_> = std::fs::read_dir(&refs)
         .unwrap()
         .flatten()
         .filter(|e| e.path().extension().is_some_and(|x| x == "exr"))
         .collect();
-    assert_eq!(exrs.len(), 12);
+    assert_eq!(exrs.len(), 14);
     let modified = |p: &std::path::Path| std::fs::metadata(p).unwrap().modified().unwrap();
     let before: Vec<_> = exrs.iter().map(|e| modified(&e.path())).collect();
     let results: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("results.json")).unwrap()).unwrap();
     let scenes = results["scenes"].as_array().unwrap();
-    assert_eq!(scenes.len(), 12);
+    assert_eq!(scenes.len(), 14);
     for s in scenes {
         let points = s["points"].as_array().unwrap();
         // 3 spp x 2 repeats x 2 methods on the ladder, then the sweep.
@@ -94,7 +95,7 @@ fn quick_bench_writes_every_output() {
     let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
     assert!(summary.contains("| # | scene | depth | ratio (L2 RGB) |") && summary.contains("Suite: mean ratio"));
     assert!(summary.contains("| ratio (rel MSE) |") && summary.contains("Relative MSE: suite mean ratio"));
-    // Three tables of the 12 scenes: the summary, and the ratio at every
+    // Three tables of the 14 scenes: the summary, and the ratio at every
     // ladder point (a percentage, or a bound where it is not bracketed) for
     // L2 RGB and for relative MSE.
     let estimates = |l: &&str| ["| path |", "| pipe |", "| method |"].iter().any(|p| l.starts_with(p));
@@ -103,12 +104,12 @@ fn quick_bench_writes_every_output() {
         .filter(|l| l.starts_with("| ") && !l.starts_with("| #") && !l.starts_with("| -") && !estimates(l))
         .collect();
     // And a fourth: `--method auto` against the best fixed choice.
-    assert_eq!(rows.len(), 48);
+    assert_eq!(rows.len(), 56);
     // The error estimates' table: each method on each scene, estimated over
     // measured at the ladder's points from 2 spp (a number, or - where the
     // measured error does not exceed the reference's own).
     let table: Vec<&str> = summary.lines().filter(|l| l.starts_with("| path |") || l.starts_with("| pipe |")).collect();
-    assert_eq!(table.len(), 24);
+    assert_eq!(table.len(), 28);
     for row in &table {
         let cells: Vec<&str> = row.trim_matches('|').split('|').skip(3).map(str::trim).collect();
         assert_eq!(cells.len(), 2, "{row}");
@@ -117,7 +118,7 @@ fn quick_bench_writes_every_output() {
     assert!(summary.contains("within a factor of 1.5"));
     assert!(summary.contains("| # | scene | 1 | 2 | 4 |"));
     assert!(summary.contains("| # | scene | target | auto's choice |"));
-    for row in &rows[36..] {
+    for row in &rows[42..] {
         let cells: Vec<&str> = row.trim_matches('|').split('|').map(str::trim).collect();
         assert_eq!(cells.len(), 15, "{row}");
         assert!(cells[3].starts_with("path") || cells[3].starts_with("pipe (cells "), "{row}");
@@ -125,14 +126,14 @@ fn quick_bench_writes_every_output() {
         assert!(positive(cells[5]) && positive(cells[7]), "{row}");
     }
     assert!(summary.contains("Auto over the best fixed choice"));
-    for row in &rows[12..36] {
+    for row in &rows[14..42] {
         for cell in row.trim_matches('|').split('|').skip(2) {
             let cell = cell.trim().trim_start_matches("<= ").trim_start_matches(">= ");
             assert!(cell.ends_with('%') && cell.trim_end_matches('%').parse::<f64>().is_ok(), "{row}");
         }
     }
     let plots: Vec<_> = std::fs::read_dir(out.join("plots")).unwrap().flatten().collect();
-    assert_eq!(plots.len(), 13);
+    assert_eq!(plots.len(), 15);
     for p in plots {
         let svg = std::fs::read_to_string(p.path()).unwrap();
         assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>") && svg.contains("polyline"));
@@ -149,7 +150,7 @@ fn quick_bench_writes_every_output() {
 fn bench_flags_are_checked() {
     for (args, needle) in [
         (&["--spp-ladder", "4,2"][..], "increase"),
-        (&["--scenes", "13"], "scenes 1 to 12"),
+        (&["--scenes", "15"], "scenes 1 to 14"),
         (&["--repeats", "0"], "--repeats"),
         (&["--grid-sweep", "4097"], "--grid-sweep 4097"),
         (&["--pipe-grid", "64", "--pipe-cell-pixels", "2"], "--pipe-grid adaptive"),

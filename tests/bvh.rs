@@ -120,6 +120,7 @@ fn gpu_traversal_matches_brute_force() {
         triangles: tris.clone(),
         materials: vec![Material::diffuse("m", Vec3::ONE)],
         camera: camera(Vec3::Z, Vec3::ZERO, 40.0),
+        lights: vec![],
         warnings: vec![],
     };
     let gpu = gpu();
@@ -161,6 +162,7 @@ fn single_triangle_and_empty_misses() {
         triangles: vec![tri],
         materials: vec![Material::diffuse("m", Vec3::ONE)],
         camera: camera(Vec3::Z, Vec3::ZERO, 40.0),
+        lights: vec![],
         warnings: vec![],
     };
     let gpu = gpu();

@@ -99,6 +99,7 @@ fn one_triangle(p: [Vec3; 3], camera_at: Vec3, look_at: Vec3) -> Scene {
         triangles: vec![Triangle { p, n: [n; 3], material: 0 }],
         materials: vec![m],
         camera: camera(camera_at, look_at, 60.0),
+        lights: vec![],
         warnings: vec![],
     }
 }

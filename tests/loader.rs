@@ -106,14 +106,7 @@ fn what_is_not_modelled_is_reported_once() {
     let (_, bin) = triangle_gltf(&TRI, [0.0; 3]);
     let scene = load_slice(&glb(&bytes_doc, &bin), "w.glb", None, None).unwrap();
     let all = scene.warnings.join("\n");
-    for needle in [
-        "KHR_lights_punctual",
-        "KHR_materials_clearcoat",
-        "textures",
-        "rough transmission",
-        "specular colour",
-        "no emissive",
-    ] {
+    for needle in ["KHR_materials_clearcoat", "textures", "rough transmission", "specular colour", "no emissive"] {
         assert_eq!(
             scene.warnings.iter().filter(|w| w.contains(needle)).count(),
             1,

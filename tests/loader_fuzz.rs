@@ -65,7 +65,20 @@ fn check(name: &str, bytes: &[u8]) -> bool {
             assert!(e.to_string().contains(name), "error without the file name: {e}");
             false
         }
-        Ok(Ok(_)) => true,
+        Ok(Ok(scene)) => {
+            // Whatever the numbers, every material the kernels see is in range.
+            for m in &scene.materials {
+                let unit = |x: f32| (0.0..=1.0).contains(&x);
+                assert!(
+                    unit(m.roughness) && unit(m.specular) && unit(m.w_metal) && unit(m.w_glass) && unit(m.w_dielectric),
+                    "{name}: material out of range: {m:?}"
+                );
+                assert!((m.w_metal + m.w_glass + m.w_dielectric - 1.0).abs() < 1e-5, "{name}: weights of {m:?}");
+                assert!(m.ior.is_finite() && m.ior >= 1.0, "{name}: IOR of {m:?}");
+                assert!(m.base_color.is_finite() && m.emission.is_finite(), "{name}: colours of {m:?}");
+            }
+            true
+        }
     }
 }
 
@@ -74,6 +87,10 @@ fn thousands_of_mutations_never_panic() {
     let (json, bin) = triangle_gltf(&[[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [0.0, 1.0, 0.0]], [1.0; 3]);
     let binary = glb(&json, &bin);
     let text = pipecast::DEFAULT_SCENE;
+    // Rough metals and layered dielectrics: roughness, metallic and
+    // specular factors to mutate.
+    let grid = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/material-grid.gltf")).unwrap();
+    let json_end = grid.windows(9).position(|w| w == b"\"buffers\"").unwrap();
     let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
     let mut loaded = 0;
     for i in 0..20000 {
@@ -81,8 +98,14 @@ fn thousands_of_mutations_never_panic() {
         if i % 3 == 0 {
             loaded += check("fuzz.gltf", &mutate(&mut rng, text)) as usize;
         }
+        if i % 20 == 0 {
+            // Mutations of the JSON before the (large) buffer.
+            let mut bytes = mutate(&mut rng, &grid[..json_end]);
+            bytes.extend_from_slice(&grid[json_end..]);
+            loaded += check("fuzz-grid.gltf", &bytes) as usize;
+        }
     }
     // Many mutations hit only geometry bytes and still load: the loader's
     // deeper checks ran on those too.
-    assert!(loaded > 1000 && loaded < 25000, "{loaded} of 26667 mutations loaded");
+    assert!(loaded > 1000 && loaded < 27667, "{loaded} of 27667 mutations loaded");
 }

@@ -11,7 +11,7 @@ use pipecast::wgsl::check_layout;
 mod common;
 
 fn variants() -> Vec<SceneFeatures> {
-    (0..64)
+    (0..128)
         .map(|bits| SceneFeatures {
             mirror: bits & 1 != 0,
             glass: bits & 2 != 0,
@@ -19,6 +19,7 @@ fn variants() -> Vec<SceneFeatures> {
             splits: if bits & 8 != 0 { [Some(12), Some(15), Some(1 << 20)] } else { [None; 3] },
             coat: bits & 16 != 0,
             microfacets: bits & 32 != 0,
+            lights: bits & 64 != 0,
         })
         .collect()
 }
@@ -51,7 +52,7 @@ fn specialisation_bakes_the_scene_features_in() {
     // naga folds each override into a constant (the driver's compiler then
     // drops the dead branch), so variants differ in their SPIR-V.
     let v = variants();
-    let all = KernelSource::PathTrace.compile("main", &v[63].overrides()).unwrap();
+    let all = KernelSource::PathTrace.compile("main", &v[127].overrides()).unwrap();
     let lean = KernelSource::PathTrace.compile("main", &v[0].overrides()).unwrap();
     assert_ne!(lean.words, all.words);
 }

@@ -1,7 +1,8 @@
 // Scene data shared by every kernel that traces rays: triangles in BVH
-// order, their shading data, BVH nodes, materials and the emitter table
-// (src/render/gpu_scene.rs binds them by these names; `Material`, `Emitter`
-// and `BvhNode` come from the prelude).
+// order, their shading data, BVH nodes, materials, the emitter table and
+// the punctual lights
+// (src/render/gpu_scene.rs binds them by these names; `Material`, `Emitter`,
+// `Light` and `BvhNode` come from the prelude).
 
 // Arrays that can outgrow one binding (maxStorageBufferRange: 128 MiB on
 // lavapipe) come in two halves; SPLIT_* says whether the second is in use and
@@ -27,7 +28,10 @@ override NODES_SPLIT: u32 = 0u;
 @group(0) @binding(4) var<storage, read> bvh_nodes_a: array<vec4<f32>>;
 @group(0) @binding(5) var<storage, read> bvh_nodes_b: array<vec4<f32>>;
 @group(0) @binding(6) var<storage, read> materials: array<Material>;
+// Emissive triangles and punctual lights, chosen by power (an entry whose
+// `tri` has LIGHT_EMITTER set is light `tri & ~LIGHT_EMITTER`).
 @group(0) @binding(7) var<storage, read> emitters: array<Emitter>;
+@group(0) @binding(8) var<storage, read> lights: array<Light>;
 
 fn tri_vert(i: u32) -> vec4<f32> {
     if SPLIT_VERTS && i >= VERTS_SPLIT {

@@ -10,6 +10,8 @@ override HAS_COAT: bool = true;
 // Some metal or specular layer is rough (GGX, lib/microfacet.wgsl).
 override HAS_GGX: bool = true;
 override HAS_EMITTERS: bool = true;
+// Some emitter-table entry is a punctual light.
+override HAS_LIGHTS: bool = true;
 
 // `Params` comes from the prelude (src/render/contract.rs).
 var<immediate> params: Params;
@@ -73,6 +75,43 @@ fn pick_emitter(u: f32) -> u32 {
     return lo;
 }
 
+// Next-event estimation of a punctual light, a delta (no MIS: BSDF
+// sampling never reaches it): radiant intensity I at distance r gives the
+// irradiance I / r^2 across the direction to it (a spot's times its cone,
+// clamp(cos scale + offset, 0, 1)^2), a directional light its irradiance
+// E; times the lobe's f cos / p(lobe), over the light's selection
+// probability.
+fn light_direct(sp: SurfacePoint, m: Material, lobe: u32, dir: vec3<f32>, light: Light) -> vec3<f32> {
+    let org = offset_origin(sp.p, sp.ng, params.scene_eps);
+    let kind = bitcast<u32>(light.position.w);
+    var wi = -light.direction.xyz;
+    var t_max = 3.0e38;
+    var e = light.intensity.xyz;
+    if kind != LIGHT_DIRECTIONAL {
+        let to_light = light.position.xyz - org;
+        let d2 = dot(to_light, to_light);
+        t_max = sqrt(d2);
+        wi = to_light / t_max;
+        e /= d2;
+        if kind == LIGHT_SPOT {
+            let a = clamp(dot(light.direction.xyz, -wi) * light.cone.x + light.cone.y, 0.0, 1.0);
+            e *= a * a;
+        }
+    }
+    if dot(sp.ns, wi) <= 0.0 || dot(sp.ng, wi) <= 0.0 || all(e == vec3<f32>(0.0)) {
+        return vec3<f32>(0.0);
+    }
+    let f = lobe_eval(sp, m, lobe, -dir, wi);
+    if all(f.xyz == vec3<f32>(0.0)) {
+        return vec3<f32>(0.0);
+    }
+    rays_traced += 1u;
+    if trace(org, wi, t_max, true, &loop_iterations).tri != NO_HIT {
+        return vec3<f32>(0.0);
+    }
+    return e * f.xyz / light.direction.w;
+}
+
 // Next-event estimation at a vertex whose chosen lobe is `lobe` (diffuse
 // or microfacet) for a ray arriving along `dir`: the radiance arriving
 // from one emitter sample times the lobe's f cos / p(lobe) (lobe_eval) and
@@ -81,6 +120,9 @@ fn pick_emitter(u: f32) -> u32 {
 fn sample_direct(sp: SurfacePoint, m: Material, lobe: u32, dir: vec3<f32>, rng: ptr<function, Rng>) -> vec3<f32> {
     let e = emitters[pick_emitter(rng_next(rng))];
     let b = sample_triangle(rng_next(rng), rng_next(rng));
+    if HAS_LIGHTS && (e.tri & LIGHT_EMITTER) != 0u {
+        return light_direct(sp, m, lobe, dir, lights[e.tri & ~LIGHT_EMITTER]);
+    }
     let q0 = tri_vert(3u * e.tri).xyz;
     let f1 = tri_vert(3u * e.tri + 1u).xyz;
     let f2 = tri_vert(3u * e.tri + 2u).xyz;

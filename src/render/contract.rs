@@ -54,9 +54,26 @@ gpu_struct! {
     /// One entry of the emitter table (`emitters` in lib/scene.wgsl).
     #[repr(C)]
     pub struct Emitter {
+        /// An emissive triangle's GPU index, or `LIGHT_EMITTER` | a light's.
         pub tri: u32,
         /// Inclusive cumulative selection probability.
         pub cdf: f32,
+    }
+}
+
+gpu_struct! {
+    /// A punctual light as the kernels read it (`lights` in lib/scene.wgsl).
+    #[repr(C, align(16))]
+    pub struct Light {
+        /// xyz: position (point and spot lights); w: its `LIGHT_*` kind (bits).
+        pub position: [f32; 4],
+        /// xyz: the unit direction it shines along; w: its selection probability.
+        pub direction: [f32; 4],
+        /// rgb: radiant intensity (point, spot) or irradiance (directional).
+        pub intensity: [f32; 4],
+        /// x, y: a spot's falloff scale and offset, glTF's smooth cone:
+        /// clamp(cos(angle) scale + offset, 0, 1)^2.
+        pub cone: [f32; 4],
     }
 }
 
@@ -205,6 +222,13 @@ gpu_constants! {
     pub const LOBE_METAL: u32 = 3;
     pub const LOBE_LAYER_MIRROR: u32 = 4;
     pub const LOBE_LAYER: u32 = 5;
+
+    /// Punctual light kinds (`Light::position` w), and the flag of an
+    /// emitter-table entry that is a light.
+    pub const LIGHT_POINT: u32 = 0;
+    pub const LIGHT_SPOT: u32 = 1;
+    pub const LIGHT_DIRECTIONAL: u32 = 2;
+    pub const LIGHT_EMITTER: u32 = 0x8000_0000;
 
     /// In bsdf_probe's lobe word: the bounce continues the path.
     pub const BOUNCE_OK: u32 = 0x8000_0000;

@@ -2,10 +2,10 @@
 //! bound by their names there): the triangles in BVH order (as p0, e1, e2),
 //! their shading data, nodes, materials, emitters.
 
-use super::contract::{Emitter, Material};
+use super::contract::{Emitter, Light, Material, LIGHT_DIRECTIONAL, LIGHT_EMITTER, LIGHT_POINT, LIGHT_SPOT};
 use crate::gpu::{Buffer, Gpu, Kernel};
 use crate::scene::bvh::Bvh;
-use crate::scene::Scene;
+use crate::scene::{LightKind, Scene};
 use anyhow::{bail, Result};
 use glam::Vec3;
 use std::time::Instant;
@@ -25,6 +25,8 @@ pub struct SceneFeatures {
     /// Some metal or layer is rough (GGX).
     pub microfacets: bool,
     pub emitters: bool,
+    /// Some punctual light.
+    pub lights: bool,
     /// Where the vertex, shading and node arrays continue in their second
     /// binding (in vec4 entries), for arrays larger than one binding.
     pub splits: [Option<u32>; 3],
@@ -40,6 +42,7 @@ impl SceneFeatures {
             ("HAS_COAT", b(self.coat)),
             ("HAS_GGX", b(self.microfacets)),
             ("HAS_EMITTERS", b(self.emitters)),
+            ("HAS_LIGHTS", b(self.lights)),
         ];
         o.extend(self.layout_overrides());
         o
@@ -105,6 +108,7 @@ pub struct GpuScene {
     arrays: [Vec<Buffer>; 3],
     materials: Buffer,
     emitters: Buffer,
+    lights: Buffer,
     pub features: SceneFeatures,
     pub emitter_count: u32,
     /// Scene-relative part of the ray offset (see `offset_origin`).
@@ -126,7 +130,8 @@ impl GpuScene {
     /// The scene's buffers that `kernel` uses, by name (a kernel that
     /// traces rays but never shades reads only the triangles and nodes).
     pub fn bindings(&self, kernel: &Kernel) -> Vec<(&'static str, &Buffer)> {
-        let mut all: Vec<(&'static str, &Buffer)> = vec![("materials", &self.materials), ("emitters", &self.emitters)];
+        let mut all: Vec<(&'static str, &Buffer)> =
+            vec![("materials", &self.materials), ("emitters", &self.emitters), ("lights", &self.lights)];
         for (names, halves) in ARRAY_BINDINGS.iter().zip(&self.arrays) {
             all.extend([(names[0], &halves[0]), (names[1], halves.last().expect("one buffer at least"))]);
         }
@@ -168,13 +173,47 @@ impl GpuScene {
                 emitters.push(Emitter { tri: slot as u32, cdf: 0.0 });
             }
         }
+        // Punctual lights after the triangles, by flux / pi as the
+        // triangles' entries (area x luminance x sides) are.
+        let radius = 0.5 * (hi - lo).length() as f64;
+        let mut lights: Vec<Light> = Vec::new();
+        for l in &scene.lights {
+            let lum = l.intensity.dot(Vec3::new(0.2126, 0.7152, 0.0722)) as f64;
+            let (kind, power, cone) = match l.kind {
+                LightKind::Point => (LIGHT_POINT, 4.0 * lum, [0.0; 2]),
+                LightKind::Spot { inner, outer } => {
+                    let scale = 1.0 / (inner.cos() - outer.cos()).max(1e-3);
+                    let solid = 2.0 * (1.0 - (0.5 * (inner + outer) as f64).cos());
+                    (LIGHT_SPOT, solid * lum, [scale, -outer.cos() * scale])
+                }
+                LightKind::Directional => (LIGHT_DIRECTIONAL, radius * radius * lum, [0.0; 2]),
+            };
+            if power > 0.0 {
+                powers.push(power);
+                emitters.push(Emitter { tri: LIGHT_EMITTER | lights.len() as u32, cdf: 0.0 });
+                lights.push(Light {
+                    position: l.position.extend(f32::from_bits(kind)).into(),
+                    direction: l.direction.extend(0.0).into(),
+                    intensity: l.intensity.extend(0.0).into(),
+                    cone: [cone[0], cone[1], 0.0, 0.0],
+                });
+            }
+        }
         let total: f64 = powers.iter().sum();
         let mut acc = 0.0;
         for (e, p) in emitters.iter_mut().zip(&powers) {
             acc += p;
             e.cdf = (acc / total) as f32;
-            let area = scene.triangles[bvh.order[e.tri as usize] as usize].area() as f64;
-            shading[3 * e.tri as usize + 1][3] = (p / total / area) as f32;
+            if e.tri & LIGHT_EMITTER != 0 {
+                lights[(e.tri & !LIGHT_EMITTER) as usize].direction[3] = (p / total) as f32;
+            } else {
+                let area = scene.triangles[bvh.order[e.tri as usize] as usize].area() as f64;
+                shading[3 * e.tri as usize + 1][3] = (p / total / area) as f32;
+            }
+        }
+        let light_count = lights.len();
+        if lights.is_empty() {
+            lights.push(Light::default());
         }
         if let Some(last) = emitters.last_mut() {
             last.cdf = 1.0;
@@ -193,6 +232,7 @@ impl GpuScene {
             coat: used(|m| m.has_coat()),
             microfacets: used(|m| m.has_microfacets()),
             emitters: !emitters.is_empty(),
+            lights: light_count > 0,
             splits: [verts_split, shading_split, nodes_split],
         };
         let emitter_count = emitters.len() as u32;
@@ -203,6 +243,7 @@ impl GpuScene {
             arrays: [verts, shading, nodes],
             materials: gpu.buffer_with(&materials, "the materials")?,
             emitters: gpu.buffer_with(&emitters, "the emitter table")?,
+            lights: gpu.buffer_with(&lights, "the punctual lights")?,
             features,
             emitter_count,
             scene_eps: extent * 1e-6,

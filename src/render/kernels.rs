@@ -30,6 +30,7 @@ pub fn shared_structs() -> Vec<StructLayout> {
         StructLayout::of::<contract::Params>(),
         StructLayout::of::<contract::Material>(),
         StructLayout::of::<contract::Emitter>(),
+        StructLayout::of::<contract::Light>(),
         StructLayout::of::<contract::RayQuery>(),
         StructLayout::of::<contract::BsdfQuery>(),
         StructLayout::of::<contract::GraphParams>(),

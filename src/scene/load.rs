@@ -23,7 +23,7 @@
 //!   roughness; F0 from the IOR) of weight `KHR_materials_specular`'s
 //!   `specularFactor` (1 by default, 0 leaves pure Lambert).
 
-use super::{Camera, Material, Scene, Triangle};
+use super::{Camera, Light, LightKind, Material, Scene, Triangle};
 use anyhow::{anyhow, bail, Result};
 use glam::{DMat4, DVec3, Vec3};
 use gltf::accessor::{DataType, Dimensions};
@@ -31,8 +31,13 @@ use std::collections::BTreeSet;
 use std::path::Path;
 
 /// Extensions that pipecast models (or whose default meaning it models).
-const MODELLED: &[&str] =
-    &["KHR_materials_emissive_strength", "KHR_materials_transmission", "KHR_materials_ior", "KHR_materials_specular"];
+const MODELLED: &[&str] = &[
+    "KHR_materials_emissive_strength",
+    "KHR_materials_transmission",
+    "KHR_materials_ior",
+    "KHR_materials_specular",
+    "KHR_lights_punctual",
+];
 
 /// Deepest node hierarchy accepted; deeper is taken as a malformed file.
 const MAX_NODE_DEPTH: usize = 256;
@@ -54,8 +59,15 @@ pub fn load_slice(bytes: &[u8], name: &str, base: Option<&Path>, camera: Option<
     let doc = gltf.document;
     let buffers = load_buffers(&doc, base, gltf.blob, name)?;
     let buffers: Vec<&[u8]> = buffers.iter().map(|b| &b[..]).collect();
-    let mut loader =
-        Loader { name, doc: &doc, buffers, warnings: BTreeSet::new(), cameras: Vec::new(), triangles: Vec::new() };
+    let mut loader = Loader {
+        name,
+        doc: &doc,
+        buffers,
+        warnings: BTreeSet::new(),
+        cameras: Vec::new(),
+        lights: Vec::new(),
+        triangles: Vec::new(),
+    };
     loader.check_extensions();
     let materials = loader.materials();
     let default_material = materials.len() as u32;
@@ -79,8 +91,10 @@ pub fn load_slice(bytes: &[u8], name: &str, base: Option<&Path>, camera: Option<
         cam.origin = (*origin - center).as_vec3();
     }
     let cameras: Vec<Camera> = loader.cameras.iter().map(|c| c.0).collect();
+    let lights: Vec<Light> =
+        loader.lights.iter().map(|(l, position)| Light { position: (*position - center).as_vec3(), ..*l }).collect();
     let mut scene =
-        Scene { triangles, materials, camera: Camera::framing(Vec3::ZERO, Vec3::ONE), warnings: Vec::new() };
+        Scene { triangles, materials, camera: Camera::framing(Vec3::ZERO, Vec3::ONE), lights, warnings: Vec::new() };
     let (lo, hi) = scene.bounds();
     scene.camera = match camera {
         Some(i) => *cameras.get(i).ok_or_else(|| {
@@ -92,7 +106,7 @@ pub fn load_slice(bytes: &[u8], name: &str, base: Option<&Path>, camera: Option<
         bail!("{name}: the scene has no triangles to render");
     }
     if !scene.has_emitters() {
-        loader.warnings.insert("the scene has no emissive surfaces: only the background lights it".into());
+        loader.warnings.insert("the scene has no emissive surfaces or lights: only the background lights it".into());
     }
     scene.warnings = loader.warnings.into_iter().map(|w| format!("{name}: {w}")).collect();
     Ok(scene)
@@ -200,6 +214,8 @@ struct Loader<'a> {
     warnings: BTreeSet<String>,
     /// Each camera with its world-space origin in f64.
     cameras: Vec<(Camera, DVec3)>,
+    /// Each punctual light with its world-space position in f64.
+    lights: Vec<(Light, DVec3)>,
     /// World-space corners in f64, unit vertex normals, material.
     triangles: Vec<([DVec3; 3], [Vec3; 3], u32)>,
 }
@@ -282,15 +298,51 @@ impl<'a> Loader<'a> {
 
     fn check_extensions(&mut self) {
         for ext in self.doc.extensions_used() {
-            if ext == "KHR_lights_punctual" {
-                self.warnings.insert("punctual lights (KHR_lights_punctual) are not modelled and are ignored".into());
-            } else if !MODELLED.contains(&ext) {
+            if !MODELLED.contains(&ext) {
                 self.warnings.insert(format!("extension {ext} is not modelled and is ignored"));
             }
         }
         if self.doc.textures().next().is_some() {
             self.warnings.insert("textures are not modelled: materials use their constant factors".into());
         }
+    }
+
+    /// A `KHR_lights_punctual` light at its node; one that cannot shine (a
+    /// non-finite or negative intensity, a degenerate direction) is skipped
+    /// with a warning, spot cones are clamped to the specification's range.
+    fn light(&mut self, light: &gltf::khr_lights_punctual::Light, world: DMat4, node: usize) {
+        use gltf::khr_lights_punctual::Kind;
+        let position = world.transform_point3(DVec3::ZERO);
+        let direction = world.transform_vector3(-DVec3::Z).normalize_or_zero().as_vec3();
+        let intensity = Vec3::from(light.color()) * light.intensity();
+        let name = light.name().map_or_else(|| format!("light {}", light.index()), |n| format!("light '{n}'"));
+        if !(intensity.is_finite() && intensity.min_element() >= 0.0) || direction == Vec3::ZERO {
+            self.warnings.insert(format!(
+                "{name} (node {node}) has a negative, non-finite or degenerate intensity or direction and is skipped"
+            ));
+            return;
+        }
+        if light.range().is_some() {
+            self.warnings.insert(format!(
+                "{name}: range is not modelled: the light falls off as the inverse square at every distance"
+            ));
+        }
+        let kind = match light.kind() {
+            Kind::Point => LightKind::Point,
+            Kind::Directional => LightKind::Directional,
+            Kind::Spot { inner_cone_angle, outer_cone_angle } => {
+                let half_pi = std::f32::consts::FRAC_PI_2;
+                let outer = if outer_cone_angle.is_finite() { outer_cone_angle.clamp(1e-4, half_pi) } else { half_pi };
+                let inner = if inner_cone_angle.is_finite() { inner_cone_angle.clamp(0.0, outer) } else { 0.0 };
+                if (inner, outer) != (inner_cone_angle, outer_cone_angle) || inner >= outer {
+                    self.warnings.insert(format!(
+                        "{name}: cone angles {inner_cone_angle}, {outer_cone_angle} are outside 0 <= inner < outer <= pi/2; clamped"
+                    ));
+                }
+                LightKind::Spot { inner: inner.min(outer * 0.999), outer }
+            }
+        };
+        self.lights.push((Light { kind, position: Vec3::ZERO, direction, intensity }, position));
     }
 
     fn materials(&mut self) -> Vec<Material> {
@@ -384,6 +436,9 @@ impl<'a> Loader<'a> {
                     self.warnings.insert("orthographic cameras are not supported and are skipped".into());
                 }
             }
+        }
+        if let Some(light) = node.light() {
+            self.light(&light, world, node.index());
         }
         if let Some(mesh) = node.mesh() {
             self.mesh(&mesh, world, default_material)?;

@@ -1,5 +1,6 @@
 //! The scene as the renderers see it: world-space triangles with shading
-//! normals and a material each, the materials, a camera, and the emitters.
+//! normals and a material each, the materials, a camera, and the punctual
+//! lights.
 
 pub mod bvh;
 pub mod load;
@@ -66,6 +67,32 @@ impl Material {
     }
 }
 
+/// A punctual light (`KHR_lights_punctual`) in world space. glTF's units
+/// (candela, lux) are taken as the renderer's radiometric units, as
+/// emission's are: a point or spot light's intensity is radiant intensity
+/// (irradiance I cos / r^2 at distance r), a directional light's is the
+/// irradiance on a surface facing it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Light {
+    pub kind: LightKind,
+    pub position: Vec3,
+    /// Unit direction the light shines along (its node's -z).
+    pub direction: Vec3,
+    /// `color` x `intensity`, linear RGB.
+    pub intensity: Vec3,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum LightKind {
+    Point,
+    /// Cone half-angles in radians, 0 <= inner < outer <= pi / 2.
+    Spot {
+        inner: f32,
+        outer: f32,
+    },
+    Directional,
+}
+
 /// One triangle in world space.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Triangle {
@@ -114,6 +141,7 @@ pub struct Scene {
     pub triangles: Vec<Triangle>,
     pub materials: Vec<Material>,
     pub camera: Camera,
+    pub lights: Vec<Light>,
     /// Messages about content that is ignored or approximated.
     pub warnings: Vec<String>,
 }
@@ -136,7 +164,9 @@ impl Scene {
         }
     }
 
+    /// Some triangle emits or some light shines.
     pub fn has_emitters(&self) -> bool {
-        self.triangles.iter().any(|t| self.materials[t.material as usize].is_emitter())
+        self.lights.iter().any(|l| l.intensity.max_element() > 0.0)
+            || self.triangles.iter().any(|t| self.materials[t.material as usize].is_emitter())
     }
 }

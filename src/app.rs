@@ -5,7 +5,7 @@ use crate::gpu::{Gpu, GpuOptions};
 use crate::image::{read_exr, write_exr, write_png, Errors, Image};
 use crate::render::gpu_scene::GpuScene;
 use crate::render::{auto, Method, RenderSettings};
-use crate::scene::{load, Scene};
+use crate::scene::{load, Environment, Scene};
 use anyhow::{bail, Result};
 use glam::Vec3;
 use std::path::{Path, PathBuf};
@@ -30,6 +30,11 @@ pub struct RenderJob {
     pub height: Option<u32>,
     pub seed: u32,
     pub background: Vec3,
+    /// An equirectangular environment (`--env`), its turn about +y in
+    /// degrees and its strength.
+    pub env: Option<PathBuf>,
+    pub env_rotate: f32,
+    pub env_strength: f32,
     pub russian_roulette: Option<u32>,
     pub batch: Option<u32>,
     /// Stop after this many seconds of rendering (`--time`).
@@ -63,6 +68,22 @@ pub fn load_scene(path: Option<&Path>, camera: Option<usize>) -> Result<Scene> {
     }
 }
 
+/// The `--env` image with its rotation and strength, checked against the
+/// other flags.
+fn load_environment(path: &Path, job: &RenderJob) -> Result<Environment> {
+    if job.background != Vec3::ZERO {
+        bail!("--background and --env both give the radiance of rays that leave the scene: give one");
+    }
+    if !(job.env_strength.is_finite() && job.env_strength >= 0.0) {
+        bail!("--env-strength {} must be finite and not negative", job.env_strength);
+    }
+    if !job.env_rotate.is_finite() {
+        bail!("--env-rotate {} must be finite", job.env_rotate);
+    }
+    let image = crate::image::read_environment(path)?;
+    Ok(Environment { image, rotation: job.env_rotate.to_radians(), strength: job.env_strength })
+}
+
 /// Whether `path` names a PNG (by its extension, in any case).
 fn is_png(path: &Path) -> bool {
     path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("png"))
@@ -93,7 +114,10 @@ pub fn render(job: &RenderJob) -> Result<String> {
     if !job.exposure.is_finite() {
         bail!("--exposure must be a finite number of stops");
     }
-    let scene = load_scene(job.scene.as_deref(), job.camera)?;
+    let mut scene = load_scene(job.scene.as_deref(), job.camera)?;
+    if let Some(path) = &job.env {
+        scene.environment = Some(load_environment(path, job)?);
+    }
     for w in &scene.warnings {
         eprintln!("pipecast: warning: {w}");
     }
@@ -218,6 +242,13 @@ pub fn render(job: &RenderJob) -> Result<String> {
         ("seed".into(), settings.seed.to_string()),
         ("russian_roulette".into(), settings.russian_roulette.map_or("off".into(), |d| format!("from segment {d}"))),
         ("background".into(), format!("{},{},{}", job.background.x, job.background.y, job.background.z)),
+        (
+            "environment".into(),
+            job.env.as_ref().map_or_else(
+                || "none".into(),
+                |p| format!("{} (rotate {} degrees, strength {})", p.display(), job.env_rotate, job.env_strength),
+            ),
+        ),
         ("render_seconds".into(), format!("{:.6}", stats.seconds)),
         ("gpu_seconds".into(), format!("{:.6}", stats.gpu_seconds)),
         ("rays".into(), stats.rays.to_string()),
@@ -284,7 +315,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
         let emitters = gpu_scene.emitter_count;
         let passes: Vec<String> = stats.passes.0.iter().map(|(p, s)| format!("{p} {s:.3} s")).collect();
         summary += &format!(
-            "\npipecast: statistics\n  scene: {} triangles ({emitters} emissive), BVH of {} nodes, depth {}, built in {:.3} s\n  kernels: {} for mirror {}, glass {}, specular layer {}, GGX {}, emitters {}, punctual lights {}; compiled in {:.3} s (lavapipe compiles further at the first dispatch)\n  submissions: {}, dispatches: {}\n  rays: {} ({:.2} per sample: path segments and shadow rays)\n  GPU time: {:.3} s of {:.3} s ({})\n  non-finite samples dropped: {}\n  peak device memory: {:.1} MiB\n  {}:",
+            "\npipecast: statistics\n  scene: {} triangles ({emitters} emissive), BVH of {} nodes, depth {}, built in {:.3} s\n  kernels: {} for mirror {}, glass {}, specular layer {}, GGX {}, emitters {}, punctual lights {}, environment {}; compiled in {:.3} s (lavapipe compiles further at the first dispatch)\n  submissions: {}, dispatches: {}\n  rays: {} ({:.2} per sample: path segments and shadow rays)\n  GPU time: {:.3} s of {:.3} s ({})\n  non-finite samples dropped: {}\n  peak device memory: {:.1} MiB\n  {}:",
             gpu_scene.triangles,
             gpu_scene.bvh_nodes,
             gpu_scene.bvh_depth,
@@ -296,6 +327,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
             f.microfacets,
             f.emitters,
             f.lights,
+            f.environment,
             stats.compile_seconds,
             stats.submissions,
             stats.dispatches,

@@ -56,6 +56,15 @@ struct RenderArgs {
     /// Radiance of rays that leave the scene, as R,G,B.
     #[arg(long, default_value = "0,0,0", value_parser = parse_rgb)]
     background: Vec3,
+    /// An equirectangular environment image (.exr or .hdr) whose radiance arrives from every direction the scene leaves open, importance-sampled by next-event estimation (instead of --background)
+    #[arg(long, value_name = "FILE")]
+    env: Option<PathBuf>,
+    /// Turn the environment about the up (+y) axis by this many degrees
+    #[arg(long, value_name = "DEGREES", allow_hyphen_values = true)]
+    env_rotate: Option<f32>,
+    /// Scale the environment's radiance by this factor [default: 1]
+    #[arg(long, value_name = "S", allow_hyphen_values = true)]
+    env_strength: Option<f32>,
     /// Use the N-th perspective camera of the scene (0-based) instead of the first.
     #[arg(long)]
     camera: Option<usize>,
@@ -428,6 +437,15 @@ fn render(a: RenderArgs) -> anyhow::Result<()> {
             None => JobMethod::Auto,
         },
     };
+    if a.env.is_none() {
+        if let Some(flag) = [("--env-rotate", a.env_rotate.is_some()), ("--env-strength", a.env_strength.is_some())]
+            .iter()
+            .find(|(_, given)| *given)
+            .map(|(f, _)| f)
+        {
+            anyhow::bail!("{flag} applies to an environment: add --env FILE");
+        }
+    }
     let job = RenderJob {
         method,
         scene: a.scene,
@@ -438,6 +456,9 @@ fn render(a: RenderArgs) -> anyhow::Result<()> {
         height: a.height,
         seed: a.seed,
         background: a.background,
+        env: a.env,
+        env_rotate: a.env_rotate.unwrap_or(0.0),
+        env_strength: a.env_strength.unwrap_or(1.0),
         russian_roulette: a.rr,
         batch: a.batch,
         time: a.time,

@@ -31,6 +31,7 @@ fn in_background(material: Material, smooth: bool, spp: u32, depth: u32) -> Imag
         materials: vec![material],
         camera: camera(Vec3::new(0.0, 0.3, 3.0), Vec3::ZERO, 50.0),
         lights: vec![],
+        environment: None,
         warnings: vec![],
     };
     let mut s = settings(24, spp, depth);

@@ -121,6 +121,7 @@ fn gpu_traversal_matches_brute_force() {
         materials: vec![Material::diffuse("m", Vec3::ONE)],
         camera: camera(Vec3::Z, Vec3::ZERO, 40.0),
         lights: vec![],
+        environment: None,
         warnings: vec![],
     };
     let gpu = gpu();
@@ -163,6 +164,7 @@ fn single_triangle_and_empty_misses() {
         materials: vec![Material::diffuse("m", Vec3::ONE)],
         camera: camera(Vec3::Z, Vec3::ZERO, 40.0),
         lights: vec![],
+        environment: None,
         warnings: vec![],
     };
     let gpu = gpu();

@@ -100,6 +100,7 @@ fn one_triangle(p: [Vec3; 3], camera_at: Vec3, look_at: Vec3) -> Scene {
         materials: vec![m],
         camera: camera(camera_at, look_at, 60.0),
         lights: vec![],
+        environment: None,
         warnings: vec![],
     }
 }

@@ -27,6 +27,7 @@ fn plane(light: Light) -> Scene {
         materials: vec![Material::diffuse("plane", Vec3::splat(ALBEDO))],
         camera: camera(Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO, 60.0),
         lights: vec![light],
+        environment: None,
         warnings: vec![],
     }
 }

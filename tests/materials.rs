@@ -81,6 +81,7 @@ fn sample_scene(material: Material, theta: f64, cube: bool) -> Scene {
         materials: vec![material, surround],
         camera: camera(Vec3::new(0.0, 0.0, 10.0), Vec3::ZERO, 2.0),
         lights: vec![],
+        environment: None,
         warnings: vec![],
     }
 }

@@ -1,6 +1,6 @@
 // Scene data shared by every kernel that traces rays: triangles in BVH
-// order, their shading data, BVH nodes, materials, the emitter table and
-// the punctual lights
+// order, their shading data, BVH nodes, materials, the emitter table, the
+// punctual lights and the environment
 // (src/render/gpu_scene.rs binds them by these names; `Material`, `Emitter`,
 // `Light` and `BvhNode` come from the prelude).
 
@@ -32,6 +32,10 @@ override NODES_SPLIT: u32 = 0u;
 // `tri` has LIGHT_EMITTER set is light `tri & ~LIGHT_EMITTER`).
 @group(0) @binding(7) var<storage, read> emitters: array<Emitter>;
 @group(0) @binding(8) var<storage, read> lights: array<Light>;
+// The environment (lib/environment.wgsl): a header entry, then its texels.
+@group(0) @binding(9) var<storage, read> env_texels: array<vec4<f32>>;
+// Its sampling tables: each row's inclusive CDF, then the rows'.
+@group(0) @binding(10) var<storage, read> env_cdf: array<f32>;
 
 fn tri_vert(i: u32) -> vec4<f32> {
     if SPLIT_VERTS && i >= VERTS_SPLIT {

@@ -75,6 +75,43 @@ fn pick_emitter(u: f32) -> u32 {
     return lo;
 }
 
+// Next-event estimation of the environment: a direction from its own
+// distribution (lib/environment.wgsl), weighted by the power heuristic
+// against the lobe's sampling, after a shadow ray to infinity.
+fn env_direct(sp: SurfacePoint, m: Material, lobe: u32, dir: vec3<f32>, u1: f32, u2: f32) -> vec3<f32> {
+    let s = env_sample(u1, u2);
+    let wi = s.xyz;
+    let pdf_light = env_texels[0].w * s.w;
+    if pdf_light <= 0.0 || dot(sp.ns, wi) <= 0.0 || dot(sp.ng, wi) <= 0.0 {
+        return vec3<f32>(0.0);
+    }
+    let f = lobe_eval(sp, m, lobe, -dir, wi);
+    if all(f.xyz == vec3<f32>(0.0)) {
+        return vec3<f32>(0.0);
+    }
+    let org = offset_origin(sp.p, sp.ng, params.scene_eps);
+    rays_traced += 1u;
+    if trace(org, wi, 3.0e38, true, &loop_iterations).tri != NO_HIT {
+        return vec3<f32>(0.0);
+    }
+    return env_radiance(wi) * (f.xyz / pdf_light) * power_heuristic(pdf_light, f.w);
+}
+
+// What a ray that leaves the scene along `dir` sees: the constant
+// background, or the environment weighted by MIS against its next-event
+// sampling (`bsdf_pdf`: the density that sampled `dir`, 0 after a delta
+// lobe or for a camera ray).
+fn sky(dir: vec3<f32>, bsdf_pdf: f32) -> vec3<f32> {
+    if !HAS_ENV {
+        return params.background.xyz;
+    }
+    let l = env_radiance(dir);
+    if bsdf_pdf > 0.0 {
+        return l * power_heuristic(bsdf_pdf, env_texels[0].w * env_pdf(dir));
+    }
+    return l;
+}
+
 // Next-event estimation of a punctual light, a delta (no MIS: BSDF
 // sampling never reaches it): radiant intensity I at distance r gives the
 // irradiance I / r^2 across the direction to it (a spot's times its cone,
@@ -119,10 +156,15 @@ fn light_direct(sp: SurfacePoint, m: Material, lobe: u32, dir: vec3<f32>, light:
 // a diffuse vertex.
 fn sample_direct(sp: SurfacePoint, m: Material, lobe: u32, dir: vec3<f32>, rng: ptr<function, Rng>) -> vec3<f32> {
     let e = emitters[pick_emitter(rng_next(rng))];
-    let b = sample_triangle(rng_next(rng), rng_next(rng));
+    let u1 = rng_next(rng);
+    let u2 = rng_next(rng);
+    if HAS_ENV && e.tri == ENV_EMITTER {
+        return env_direct(sp, m, lobe, dir, u1, u2);
+    }
     if HAS_LIGHTS && (e.tri & LIGHT_EMITTER) != 0u {
         return light_direct(sp, m, lobe, dir, lights[e.tri & ~LIGHT_EMITTER]);
     }
+    let b = sample_triangle(u1, u2);
     let q0 = tri_vert(3u * e.tri).xyz;
     let f1 = tri_vert(3u * e.tri + 1u).xyz;
     let f2 = tri_vert(3u * e.tri + 2u).xyz;
@@ -194,8 +236,8 @@ fn emission_weight(sp: SurfacePoint, hit: Hit, dir: vec3<f32>, bsdf_pdf: f32) ->
 }
 
 // Where a path segment from `org` along `dir` arrives (`hit.tri` is NO_HIT
-// when it leaves the scene), and the emission it sees there weighted by MIS
-// against next-event estimation (`bsdf_pdf`: the solid-angle pdf that
+// when it leaves the scene, and `le` what it sees there: sky), and the
+// emission it sees there weighted by MIS against next-event estimation (`bsdf_pdf`: the solid-angle pdf that
 // sampled `dir`, 0 after a specular event).
 struct Arrival {
     hit: Hit,
@@ -210,6 +252,7 @@ fn arrive(org: vec3<f32>, dir: vec3<f32>, bsdf_pdf: f32) -> Arrival {
     a.hit = trace(org, dir, 3.0e38, false, &loop_iterations);
     rays_traced += 1u;
     if a.hit.tri == NO_HIT {
+        a.le = sky(dir, bsdf_pdf);
         return a;
     }
     a.sp = surface_point(a.hit, org, dir);

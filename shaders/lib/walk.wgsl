@@ -5,7 +5,8 @@
 // BSDF lobe chosen by its weight, and the bounce. The estimator is in
 // path_trace.wgsl; what each kernel makes of the walk is in its hooks,
 // which it defines:
-//   walk_escaped()                 the segment left the scene
+//   walk_escaped(le)               the segment left the scene and sees le
+//                                  (the background or the environment, MIS-weighted)
 //   walk_emission(le)              emission the segment reached (MIS-weighted)
 //   walk_roulette(q)               the path survived roulette with probability q
 //   walk_diffuse(sp, m, albedo, dir, last, rng)
@@ -31,7 +32,7 @@ fn random_walk(pixel: u32, sample: u32, rng: ptr<function, Rng>) {
     for (var segment = 1u; segment <= params.max_depth; segment++) {
         let a = arrive(org, dir, bsdf_pdf);
         if a.hit.tri == NO_HIT {
-            walk_escaped();
+            walk_escaped(a.le);
             break;
         }
         walk_emission(a.le);

@@ -1,4 +1,7 @@
-//! Images: linear RGB float pixels, EXR and PNG files, and error metrics.
+//! Images: linear RGB float pixels, EXR, Radiance HDR and PNG files, and
+//! error metrics.
+
+pub mod hdr;
 
 use anyhow::{anyhow, bail, Context as _, Result};
 use std::path::Path;
@@ -74,6 +77,26 @@ pub fn read_exr(path: &Path) -> Result<Image> {
     )
     .map_err(|e| anyhow!("{}: cannot read EXR: {e}", path.display()))?;
     Ok(img.layer_data.channel_data.pixels)
+}
+
+/// Reads a linear RGB image for an environment: OpenEXR (`.exr`) or
+/// Radiance HDR (`.hdr`), by the file's extension; every texel finite and
+/// non-negative.
+pub fn read_environment(path: &Path) -> Result<Image> {
+    let name = path.display();
+    let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    let image = match ext.as_deref() {
+        Some("exr") => read_exr(path)?,
+        Some("hdr") => {
+            let bytes = std::fs::read(path).map_err(|e| anyhow!("{name}: cannot read the file: {e}"))?;
+            hdr::decode(&bytes, &name.to_string())?
+        }
+        _ => bail!("{name}: an environment is an equirectangular .exr or .hdr image"),
+    };
+    if let Some(i) = image.pixels.iter().position(|p| p.iter().any(|c| !(c.is_finite() && *c >= 0.0))) {
+        bail!("{name}: texel {i} is negative or not finite ({:?})", image.pixels[i]);
+    }
+    Ok(image)
 }
 
 /// The sRGB transfer curve of a linear value in [0, 1].

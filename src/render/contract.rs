@@ -229,6 +229,8 @@ gpu_constants! {
     pub const LIGHT_SPOT: u32 = 1;
     pub const LIGHT_DIRECTIONAL: u32 = 2;
     pub const LIGHT_EMITTER: u32 = 0x8000_0000;
+    /// The emitter-table entry of the environment.
+    pub const ENV_EMITTER: u32 = 0x4000_0000;
 
     /// In bsdf_probe's lobe word: the bounce continues the path.
     pub const BOUNCE_OK: u32 = 0x8000_0000;

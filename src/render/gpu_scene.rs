@@ -2,10 +2,12 @@
 //! bound by their names there): the triangles in BVH order (as p0, e1, e2),
 //! their shading data, nodes, materials, emitters.
 
-use super::contract::{Emitter, Light, Material, LIGHT_DIRECTIONAL, LIGHT_EMITTER, LIGHT_POINT, LIGHT_SPOT};
+use super::contract::{
+    Emitter, Light, Material, ENV_EMITTER, LIGHT_DIRECTIONAL, LIGHT_EMITTER, LIGHT_POINT, LIGHT_SPOT,
+};
 use crate::gpu::{Buffer, Gpu, Kernel};
 use crate::scene::bvh::Bvh;
-use crate::scene::{LightKind, Scene};
+use crate::scene::{Environment, LightKind, Scene};
 use anyhow::{bail, Result};
 use glam::Vec3;
 use std::time::Instant;
@@ -27,6 +29,8 @@ pub struct SceneFeatures {
     pub emitters: bool,
     /// Some punctual light.
     pub lights: bool,
+    /// An environment image instead of the constant background.
+    pub environment: bool,
     /// Where the vertex, shading and node arrays continue in their second
     /// binding (in vec4 entries), for arrays larger than one binding.
     pub splits: [Option<u32>; 3],
@@ -43,6 +47,7 @@ impl SceneFeatures {
             ("HAS_GGX", b(self.microfacets)),
             ("HAS_EMITTERS", b(self.emitters)),
             ("HAS_LIGHTS", b(self.lights)),
+            ("HAS_ENV", b(self.environment)),
         ];
         o.extend(self.layout_overrides());
         o
@@ -71,6 +76,72 @@ fn ggx_alpha(r: f32) -> f32 {
         (r * r).max(ALPHA_MIN)
     } else {
         0.0
+    }
+}
+
+/// An environment's sampling tables (`shaders/lib/environment.wgsl`): each
+/// texel weighted by its luminance times sin(theta) at its row's centre
+/// (its share of the sphere), an inclusive CDF over each row and one over
+/// the rows' sums.
+struct EnvironmentTables<'a> {
+    env: &'a Environment,
+    conditional: Vec<f32>,
+    marginal: Vec<f32>,
+    /// Luminance averaged over the sphere (strength included).
+    mean_luminance: f64,
+}
+
+impl<'a> EnvironmentTables<'a> {
+    fn new(env: &'a Environment) -> EnvironmentTables<'a> {
+        let (w, h) = (env.image.width as usize, env.image.height as usize);
+        let lum = Vec3::new(0.2126, 0.7152, 0.0722);
+        let mut conditional = Vec::with_capacity(w * h);
+        let mut rows = Vec::with_capacity(h);
+        let mut sphere = 0.0f64;
+        for y in 0..h {
+            let theta = std::f64::consts::PI * (y as f64 + 0.5) / h as f64;
+            let weights: Vec<f64> = env.image.pixels[y * w..(y + 1) * w]
+                .iter()
+                .map(|p| Vec3::from(*p).dot(lum).max(0.0) as f64 * theta.sin())
+                .collect();
+            let sum: f64 = weights.iter().sum();
+            let mut acc = 0.0;
+            for (x, wgt) in weights.iter().enumerate() {
+                acc += wgt;
+                conditional.push(if sum > 0.0 { (acc / sum) as f32 } else { (x + 1) as f32 / w as f32 });
+            }
+            conditional[y * w + w - 1] = 1.0;
+            rows.push(sum);
+            sphere += sum;
+        }
+        let mut marginal = Vec::with_capacity(h);
+        let mut acc = 0.0;
+        for (y, r) in rows.iter().enumerate() {
+            acc += r;
+            marginal.push(if sphere > 0.0 { (acc / sphere) as f32 } else { (y + 1) as f32 / h as f32 });
+        }
+        marginal[h - 1] = 1.0;
+        // sum over texels of L sin(theta) dtheta dphi / (4 pi), dtheta dphi = 2 pi^2 / (w h).
+        let mean_luminance = env.strength as f64 * sphere * 2.0 * std::f64::consts::PI.powi(2)
+            / (w * h) as f64
+            / (4.0 * std::f64::consts::PI);
+        EnvironmentTables { env, conditional, marginal, mean_luminance }
+    }
+
+    /// `env_texels` (a header entry: width and height bits, rotation, the
+    /// environment's selection probability; then the texels times the
+    /// strength) and `env_cdf` (the rows' CDFs, then the marginal).
+    fn buffers(&self, select: f32) -> (Vec<[f32; 4]>, Vec<f32>) {
+        let img = &self.env.image;
+        let mut texels = Vec::with_capacity(img.pixels.len() + 1);
+        texels.push([f32::from_bits(img.width), f32::from_bits(img.height), self.env.rotation, select]);
+        texels.extend(img.pixels.iter().map(|p| {
+            let s = self.env.strength;
+            [p[0] * s, p[1] * s, p[2] * s, 0.0]
+        }));
+        let mut cdf = self.conditional.clone();
+        cdf.extend_from_slice(&self.marginal);
+        (texels, cdf)
     }
 }
 
@@ -109,6 +180,8 @@ pub struct GpuScene {
     materials: Buffer,
     emitters: Buffer,
     lights: Buffer,
+    env_texels: Buffer,
+    env_cdf: Buffer,
     pub features: SceneFeatures,
     pub emitter_count: u32,
     /// Scene-relative part of the ray offset (see `offset_origin`).
@@ -132,6 +205,7 @@ impl GpuScene {
     pub fn bindings(&self, kernel: &Kernel) -> Vec<(&'static str, &Buffer)> {
         let mut all: Vec<(&'static str, &Buffer)> =
             vec![("materials", &self.materials), ("emitters", &self.emitters), ("lights", &self.lights)];
+        all.extend([("env_texels", &self.env_texels), ("env_cdf", &self.env_cdf)]);
         for (names, halves) in ARRAY_BINDINGS.iter().zip(&self.arrays) {
             all.extend([(names[0], &halves[0]), (names[1], halves.last().expect("one buffer at least"))]);
         }
@@ -199,12 +273,22 @@ impl GpuScene {
                 });
             }
         }
+        // The environment last, by the flux it sends into the scene's
+        // bounding sphere over pi: 4 pi r^2 times its mean luminance.
+        let env = scene.environment.as_ref().map(EnvironmentTables::new);
+        if let Some(env) = env.as_ref().filter(|e| e.mean_luminance > 0.0) {
+            powers.push(4.0 * std::f64::consts::PI * radius * radius * env.mean_luminance);
+            emitters.push(Emitter { tri: ENV_EMITTER, cdf: 0.0 });
+        }
+        let mut env_select = 0.0;
         let total: f64 = powers.iter().sum();
         let mut acc = 0.0;
         for (e, p) in emitters.iter_mut().zip(&powers) {
             acc += p;
             e.cdf = (acc / total) as f32;
-            if e.tri & LIGHT_EMITTER != 0 {
+            if e.tri == ENV_EMITTER {
+                env_select = (p / total) as f32;
+            } else if e.tri & LIGHT_EMITTER != 0 {
                 lights[(e.tri & !LIGHT_EMITTER) as usize].direction[3] = (p / total) as f32;
             } else {
                 let area = scene.triangles[bvh.order[e.tri as usize] as usize].area() as f64;
@@ -212,6 +296,10 @@ impl GpuScene {
             }
         }
         let light_count = lights.len();
+        let (env_texels, env_cdf) = match &env {
+            Some(t) => t.buffers(env_select),
+            None => (vec![[0.0; 4]], vec![1.0]),
+        };
         if lights.is_empty() {
             lights.push(Light::default());
         }
@@ -233,6 +321,7 @@ impl GpuScene {
             microfacets: used(|m| m.has_microfacets()),
             emitters: !emitters.is_empty(),
             lights: light_count > 0,
+            environment: env.is_some(),
             splits: [verts_split, shading_split, nodes_split],
         };
         let emitter_count = emitters.len() as u32;
@@ -244,6 +333,8 @@ impl GpuScene {
             materials: gpu.buffer_with(&materials, "the materials")?,
             emitters: gpu.buffer_with(&emitters, "the emitter table")?,
             lights: gpu.buffer_with(&lights, "the punctual lights")?,
+            env_texels: gpu.buffer_with(&env_texels, "the environment")?,
+            env_cdf: gpu.buffer_with(&env_cdf, "the environment's sampling tables")?,
             features,
             emitter_count,
             scene_eps: extent * 1e-6,

@@ -16,6 +16,7 @@ const SCENE: (&str, &str) = ("lib/scene.wgsl", include_str!("../../shaders/lib/s
 const RNG: (&str, &str) = ("lib/rng.wgsl", include_str!("../../shaders/lib/rng.wgsl"));
 const SAMPLING: (&str, &str) = ("lib/sampling.wgsl", include_str!("../../shaders/lib/sampling.wgsl"));
 const BVH: (&str, &str) = ("lib/bvh.wgsl", include_str!("../../shaders/lib/bvh.wgsl"));
+const ENVIRONMENT: (&str, &str) = ("lib/environment.wgsl", include_str!("../../shaders/lib/environment.wgsl"));
 const MICROFACET: (&str, &str) = ("lib/microfacet.wgsl", include_str!("../../shaders/lib/microfacet.wgsl"));
 const SHADING: (&str, &str) = ("lib/shading.wgsl", include_str!("../../shaders/lib/shading.wgsl"));
 const WALK: (&str, &str) = ("lib/walk.wgsl", include_str!("../../shaders/lib/walk.wgsl"));
@@ -127,11 +128,13 @@ impl KernelSource {
     /// The library pieces the kernel uses, in dependency order.
     fn libraries(self) -> &'static [(&'static str, &'static str)] {
         match self {
-            KernelSource::PathTrace => &[DISPATCH, SCENE, RNG, SAMPLING, BVH, FILM, MICROFACET, SHADING, WALK],
+            KernelSource::PathTrace => {
+                &[DISPATCH, SCENE, RNG, SAMPLING, BVH, FILM, ENVIRONMENT, MICROFACET, SHADING, WALK]
+            }
             KernelSource::BvhProbe => &[DISPATCH, SCENE, SAMPLING, BVH],
-            KernelSource::BsdfProbe => &[DISPATCH, SCENE, RNG, SAMPLING, BVH, FILM, MICROFACET, SHADING],
+            KernelSource::BsdfProbe => &[DISPATCH, SCENE, RNG, SAMPLING, BVH, FILM, ENVIRONMENT, MICROFACET, SHADING],
             KernelSource::PipeTrace | KernelSource::PipeResolve => {
-                &[DISPATCH, SCENE, RNG, SAMPLING, BVH, FILM, MICROFACET, SHADING, WALK, HASH, JOINTS]
+                &[DISPATCH, SCENE, RNG, SAMPLING, BVH, FILM, ENVIRONMENT, MICROFACET, SHADING, WALK, HASH, JOINTS]
             }
             KernelSource::RadixSort => &[DISPATCH],
             KernelSource::PipeSweep => &[DISPATCH, FILM],

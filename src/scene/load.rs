@@ -93,8 +93,14 @@ pub fn load_slice(bytes: &[u8], name: &str, base: Option<&Path>, camera: Option<
     let cameras: Vec<Camera> = loader.cameras.iter().map(|c| c.0).collect();
     let lights: Vec<Light> =
         loader.lights.iter().map(|(l, position)| Light { position: (*position - center).as_vec3(), ..*l }).collect();
-    let mut scene =
-        Scene { triangles, materials, camera: Camera::framing(Vec3::ZERO, Vec3::ONE), lights, warnings: Vec::new() };
+    let mut scene = Scene {
+        triangles,
+        materials,
+        camera: Camera::framing(Vec3::ZERO, Vec3::ONE),
+        lights,
+        environment: None,
+        warnings: Vec::new(),
+    };
     let (lo, hi) = scene.bounds();
     scene.camera = match camera {
         Some(i) => *cameras.get(i).ok_or_else(|| {

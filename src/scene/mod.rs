@@ -6,6 +6,7 @@ pub mod bvh;
 pub mod load;
 pub mod procedural;
 
+use crate::image::Image;
 use glam::Vec3;
 
 /// A material as pipecast models it: glTF's metallic-roughness BRDF with
@@ -93,6 +94,17 @@ pub enum LightKind {
     Directional,
 }
 
+/// Radiance arriving from every direction the scene leaves open: an
+/// equirectangular image (`docs/materials.md`: its centre looks along -z,
+/// its top along +y, u grows towards +x), turned about +y by `rotation`
+/// radians (the right-hand rule: -z towards -x) and scaled by `strength`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Environment {
+    pub image: Image,
+    pub rotation: f32,
+    pub strength: f32,
+}
+
 /// One triangle in world space.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Triangle {
@@ -142,6 +154,8 @@ pub struct Scene {
     pub materials: Vec<Material>,
     pub camera: Camera,
     pub lights: Vec<Light>,
+    /// The environment (`--env`), which replaces the constant background.
+    pub environment: Option<Environment>,
     /// Messages about content that is ignored or approximated.
     pub warnings: Vec<String>,
 }
@@ -167,6 +181,7 @@ impl Scene {
     /// Some triangle emits or some light shines.
     pub fn has_emitters(&self) -> bool {
         self.lights.iter().any(|l| l.intensity.max_element() > 0.0)
+            || self.environment.as_ref().is_some_and(|e| e.strength > 0.0)
             || self.triangles.iter().any(|t| self.materials[t.material as usize].is_emitter())
     }
 }

@@ -153,6 +153,7 @@ pub fn furnace(le: f32, albedo: f32) -> Scene {
         materials: vec![wall],
         camera: camera(Vec3::new(0.1, 0.2, 0.3), Vec3::new(0.5, 0.1, -1.0), 60.0),
         lights: vec![],
+        environment: None,
         warnings: vec![],
     }
 }

@@ -4,8 +4,9 @@
 //! at a fixed angle through a narrow camera, lit by a uniform white
 //! surround, renders its albedo at that angle, rho(v) = int f(v, l) cos dl,
 //! with single-scattering GGX's energy loss included. The surround is the
-//! background (every light path found by BSDF sampling) or an emissive cube
-//! (next-event estimation and MIS as well). Both methods, at depth 2.
+//! background (every light path found by BSDF sampling), an emissive cube
+//! (next-event estimation and MIS as well) or a uniform environment (its
+//! importance sampling). Both methods, at depth 2.
 
 mod common;
 
@@ -64,24 +65,39 @@ fn albedo(m: &Material, cos_v: f64) -> [f64; 3] {
     (total / (N * N) as f64).to_array()
 }
 
+/// The uniform white surround of a furnace: the constant background (BSDF
+/// sampling alone), an emissive cube (next-event estimation and MIS on
+/// triangles) or a uniform environment image (its importance sampling).
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Surround {
+    Background,
+    Cube,
+    Environment,
+}
+
 /// A 2 x 2 square of `material` through the origin, its normal tilted from
 /// +z (towards the camera) by `theta` about x, seen from 10 units along z
-/// with a 2 degree field of view; inside an emissive cube when `cube`.
-fn sample_scene(material: Material, theta: f64, cube: bool) -> Scene {
+/// with a 2 degree field of view, in `surround`.
+fn sample_scene(material: Material, theta: f64, surround: Surround) -> Scene {
     let (s, c) = (theta.sin() as f32, theta.cos() as f32);
     let p = |x: f32, y: f32| Vec3::new(x, y * c, -y * s);
     let mut triangles: Vec<Triangle> = quad(p(-1., -1.), p(1., -1.), p(1., 1.), p(-1., 1.), 0).to_vec();
-    let mut surround = Material::diffuse("surround", Vec3::ZERO);
-    surround.emission = Vec3::ONE;
-    if cube {
+    let mut wall = Material::diffuse("surround", Vec3::ZERO);
+    wall.emission = Vec3::ONE;
+    if surround == Surround::Cube {
         triangles.extend(inward_cube(40.0, 1));
     }
+    let white = pipecast::image::Image { width: 8, height: 4, pixels: vec![[1.0; 3]; 32] };
     Scene {
         triangles,
-        materials: vec![material, surround],
+        materials: vec![material, wall],
         camera: camera(Vec3::new(0.0, 0.0, 10.0), Vec3::ZERO, 2.0),
         lights: vec![],
-        environment: None,
+        environment: (surround == Surround::Environment).then(|| pipecast::scene::Environment {
+            image: white,
+            rotation: 0.0,
+            strength: 1.0,
+        }),
         warnings: vec![],
     }
 }
@@ -107,21 +123,21 @@ fn layered(color: Vec3, roughness: f32, specular: f32, ior: f32) -> Material {
 fn check(material: Material, theta_deg: f64, tol: f64, what: &str) {
     let theta = theta_deg.to_radians();
     let expect = albedo(&material, theta.cos());
-    for cube in [false, true] {
-        let scene = sample_scene(material.clone(), theta, cube);
+    for surround in [Surround::Background, Surround::Cube, Surround::Environment] {
+        let scene = sample_scene(material.clone(), theta, surround);
         let mut s = settings(16, 1024, 2);
-        if !cube {
+        if surround == Surround::Background {
             s.background = Vec3::ONE;
         }
         let pipe = PipeSettings { grid: Grid::Cells(16), ..PipeSettings::default() };
         for (method, img) in [("path", render(&scene, &s).0), ("pipe", render_pipe(&scene, &s, &pipe).0)] {
             let got = img.mean();
-            eprintln!("{what} at {theta_deg} deg, cube {cube}, {method}: {got:?} vs {expect:?}");
+            eprintln!("{what} at {theta_deg} deg, {surround:?}, {method}: {got:?} vs {expect:?}");
             for ch in 0..3 {
                 let rel = (got[ch] - expect[ch]).abs() / expect[ch];
                 assert!(
                     rel <= tol,
-                    "{what} at {theta_deg} deg (cube {cube}, {method}), channel {ch}: {} vs albedo {} ({rel:.2e} off)",
+                    "{what} at {theta_deg} deg ({surround:?}, {method}), channel {ch}: {} vs albedo {} ({rel:.2e} off)",
                     got[ch],
                     expect[ch]
                 );

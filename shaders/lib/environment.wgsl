@@ -8,20 +8,31 @@
 // positive rotation turns it about +y by the right-hand rule (-z towards
 // -x). Lookups take the nearest texel, the piecewise-constant function the
 // sampling density follows exactly.
-// env_texels[0] holds (width bits, height bits, rotation, the environment's
-// selection probability in the emitter table).
+// env_cdf starts with a header of four words: width and height (bits),
+// rotation, the environment's selection probability in the emitter table;
+// then each row's inclusive CDF, then the rows'.
 
 override HAS_ENV: bool = true;
 
+const ENV_HEADER: u32 = 4u;
+
 fn env_size() -> vec2<u32> {
-    let h = env_texels[0];
-    return vec2<u32>(bitcast<u32>(h.x), bitcast<u32>(h.y));
+    return vec2<u32>(bitcast<u32>(env_cdf[0]), bitcast<u32>(env_cdf[1]));
+}
+
+fn env_rotation() -> f32 {
+    return env_cdf[2];
+}
+
+// The environment's probability of being chosen for a next-event sample.
+fn env_select() -> f32 {
+    return env_cdf[3];
 }
 
 // The texel a direction falls in.
 fn env_texel(d: vec3<f32>) -> vec2<u32> {
     let size = env_size();
-    var u = 0.5 + (atan2(d.x, -d.z) + env_texels[0].z) * (0.5 * INV_PI);
+    var u = 0.5 + (atan2(d.x, -d.z) + env_rotation()) * (0.5 * INV_PI);
     u -= floor(u);
     let v = acos(clamp(d.y, -1.0, 1.0)) * INV_PI;
     return min(vec2<u32>(vec2<f32>(u, v) * vec2<f32>(size)), size - 1u);
@@ -29,15 +40,15 @@ fn env_texel(d: vec3<f32>) -> vec2<u32> {
 
 fn env_radiance(d: vec3<f32>) -> vec3<f32> {
     let t = env_texel(d);
-    return env_texels[1u + t.y * env_size().x + t.x].xyz;
+    return env_texels[t.y * env_size().x + t.x].xyz;
 }
 
 // The probability of texel t: its row's share times its share of the row.
 fn env_texel_probability(t: vec2<u32>) -> f32 {
     let size = env_size();
-    let rows = size.x * size.y;
+    let rows = ENV_HEADER + size.x * size.y;
     let row = env_cdf[rows + t.y] - select(0.0, env_cdf[rows + t.y - 1u], t.y > 0u);
-    let i = t.y * size.x + t.x;
+    let i = ENV_HEADER + t.y * size.x + t.x;
     return row * (env_cdf[i] - select(0.0, env_cdf[i - 1u], t.x > 0u));
 }
 
@@ -73,17 +84,18 @@ fn env_search(lo: u32, n: u32, u: f32) -> u32 {
 // random number). Returns the direction and its density.
 fn env_sample(u1: f32, u2: f32) -> vec4<f32> {
     let size = env_size();
-    let rows = size.x * size.y;
+    let rows = ENV_HEADER + size.x * size.y;
     let y = env_search(rows, size.y, u2) - rows;
     let y_lo = select(0.0, env_cdf[rows + y - 1u], y > 0u);
     let fy = clamp((u2 - y_lo) / max(env_cdf[rows + y] - y_lo, 1e-30), 0.0, 0.999999);
-    let x = env_search(y * size.x, size.x, u1) - y * size.x;
-    let i = y * size.x + x;
+    let row = ENV_HEADER + y * size.x;
+    let x = env_search(row, size.x, u1) - row;
+    let i = row + x;
     let x_lo = select(0.0, env_cdf[i - 1u], x > 0u);
     let fx = clamp((u1 - x_lo) / max(env_cdf[i] - x_lo, 1e-30), 0.0, 0.999999);
     let uv = (vec2<f32>(f32(x), f32(y)) + vec2<f32>(fx, fy)) / vec2<f32>(size);
     let theta = PI * uv.y;
-    let phi = 2.0 * PI * (uv.x - 0.5) - env_texels[0].z;
+    let phi = 2.0 * PI * (uv.x - 0.5) - env_rotation();
     let d = vec3<f32>(sin(theta) * sin(phi), cos(theta), -sin(theta) * cos(phi));
     return vec4<f32>(d, env_pdf(d));
 }

@@ -32,9 +32,9 @@ override NODES_SPLIT: u32 = 0u;
 // `tri` has LIGHT_EMITTER set is light `tri & ~LIGHT_EMITTER`).
 @group(0) @binding(7) var<storage, read> emitters: array<Emitter>;
 @group(0) @binding(8) var<storage, read> lights: array<Light>;
-// The environment (lib/environment.wgsl): a header entry, then its texels.
+// The environment (lib/environment.wgsl): its texels, rows top to bottom.
 @group(0) @binding(9) var<storage, read> env_texels: array<vec4<f32>>;
-// Its sampling tables: each row's inclusive CDF, then the rows'.
+// Its header (size, rotation, selection probability) and sampling tables.
 @group(0) @binding(10) var<storage, read> env_cdf: array<f32>;
 
 fn tri_vert(i: u32) -> vec4<f32> {

@@ -81,7 +81,7 @@ fn pick_emitter(u: f32) -> u32 {
 fn env_direct(sp: SurfacePoint, m: Material, lobe: u32, dir: vec3<f32>, u1: f32, u2: f32) -> vec3<f32> {
     let s = env_sample(u1, u2);
     let wi = s.xyz;
-    let pdf_light = env_texels[0].w * s.w;
+    let pdf_light = env_select() * s.w;
     if pdf_light <= 0.0 || dot(sp.ns, wi) <= 0.0 || dot(sp.ng, wi) <= 0.0 {
         return vec3<f32>(0.0);
     }
@@ -107,7 +107,7 @@ fn sky(dir: vec3<f32>, bsdf_pdf: f32) -> vec3<f32> {
     }
     let l = env_radiance(dir);
     if bsdf_pdf > 0.0 {
-        return l * power_heuristic(bsdf_pdf, env_texels[0].w * env_pdf(dir));
+        return l * power_heuristic(bsdf_pdf, env_select() * env_pdf(dir));
     }
     return l;
 }

@@ -128,18 +128,15 @@ impl<'a> EnvironmentTables<'a> {
         EnvironmentTables { env, conditional, marginal, mean_luminance }
     }
 
-    /// `env_texels` (a header entry: width and height bits, rotation, the
-    /// environment's selection probability; then the texels times the
-    /// strength) and `env_cdf` (the rows' CDFs, then the marginal).
+    /// `env_texels` (the texels times the strength) and `env_cdf` (a
+    /// header: width and height bits, rotation, the environment's
+    /// selection probability; then the rows' CDFs, then the marginal).
     fn buffers(&self, select: f32) -> (Vec<[f32; 4]>, Vec<f32>) {
         let img = &self.env.image;
-        let mut texels = Vec::with_capacity(img.pixels.len() + 1);
-        texels.push([f32::from_bits(img.width), f32::from_bits(img.height), self.env.rotation, select]);
-        texels.extend(img.pixels.iter().map(|p| {
-            let s = self.env.strength;
-            [p[0] * s, p[1] * s, p[2] * s, 0.0]
-        }));
-        let mut cdf = self.conditional.clone();
+        let s = self.env.strength;
+        let texels = img.pixels.iter().map(|p| [p[0] * s, p[1] * s, p[2] * s, 0.0]).collect();
+        let mut cdf = vec![f32::from_bits(img.width), f32::from_bits(img.height), self.env.rotation, select];
+        cdf.extend_from_slice(&self.conditional);
         cdf.extend_from_slice(&self.marginal);
         (texels, cdf)
     }
@@ -298,7 +295,7 @@ impl GpuScene {
         let light_count = lights.len();
         let (env_texels, env_cdf) = match &env {
             Some(t) => t.buffers(env_select),
-            None => (vec![[0.0; 4]], vec![1.0]),
+            None => (vec![[0.0; 4]], vec![0.0; 4]),
         };
         if lights.is_empty() {
             lights.push(Light::default());
@@ -333,7 +330,7 @@ impl GpuScene {
             materials: gpu.buffer_with(&materials, "the materials")?,
             emitters: gpu.buffer_with(&emitters, "the emitter table")?,
             lights: gpu.buffer_with(&lights, "the punctual lights")?,
-            env_texels: gpu.buffer_with(&env_texels, "the environment")?,
+            env_texels: gpu.buffer_with(&env_texels, "the environment image (--env)")?,
             env_cdf: gpu.buffer_with(&env_cdf, "the environment's sampling tables")?,
             features,
             emitter_count,

@@ -322,6 +322,41 @@ def material_grid(path):
     g.write(path)
 
 
+def rgbe(color):
+    """One Radiance RGBE texel (the largest channel's 8-bit mantissa)."""
+    m = max(color)
+    if m < 1e-32:
+        return bytes([0, 0, 0, 0])
+    e = math.floor(math.log2(m)) + 1
+    scale = 2.0 ** (8 - e)
+    return bytes([min(255, int(c * scale)) for c in color] + [e + 128])
+
+
+def sky(path, width=256, height=128):
+    """scenes/sky.hdr: an equirectangular sky (Mitsuba's mapping, which
+    pipecast's --env follows: u = 0 looks along -z, the centre along +z),
+    blue above the horizon brightening towards it, a sun of 2.5 degrees
+    radius 35 degrees up towards (-x, +z), warm grey ground below."""
+    sun = [-0.5, math.sin(math.radians(35)), 0.65]
+    norm = math.sqrt(sum(c * c for c in sun))
+    sun = [c / norm for c in sun]
+    out = bytearray(b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y %d +X %d\n" % (height, width))
+    for y in range(height):
+        theta = math.pi * (y + 0.5) / height
+        for x in range(width):
+            phi = 2 * math.pi * (x + 0.5) / width
+            d = [math.sin(theta) * math.sin(phi), math.cos(theta), -math.sin(theta) * math.cos(phi)]
+            if d[1] > 0:
+                t = 1.0 - d[1]
+                color = [0.25 + 0.55 * t, 0.45 + 0.4 * t, 0.9 + 0.1 * t]
+            else:
+                color = [0.22, 0.19, 0.16]
+            if sum(d[k] * sun[k] for k in range(3)) > math.cos(math.radians(2.5)):
+                color = [520.0, 480.0, 400.0]
+            out += rgbe(color)
+    Path(path).write_bytes(bytes(out))
+
+
 def look_rotation(direction):
     """The quaternion turning -z to the unit `direction` (about the axis
     -z x direction)."""
@@ -553,6 +588,7 @@ if __name__ == "__main__":
         contact_shadow(root / "contact-shadow.gltf")
         material_grid(root / "material-grid.gltf")
         punctual_lights(root / "punctual-lights.gltf")
+        sky(root / "sky.hdr")
         (root / "suite").mkdir(exist_ok=True)
         for make in SUITE:
             make(root / "suite" / (make.__name__[1:].replace("_", "-", 1).replace("_", "-") + ".gltf"))

@@ -22,10 +22,16 @@ repository root):
     python3 scripts/mitsuba_reference.py scenes/material-grid.gltf \
         tests/data/material-grid-mitsuba-64.exr --size 64 --spp 65536 --depth 8 \
         --variant llvm_ad_rgb
+    python3 scripts/mitsuba_reference.py scenes/material-grid.gltf \
+        tests/data/material-grid-sky-mitsuba-64.exr --size 64 --spp 65536 --depth 8 \
+        --variant llvm_ad_rgb --env scenes/sky.hdr --env-rotate 30
 
 The committed references were made with exactly these commands (the first
 two with the scalar_rgb variant, which needs no LLVM; the `gltf` BSDF is
-a Python plugin, which the llvm_ad_rgb variant runs vectorised). --size is
+a Python plugin, which the llvm_ad_rgb variant runs vectorised: Dr.Jit
+3.9 needs an LLVM newer than Debian 12's default 15, so these ran with
+`apt-get install libllvm19` and
+DRJIT_LIBLLVM_PATH=/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1). --size is
 the image height; the width follows the camera's aspect ratio.
 """
 import argparse
@@ -203,6 +209,9 @@ def main():
     ap.add_argument("--spp", type=int, default=16384)
     ap.add_argument("--depth", type=int, default=8)
     ap.add_argument("--variant", default="scalar_rgb")
+    ap.add_argument("--env", help="an equirectangular environment, as pipecast's --env")
+    ap.add_argument("--env-rotate", type=float, default=0.0, help="degrees about +y, as pipecast's --env-rotate")
+    ap.add_argument("--env-strength", type=float, default=1.0)
     args = ap.parse_args()
     mi.set_variant(args.variant)
     register_gltf()
@@ -277,6 +286,17 @@ def main():
                 shape["emitter"] = {"type": "area", "radiance": {"type": "rgb",
                                                                  "value": [c * strength for c in emissive]}}
             scene[f"shape{n}_{p}"] = shape
+    if args.env:
+        # Mitsuba's envmap has pipecast's mapping but interpolates bilinearly
+        # where pipecast takes the nearest texel: each texel repeated 8 x 8
+        # makes the two agree but within 1/16 texel of its edges.
+        import numpy as np
+        texels = np.array(mi.Bitmap(args.env).convert(mi.Bitmap.PixelFormat.RGB, mi.Struct.Type.Float32))
+        texels = np.repeat(np.repeat(texels, 8, axis=0), 8, axis=1)
+        scene["environment"] = {
+            "type": "envmap", "bitmap": mi.Bitmap(texels), "scale": args.env_strength,
+            "to_world": mi.ScalarTransform4f().rotate(axis=[0, 1, 0], angle=args.env_rotate),
+        }
     image = mi.render(mi.load_dict(scene))
     mi.util.write_bitmap(args.output, image)
 

@@ -143,9 +143,9 @@ fn a_plane_under_an_environment_renders_its_exact_irradiance() {
 
 #[test]
 fn camera_rays_see_the_texel_the_mapping_names() {
-    // 63 x 31 texels, each its own colour: the view along -z falls in the
-    // middle of texel (31, 15); turned by +90 degrees (-z towards -x) the
-    // view sees what was at u = 0.75, texel 47.
+    // 63 x 31 texels, each its own colour: the view along +z falls in the
+    // middle of texel (31, 15) (u = 1/2); turned by +90 degrees (-z towards
+    // -x) the view sees what was at u = 0.75, texel 47.
     let (w, h) = (63u32, 31u32);
     let mut image = Image::new(w, h);
     for y in 0..h {
@@ -155,10 +155,10 @@ fn camera_rays_see_the_texel_the_mapping_names() {
     }
     // A speck far behind the camera: the scene needs a triangle.
     let speck = quad(
-        Vec3::new(0.0, 0.0, 100.0),
-        Vec3::new(0.1, 0.0, 100.0),
-        Vec3::new(0.1, 0.1, 100.0),
-        Vec3::new(0.0, 0.1, 100.0),
+        Vec3::new(0.0, 0.0, -100.0),
+        Vec3::new(0.1, 0.0, -100.0),
+        Vec3::new(0.1, 0.1, -100.0),
+        Vec3::new(0.0, 0.1, -100.0),
         0,
     );
     for (rotation, texel) in [(0.0f32, (31u32, 15u32)), (90f32.to_radians(), (47, 15)), (-90f32.to_radians(), (15, 15))]
@@ -166,7 +166,7 @@ fn camera_rays_see_the_texel_the_mapping_names() {
         let scene = Scene {
             triangles: speck.to_vec(),
             materials: vec![Material::diffuse("speck", Vec3::ZERO)],
-            camera: camera(Vec3::ZERO, -Vec3::Z, 1.0),
+            camera: camera(Vec3::ZERO, Vec3::Z, 1.0),
             lights: vec![],
             environment: Some(Environment { image: image.clone(), rotation, strength: 1.0 }),
             warnings: vec![],

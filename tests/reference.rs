@@ -123,32 +123,69 @@ fn sphere_means(scene: &pipecast::scene::Scene, img: &Image, prefix: &str, inner
     out
 }
 
+/// The material grid against Mitsuba, sphere by sphere: image means within
+/// 0.5%, `block` x `block` blocks within 3%, each sphere's inner disk (its
+/// silhouette left out) within `sphere_tol(name)` per channel.
+fn material_grid_against(
+    scene: &pipecast::scene::Scene,
+    reference_name: &str,
+    block: u32,
+    sphere_tol: impl Fn(&str) -> f64,
+) {
+    let mut s = settings(64, 1024, 8);
+    s.width = 96;
+    let (img, stats) = render(scene, &s);
+    assert_eq!(stats.nonfinite, 0);
+    let reference = reference(reference_name);
+    let rel = compare(&img, &reference, 0.005, block, 0.03);
+    let median = rel[rel.len() / 2];
+    eprintln!("median relative per-pixel difference {median:.4}");
+    assert!(median < 0.05, "median per-pixel relative difference {median}");
+    for prefix in ["metal", "dielectric"] {
+        let ours = sphere_means(scene, &img, prefix, 0.7);
+        let theirs = sphere_means(scene, &reference, prefix, 0.7);
+        for ((name, a), (_, b)) in ours.iter().zip(&theirs) {
+            let worst = (0..3).map(|c| (a[c] - b[c]).abs() / b[c]).fold(0.0, f64::max);
+            eprintln!("{name}: {a:.4?} vs Mitsuba {b:.4?}, worst channel {worst:.4}");
+            assert!(worst < sphere_tol(name), "{name}: {a:?} vs Mitsuba {b:?}");
+        }
+    }
+}
+
+fn material_grid() -> pipecast::scene::Scene {
+    load_scene(Some(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/material-grid.gltf")), None).unwrap()
+}
+
 #[test]
 fn material_grid_matches_mitsuba() {
     // Rough metals and layered dielectrics (glTF's metallic-roughness BRDF)
     // against Mitsuba 3 rendering the specification's formulas with its own
     // sampling (scripts/mitsuba_reference.py's `gltf` BSDF).
-    let scene =
-        load_scene(Some(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/material-grid.gltf")), None).unwrap();
-    let mut s = settings(64, 1024, 8);
-    s.width = 96;
-    let (img, stats) = render(&scene, &s);
-    assert_eq!(stats.nonfinite, 0);
-    let reference = reference("material-grid-mitsuba-64.exr");
-    let rel = compare(&img, &reference, 0.005, 8, 0.03);
-    let median = rel[rel.len() / 2];
-    eprintln!("median relative per-pixel difference {median:.4}");
-    assert!(median < 0.05, "median per-pixel relative difference {median}");
-    // Each sphere's inner disk (its silhouette left out), per channel.
-    for prefix in ["metal", "dielectric"] {
-        let ours = sphere_means(&scene, &img, prefix, 0.7);
-        let theirs = sphere_means(&scene, &reference, prefix, 0.7);
-        for ((name, a), (_, b)) in ours.iter().zip(&theirs) {
-            let worst = (0..3).map(|c| (a[c] - b[c]).abs() / b[c]).fold(0.0, f64::max);
-            eprintln!("{name}: {a:.4?} vs Mitsuba {b:.4?}, worst channel {worst:.4}");
-            assert!(worst < 0.02, "{name}: {a:?} vs Mitsuba {b:?}");
+    material_grid_against(&material_grid(), "material-grid-mitsuba-64.exr", 8, |_| 0.02);
+}
+
+#[test]
+fn material_grid_under_the_sky_matches_mitsuba() {
+    // The same under scenes/sky.hdr turned by 30 degrees: Mitsuba's
+    // `envmap`, with the same mapping and its own sampling, against the
+    // environment's importance sampling and MIS. The sun's glints in the
+    // smooth spheres are found by camera rays alone (a delta reflection of
+    // a small, bright source), so 16x16 blocks carry the per-block bound,
+    // as for the caustics of the mirror-and-glass scene (one 8x8 block
+    // over a glint differed by 8% in green), and the smooth spheres, whose
+    // inner disks hold glints, are held to 8% (the smooth dielectric: 6.5%
+    // at 1024 spp, 2.3% at 4096: noise, falling as it should).
+    let mut scene = material_grid();
+    let image =
+        pipecast::image::read_environment(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/sky.hdr")).unwrap();
+    scene.environment = Some(pipecast::scene::Environment { image, rotation: 30f32.to_radians(), strength: 1.0 });
+    material_grid_against(&scene, "material-grid-sky-mitsuba-64.exr", 16, |name| {
+        if name.ends_with("r0.0") {
+            0.08
+        } else {
+            0.02
         }
-    }
+    });
 }
 
 #[test]

@@ -1,12 +1,13 @@
 // The environment (`--env`): an equirectangular image of the radiance
 // arriving from directions the scene leaves open, importance-sampled in
 // proportion to luminance x sin(theta) per texel (src/render/gpu_scene.rs
-// builds the tables). Mapping (docs/materials.md): texel coordinates
-// (u, v) in [0, 1)^2, theta = pi v from +y, phi = 2 pi (u - 1/2) - rotation,
-// direction (sin theta sin phi, cos theta, -sin theta cos phi): the image's
-// centre looks along -z, its top along +y, u grows towards +x, and a
-// positive rotation turns it about +y by the right-hand rule (-z towards
-// -x). Lookups take the nearest texel, the piecewise-constant function the
+// builds the tables). Mapping (docs/materials.md; Mitsuba 3's `envmap`):
+// texel coordinates (u, v) in [0, 1)^2, theta = pi v from +y,
+// phi = 2 pi u - rotation, direction (sin theta sin phi, cos theta,
+// -sin theta cos phi): the image's left and right edges look along -z,
+// its centre along +z, its top along +y, u grows towards +x from -z, and
+// a positive rotation turns it about +y by the right-hand rule (-z
+// towards -x). Lookups take the nearest texel, the piecewise-constant function the
 // sampling density follows exactly.
 // env_cdf starts with a header of four words: width and height (bits),
 // rotation, the environment's selection probability in the emitter table;
@@ -32,7 +33,7 @@ fn env_select() -> f32 {
 // The texel a direction falls in.
 fn env_texel(d: vec3<f32>) -> vec2<u32> {
     let size = env_size();
-    var u = 0.5 + (atan2(d.x, -d.z) + env_rotation()) * (0.5 * INV_PI);
+    var u = (atan2(d.x, -d.z) + env_rotation()) * (0.5 * INV_PI);
     u -= floor(u);
     let v = acos(clamp(d.y, -1.0, 1.0)) * INV_PI;
     return min(vec2<u32>(vec2<f32>(u, v) * vec2<f32>(size)), size - 1u);
@@ -95,7 +96,7 @@ fn env_sample(u1: f32, u2: f32) -> vec4<f32> {
     let fx = clamp((u1 - x_lo) / max(env_cdf[i] - x_lo, 1e-30), 0.0, 0.999999);
     let uv = (vec2<f32>(f32(x), f32(y)) + vec2<f32>(fx, fy)) / vec2<f32>(size);
     let theta = PI * uv.y;
-    let phi = 2.0 * PI * (uv.x - 0.5) - env_rotation();
+    let phi = 2.0 * PI * uv.x - env_rotation();
     let d = vec3<f32>(sin(theta) * sin(phi), cos(theta), -sin(theta) * cos(phi));
     return vec4<f32>(d, env_pdf(d));
 }

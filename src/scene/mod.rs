@@ -95,9 +95,10 @@ pub enum LightKind {
 }
 
 /// Radiance arriving from every direction the scene leaves open: an
-/// equirectangular image (`docs/materials.md`: its centre looks along -z,
-/// its top along +y, u grows towards +x), turned about +y by `rotation`
-/// radians (the right-hand rule: -z towards -x) and scaled by `strength`.
+/// equirectangular image (`docs/materials.md`, Mitsuba's mapping: its
+/// edges look along -z, its centre along +z, its top along +y), turned about
+/// +y by `rotation` radians (the right-hand rule: -z towards -x) and scaled
+/// by `strength`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Environment {
     pub image: Image,

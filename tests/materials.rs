@@ -93,7 +93,7 @@ fn sample_scene(material: Material, theta: f64, surround: Surround) -> Scene {
         materials: vec![material, wall],
         camera: camera(Vec3::new(0.0, 0.0, 10.0), Vec3::ZERO, 2.0),
         lights: vec![],
-        environment: (surround == Surround::Environment).then(|| pipecast::scene::Environment {
+        environment: (surround == Surround::Environment).then_some(pipecast::scene::Environment {
             image: white,
             rotation: 0.0,
             strength: 1.0,

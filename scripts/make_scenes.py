@@ -11,6 +11,7 @@ import base64
 import json
 import math
 import struct
+import zlib
 from pathlib import Path
 
 # Reflectances and emission of the classic Cornell box as Mitsuba 3's
@@ -79,8 +80,9 @@ class Gltf:
         self.doc["materials"].append(m)
         return len(self.doc["materials"]) - 1
 
-    def geometry(self, positions, normals, indices):
-        """Accessors for a triangle list, to be shared by several meshes."""
+    def geometry(self, positions, normals, indices, uvs=None):
+        """Accessors for a triangle list, to be shared by several meshes
+        (with TEXCOORD_0 when `uvs` are given)."""
         pos = b"".join(struct.pack("<3f", *p) for p in positions)
         nor = b"".join(struct.pack("<3f", *n) for n in normals)
         idx = b"".join(struct.pack("<I", i) for i in indices)
@@ -92,13 +94,41 @@ class Gltf:
         acc.append({"bufferView": self._view(nor, 34962), "componentType": 5126, "count": len(normals), "type": "VEC3"})
         acc.append({"bufferView": self._view(idx, 34963), "componentType": 5125, "count": len(indices), "type": "SCALAR"})
         n = len(acc)
-        return (n - 3, n - 2, n - 1)
+        if uvs is None:
+            return (n - 3, n - 2, n - 1, None)
+        uv = b"".join(struct.pack("<2f", *t) for t in uvs)
+        acc.append({"bufferView": self._view(uv, 34962), "componentType": 5126, "count": len(uvs), "type": "VEC2"})
+        return (n - 3, n - 2, n - 1, n)
+
+    def texture(self, name, width, height, texels, nearest=False):
+        """An embedded RGB PNG texture (`texels` rows top to bottom, 0-255
+        triples) with a repeating sampler; returns its texture index."""
+        rows = b"".join(b"\x00" + bytes(c for px in texels[y * width:(y + 1) * width] for c in px)
+                        for y in range(height))
+
+        def chunk(kind, data):
+            return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+        png = (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0))
+               + chunk(b"IDAT", zlib.compress(rows, 9)) + chunk(b"IEND", b""))
+        self.doc.setdefault("images", []).append(
+            {"name": name, "uri": "data:image/png;base64," + base64.b64encode(png).decode()})
+        sampler = {"wrapS": 10497, "wrapT": 10497}
+        if nearest:
+            sampler["magFilter"] = 9728
+        self.doc.setdefault("samplers", []).append(sampler)
+        self.doc.setdefault("textures", []).append(
+            {"source": len(self.doc["images"]) - 1, "sampler": len(self.doc["samplers"]) - 1})
+        return len(self.doc["textures"]) - 1
 
     def place(self, name, geometry, material, translation=(0, 0, 0), scale=1.0):
         """A node showing shared `geometry` with `material`, moved and scaled."""
-        p, n, i = geometry
+        p, n, i, t = geometry
+        attributes = {"POSITION": p, "NORMAL": n}
+        if t is not None:
+            attributes["TEXCOORD_0"] = t
         self.doc["meshes"].append({"name": name, "primitives": [
-            {"attributes": {"POSITION": p, "NORMAL": n}, "indices": i, "material": material}]})
+            {"attributes": attributes, "indices": i, "material": material}]})
         node = {"name": name, "mesh": len(self.doc["meshes"]) - 1}
         if any(translation):
             node["translation"] = list(translation)
@@ -189,9 +219,10 @@ def block(cx, cz, w, h, d, angle_deg, y0=-1.0):
     ])
 
 
-def sphere(center, radius, rings=32, segments=64):
-    """A UV sphere with smooth (exact) normals."""
-    pos, nor, idx = [], [], []
+def sphere(center, radius, rings=32, segments=64, uvs=False):
+    """A UV sphere with smooth (exact) normals (and its (u, v) = (j /
+    segments, i / rings) coordinates when `uvs`)."""
+    pos, nor, idx, tex = [], [], [], []
     for i in range(rings + 1):
         th = math.pi * i / rings
         for j in range(segments + 1):
@@ -199,6 +230,7 @@ def sphere(center, radius, rings=32, segments=64):
             n = [math.sin(th) * math.cos(ph), math.cos(th), -math.sin(th) * math.sin(ph)]
             nor.append(n)
             pos.append([center[k] + radius * n[k] for k in range(3)])
+            tex.append([j / segments, i / rings])
     for i in range(rings):
         for j in range(segments):
             a = i * (segments + 1) + j
@@ -207,7 +239,7 @@ def sphere(center, radius, rings=32, segments=64):
                 idx += [a, b, a + 1]
             if i < rings - 1:
                 idx += [a + 1, b, b + 1]
-    return pos, nor, idx
+    return (pos, nor, idx, tex) if uvs else (pos, nor, idx)
 
 
 def cornell_room(g):
@@ -384,6 +416,48 @@ def punctual_lights(path):
     aim = [target[k] - spot_at[k] for k in range(3)]
     g.light("spot", "spot", [1.0, 0.85, 0.6], 6.0, spot_at, look_rotation(aim), cone=(18.0, 32.0))
     g.light("point", "point", [0.4, 0.55, 1.0], 0.8, [-0.8, -0.75, 0.6])
+    g.write(path)
+
+
+def textured(path):
+    """glTF textures: the Cornell room with a checkered floor (a 16 x 16
+    base-colour texture repeated 4 times, sRGB), a metal sphere whose
+    metallic-roughness texture bands it from mirror-like to rough (green
+    0.05 to 0.9 by latitude; blue: metallic 1, a dielectric band), and a
+    dielectric sphere whose base colour is a 32 x 16 map of stripes with an
+    emissive texture lighting a band of it, read through
+    KHR_texture_transform (scaled 2 x around)."""
+    g = Gltf()
+    white = room(g)
+    checker = [(230, 225, 210) if (x // 2 + y // 2) % 2 == 0 else (40, 60, 120) for y in range(16) for x in range(16)]
+    floor_tex = g.texture("checker", 16, 16, checker, nearest=True)
+    floor = g.material("checkered floor", [1.0, 1.0, 1.0])
+    g.doc["materials"][floor]["pbrMetallicRoughness"]["baseColorTexture"] = {"index": floor_tex}
+    corners = [[-1, -0.999, 1], [1, -0.999, 1], [1, -0.999, -1], [-1, -0.999, -1]]
+    floor_geo = g.geometry(corners, [[0, 1, 0]] * 4, [0, 1, 2, 0, 2, 3], [[0, 4], [4, 4], [4, 0], [0, 0]])
+    g.place("checkered floor", floor_geo, floor)
+    bands = []
+    for y in range(16):
+        rough = int(255 * (0.05 + 0.85 * y / 15))
+        metal = 0 if 6 <= y <= 8 else 255
+        bands += [(0, rough, metal)] * 4
+    mr_tex = g.texture("roughness bands", 4, 16, bands)
+    metal = g.material("banded metal", [0.95, 0.8, 0.55], metallic=1.0, roughness=1.0)
+    g.doc["materials"][metal]["pbrMetallicRoughness"]["metallicRoughnessTexture"] = {"index": mr_tex}
+    g.place("banded metal sphere", g.geometry(*sphere([0, 0, 0], 1.0, 32, 64, uvs=True)), metal,
+            (-0.45, -0.6, -0.2), 0.4)
+    stripes = [(220, 60, 40) if (x // 4) % 2 == 0 else (240, 200, 60) for y in range(16) for x in range(32)]
+    stripe_tex = g.texture("stripes", 32, 16, stripes)
+    glow = [(255, 160, 60) if 7 <= y <= 8 else (0, 0, 0) for y in range(16) for x in range(32)]
+    glow_tex = g.texture("glowing band", 32, 16, glow)
+    scaled = {"KHR_texture_transform": {"scale": [2.0, 1.0]}}
+    ball = g.material("striped ball", [1.0, 1.0, 1.0], emission=[1.0, 1.0, 1.0], strength=3.0, layer=True,
+                      roughness=0.4)
+    m = g.doc["materials"][ball]
+    m["pbrMetallicRoughness"]["baseColorTexture"] = {"index": stripe_tex, "extensions": scaled}
+    m["emissiveTexture"] = {"index": glow_tex, "extensions": scaled}
+    g.extensions.add("KHR_texture_transform")
+    g.place("striped sphere", g.geometry(*sphere([0, 0, 0], 1.0, 32, 64, uvs=True)), ball, (0.45, -0.65, 0.25), 0.35)
     g.write(path)
 
 
@@ -568,6 +642,8 @@ MANIFEST = [
      "roughness 0 to 1 (glTF metallic-roughness)"),
     ("../punctual-lights.gltf", 8, 0.0, "(not in the thesis) the Cornell room lit only by a spot and a point "
      "light (KHR_lights_punctual)"),
+    ("../textured.gltf", 8, 0.0, "(not in the thesis) glTF textures: a checkered floor, a metal sphere banded "
+     "by its metallic-roughness texture, a striped sphere with an emissive band"),
 ]
 
 
@@ -589,6 +665,7 @@ if __name__ == "__main__":
         material_grid(root / "material-grid.gltf")
         punctual_lights(root / "punctual-lights.gltf")
         sky(root / "sky.hdr")
+        textured(root / "textured.gltf")
         (root / "suite").mkdir(exist_ok=True)
         for make in SUITE:
             make(root / "suite" / (make.__name__[1:].replace("_", "-", 1).replace("_", "-") + ".gltf"))

@@ -22,6 +22,7 @@ wgsl_types! {
     [f32; 2] => "vec2<f32>",
     [u32; 4] => "vec4<u32>",
     [f32; 4] => "vec4<f32>",
+    [[f32; 4]; 2] => "array<vec4<f32>, 2>",
 }
 
 /// `[f32; 3]` and `[u32; 3]` are WGSL's vec3 only where the member that

@@ -32,6 +32,8 @@ fn in_background(material: Material, smooth: bool, spp: u32, depth: u32) -> Imag
         camera: camera(Vec3::new(0.0, 0.3, 3.0), Vec3::ZERO, 50.0),
         lights: vec![],
         environment: None,
+        textures: vec![],
+        uvs: vec![],
         warnings: vec![],
     };
     let mut s = settings(24, spp, depth);

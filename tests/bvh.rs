@@ -122,6 +122,8 @@ fn gpu_traversal_matches_brute_force() {
         camera: camera(Vec3::Z, Vec3::ZERO, 40.0),
         lights: vec![],
         environment: None,
+        textures: vec![],
+        uvs: vec![],
         warnings: vec![],
     };
     let gpu = gpu();
@@ -165,6 +167,8 @@ fn single_triangle_and_empty_misses() {
         camera: camera(Vec3::Z, Vec3::ZERO, 40.0),
         lights: vec![],
         environment: None,
+        textures: vec![],
+        uvs: vec![],
         warnings: vec![],
     };
     let gpu = gpu();

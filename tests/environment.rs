@@ -66,6 +66,8 @@ fn plane(env: Environment) -> Scene {
         camera: camera(Vec3::new(0.0, 3.0, 0.0), Vec3::new(0.0, 0.0, -1e-3), 60.0),
         lights: vec![],
         environment: Some(env),
+        textures: vec![],
+        uvs: vec![],
         warnings: vec![],
     }
 }
@@ -169,6 +171,8 @@ fn camera_rays_see_the_texel_the_mapping_names() {
             camera: camera(Vec3::ZERO, Vec3::Z, 1.0),
             lights: vec![],
             environment: Some(Environment { image: image.clone(), rotation, strength: 1.0 }),
+            textures: vec![],
+            uvs: vec![],
             warnings: vec![],
         };
         let (img, _) = render(&scene, &settings(4, 4, 1));

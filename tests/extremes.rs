@@ -101,6 +101,8 @@ fn one_triangle(p: [Vec3; 3], camera_at: Vec3, look_at: Vec3) -> Scene {
         camera: camera(camera_at, look_at, 60.0),
         lights: vec![],
         environment: None,
+        textures: vec![],
+        uvs: vec![],
         warnings: vec![],
     }
 }

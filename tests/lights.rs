@@ -28,6 +28,8 @@ fn plane(light: Light) -> Scene {
         camera: camera(Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO, 60.0),
         lights: vec![light],
         environment: None,
+        textures: vec![],
+        uvs: vec![],
         warnings: vec![],
     }
 }

@@ -103,6 +103,8 @@ fn what_is_not_modelled_is_reported_once() {
     };
     bytes_doc["textures"] = json!([{"source": 0}]);
     bytes_doc["images"] = json!([{"uri": "missing.png"}]);
+    bytes_doc["materials"][1]["pbrMetallicRoughness"]["baseColorTexture"] = json!({"index": 0});
+    bytes_doc["materials"][1]["normalTexture"] = json!({"index": 0});
     let (_, bin) = triangle_gltf(&TRI, [0.0; 3]);
     let scene = load_slice(&glb(&bytes_doc, &bin), "w.glb", None, None).unwrap();
     let all = scene.warnings.join("\n");

@@ -91,6 +91,7 @@ fn thousands_of_mutations_never_panic() {
     // specular factors to mutate.
     let grid = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/material-grid.gltf")).unwrap();
     let json_end = grid.windows(9).position(|w| w == b"\"buffers\"").unwrap();
+    let textured = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/textured.gltf")).unwrap();
     let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
     let mut loaded = 0;
     for i in 0..20000 {
@@ -104,8 +105,12 @@ fn thousands_of_mutations_never_panic() {
             bytes.extend_from_slice(&grid[json_end..]);
             loaded += check("fuzz-grid.gltf", &bytes) as usize;
         }
+        if i % 20 == 10 {
+            // Textures, samplers, images (embedded PNGs) and their uses.
+            loaded += check("fuzz-textured.gltf", &mutate(&mut rng, &textured)) as usize;
+        }
     }
     // Many mutations hit only geometry bytes and still load: the loader's
     // deeper checks ran on those too.
-    assert!(loaded > 1000 && loaded < 27667, "{loaded} of 27667 mutations loaded");
+    assert!(loaded > 1000 && loaded < 28667, "{loaded} of 28667 mutations loaded");
 }

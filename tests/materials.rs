@@ -98,6 +98,8 @@ fn sample_scene(material: Material, theta: f64, surround: Surround) -> Scene {
             rotation: 0.0,
             strength: 1.0,
         }),
+        textures: vec![],
+        uvs: vec![],
         warnings: vec![],
     }
 }

@@ -31,6 +31,8 @@ fn one_joint_per_vertex_reproduces_the_path_tracer() {
     // Rough metals and layered dielectrics: microfacet vertices fold into
     // the edges like mirrors, with their next-event samples.
     let material_grid = load("scenes/material-grid.gltf");
+    // Textures (base colour, metallic-roughness, emissive).
+    let textured = load("scenes/textured.gltf");
     let cases = [
         (cornell(), 1, None),
         (cornell(), 2, None),
@@ -40,6 +42,7 @@ fn one_joint_per_vertex_reproduces_the_path_tracer() {
         (mirror_glass, 8, None),
         (material_grid.clone(), 2, None),
         (material_grid, 8, Some(3)),
+        (textured, 8, None),
     ];
     for (scene, depth, rr) in cases {
         let mut s = settings(32, 4, depth);

@@ -11,7 +11,7 @@ use pipecast::wgsl::check_layout;
 mod common;
 
 fn variants() -> Vec<SceneFeatures> {
-    (0..256)
+    (0..512)
         .map(|bits| SceneFeatures {
             mirror: bits & 1 != 0,
             glass: bits & 2 != 0,
@@ -21,6 +21,7 @@ fn variants() -> Vec<SceneFeatures> {
             microfacets: bits & 32 != 0,
             lights: bits & 64 != 0,
             environment: bits & 128 != 0,
+            textures: bits & 256 != 0,
         })
         .collect()
 }
@@ -53,7 +54,7 @@ fn specialisation_bakes_the_scene_features_in() {
     // naga folds each override into a constant (the driver's compiler then
     // drops the dead branch), so variants differ in their SPIR-V.
     let v = variants();
-    let all = KernelSource::PathTrace.compile("main", &v[255].overrides()).unwrap();
+    let all = KernelSource::PathTrace.compile("main", &v[511].overrides()).unwrap();
     let lean = KernelSource::PathTrace.compile("main", &v[0].overrides()).unwrap();
     assert_ne!(lean.words, all.words);
 }

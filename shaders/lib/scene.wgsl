@@ -1,6 +1,6 @@
 // Scene data shared by every kernel that traces rays: triangles in BVH
 // order, their shading data, BVH nodes, materials, the emitter table, the
-// punctual lights and the environment
+// punctual lights, the environment and the textures
 // (src/render/gpu_scene.rs binds them by these names; `Material`, `Emitter`,
 // `Light` and `BvhNode` come from the prelude).
 
@@ -36,6 +36,14 @@ override NODES_SPLIT: u32 = 0u;
 @group(0) @binding(9) var<storage, read> env_texels: array<vec4<f32>>;
 // Its header (size, rotation, selection probability) and sampling tables.
 @group(0) @binding(10) var<storage, read> env_cdf: array<f32>;
+// Textures (lib/textures.wgsl): per triangle three entries, its corners'
+// (u0, v0, u1, v1) of TEXCOORD_0 and _1; every texel, RGBA8; per texture
+// (first texel, width, height, wrap and filter flags); per material its
+// `MaterialTextures`.
+@group(0) @binding(11) var<storage, read> tri_uvs: array<vec4<f32>>;
+@group(0) @binding(12) var<storage, read> tex_texels: array<u32>;
+@group(0) @binding(13) var<storage, read> tex_info: array<vec4<u32>>;
+@group(0) @binding(14) var<storage, read> material_textures: array<MaterialTextures>;
 
 fn tri_vert(i: u32) -> vec4<f32> {
     if SPLIT_VERTS && i >= VERTS_SPLIT {

@@ -171,7 +171,14 @@ fn sample_direct(sp: SurfacePoint, m: Material, lobe: u32, dir: vec3<f32>, rng: 
     let y = q0 + b.x * f1 + b.y * f2;
     let nl = normalize(cross(f1, f2));
     // Only the fields needed: each load is a loop over the lanes on lavapipe.
-    let emission = materials[bitcast<u32>(tri_shading(3u * e.tri).w)].emission;
+    let mi = bitcast<u32>(tri_shading(3u * e.tri).w);
+    var emission = materials[mi].emission;
+    if HAS_TEXTURES {
+        let tex = texture_slot(material_textures[mi].emissive, e.tri, b, true);
+        if tex.w >= 0.0 {
+            emission = vec4<f32>(emission.xyz * tex.xyz, emission.w);
+        }
+    }
     let emitter_pdf_area = tri_shading(3u * e.tri + 1u).w;
     let org = offset_origin(sp.p, sp.ng, params.scene_eps);
     let to_light = y - org;
@@ -257,6 +264,9 @@ fn arrive(org: vec3<f32>, dir: vec3<f32>, bsdf_pdf: f32) -> Arrival {
     }
     a.sp = surface_point(a.hit, org, dir);
     a.m = materials[a.sp.material];
+    if HAS_TEXTURES {
+        a.m = textured(a.m, a.sp.material, a.hit.tri, vec2<f32>(a.hit.u, a.hit.v));
+    }
     let le = emitted(a.m.emission, a.sp.front);
     if any(le != vec3<f32>(0.0)) {
         a.le = le * emission_weight(a.sp, a.hit, dir, bsdf_pdf);

@@ -62,6 +62,22 @@ gpu_struct! {
 }
 
 gpu_struct! {
+    /// A material's textures as the kernels read them (`material_textures`
+    /// in lib/scene.wgsl), one per material: for the base colour, the
+    /// metallic-roughness and the emissive texture, two entries each:
+    /// (texture index bits, NO_TEXTURE for none; TEXCOORD set bits; t0, t1)
+    /// and (t2, t3, t4, t5), the uv transform `TextureRef::transform`.
+    #[repr(C, align(16))]
+    pub struct MaterialTextures {
+        pub base_color: [[f32; 4]; 2],
+        pub metallic_roughness: [[f32; 4]; 2],
+        pub emissive: [[f32; 4]; 2],
+        /// metallicFactor, roughnessFactor, the transmission factor.
+        pub factors: [f32; 4],
+    }
+}
+
+gpu_struct! {
     /// A punctual light as the kernels read it (`lights` in lib/scene.wgsl).
     #[repr(C, align(16))]
     pub struct Light {
@@ -229,6 +245,18 @@ gpu_constants! {
     pub const LIGHT_SPOT: u32 = 1;
     pub const LIGHT_DIRECTIONAL: u32 = 2;
     pub const LIGHT_EMITTER: u32 = 0x8000_0000;
+    /// A texture slot without a texture (`MaterialTextures`).
+    pub const NO_TEXTURE: u32 = u32::MAX;
+    /// `tex_info` w: each axis's wrap mode (2 bits: TEX_WRAP_*, s then t),
+    /// and TEX_NEAREST for nearest-texel magnification.
+    pub const TEX_WRAP_REPEAT: u32 = 0;
+    pub const TEX_WRAP_CLAMP: u32 = 1;
+    pub const TEX_WRAP_MIRROR: u32 = 2;
+    pub const TEX_NEAREST: u32 = 16;
+    /// Smallest GGX alpha of a rough lobe, as in Mitsuba: below it the
+    /// distribution's peak (1 / (pi alpha^2)) nears single precision's range.
+    pub const ALPHA_MIN: f32 = 1e-4;
+
     /// The emitter-table entry of the environment.
     pub const ENV_EMITTER: u32 = 0x4000_0000;
 

@@ -3,7 +3,8 @@
 //! their shading data, nodes, materials, emitters.
 
 use super::contract::{
-    Emitter, Light, Material, ENV_EMITTER, LIGHT_DIRECTIONAL, LIGHT_EMITTER, LIGHT_POINT, LIGHT_SPOT,
+    Emitter, Light, Material, MaterialTextures, ALPHA_MIN, ENV_EMITTER, LIGHT_DIRECTIONAL, LIGHT_EMITTER, LIGHT_POINT,
+    LIGHT_SPOT, NO_TEXTURE, TEX_NEAREST, TEX_WRAP_CLAMP, TEX_WRAP_MIRROR, TEX_WRAP_REPEAT,
 };
 use crate::gpu::{Buffer, Gpu, Kernel};
 use crate::scene::bvh::Bvh;
@@ -31,6 +32,8 @@ pub struct SceneFeatures {
     pub lights: bool,
     /// An environment image instead of the constant background.
     pub environment: bool,
+    /// Some material has a texture.
+    pub textures: bool,
     /// Where the vertex, shading and node arrays continue in their second
     /// binding (in vec4 entries), for arrays larger than one binding.
     pub splits: [Option<u32>; 3],
@@ -48,6 +51,7 @@ impl SceneFeatures {
             ("HAS_EMITTERS", b(self.emitters)),
             ("HAS_LIGHTS", b(self.lights)),
             ("HAS_ENV", b(self.environment)),
+            ("HAS_TEXTURES", b(self.textures)),
         ];
         o.extend(self.layout_overrides());
         o
@@ -65,10 +69,6 @@ impl SceneFeatures {
         o
     }
 }
-
-/// Smallest GGX alpha of a rough lobe, as in Mitsuba: below it the
-/// distribution's peak (1 / (pi alpha^2)) nears single precision's range.
-const ALPHA_MIN: f32 = 1e-4;
 
 /// The GGX alpha of glTF roughness `r` (0 for a smooth, delta lobe).
 fn ggx_alpha(r: f32) -> f32 {
@@ -142,6 +142,41 @@ impl<'a> EnvironmentTables<'a> {
     }
 }
 
+/// A material's textures as the kernels read them.
+fn gpu_material_textures(m: &crate::scene::Material) -> MaterialTextures {
+    let slot = |r: &Option<crate::scene::texture::TextureRef>| match r {
+        Some(r) => {
+            let t = r.transform;
+            [[f32::from_bits(r.texture), f32::from_bits(r.texcoord), t[0], t[1]], [t[2], t[3], t[4], t[5]]]
+        }
+        None => [[f32::from_bits(NO_TEXTURE), 0.0, 0.0, 0.0], [0.0; 4]],
+    };
+    MaterialTextures {
+        base_color: slot(&m.base_color_texture),
+        metallic_roughness: slot(&m.metallic_roughness_texture),
+        emissive: slot(&m.emissive_texture),
+        factors: [m.metallic, m.roughness, m.transmission, 0.0],
+    }
+}
+
+/// The scene's textures as `tex_texels` (RGBA8 words) and `tex_info`.
+fn texture_buffers(scene: &Scene) -> (Vec<u32>, Vec<[u32; 4]>) {
+    use crate::scene::texture::Wrap;
+    let mut texels = Vec::new();
+    let mut info = Vec::new();
+    for t in &scene.textures {
+        let wrap = |w: Wrap| match w {
+            Wrap::Repeat => TEX_WRAP_REPEAT,
+            Wrap::Clamp => TEX_WRAP_CLAMP,
+            Wrap::Mirror => TEX_WRAP_MIRROR,
+        };
+        let flags = wrap(t.wrap[0]) | wrap(t.wrap[1]) << 2 | if t.nearest { TEX_NEAREST } else { 0 };
+        info.push([texels.len() as u32, t.width, t.height, flags]);
+        texels.extend(t.texels.iter().map(|p| u32::from_le_bytes(*p)));
+    }
+    (texels, info)
+}
+
 /// A material as the kernels read it.
 pub fn gpu_material(m: &crate::scene::Material) -> Material {
     Material {
@@ -179,6 +214,10 @@ pub struct GpuScene {
     lights: Buffer,
     env_texels: Buffer,
     env_cdf: Buffer,
+    tri_uvs: Buffer,
+    tex_texels: Buffer,
+    tex_info: Buffer,
+    material_textures: Buffer,
     pub features: SceneFeatures,
     pub emitter_count: u32,
     /// Scene-relative part of the ray offset (see `offset_origin`).
@@ -203,6 +242,12 @@ impl GpuScene {
         let mut all: Vec<(&'static str, &Buffer)> =
             vec![("materials", &self.materials), ("emitters", &self.emitters), ("lights", &self.lights)];
         all.extend([("env_texels", &self.env_texels), ("env_cdf", &self.env_cdf)]);
+        all.extend([
+            ("tri_uvs", &self.tri_uvs),
+            ("tex_texels", &self.tex_texels),
+            ("tex_info", &self.tex_info),
+            ("material_textures", &self.material_textures),
+        ]);
         for (names, halves) in ARRAY_BINDINGS.iter().zip(&self.arrays) {
             all.extend([(names[0], &halves[0]), (names[1], halves.last().expect("one buffer at least"))]);
         }
@@ -304,6 +349,15 @@ impl GpuScene {
             last.cdf = 1.0;
         }
         let materials: Vec<Material> = scene.materials.iter().map(gpu_material).collect();
+        let material_textures: Vec<MaterialTextures> = scene.materials.iter().map(gpu_material_textures).collect();
+        let (mut tex_texels, mut tex_info) = texture_buffers(scene);
+        // Per triangle in GPU order, its corners' UV sets (with textures only).
+        let mut tri_uvs: Vec<[f32; 4]> = Vec::new();
+        if !scene.uvs.is_empty() {
+            for &t in &bvh.order {
+                tri_uvs.extend_from_slice(&scene.uvs[t as usize]);
+            }
+        }
         let used = |f: fn(&crate::scene::Material) -> bool| {
             scene.triangles.iter().any(|t| f(&scene.materials[t.material as usize]))
         };
@@ -319,6 +373,7 @@ impl GpuScene {
             emitters: !emitters.is_empty(),
             lights: light_count > 0,
             environment: env.is_some(),
+            textures: !tri_uvs.is_empty() && used(|m| m.has_textures()),
             splits: [verts_split, shading_split, nodes_split],
         };
         let emitter_count = emitters.len() as u32;
@@ -332,6 +387,29 @@ impl GpuScene {
             lights: gpu.buffer_with(&lights, "the punctual lights")?,
             env_texels: gpu.buffer_with(&env_texels, "the environment image (--env)")?,
             env_cdf: gpu.buffer_with(&env_cdf, "the environment's sampling tables")?,
+            tri_uvs: gpu.buffer_with(
+                if tri_uvs.is_empty() { &[[0.0f32; 4]][..] } else { &tri_uvs },
+                "the texture coordinates",
+            )?,
+            tex_texels: gpu.buffer_with(
+                {
+                    if tex_texels.is_empty() {
+                        tex_texels.push(0);
+                    }
+                    &tex_texels
+                },
+                "the textures",
+            )?,
+            tex_info: gpu.buffer_with(
+                {
+                    if tex_info.is_empty() {
+                        tex_info.push([0; 4]);
+                    }
+                    &tex_info
+                },
+                "the texture sizes",
+            )?,
+            material_textures: gpu.buffer_with(&material_textures, "the materials' textures")?,
             features,
             emitter_count,
             scene_eps: extent * 1e-6,

@@ -16,6 +16,7 @@ const SCENE: (&str, &str) = ("lib/scene.wgsl", include_str!("../../shaders/lib/s
 const RNG: (&str, &str) = ("lib/rng.wgsl", include_str!("../../shaders/lib/rng.wgsl"));
 const SAMPLING: (&str, &str) = ("lib/sampling.wgsl", include_str!("../../shaders/lib/sampling.wgsl"));
 const BVH: (&str, &str) = ("lib/bvh.wgsl", include_str!("../../shaders/lib/bvh.wgsl"));
+const TEXTURES: (&str, &str) = ("lib/textures.wgsl", include_str!("../../shaders/lib/textures.wgsl"));
 const ENVIRONMENT: (&str, &str) = ("lib/environment.wgsl", include_str!("../../shaders/lib/environment.wgsl"));
 const MICROFACET: (&str, &str) = ("lib/microfacet.wgsl", include_str!("../../shaders/lib/microfacet.wgsl"));
 const SHADING: (&str, &str) = ("lib/shading.wgsl", include_str!("../../shaders/lib/shading.wgsl"));
@@ -32,6 +33,7 @@ pub fn shared_structs() -> Vec<StructLayout> {
         StructLayout::of::<contract::Material>(),
         StructLayout::of::<contract::Emitter>(),
         StructLayout::of::<contract::Light>(),
+        StructLayout::of::<contract::MaterialTextures>(),
         StructLayout::of::<contract::RayQuery>(),
         StructLayout::of::<contract::BsdfQuery>(),
         StructLayout::of::<contract::GraphParams>(),
@@ -129,13 +131,27 @@ impl KernelSource {
     fn libraries(self) -> &'static [(&'static str, &'static str)] {
         match self {
             KernelSource::PathTrace => {
-                &[DISPATCH, SCENE, RNG, SAMPLING, BVH, FILM, ENVIRONMENT, MICROFACET, SHADING, WALK]
+                &[DISPATCH, SCENE, RNG, SAMPLING, BVH, FILM, TEXTURES, ENVIRONMENT, MICROFACET, SHADING, WALK]
             }
             KernelSource::BvhProbe => &[DISPATCH, SCENE, SAMPLING, BVH],
-            KernelSource::BsdfProbe => &[DISPATCH, SCENE, RNG, SAMPLING, BVH, FILM, ENVIRONMENT, MICROFACET, SHADING],
-            KernelSource::PipeTrace | KernelSource::PipeResolve => {
-                &[DISPATCH, SCENE, RNG, SAMPLING, BVH, FILM, ENVIRONMENT, MICROFACET, SHADING, WALK, HASH, JOINTS]
+            KernelSource::BsdfProbe => {
+                &[DISPATCH, SCENE, RNG, SAMPLING, BVH, FILM, TEXTURES, ENVIRONMENT, MICROFACET, SHADING]
             }
+            KernelSource::PipeTrace | KernelSource::PipeResolve => &[
+                DISPATCH,
+                SCENE,
+                RNG,
+                SAMPLING,
+                BVH,
+                FILM,
+                TEXTURES,
+                ENVIRONMENT,
+                MICROFACET,
+                SHADING,
+                WALK,
+                HASH,
+                JOINTS,
+            ],
             KernelSource::RadixSort => &[DISPATCH],
             KernelSource::PipeSweep => &[DISPATCH, FILM],
             KernelSource::PipeHash => &[DISPATCH, RNG, HASH],

@@ -23,6 +23,7 @@
 //!   roughness; F0 from the IOR) of weight `KHR_materials_specular`'s
 //!   `specularFactor` (1 by default, 0 leaves pure Lambert).
 
+use super::texture::{self, Texture, TextureRef, Wrap};
 use super::{Camera, Light, LightKind, Material, Scene, Triangle};
 use anyhow::{anyhow, bail, Result};
 use glam::{DMat4, DVec3, Vec3};
@@ -37,6 +38,7 @@ const MODELLED: &[&str] = &[
     "KHR_materials_ior",
     "KHR_materials_specular",
     "KHR_lights_punctual",
+    "KHR_texture_transform",
 ];
 
 /// Deepest node hierarchy accepted; deeper is taken as a malformed file.
@@ -66,10 +68,15 @@ pub fn load_slice(bytes: &[u8], name: &str, base: Option<&Path>, camera: Option<
         warnings: BTreeSet::new(),
         cameras: Vec::new(),
         lights: Vec::new(),
+        base,
+        textures: Vec::new(),
+        texture_slots: Default::default(),
+        textured: false,
         triangles: Vec::new(),
     };
     loader.check_extensions();
     let materials = loader.materials();
+    loader.textured = materials.iter().any(Material::has_textures);
     let default_material = materials.len() as u32;
     let scene = doc.default_scene().or_else(|| doc.scenes().next());
     let roots: Vec<gltf::Node> = match &scene {
@@ -86,7 +93,7 @@ pub fn load_slice(bytes: &[u8], name: &str, base: Option<&Path>, camera: Option<
     let mut materials = materials;
     materials.push(Material::diffuse("(default)", Vec3::splat(0.8)));
     let center = loader.center();
-    let triangles = loader.rebase(center);
+    let (triangles, uvs) = loader.rebase(center);
     for (cam, origin) in &mut loader.cameras {
         cam.origin = (*origin - center).as_vec3();
     }
@@ -99,6 +106,8 @@ pub fn load_slice(bytes: &[u8], name: &str, base: Option<&Path>, camera: Option<
         camera: Camera::framing(Vec3::ZERO, Vec3::ONE),
         lights,
         environment: None,
+        textures: std::mem::take(&mut loader.textures),
+        uvs,
         warnings: Vec::new(),
     };
     let (lo, hi) = scene.bounds();
@@ -213,6 +222,10 @@ fn validate(doc: &gltf::Document, name: &str) -> Result<()> {
     }
 }
 
+/// World-space corners in f64, unit vertex normals, material, and the
+/// corners' (TEXCOORD_0, TEXCOORD_1) when the scene is textured.
+type LoadedTriangle = ([DVec3; 3], [Vec3; 3], u32, [[f32; 4]; 3]);
+
 struct Loader<'a> {
     name: &'a str,
     doc: &'a gltf::Document,
@@ -222,8 +235,15 @@ struct Loader<'a> {
     cameras: Vec<(Camera, DVec3)>,
     /// Each punctual light with its world-space position in f64.
     lights: Vec<(Light, DVec3)>,
-    /// World-space corners in f64, unit vertex normals, material.
-    triangles: Vec<([DVec3; 3], [Vec3; 3], u32)>,
+    /// Where external images resolve.
+    base: Option<&'a Path>,
+    /// Decoded textures, and the slot of each glTF texture decoded so far
+    /// (None: it could not be, and was warned about).
+    textures: Vec<Texture>,
+    texture_slots: std::collections::HashMap<usize, Option<u32>>,
+    /// Some material has a texture: triangles carry their UV sets.
+    textured: bool,
+    triangles: Vec<LoadedTriangle>,
 }
 
 /// A mesh the scene's `extras` asks pipecast to generate (scene/procedural.rs).
@@ -261,7 +281,7 @@ impl<'a> Loader<'a> {
             };
             let tris = super::procedural::torus_knot(DVec3::from(m.center), m.radius, m.triangles)
                 .map_err(|e| anyhow!("{name}: extras.pipecast_procedural: {e}"))?;
-            self.triangles.extend(tris.into_iter().map(|(p, n)| (p, n.map(|v| v.as_vec3()), material)));
+            self.triangles.extend(tris.into_iter().map(|(p, n)| (p, n.map(|v| v.as_vec3()), material, [[0.0; 4]; 3])));
         }
         Ok(())
     }
@@ -270,7 +290,7 @@ impl<'a> Loader<'a> {
     fn center(&self) -> DVec3 {
         let mut lo = DVec3::splat(f64::INFINITY);
         let mut hi = DVec3::splat(f64::NEG_INFINITY);
-        for (p, _, _) in &self.triangles {
+        for (p, _, _, _) in &self.triangles {
             for q in p {
                 lo = lo.min(*q);
                 hi = hi.max(*q);
@@ -285,13 +305,17 @@ impl<'a> Loader<'a> {
 
     /// The triangles in f32, relative to `center`; those whose area
     /// vanishes in single precision are dropped with a warning.
-    fn rebase(&mut self, center: DVec3) -> Vec<Triangle> {
+    fn rebase(&mut self, center: DVec3) -> (Vec<Triangle>, Vec<[[f32; 4]; 3]>) {
         let mut out = Vec::with_capacity(self.triangles.len());
+        let mut uvs = Vec::new();
         let mut collapsed = 0usize;
-        for (p, n, material) in &self.triangles {
+        for (p, n, material, uv) in &self.triangles {
             let p = p.map(|q| (q - center).as_vec3());
             if (p[1] - p[0]).cross(p[2] - p[0]).length_squared() > 0.0 {
                 out.push(Triangle { p, n: *n, material: *material });
+                if self.textured {
+                    uvs.push(*uv);
+                }
             } else {
                 collapsed += 1;
             }
@@ -299,7 +323,7 @@ impl<'a> Loader<'a> {
         if collapsed > 0 {
             self.warnings.insert(format!("{collapsed} triangle(s) have zero area in single precision and are skipped"));
         }
-        out
+        (out, uvs)
     }
 
     fn check_extensions(&mut self) {
@@ -308,8 +332,109 @@ impl<'a> Loader<'a> {
                 self.warnings.insert(format!("extension {ext} is not modelled and is ignored"));
             }
         }
-        if self.doc.textures().next().is_some() {
-            self.warnings.insert("textures are not modelled: materials use their constant factors".into());
+    }
+
+    /// The texture a material names for `slot` (its glTF name), decoded
+    /// once: None, with a warning naming the image, where the image is
+    /// missing or undecodable or the TEXCOORD set is not 0 or 1; the
+    /// material then uses its factor alone.
+    fn texture_ref(&mut self, info: &gltf::texture::Info, material: &str, slot: &str) -> Option<TextureRef> {
+        let (offset, rotation, scale, texcoord) = match info.texture_transform() {
+            Some(t) => (t.offset(), t.rotation(), t.scale(), t.tex_coord().unwrap_or(info.tex_coord())),
+            None => ([0.0; 2], 0.0, [1.0; 2], info.tex_coord()),
+        };
+        if texcoord > 1 {
+            self.warnings.insert(format!(
+                "material '{material}': {slot} reads TEXCOORD_{texcoord}; only TEXCOORD_0 and TEXCOORD_1 are read: the factor alone is used"
+            ));
+            return None;
+        }
+        let transform = TextureRef::transform(offset, rotation, scale);
+        if !transform.iter().all(|v| v.is_finite()) {
+            self.warnings.insert(format!("material '{material}': {slot}'s texture transform is not finite: ignored"));
+            return None;
+        }
+        let t = info.texture();
+        let slot_index = match self.texture_slots.get(&t.index()) {
+            Some(cached) => *cached,
+            None => {
+                let decoded = self.decode_texture(&t);
+                let index = decoded.map(|tex| {
+                    self.textures.push(tex);
+                    self.textures.len() as u32 - 1
+                });
+                self.texture_slots.insert(t.index(), index);
+                index
+            }
+        };
+        slot_index.map(|texture| TextureRef { texture, texcoord, transform })
+    }
+
+    /// A glTF texture's image decoded, with its sampler; None after a warning.
+    fn decode_texture(&mut self, t: &gltf::texture::Texture) -> Option<Texture> {
+        let image = t.source();
+        let label = match (image.name(), &image.source()) {
+            (Some(n), _) => format!("image '{n}'"),
+            (None, gltf::image::Source::Uri { uri, .. }) if !uri.starts_with("data:") => format!("image '{uri}'"),
+            (None, _) => format!("image {}", image.index()),
+        };
+        let bytes: Result<Vec<u8>> = match image.source() {
+            gltf::image::Source::View { view, .. } => {
+                let buffer = self.buffers[view.buffer().index()];
+                view.offset()
+                    .checked_add(view.length())
+                    .filter(|&end| end <= buffer.len())
+                    .map(|end| buffer[view.offset()..end].to_vec())
+                    .ok_or_else(|| anyhow!("its buffer view lies outside its buffer"))
+            }
+            gltf::image::Source::Uri { uri, .. } => {
+                if let Some(rest) = uri.strip_prefix("data:") {
+                    use base64::Engine as _;
+                    rest.split_once(";base64,").ok_or_else(|| anyhow!("only base64 data URIs are supported")).and_then(
+                        |(_, payload)| {
+                            base64::engine::general_purpose::STANDARD
+                                .decode(payload)
+                                .map_err(|e| anyhow!("invalid base64 data: {e}"))
+                        },
+                    )
+                } else {
+                    let relative =
+                        percent_decode(uri.strip_prefix("file://").or(uri.strip_prefix("file:")).unwrap_or(uri));
+                    match (relative, self.base) {
+                        (None, _) => Err(anyhow!("malformed URI")),
+                        (Some(r), None) => {
+                            Err(anyhow!("'{r}' is an external file, which an embedded scene cannot have"))
+                        }
+                        (Some(r), Some(base)) => {
+                            std::fs::read(base.join(&r)).map_err(|e| anyhow!("cannot read '{r}': {e}"))
+                        }
+                    }
+                }
+            }
+        };
+        match bytes.and_then(|b| texture::decode(&b)) {
+            Ok((width, height, texels)) => {
+                let sampler = t.sampler();
+                let wrap = |m: gltf::texture::WrappingMode| match m {
+                    gltf::texture::WrappingMode::ClampToEdge => Wrap::Clamp,
+                    gltf::texture::WrappingMode::MirroredRepeat => Wrap::Mirror,
+                    gltf::texture::WrappingMode::Repeat => Wrap::Repeat,
+                };
+                let nearest = sampler.mag_filter() == Some(gltf::texture::MagFilter::Nearest);
+                Some(Texture {
+                    name: label,
+                    width,
+                    height,
+                    texels,
+                    wrap: [wrap(sampler.wrap_s()), wrap(sampler.wrap_t())],
+                    nearest,
+                })
+            }
+            Err(e) => {
+                self.warnings
+                    .insert(format!("texture {} ({label}): {e:#}; its materials use their factors", t.index()));
+                None
+            }
         }
     }
 
@@ -385,6 +510,20 @@ impl<'a> Loader<'a> {
                 self.warnings.insert(format!("material '{name}': IOR {ior} is out of range; using 1.5"));
                 ior = 1.5;
             }
+            let base_color_texture =
+                pbr.base_color_texture().and_then(|i| self.texture_ref(&i, &name, "baseColorTexture"));
+            let metallic_roughness_texture =
+                pbr.metallic_roughness_texture().and_then(|i| self.texture_ref(&i, &name, "metallicRoughnessTexture"));
+            let emissive_texture = m.emissive_texture().and_then(|i| self.texture_ref(&i, &name, "emissiveTexture"));
+            if m.normal_texture().is_some() || m.occlusion_texture().is_some() {
+                self.warnings.insert(format!(
+                    "material '{name}': normal and occlusion textures are not modelled (the mesh's normals are used)"
+                ));
+            }
+            if m.alpha_mode() != gltf::material::AlphaMode::Opaque {
+                self.warnings
+                    .insert(format!("material '{name}': alpha {:?} is not modelled: rendered opaque", m.alpha_mode()));
+            }
             let base_color = Vec3::new(c[0], c[1], c[2]);
             let base_color =
                 if base_color.is_finite() { base_color.clamp(Vec3::ZERO, Vec3::ONE) } else { Vec3::splat(0.8) };
@@ -399,6 +538,11 @@ impl<'a> Loader<'a> {
                 ior,
                 roughness,
                 specular,
+                metallic,
+                transmission,
+                base_color_texture,
+                metallic_roughness_texture,
+                emissive_texture,
             });
         }
         out
@@ -484,6 +628,18 @@ impl<'a> Loader<'a> {
                 }
                 None => None,
             };
+            let mut sets: [Option<Vec<[f32; 2]>>; 2] = [None, None];
+            if self.textured {
+                for (k, set) in sets.iter_mut().enumerate() {
+                    if let Some(a) = prim.get(&gltf::Semantic::TexCoords(k as u32)) {
+                        let uv = self.read_uv(&a, &format!("mesh {mesh_name} TEXCOORD_{k}"))?;
+                        if uv.len() != positions.len() {
+                            bail!("{}: mesh {mesh_name}: TEXCOORD_{k} and POSITION counts differ", self.name);
+                        }
+                        *set = Some(uv);
+                    }
+                }
+            }
             let indices: Vec<u32> = match prim.indices() {
                 Some(a) => self.read_indices(&a, &format!("mesh {mesh_name} indices"))?,
                 None => (0..positions.len() as u32).collect(),
@@ -529,11 +685,17 @@ impl<'a> Loader<'a> {
                     }),
                     None => [face_n; 3],
                 };
+                let mut uv = c.map(|i| {
+                    let at = |set: &Option<Vec<[f32; 2]>>| set.as_ref().map_or([0.0; 2], |s| s[i as usize]);
+                    let (a, b) = (at(&sets[0]), at(&sets[1]));
+                    [a[0], a[1], b[0], b[1]]
+                });
                 if flip {
                     p.swap(1, 2);
                     n.swap(1, 2);
+                    uv.swap(1, 2);
                 }
-                self.triangles.push((p, n, material));
+                self.triangles.push((p, n, material, uv));
             }
             if degenerate > 0 {
                 self.warnings.insert(format!("mesh {mesh_name}: {degenerate} zero-area triangle(s) skipped"));
@@ -585,6 +747,27 @@ impl<'a> Loader<'a> {
                 let o = i * stride;
                 let f = |k: usize| f32::from_le_bytes(data[o + 4 * k..o + 4 * k + 4].try_into().expect("4 bytes"));
                 Vec3::new(f(0), f(1), f(2))
+            })
+            .collect())
+    }
+
+    /// TEXCOORD_n: float, or normalised unsigned byte or short, VEC2;
+    /// non-finite values read as 0.
+    fn read_uv(&self, acc: &gltf::Accessor, what: &str) -> Result<Vec<[f32; 2]>> {
+        if acc.dimensions() != Dimensions::Vec2 {
+            bail!("{}: {what}: expected VEC2, found {:?}", self.name, acc.dimensions());
+        }
+        let (data, stride, _, count) = self.accessor_bytes(acc, what)?;
+        let read: fn(&[u8], usize) -> f32 = match (acc.data_type(), acc.normalized()) {
+            (DataType::F32, _) => |b, k| f32::from_le_bytes(b[4 * k..4 * k + 4].try_into().expect("4 bytes")),
+            (DataType::U8, true) => |b, k| b[k] as f32 / 255.0,
+            (DataType::U16, true) => |b, k| u16::from_le_bytes([b[2 * k], b[2 * k + 1]]) as f32 / 65535.0,
+            (t, n) => bail!("{}: {what}: component type {t:?} (normalized {n}) is not allowed", self.name),
+        };
+        Ok((0..count)
+            .map(|i| {
+                let b = &data[i * stride..];
+                [read(b, 0), read(b, 1)].map(|v| if v.is_finite() { v } else { 0.0 })
             })
             .collect())
     }

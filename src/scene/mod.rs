@@ -5,6 +5,7 @@
 pub mod bvh;
 pub mod load;
 pub mod procedural;
+pub mod texture;
 
 use crate::image::Image;
 use glam::Vec3;
@@ -34,6 +35,15 @@ pub struct Material {
     /// (`KHR_materials_specular`'s factor, 1 by default); 0 leaves a pure
     /// Lambertian dielectric.
     pub specular: f32,
+    /// glTF's `metallicFactor` and transmission factor (w_metal and w_glass
+    /// follow from them; a metallic-roughness texture scales the first).
+    pub metallic: f32,
+    pub transmission: f32,
+    /// Textures scaling `base_color` (sRGB), metallic (blue) and roughness
+    /// (green), and `emission` (sRGB).
+    pub base_color_texture: Option<texture::TextureRef>,
+    pub metallic_roughness_texture: Option<texture::TextureRef>,
+    pub emissive_texture: Option<texture::TextureRef>,
 }
 
 impl Material {
@@ -50,12 +60,25 @@ impl Material {
             ior: 1.5,
             roughness: 1.0,
             specular: 0.0,
+            metallic: 0.0,
+            transmission: 0.0,
+            base_color_texture: None,
+            metallic_roughness_texture: None,
+            emissive_texture: None,
         }
     }
 
-    /// The dielectric part has a specular layer.
+    /// The dielectric part has a specular layer (also where a texture makes
+    /// a metal partly dielectric).
     pub fn has_coat(&self) -> bool {
-        self.w_dielectric > 0.0 && self.specular > 0.0
+        (self.w_dielectric > 0.0 || self.metallic_roughness_texture.is_some()) && self.specular > 0.0
+    }
+
+    /// Some texture modulates the material.
+    pub fn has_textures(&self) -> bool {
+        self.base_color_texture.is_some()
+            || self.metallic_roughness_texture.is_some()
+            || self.emissive_texture.is_some()
     }
 
     /// Some lobe is a GGX microfacet lobe (a rough metal or a rough layer).
@@ -157,6 +180,10 @@ pub struct Scene {
     pub lights: Vec<Light>,
     /// The environment (`--env`), which replaces the constant background.
     pub environment: Option<Environment>,
+    /// The materials' textures, and per triangle (when any material has
+    /// one) its corners' TEXCOORD_0 and TEXCOORD_1 as (u0, v0, u1, v1).
+    pub textures: Vec<texture::Texture>,
+    pub uvs: Vec<[[f32; 4]; 3]>,
     /// Messages about content that is ignored or approximated.
     pub warnings: Vec<String>,
 }

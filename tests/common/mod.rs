@@ -154,6 +154,8 @@ pub fn furnace(le: f32, albedo: f32) -> Scene {
         camera: camera(Vec3::new(0.1, 0.2, 0.3), Vec3::new(0.5, 0.1, -1.0), 60.0),
         lights: vec![],
         environment: None,
+        textures: vec![],
+        uvs: vec![],
         warnings: vec![],
     }
 }

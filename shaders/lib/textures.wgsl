@@ -1,0 +1,94 @@
+// Textures of glTF materials (src/scene/texture.rs): a material's base
+// colour (sRGB), metallic-roughness (blue: metallic, green: roughness,
+// linear) and emissive (sRGB) textures scale its factors at the hit point,
+// read at the corners' TEXCOORD set interpolated by the hit's barycentrics
+// and mapped by KHR_texture_transform; texels are decoded (sRGB to linear)
+// before bilinear filtering, or the nearest is taken when the sampler's
+// magnification filter says so; wrap modes per axis. No mip-mapping: many
+// samples a pixel average what a footprint would.
+
+override HAS_TEXTURES: bool = true;
+
+fn srgb_decode(c: vec3<f32>) -> vec3<f32> {
+    return select(pow((c + 0.055) / 1.055, vec3<f32>(2.4)), c / 12.92, c <= vec3<f32>(0.04045));
+}
+
+fn wrap_texel(i: i32, n: i32, mode: u32) -> i32 {
+    if mode == TEX_WRAP_CLAMP {
+        return clamp(i, 0, n - 1);
+    }
+    if mode == TEX_WRAP_MIRROR {
+        let p = ((i % (2 * n)) + 2 * n) % (2 * n);
+        return select(p, 2 * n - 1 - p, p >= n);
+    }
+    return ((i % n) + n) % n;
+}
+
+fn fetch_texel(info: vec4<u32>, x: i32, y: i32, srgb: bool) -> vec4<f32> {
+    let w = i32(info.y);
+    let h = i32(info.z);
+    let tx = wrap_texel(x, w, info.w & 3u);
+    let ty = wrap_texel(y, h, (info.w >> 2u) & 3u);
+    let c = unpack4x8unorm(tex_texels[info.x + u32(ty * w + tx)]);
+    return select(c, vec4<f32>(srgb_decode(c.xyz), c.w), srgb);
+}
+
+fn sample_texture(t: u32, uv: vec2<f32>, srgb: bool) -> vec4<f32> {
+    let info = tex_info[t];
+    let size = vec2<f32>(f32(info.y), f32(info.z));
+    if (info.w & TEX_NEAREST) != 0u {
+        let p = vec2<i32>(floor(uv * size));
+        return fetch_texel(info, p.x, p.y, srgb);
+    }
+    let f = uv * size - 0.5;
+    let p = vec2<i32>(floor(f));
+    let a = f - floor(f);
+    let c00 = fetch_texel(info, p.x, p.y, srgb);
+    let c10 = fetch_texel(info, p.x + 1, p.y, srgb);
+    let c01 = fetch_texel(info, p.x, p.y + 1, srgb);
+    let c11 = fetch_texel(info, p.x + 1, p.y + 1, srgb);
+    return mix(mix(c00, c10, a.x), mix(c01, c11, a.x), a.y);
+}
+
+// A texture slot's value at barycentrics (u, v) of triangle `tri` (GPU
+// order), or None (w < 0) where the slot has no texture.
+fn texture_slot(slot: array<vec4<f32>, 2>, tri: u32, b: vec2<f32>, srgb: bool) -> vec4<f32> {
+    let t = bitcast<u32>(slot[0].x);
+    if t == NO_TEXTURE {
+        return vec4<f32>(-1.0);
+    }
+    let w = 1.0 - b.x - b.y;
+    let c = w * tri_uvs[3u * tri] + b.x * tri_uvs[3u * tri + 1u] + b.y * tri_uvs[3u * tri + 2u];
+    let uv = select(c.xy, c.zw, bitcast<u32>(slot[0].y) == 1u);
+    let m0 = slot[0].zw;
+    let m1 = slot[1];
+    let st = vec2<f32>(m0.x * uv.x + m0.y * uv.y + m1.x, m1.y * uv.x + m1.z * uv.y + m1.w);
+    return sample_texture(t, st, srgb);
+}
+
+// GGX alpha of a roughness (gpu_scene::ggx_alpha).
+fn roughness_alpha(r: f32) -> f32 {
+    return select(0.0, max(r * r, ALPHA_MIN), r > 0.0);
+}
+
+// Material `index` with its textures applied at barycentrics b of `tri`.
+fn textured(m: Material, index: u32, tri: u32, b: vec2<f32>) -> Material {
+    let t = material_textures[index];
+    var out = m;
+    let base = texture_slot(t.base_color, tri, b, true);
+    if base.w >= 0.0 {
+        out.base_color = vec4<f32>(m.base_color.xyz * base.xyz, m.base_color.w);
+    }
+    let mr = texture_slot(t.metallic_roughness, tri, b, false);
+    if mr.w >= 0.0 {
+        let metallic = t.factors.x * mr.z;
+        out.base_color.w = roughness_alpha(t.factors.y * mr.y);
+        out.lobes.x = metallic;
+        out.lobes.y = (1.0 - metallic) * t.factors.z;
+    }
+    let e = texture_slot(t.emissive, tri, b, true);
+    if e.w >= 0.0 {
+        out.emission = vec4<f32>(m.emission.xyz * e.xyz, m.emission.w);
+    }
+    return out;
+}

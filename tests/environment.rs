@@ -11,7 +11,7 @@ use common::*;
 use glam::Vec3;
 use pipecast::image::hdr::{decode, encode_flat};
 use pipecast::image::Image;
-use pipecast::render::pipe::{Grid, PipeSettings};
+use pipecast::render::pipe::PipeSettings;
 use pipecast::scene::{Environment, Material, Scene};
 use std::f64::consts::PI;
 use std::process::Command;
@@ -126,11 +126,7 @@ fn a_plane_under_an_environment_renders_its_exact_irradiance() {
         // Noise only: at 4096 spp all three came within 0.1% of exact.
         let s = settings(16, 512, 2);
         let (img, stats) = render(&scene, &s);
-        let vertex = PipeSettings { grid: Grid::PerVertex, camera_samples: Some(1), ..PipeSettings::default() };
-        let (pv, pv_stats) = render_pipe(&scene, &s, &vertex);
-        assert_eq!(stats.rays, pv_stats.rays, "{what}: the same rays");
-        let same = img.pixels.iter().zip(&pv.pixels).all(|(p, q)| (0..3).all(|c| (p[c] - q[c]).abs() <= 1e-6 * p[c]));
-        assert!(same, "{what}: pipe casting at --grid vertex differs from the path tracer");
+        assert_vertex_pipe_is_path(&scene, &s, &img, &stats, what);
         let (pipe, _) = render_pipe(&scene, &s, &PipeSettings::default());
         for (method, img) in [("path", &img), ("pipe", &pipe)] {
             let m = img.mean();

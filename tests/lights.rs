@@ -10,7 +10,7 @@ mod common;
 use common::*;
 use glam::Vec3;
 use pipecast::image::Image;
-use pipecast::render::pipe::{Grid, PipeSettings};
+use pipecast::render::pipe::PipeSettings;
 use pipecast::scene::load::load_slice;
 use pipecast::scene::{Light, LightKind, Material, Scene};
 use serde_json::json;
@@ -139,11 +139,7 @@ fn a_lambertian_plane_renders_each_lights_analytic_radiance() {
         // ray; its default grid averages the next-event samples over each
         // joint's cell (most where a cell straddles the spot's cone edge:
         // 2.9% of the peak, last run).
-        let vertex = PipeSettings { grid: Grid::PerVertex, camera_samples: Some(1), ..PipeSettings::default() };
-        let (pv, pv_stats) = render_pipe(&scene, &s, &vertex);
-        assert_eq!(pv_stats.rays, stats.rays, "{what}: the same rays");
-        let same = img.pixels.iter().zip(&pv.pixels).all(|(p, q)| (0..3).all(|c| (p[c] - q[c]).abs() <= 1e-6 * p[c]));
-        assert!(same, "{what}: pipe casting at --grid vertex differs from the path tracer");
+        assert_vertex_pipe_is_path(&scene, &s, &img, &stats, what);
         let (pipe, _) = render_pipe(&scene, &s, &PipeSettings::default());
         let (worst, mean) = differences(&pipe, &exact);
         eprintln!("{what}: pipe casting, default grid: worst pixel {worst:.2e} of the peak, mean {mean:.2e}");

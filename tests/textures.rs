@@ -10,7 +10,6 @@ mod common;
 use base64::Engine as _;
 use common::*;
 use pipecast::image::Image;
-use pipecast::render::pipe::{Grid, PipeSettings};
 use pipecast::scene::load::load_slice;
 use pipecast::scene::{Environment, Scene};
 use serde_json::{json, Value};
@@ -143,14 +142,7 @@ fn a_base_colour_texture_under_a_uniform_sky_renders_its_albedos() {
     scene.environment = Some(Environment { image: white, rotation: 0.0, strength: 1.0 });
     let s = settings(16, 256, 2);
     let (img, stats) = render(&scene, &s);
-    let vertex = PipeSettings { grid: Grid::PerVertex, camera_samples: Some(1), ..PipeSettings::default() };
-    let (pv, pv_stats) = render_pipe(&scene, &s, &vertex);
-    assert_eq!(stats.rays, pv_stats.rays);
-    assert!(img
-        .pixels
-        .iter()
-        .zip(&pv.pixels)
-        .all(|(p, q)| (0..3).all(|c| (p[c] - q[c]).abs() <= 1e-6 * p[c].max(1e-3))));
+    assert_vertex_pipe_is_path(&scene, &s, &img, &stats, "base colour texture");
     // A Lambertian surface under a uniform white sky is its albedo; each
     // texel's 4 x 4 pixels (4096 samples) within 2%.
     for ty in 0..4 {

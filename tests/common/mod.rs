@@ -6,7 +6,7 @@ use glam::Vec3;
 use pipecast::gpu::{Gpu, GpuOptions};
 use pipecast::image::Image;
 use pipecast::render::gpu_scene::GpuScene;
-use pipecast::render::pipe::PipeSettings;
+use pipecast::render::pipe::{Grid, PipeSettings};
 use pipecast::render::{auto, Method, RenderSettings, RenderStats};
 use pipecast::scene::{Camera, Material, Scene, Triangle};
 
@@ -73,6 +73,21 @@ pub fn render_pipe(scene: &Scene, s: &RenderSettings, p: &PipeSettings) -> (Imag
     drop(gs);
     assert_clean(&gpu);
     out
+}
+
+/// Asserts that pipe casting with one joint per vertex (and one camera
+/// sample) traces the path tracer's rays and renders its image `img` to
+/// 1e-6 relative, on `scene` with `s`.
+pub fn assert_vertex_pipe_is_path(scene: &Scene, s: &RenderSettings, img: &Image, stats: &RenderStats, what: &str) {
+    let vertex = PipeSettings { grid: Grid::PerVertex, camera_samples: Some(1), ..PipeSettings::default() };
+    let (pv, pv_stats) = render_pipe(scene, s, &vertex);
+    assert_eq!(pv_stats.rays, stats.rays, "{what}: the same rays");
+    let same = img
+        .pixels
+        .iter()
+        .zip(&pv.pixels)
+        .all(|(p, q)| (0..3).all(|c| (p[c] - q[c]).abs() <= 1e-6 * p[c].abs().max(1e-3)));
+    assert!(same, "{what}: pipe casting at --grid vertex differs from the path tracer");
 }
 
 /// The bundled Cornell box.

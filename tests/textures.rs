@@ -41,12 +41,19 @@ fn checker_png() -> (Vec<[u8; 4]>, Vec<u8>) {
 /// the view of a camera at z = 3, with `material`; textures, images and
 /// samplers as given.
 fn quad_gltf(material: Value, image: Value, sampler: Value) -> Vec<u8> {
+    quad_glb_with(material, image, sampler, &[])
+}
+
+/// As `quad_gltf`, with `extra` bytes after the geometry in the GLB's
+/// buffer as buffer view 3 (for an image stored there).
+fn quad_glb_with(material: Value, image: Value, sampler: Value, extra: &[u8]) -> Vec<u8> {
     let pos: [[f32; 3]; 4] = [[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [1.0, 1.0, 0.0], [-1.0, 1.0, 0.0]];
     let uv: [[f32; 2]; 4] = [[0.0, 1.0], [1.0, 1.0], [1.0, 0.0], [0.0, 0.0]];
     let idx: [u32; 6] = [0, 1, 2, 0, 2, 3];
     let mut bin = Vec::new();
     pos.iter().flatten().chain(uv.iter().flatten()).for_each(|f| bin.extend_from_slice(&f.to_le_bytes()));
     idx.iter().for_each(|i| bin.extend_from_slice(&i.to_le_bytes()));
+    bin.extend_from_slice(extra);
     let doc = json!({
         "asset": {"version": "2.0"},
         "extensionsUsed": ["KHR_texture_transform"],
@@ -71,6 +78,13 @@ fn quad_gltf(material: Value, image: Value, sampler: Value) -> Vec<u8> {
         ],
         "buffers": [{"byteLength": bin.len()}]
     });
+    let mut doc = doc;
+    if !extra.is_empty() {
+        doc["bufferViews"]
+            .as_array_mut()
+            .unwrap()
+            .push(json!({"buffer": 0, "byteOffset": 104, "byteLength": extra.len()}));
+    }
     glb(&doc, &bin)
 }
 
@@ -217,4 +231,35 @@ fn a_glossy_metal_takes_its_roughness_from_the_texture() {
     // colour's default is white). A rough metal would spread them.
     let centre = img.at(4, 4);
     assert!(centre.iter().all(|&c| (c - 1.0).abs() < 1e-4), "centre {centre:?}");
+}
+
+#[test]
+fn jpeg_images_decode() {
+    // tests/data/two-tone.jpg: 16 x 8, its left half (200, 100, 50) and its
+    // right half (30, 160, 220), written at quality 95 by Mitsuba 3's
+    // Bitmap (JPEG is lossy: within 4 levels away from the edge).
+    let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/two-tone.jpg")).unwrap();
+    let (w, h, texels) = pipecast::scene::texture::decode(&bytes).unwrap();
+    assert_eq!((w, h), (16, 8));
+    for y in 0..8 {
+        for x in [0usize, 1, 2, 3, 4, 5, 11, 12, 13, 14, 15] {
+            let want: [i32; 3] = if x < 8 { [200, 100, 50] } else { [30, 160, 220] };
+            let got = texels[y * 16 + x];
+            assert!((0..3).all(|c| (got[c] as i32 - want[c]).abs() <= 4) && got[3] == 255, "({x}, {y}): {got:?}");
+        }
+    }
+    // Through a scene, the image in the GLB's buffer: the emissive quad
+    // shows the two halves.
+    let material = json!({"pbrMetallicRoughness": {"baseColorFactor": [0.0, 0.0, 0.0, 1.0], "metallicFactor": 0.0},
+        "emissiveFactor": [1.0, 1.0, 1.0], "emissiveTexture": {"index": 0}});
+    let image =
+        json!({"uri": format!("data:image/jpeg;base64,{}", base64::engine::general_purpose::STANDARD.encode(&bytes))});
+    let scene = load_slice(&quad_gltf(material, image, json!({"magFilter": 9728})), "jpeg.glb", None, None).unwrap();
+    assert!(scene.warnings.iter().all(|w| !w.contains("texture")), "{:?}", scene.warnings);
+    let (img, _) = render(&scene, &settings(16, 4, 1));
+    let (left, right) = (img.at(2, 8), img.at(13, 8));
+    assert!(
+        (left[0] - srgb_decode(200)).abs() < 0.02 && (right[2] - srgb_decode(220)).abs() < 0.02,
+        "{left:?} {right:?}"
+    );
 }

@@ -22,7 +22,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let sp = SurfacePoint(vec3<f32>(0.0), n, n, true, 0u, 0.0);
     var rng = rng_new(i, bitcast<u32>(q.v.w), 0u);
     let lobe = choose_lobe(m, q.v.z, rng_next(&rng));
-    let b = bounce(sp, m, lobe, -q.v.xyz, &rng);
+    let b = bounce(sp, m, lobe, base_albedo(m, q.v.z), -q.v.xyz, &rng);
     let e = lobe_eval(sp, m, bitcast<u32>(q.l.w), q.v.xyz, q.l.xyz);
     bsdf_samples[3u * i] = bitcast<vec4<u32>>(vec4<f32>(b.dir, b.pdf));
     bsdf_samples[3u * i + 1u] = vec4<u32>(bitcast<vec3<u32>>(b.weight), lobe | select(0u, BOUNCE_OK, b.ok));

@@ -4,8 +4,9 @@
 // V_GGX = G2 / (4 |n.l| |n.v|)), Schlick's Fresnel, and sampling of the
 // visible normals (Heitz 2018), so that a sample's weight f cos / pdf is
 // F G2 / G1(v). Directions are in the shading frame (z along the normal).
-// docs/materials.md derives the estimator; src/scene/microfacet.rs is the
-// CPU twin the tests integrate and chi-square.
+// docs/materials.md derives the estimator; tests/materials.rs checks it
+// against a quadrature of the specification's formulas and chi-squares
+// its sampling through shaders/bsdf_probe.wgsl.
 
 fn ggx_d(cos_h: f32, a2: f32) -> f32 {
     let t = cos_h * cos_h * (a2 - 1.0) + 1.0;

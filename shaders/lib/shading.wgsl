@@ -75,6 +75,21 @@ fn pick_emitter(u: f32) -> u32 {
     return lo;
 }
 
+// The lobe's f cos / p(lobe) and pdf (lobe_eval) towards a light sample in
+// direction wi, or zero where the lobe sends nothing there or the shadow
+// ray from `org` meets something before t_max.
+fn unshadowed_lobe(sp: SurfacePoint, m: Material, lobe: u32, dir: vec3<f32>, wi: vec3<f32>, org: vec3<f32>, t_max: f32) -> vec4<f32> {
+    let f = lobe_eval(sp, m, lobe, -dir, wi);
+    if all(f.xyz == vec3<f32>(0.0)) {
+        return vec4<f32>(0.0);
+    }
+    rays_traced += 1u;
+    if trace(org, wi, t_max, true, &loop_iterations).tri != NO_HIT {
+        return vec4<f32>(0.0);
+    }
+    return f;
+}
+
 // Next-event estimation of the environment: a direction from its own
 // distribution (lib/environment.wgsl), weighted by the power heuristic
 // against the lobe's sampling, after a shadow ray to infinity.
@@ -85,13 +100,8 @@ fn env_direct(sp: SurfacePoint, m: Material, lobe: u32, dir: vec3<f32>, u1: f32,
     if pdf_light <= 0.0 || dot(sp.ns, wi) <= 0.0 || dot(sp.ng, wi) <= 0.0 {
         return vec3<f32>(0.0);
     }
-    let f = lobe_eval(sp, m, lobe, -dir, wi);
+    let f = unshadowed_lobe(sp, m, lobe, dir, wi, offset_origin(sp.p, sp.ng, params.scene_eps), 3.0e38);
     if all(f.xyz == vec3<f32>(0.0)) {
-        return vec3<f32>(0.0);
-    }
-    let org = offset_origin(sp.p, sp.ng, params.scene_eps);
-    rays_traced += 1u;
-    if trace(org, wi, 3.0e38, true, &loop_iterations).tri != NO_HIT {
         return vec3<f32>(0.0);
     }
     return env_radiance(wi) * (f.xyz / pdf_light) * power_heuristic(pdf_light, f.w);
@@ -138,15 +148,7 @@ fn light_direct(sp: SurfacePoint, m: Material, lobe: u32, dir: vec3<f32>, light:
     if dot(sp.ns, wi) <= 0.0 || dot(sp.ng, wi) <= 0.0 || all(e == vec3<f32>(0.0)) {
         return vec3<f32>(0.0);
     }
-    let f = lobe_eval(sp, m, lobe, -dir, wi);
-    if all(f.xyz == vec3<f32>(0.0)) {
-        return vec3<f32>(0.0);
-    }
-    rays_traced += 1u;
-    if trace(org, wi, t_max, true, &loop_iterations).tri != NO_HIT {
-        return vec3<f32>(0.0);
-    }
-    return e * f.xyz / light.direction.w;
+    return e * unshadowed_lobe(sp, m, lobe, dir, wi, org, t_max).xyz / light.direction.w;
 }
 
 // Next-event estimation at a vertex whose chosen lobe is `lobe` (diffuse
@@ -174,9 +176,9 @@ fn sample_direct(sp: SurfacePoint, m: Material, lobe: u32, dir: vec3<f32>, rng: 
     let mi = bitcast<u32>(tri_shading(3u * e.tri).w);
     var emission = materials[mi].emission;
     if HAS_TEXTURES {
-        let tex = texture_slot(material_textures[mi].emissive, e.tri, b, true);
-        if tex.w >= 0.0 {
-            emission = vec4<f32>(emission.xyz * tex.xyz, emission.w);
+        let slot = material_textures[mi].emissive;
+        if has_texture(slot) {
+            emission = vec4<f32>(emission.xyz * texture_slot(slot, texcoords(e.tri, b), true).xyz, emission.w);
         }
     }
     let emitter_pdf_area = tri_shading(3u * e.tri + 1u).w;
@@ -191,15 +193,10 @@ fn sample_direct(sp: SurfacePoint, m: Material, lobe: u32, dir: vec3<f32>, rng: 
     if cos_x <= 0.0 || dot(sp.ng, wi) <= 0.0 || cos_l == 0.0 || all(le == vec3<f32>(0.0)) {
         return vec3<f32>(0.0);
     }
-    let f = lobe_eval(sp, m, lobe, -dir, wi);
-    if all(f.xyz == vec3<f32>(0.0)) {
-        return vec3<f32>(0.0);
-    }
     // Stop short of the emitter by the same relative margin as the origin.
     let y_off = offset_origin(y, select(-nl, nl, cos_l > 0.0), params.scene_eps);
-    let t_max = length(y_off - org);
-    rays_traced += 1u;
-    if trace(org, wi, t_max, true, &loop_iterations).tri != NO_HIT {
+    let f = unshadowed_lobe(sp, m, lobe, dir, wi, org, length(y_off - org));
+    if all(f.xyz == vec3<f32>(0.0)) {
         return vec3<f32>(0.0);
     }
     let pdf_light = emitter_pdf_area * dist2 / abs(cos_l);
@@ -349,7 +346,7 @@ fn base_factor(m: Material, v: vec3<f32>, l: vec3<f32>, ns: vec3<f32>) -> f32 {
 
 // A microfacet lobe's Fresnel factor over its selection probability's
 // share: Schlick from the base colour for the metal; s F(v.h) / layer
-// share for the layer.
+// share for the layer (smooth or rough: the smooth one has h = n).
 fn microfacet_fresnel(m: Material, lobe: u32, cos_vh: f32, cos_v: f32) -> vec3<f32> {
     if lobe == LOBE_METAL {
         return schlick(m.base_color.xyz, cos_vh);
@@ -389,10 +386,11 @@ struct Bounce {
     ok: bool,
 }
 
-// Samples `lobe` at `sp` for a ray arriving along `dir`. A direction on the
-// wrong side of the geometric surface (possible with shading normals) ends
-// the path, as in Mitsuba.
-fn bounce(sp: SurfacePoint, m: Material, lobe: u32, dir: vec3<f32>, rng: ptr<function, Rng>) -> Bounce {
+// Samples `lobe` at `sp` for a ray arriving along `dir`; `albedo` is the
+// base's (base_albedo, which the caller has for its own use). A direction
+// on the wrong side of the geometric surface (possible with shading
+// normals) ends the path, as in Mitsuba.
+fn bounce(sp: SurfacePoint, m: Material, lobe: u32, albedo: vec3<f32>, dir: vec3<f32>, rng: ptr<function, Rng>) -> Bounce {
     let up = offset_origin(sp.p, sp.ng, params.scene_eps);
     if lobe == LOBE_MIRROR || lobe == LOBE_LAYER_MIRROR {
         // The smooth layer reflects s F(n.v) of the light, chosen with its share.
@@ -400,7 +398,7 @@ fn bounce(sp: SurfacePoint, m: Material, lobe: u32, dir: vec3<f32>, rng: ptr<fun
         var w = m.base_color.xyz;
         if HAS_COAT && lobe == LOBE_LAYER_MIRROR {
             let c = dot(-dir, sp.ns);
-            w = vec3<f32>(layer_fresnel(m, c) / max(layer_share(m, c), 1e-30));
+            w = microfacet_fresnel(m, lobe, c, c);
         }
         return Bounce(r, up, w, w, 0.0, dot(r, sp.ng) > 0.0);
     }
@@ -434,6 +432,5 @@ fn bounce(sp: SurfacePoint, m: Material, lobe: u32, dir: vec3<f32>, rng: ptr<fun
     let d = sample_cosine(sp.ns, rng_next(rng), rng_next(rng));
     let cos_o = dot(d, sp.ns);
     let k = base_factor(m, -dir, d, sp.ns);
-    let a = base_albedo(m, dot(-dir, sp.ns));
-    return Bounce(d, up, a * k, vec3<f32>(k), cos_o * INV_PI, dot(d, sp.ng) > 0.0 && cos_o > 0.0);
+    return Bounce(d, up, albedo * k, vec3<f32>(k), cos_o * INV_PI, dot(d, sp.ng) > 0.0 && cos_o > 0.0);
 }

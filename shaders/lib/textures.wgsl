@@ -50,20 +50,28 @@ fn sample_texture(t: u32, uv: vec2<f32>, srgb: bool) -> vec4<f32> {
     return mix(mix(c00, c10, a.x), mix(c01, c11, a.x), a.y);
 }
 
-// A texture slot's value at barycentrics (u, v) of triangle `tri` (GPU
-// order), or None (w < 0) where the slot has no texture.
-fn texture_slot(slot: array<vec4<f32>, 2>, tri: u32, b: vec2<f32>, srgb: bool) -> vec4<f32> {
-    let t = bitcast<u32>(slot[0].x);
-    if t == NO_TEXTURE {
+fn has_texture(slot: array<vec4<f32>, 2>) -> bool {
+    return bitcast<u32>(slot[0].x) != NO_TEXTURE;
+}
+
+// Both TEXCOORD sets, (u0, v0, u1, v1), at barycentrics b of triangle
+// `tri` (GPU order).
+fn texcoords(tri: u32, b: vec2<f32>) -> vec4<f32> {
+    let w = 1.0 - b.x - b.y;
+    return w * tri_uvs[3u * tri] + b.x * tri_uvs[3u * tri + 1u] + b.y * tri_uvs[3u * tri + 2u];
+}
+
+// A texture slot's value at texture coordinates `uvs` (texcoords), or
+// w < 0 where the slot has no texture.
+fn texture_slot(slot: array<vec4<f32>, 2>, uvs: vec4<f32>, srgb: bool) -> vec4<f32> {
+    if !has_texture(slot) {
         return vec4<f32>(-1.0);
     }
-    let w = 1.0 - b.x - b.y;
-    let c = w * tri_uvs[3u * tri] + b.x * tri_uvs[3u * tri + 1u] + b.y * tri_uvs[3u * tri + 2u];
-    let uv = select(c.xy, c.zw, bitcast<u32>(slot[0].y) == 1u);
+    let uv = select(uvs.xy, uvs.zw, bitcast<u32>(slot[0].y) == 1u);
     let m0 = slot[0].zw;
     let m1 = slot[1];
     let st = vec2<f32>(m0.x * uv.x + m0.y * uv.y + m1.x, m1.y * uv.x + m1.z * uv.y + m1.w);
-    return sample_texture(t, st, srgb);
+    return sample_texture(bitcast<u32>(slot[0].x), st, srgb);
 }
 
 // GGX alpha of a roughness (gpu_scene::ggx_alpha).
@@ -74,19 +82,23 @@ fn roughness_alpha(r: f32) -> f32 {
 // Material `index` with its textures applied at barycentrics b of `tri`.
 fn textured(m: Material, index: u32, tri: u32, b: vec2<f32>) -> Material {
     let t = material_textures[index];
+    if !(has_texture(t.base_color) || has_texture(t.metallic_roughness) || has_texture(t.emissive)) {
+        return m;
+    }
+    let uvs = texcoords(tri, b);
     var out = m;
-    let base = texture_slot(t.base_color, tri, b, true);
+    let base = texture_slot(t.base_color, uvs, true);
     if base.w >= 0.0 {
         out.base_color = vec4<f32>(m.base_color.xyz * base.xyz, m.base_color.w);
     }
-    let mr = texture_slot(t.metallic_roughness, tri, b, false);
+    let mr = texture_slot(t.metallic_roughness, uvs, false);
     if mr.w >= 0.0 {
         let metallic = t.factors.x * mr.z;
         out.base_color.w = roughness_alpha(t.factors.y * mr.y);
         out.lobes.x = metallic;
         out.lobes.y = (1.0 - metallic) * t.factors.z;
     }
-    let e = texture_slot(t.emissive, tri, b, true);
+    let e = texture_slot(t.emissive, uvs, true);
     if e.w >= 0.0 {
         out.emission = vec4<f32>(m.emission.xyz * e.xyz, m.emission.w);
     }

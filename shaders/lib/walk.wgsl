@@ -47,16 +47,20 @@ fn random_walk(pixel: u32, sample: u32, rng: ptr<function, Rng>) {
                 walk_roulette(q);
             }
         }
-        let lobe = choose_lobe(a.m, dot(a.sp.ns, -dir), rng_next(rng));
+        let cos_v = dot(a.sp.ns, -dir);
+        let lobe = choose_lobe(a.m, cos_v, rng_next(rng));
+        // The base's albedo, for its hook and its bounce (only they use it).
+        var albedo = vec3<f32>(0.0);
         if lobe == LOBE_DIFFUSE {
-            walk_diffuse(a.sp, a.m, base_albedo(a.m, dot(a.sp.ns, -dir)), dir, last, rng);
+            albedo = base_albedo(a.m, cos_v);
+            walk_diffuse(a.sp, a.m, albedo, dir, last, rng);
         } else if is_microfacet(lobe) && !last && HAS_EMITTERS && params.emitter_count > 0u {
             walk_light(sample_direct(a.sp, a.m, lobe, dir, rng));
         }
         if last || walk_done() {
             break;
         }
-        let b = bounce(a.sp, a.m, lobe, dir, rng);
+        let b = bounce(a.sp, a.m, lobe, albedo, dir, rng);
         if !b.ok {
             break;
         }

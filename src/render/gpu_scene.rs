@@ -142,6 +142,17 @@ impl<'a> EnvironmentTables<'a> {
     }
 }
 
+/// A buffer for a binding every tracing kernel declares: one zeroed element
+/// when the scene has none (the kernels are then specialised never to read
+/// it).
+fn binding<T: bytemuck::Pod>(gpu: &Gpu, data: &[T], what: &str) -> Result<Buffer> {
+    if data.is_empty() {
+        gpu.buffer_with(&[T::zeroed()], what)
+    } else {
+        gpu.buffer_with(data, what)
+    }
+}
+
 /// A material's textures as the kernels read them.
 fn gpu_material_textures(m: &crate::scene::Material) -> MaterialTextures {
     let slot = |r: &Option<crate::scene::texture::TextureRef>| match r {
@@ -337,20 +348,13 @@ impl GpuScene {
                 shading[3 * e.tri as usize + 1][3] = (p / total / area) as f32;
             }
         }
-        let light_count = lights.len();
-        let (env_texels, env_cdf) = match &env {
-            Some(t) => t.buffers(env_select),
-            None => (vec![[0.0; 4]], vec![0.0; 4]),
-        };
-        if lights.is_empty() {
-            lights.push(Light::default());
-        }
+        let (env_texels, env_cdf) = env.as_ref().map(|t| t.buffers(env_select)).unwrap_or_default();
         if let Some(last) = emitters.last_mut() {
             last.cdf = 1.0;
         }
         let materials: Vec<Material> = scene.materials.iter().map(gpu_material).collect();
         let material_textures: Vec<MaterialTextures> = scene.materials.iter().map(gpu_material_textures).collect();
-        let (mut tex_texels, mut tex_info) = texture_buffers(scene);
+        let (tex_texels, tex_info) = texture_buffers(scene);
         // Per triangle in GPU order, its corners' UV sets (with textures only).
         let mut tri_uvs: Vec<[f32; 4]> = Vec::new();
         if !scene.uvs.is_empty() {
@@ -371,7 +375,7 @@ impl GpuScene {
             coat: used(|m| m.has_coat()),
             microfacets: used(|m| m.has_microfacets()),
             emitters: !emitters.is_empty(),
-            lights: light_count > 0,
+            lights: !lights.is_empty(),
             environment: env.is_some(),
             textures: !tri_uvs.is_empty() && used(|m| m.has_textures()),
             splits: [verts_split, shading_split, nodes_split],
@@ -384,31 +388,12 @@ impl GpuScene {
             arrays: [verts, shading, nodes],
             materials: gpu.buffer_with(&materials, "the materials")?,
             emitters: gpu.buffer_with(&emitters, "the emitter table")?,
-            lights: gpu.buffer_with(&lights, "the punctual lights")?,
-            env_texels: gpu.buffer_with(&env_texels, "the environment image (--env)")?,
-            env_cdf: gpu.buffer_with(&env_cdf, "the environment's sampling tables")?,
-            tri_uvs: gpu.buffer_with(
-                if tri_uvs.is_empty() { &[[0.0f32; 4]][..] } else { &tri_uvs },
-                "the texture coordinates",
-            )?,
-            tex_texels: gpu.buffer_with(
-                {
-                    if tex_texels.is_empty() {
-                        tex_texels.push(0);
-                    }
-                    &tex_texels
-                },
-                "the textures",
-            )?,
-            tex_info: gpu.buffer_with(
-                {
-                    if tex_info.is_empty() {
-                        tex_info.push([0; 4]);
-                    }
-                    &tex_info
-                },
-                "the texture sizes",
-            )?,
+            lights: binding(gpu, &lights, "the punctual lights")?,
+            env_texels: binding(gpu, &env_texels, "the environment image (--env)")?,
+            env_cdf: binding(gpu, &env_cdf, "the environment's sampling tables")?,
+            tri_uvs: binding(gpu, &tri_uvs, "the texture coordinates")?,
+            tex_texels: binding(gpu, &tex_texels, "the textures")?,
+            tex_info: binding(gpu, &tex_info, "the texture sizes")?,
             material_textures: gpu.buffer_with(&material_textures, "the materials' textures")?,
             features,
             emitter_count,

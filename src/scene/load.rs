@@ -143,25 +143,7 @@ fn load_buffers(
                 .take()
                 .ok_or_else(|| anyhow!("{name}: buffer {i} refers to a GLB BIN chunk the file does not have"))?,
             gltf::buffer::Source::Uri(uri) => {
-                if let Some(rest) = uri.strip_prefix("data:") {
-                    let (_, payload) = rest
-                        .split_once(";base64,")
-                        .ok_or_else(|| anyhow!("{name}: buffer {i}: only base64 data URIs are supported"))?;
-                    use base64::Engine as _;
-                    base64::engine::general_purpose::STANDARD
-                        .decode(payload)
-                        .map_err(|e| anyhow!("{name}: buffer {i}: invalid base64 data: {e}"))?
-                } else {
-                    let relative =
-                        percent_decode(uri.strip_prefix("file://").or(uri.strip_prefix("file:")).unwrap_or(uri))
-                            .ok_or_else(|| anyhow!("{name}: buffer {i}: malformed URI '{uri}'"))?;
-                    let base = base.ok_or_else(|| {
-                        anyhow!("{name}: buffer {i} refers to the external file '{relative}', which an embedded scene cannot have")
-                    })?;
-                    let path = base.join(&relative);
-                    std::fs::read(&path)
-                        .map_err(|e| anyhow!("{name}: cannot read its buffer {}: {e}", path.display()))?
-                }
+                read_uri(uri, base, &format!("buffer {i}")).map_err(|e| anyhow!("{name}: {e}"))?
             }
         };
         if data.len() < buffer.length() {
@@ -170,6 +152,26 @@ fn load_buffers(
         out.push(data);
     }
     Ok(out)
+}
+
+/// The bytes a buffer's or an image's URI names: a base64 data URI, or a
+/// file relative to `base`; errors begin with `what` (the buffer or image).
+fn read_uri(uri: &str, base: Option<&Path>, what: &str) -> Result<Vec<u8>> {
+    if let Some(rest) = uri.strip_prefix("data:") {
+        let (_, payload) =
+            rest.split_once(";base64,").ok_or_else(|| anyhow!("{what}: only base64 data URIs are supported"))?;
+        use base64::Engine as _;
+        return base64::engine::general_purpose::STANDARD
+            .decode(payload)
+            .map_err(|e| anyhow!("{what}: invalid base64 data: {e}"));
+    }
+    let relative = percent_decode(uri.strip_prefix("file://").or(uri.strip_prefix("file:")).unwrap_or(uri))
+        .ok_or_else(|| anyhow!("{what}: malformed URI '{uri}'"))?;
+    let base = base.ok_or_else(|| {
+        anyhow!("{what} refers to the external file '{relative}', which an embedded scene cannot have")
+    })?;
+    let path = base.join(&relative);
+    std::fs::read(&path).map_err(|e| anyhow!("{what}: cannot read {}: {e}", path.display()))
 }
 
 /// Decodes %XX escapes of a URI path; None when malformed or not UTF-8.
@@ -387,30 +389,7 @@ impl<'a> Loader<'a> {
                     .map(|end| buffer[view.offset()..end].to_vec())
                     .ok_or_else(|| anyhow!("its buffer view lies outside its buffer"))
             }
-            gltf::image::Source::Uri { uri, .. } => {
-                if let Some(rest) = uri.strip_prefix("data:") {
-                    use base64::Engine as _;
-                    rest.split_once(";base64,").ok_or_else(|| anyhow!("only base64 data URIs are supported")).and_then(
-                        |(_, payload)| {
-                            base64::engine::general_purpose::STANDARD
-                                .decode(payload)
-                                .map_err(|e| anyhow!("invalid base64 data: {e}"))
-                        },
-                    )
-                } else {
-                    let relative =
-                        percent_decode(uri.strip_prefix("file://").or(uri.strip_prefix("file:")).unwrap_or(uri));
-                    match (relative, self.base) {
-                        (None, _) => Err(anyhow!("malformed URI")),
-                        (Some(r), None) => {
-                            Err(anyhow!("'{r}' is an external file, which an embedded scene cannot have"))
-                        }
-                        (Some(r), Some(base)) => {
-                            std::fs::read(base.join(&r)).map_err(|e| anyhow!("cannot read '{r}': {e}"))
-                        }
-                    }
-                }
-            }
+            gltf::image::Source::Uri { uri, .. } => read_uri(uri, self.base, "the image"),
         };
         match bytes.and_then(|b| texture::decode(&b)) {
             Ok((width, height, texels)) => {

@@ -123,7 +123,8 @@ fn a_plane_under_an_environment_renders_its_exact_irradiance() {
     ] {
         let expect = plane_radiance(&env);
         let scene = plane(env);
-        // Noise only: at 4096 spp all three came within 0.1% of exact.
+        // Noise only: at 4096 spp all three came within 0.1% of exact (a
+        // development run, not committed).
         let s = settings(16, 512, 2);
         let (img, stats) = render(&scene, &s);
         assert_vertex_pipe_is_path(&scene, &s, &img, &stats, what);

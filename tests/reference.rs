@@ -174,7 +174,8 @@ fn material_grid_under_the_sky_matches_mitsuba() {
     // as for the caustics of the mirror-and-glass scene (one 8x8 block
     // over a glint differed by 8% in green), and the smooth spheres, whose
     // inner disks hold glints, are held to 8% (the smooth dielectric: 6.5%
-    // at 1024 spp, 2.3% at 4096: noise, falling as it should).
+    // at 1024 spp; 2.3% at 4096 in a development run: noise, falling as it
+    // should).
     let mut scene = material_grid();
     let image =
         pipecast::image::read_environment(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/sky.hdr")).unwrap();

@@ -229,3 +229,13 @@ fn bad_environments_and_flags_are_one_line_errors() {
     assert!(out.exists());
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_4096_by_2048_environment_fits_one_binding() {
+    // 16 bytes a texel: exactly lavapipe's 128 MiB maxStorageBufferRange.
+    let image = Image { width: 4096, height: 2048, pixels: vec![[0.5; 3]; 4096 * 2048] };
+    let scene = plane(Environment { image, rotation: 0.0, strength: 1.0 });
+    let (img, _) = render(&scene, &settings(4, 2, 2));
+    let m = img.mean();
+    assert!((m[0] - 0.25).abs() < 0.05, "a uniform 0.5 sky on albedo 0.5: {m:?}");
+}

@@ -263,3 +263,40 @@ fn jpeg_images_decode() {
         "{left:?} {right:?}"
     );
 }
+
+#[test]
+fn png_colour_types_and_depths_decode_to_rgba8() {
+    use pipecast::scene::texture::decode;
+    let encode = |color: png::ColorType, depth: png::BitDepth, data: &[u8], palette: Option<Vec<u8>>| {
+        let mut bytes = Vec::new();
+        {
+            let mut enc = png::Encoder::new(&mut bytes, 2, 1);
+            enc.set_color(color);
+            enc.set_depth(depth);
+            if let Some(p) = palette {
+                enc.set_palette(p);
+            }
+            let mut w = enc.write_header().unwrap();
+            w.write_image_data(data).unwrap();
+        }
+        decode(&bytes).unwrap()
+    };
+    // 16-bit grey: the high byte of each sample.
+    let (_, _, t) = encode(png::ColorType::Grayscale, png::BitDepth::Sixteen, &[0x12, 0x34, 0xab, 0xcd], None);
+    assert_eq!(t, vec![[0x12, 0x12, 0x12, 255], [0xab, 0xab, 0xab, 255]]);
+    // A palette, expanded.
+    let (_, _, t) = encode(png::ColorType::Indexed, png::BitDepth::Eight, &[1, 0], Some(vec![10, 20, 30, 40, 50, 60]));
+    assert_eq!(t, vec![[40, 50, 60, 255], [10, 20, 30, 255]]);
+    // Grey with alpha.
+    let (_, _, t) = encode(png::ColorType::GrayscaleAlpha, png::BitDepth::Eight, &[7, 8, 9, 10], None);
+    assert_eq!(t, vec![[7, 7, 7, 8], [9, 9, 9, 10]]);
+    // Wider than 16384 texels: refused before any texel is decoded.
+    let mut wide = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut wide, 16385, 1);
+        enc.set_color(png::ColorType::Rgb);
+        enc.write_header().unwrap().write_image_data(&vec![0u8; 3 * 16385]).unwrap();
+    }
+    let e = decode(&wide).unwrap_err().to_string();
+    assert!(e.contains("16384"), "{e}");
+}

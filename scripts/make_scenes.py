@@ -101,15 +101,17 @@ class Gltf:
         return (n - 3, n - 2, n - 1, n)
 
     def texture(self, name, width, height, texels, nearest=False):
-        """An embedded RGB PNG texture (`texels` rows top to bottom, 0-255
-        triples) with a repeating sampler; returns its texture index."""
+        """An embedded RGB (or RGBA, by the texels' length) PNG texture
+        (`texels` rows top to bottom, 0-255 tuples) with a repeating
+        sampler; returns its texture index."""
         rows = b"".join(b"\x00" + bytes(c for px in texels[y * width:(y + 1) * width] for c in px)
                         for y in range(height))
+        colour_type = 6 if len(texels[0]) == 4 else 2
 
         def chunk(kind, data):
             return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
 
-        png = (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0))
+        png = (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, colour_type, 0, 0, 0))
                + chunk(b"IDAT", zlib.compress(rows, 9)) + chunk(b"IEND", b""))
         self.doc.setdefault("images", []).append(
             {"name": name, "uri": "data:image/png;base64," + base64.b64encode(png).decode()})
@@ -426,13 +428,30 @@ def textured(path):
     0.05 to 0.9 by latitude; blue: metallic 1, a dielectric band), and a
     dielectric sphere whose base colour is a 32 x 16 map of stripes with an
     emissive texture lighting a band of it, read through
-    KHR_texture_transform (scaled 2 x around)."""
+    KHR_texture_transform (scaled 2 x around). The floor's tiles are
+    bevelled by a 32 x 32 normal map (tangents left to the renderer's
+    MikkTSpace), and a screen perforated by a 16 x 16 alpha-MASK texture of
+    round holes stands by the back wall."""
     g = Gltf()
     white = room(g)
     checker = [(230, 225, 210) if (x // 2 + y // 2) % 2 == 0 else (40, 60, 120) for y in range(16) for x in range(16)]
     floor_tex = g.texture("checker", 16, 16, checker, nearest=True)
     floor = g.material("checkered floor", [1.0, 1.0, 1.0])
     g.doc["materials"][floor]["pbrMetallicRoughness"]["baseColorTexture"] = {"index": floor_tex}
+
+    def bevel(i):
+        """The tangent-space slope across a tile of 4 texels: its first
+        texel leans back, its last forward, the rest flat."""
+        return {0: -0.45, 3: 0.45}.get(i % 4, 0.0)
+
+    normals = []
+    for y in range(32):
+        for x in range(32):
+            # +x along u; +y up the image, so a tile's top row leans up.
+            n = [bevel(x), -bevel(y), 1.0]
+            norm = math.sqrt(sum(c * c for c in n))
+            normals.append(tuple(round(255 * (0.5 + 0.5 * c / norm)) for c in n))
+    g.doc["materials"][floor]["normalTexture"] = {"index": g.texture("tile bevels", 32, 32, normals, nearest=True)}
     corners = [[-1, -0.999, 1], [1, -0.999, 1], [1, -0.999, -1], [-1, -0.999, -1]]
     floor_geo = g.geometry(corners, [[0, 1, 0]] * 4, [0, 1, 2, 0, 2, 3], [[0, 4], [4, 4], [4, 0], [0, 0]])
     g.place("checkered floor", floor_geo, floor)
@@ -458,6 +477,19 @@ def textured(path):
     m["emissiveTexture"] = {"index": glow_tex, "extensions": scaled}
     g.extensions.add("KHR_texture_transform")
     g.place("striped sphere", g.geometry(*sphere([0, 0, 0], 1.0, 32, 64, uvs=True)), ball, (0.45, -0.65, 0.25), 0.35)
+    holes = []
+    for y in range(16):
+        for x in range(16):
+            d2 = ((x % 4) - 1.5) ** 2 + ((y % 4) - 1.5) ** 2
+            holes.append((200, 205, 215, 0 if d2 < 2.0 else 255))
+    screen = g.material("perforated screen", [1.0, 1.0, 1.0])
+    m = g.doc["materials"][screen]
+    m["doubleSided"] = True
+    m["pbrMetallicRoughness"]["baseColorTexture"] = {"index": g.texture("holes", 16, 16, holes, nearest=True)}
+    m["alphaMode"] = "MASK"
+    corners = [[-0.2, -1.0, -0.75], [0.7, -1.0, -0.75], [0.7, 0.1, -0.75], [-0.2, 0.1, -0.75]]
+    screen_geo = g.geometry(corners, [[0, 0, 1]] * 4, [0, 1, 2, 0, 2, 3], [[0, 3], [3, 3], [3, 0], [0, 0]])
+    g.place("perforated screen", screen_geo, screen)
     g.write(path)
 
 
@@ -642,8 +674,9 @@ MANIFEST = [
      "roughness 0 to 1 (glTF metallic-roughness)"),
     ("../punctual-lights.gltf", 8, 0.0, "(not in the thesis) the Cornell room lit only by a spot and a point "
      "light (KHR_lights_punctual)"),
-    ("../textured.gltf", 8, 0.0, "(not in the thesis) glTF textures: a checkered floor, a metal sphere banded "
-     "by its metallic-roughness texture, a striped sphere with an emissive band"),
+    ("../textured.gltf", 8, 0.0, "(not in the thesis) glTF textures: a checkered, normal-mapped floor, a metal "
+     "sphere banded by its metallic-roughness texture, a striped sphere with an emissive band, an alpha-MASK "
+     "perforated screen"),
 ]
 
 

@@ -4,11 +4,11 @@
 // samples against its own density, and each sample's weight against
 // f cos / pdf). Every HAS_* feature keeps its default (on).
 
-@group(0) @binding(15) var<storage, read> bsdf_queries: array<BsdfQuery>;
+@group(0) @binding(16) var<storage, read> bsdf_queries: array<BsdfQuery>;
 // Per query, three entries: the sampled direction and pdf (f32 bits); its
 // weight (f32 bits) and the lobe chosen, with BOUNCE_OK (prelude) set when the path
 // goes on; lobe_eval at the query's direction (f cos / p(lobe), pdf).
-@group(0) @binding(16) var<storage, read_write> bsdf_samples: array<vec4<u32>>;
+@group(0) @binding(17) var<storage, read_write> bsdf_samples: array<vec4<u32>>;
 
 @compute @workgroup_size(WORKGROUP_SIZE)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {

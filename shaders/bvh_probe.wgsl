@@ -1,9 +1,9 @@
 // Test kernel: closest hits of a batch of rays, for cross-checking the BVH
 // traversal against a CPU brute-force intersector.
 
-@group(0) @binding(15) var<storage, read> probe_rays: array<RayQuery>;
+@group(0) @binding(16) var<storage, read> probe_rays: array<RayQuery>;
 // Per ray: (t, triangle, u, v) as bits; triangle = NO_HIT on a miss.
-@group(0) @binding(16) var<storage, read_write> probe_hits: array<vec4<u32>>;
+@group(0) @binding(17) var<storage, read_write> probe_hits: array<vec4<u32>>;
 
 var<private> loop_iterations: u32;
 

@@ -28,7 +28,7 @@
 
 // Per invocation: the radiance (f32 bits) and, in w, the rays it traced
 // (RAYS_MASK) with the FLAG_* flags.
-@group(0) @binding(15) var<storage, read_write> film: array<vec4<u32>>;
+@group(0) @binding(16) var<storage, read_write> film: array<vec4<u32>>;
 
 // The sample's radiance so far.
 var<private> radiance: vec3<f32>;

@@ -17,27 +17,27 @@
 // kept.
 
 // Per path, two entries: (E_0 bits, j(x_1)) and (T_0 bits, rays | flags).
-@group(0) @binding(15) var<storage, read> pixel_records: array<vec4<u32>>;
+@group(0) @binding(16) var<storage, read> pixel_records: array<vec4<u32>>;
 // Per vertex record, two entries: (D bits, destination joint) and (T bits,
 // SHORT_EDGE | SHORT_TARGET flags).
-@group(0) @binding(16) var<storage, read> vertex_records: array<vec4<u32>>;
+@group(0) @binding(17) var<storage, read> vertex_records: array<vec4<u32>>;
 // The joint values the pixels read (w: paths represented, 0 = no estimate).
-@group(0) @binding(17) var<storage, read> values_prev: array<vec4<f32>>;
-@group(0) @binding(18) var<storage, read_write> table: array<atomic<u32>>;
-@group(0) @binding(19) var<storage, read_write> status: array<atomic<u32>>;
-@group(0) @binding(20) var<storage, read> graph: GraphParams;
+@group(0) @binding(18) var<storage, read> values_prev: array<vec4<f32>>;
+@group(0) @binding(19) var<storage, read_write> table: array<atomic<u32>>;
+@group(0) @binding(20) var<storage, read_write> status: array<atomic<u32>>;
+@group(0) @binding(21) var<storage, read> graph: GraphParams;
 // Per path: the radiance (f32 bits) and, in w, the rays traced with the FLAG_* flags.
-@group(0) @binding(21) var<storage, read_write> film: array<vec4<u32>>;
+@group(0) @binding(22) var<storage, read_write> film: array<vec4<u32>>;
 // Per path, how many light paths its estimate averages over (the thesis's
 // paths represented by the graph; w of the joint values counts them).
-@group(0) @binding(22) var<storage, read_write> represented: array<f32>;
+@group(0) @binding(23) var<storage, read_write> represented: array<f32>;
 // Per record slot, for SHORT_TARGET records: V at the level the pixels
 // read (pipe_sweep.wgsl), for the final gather's short first edges.
-@group(0) @binding(23) var<storage, read> record_values_prev: array<vec4<f32>>;
+@group(0) @binding(24) var<storage, read> record_values_prev: array<vec4<f32>>;
 // Per path: the path tracer's estimate of the path (f32 bits, from the
 // trace), replaced here by the path's own camera sample's estimate less
 // it, whose mean is pipe casting's bias (src/render/estimate.rs).
-@group(0) @binding(24) var<storage, read_write> bias_film: array<vec4<u32>>;
+@group(0) @binding(25) var<storage, read_write> bias_film: array<vec4<u32>>;
 
 // The walk of one extra camera sample, kept by the walk's hooks: what it
 // has collected, its throughput, the diffuse vertices it has passed, and

@@ -28,20 +28,20 @@
 // record instead of its joint (pipe_sweep.wgsl).
 
 // Per path, two entries: (E_0 bits, j(x_1)) and (T_0 bits, rays | flags).
-@group(0) @binding(15) var<storage, read_write> pixel_records: array<vec4<u32>>;
+@group(0) @binding(16) var<storage, read_write> pixel_records: array<vec4<u32>>;
 // Per vertex record, two entries: (D bits, destination joint) and (T bits,
 // SHORT_EDGE | SHORT_TARGET flags).
-@group(0) @binding(16) var<storage, read_write> vertex_records: array<vec4<u32>>;
+@group(0) @binding(17) var<storage, read_write> vertex_records: array<vec4<u32>>;
 // Per vertex record: its joint (the sort key); graph.invalid_key when unused.
-@group(0) @binding(17) var<storage, read_write> record_joints: array<u32>;
+@group(0) @binding(18) var<storage, read_write> record_joints: array<u32>;
 // Two words per slot (lib/hash.wgsl).
-@group(0) @binding(18) var<storage, read_write> table: array<atomic<u32>>;
-@group(0) @binding(19) var<storage, read_write> status: array<atomic<u32>>;
-@group(0) @binding(20) var<storage, read> graph: GraphParams;
+@group(0) @binding(19) var<storage, read_write> table: array<atomic<u32>>;
+@group(0) @binding(20) var<storage, read_write> status: array<atomic<u32>>;
+@group(0) @binding(21) var<storage, read> graph: GraphParams;
 // Per path: the path tracer's estimate of this very path (f32 bits; w 0),
 // E_0 + sum_k (T_0 ... T_(k-1)) D_k, unbiased, which the resolve turns
 // into the bias estimate's film (pipe_resolve.wgsl).
-@group(0) @binding(21) var<storage, read_write> bias_film: array<vec4<u32>>;
+@group(0) @binding(22) var<storage, read_write> bias_film: array<vec4<u32>>;
 
 // A full table (NO_SLOT) is counted in `status`; the host then grows the
 // table and traces the batch again, so such records are never used. Once

@@ -34,6 +34,7 @@ fn in_background(material: Material, smooth: bool, spp: u32, depth: u32) -> Imag
         environment: None,
         textures: vec![],
         uvs: vec![],
+        tangents: vec![],
         warnings: vec![],
     };
     let mut s = settings(24, spp, depth);
@@ -60,6 +61,7 @@ fn glass_sphere_in_a_uniform_background_renders_the_background() {
         let mut glass = Material::diffuse("glass", Vec3::ONE);
         glass.w_dielectric = 0.0;
         glass.w_glass = 1.0;
+        glass.roughness = 0.0;
         glass.ior = ior;
         // Paths still inside after the last segment are lost: with smooth
         // normals (a sphere) almost none are at depth 64 (about a dozen of

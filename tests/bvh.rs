@@ -124,6 +124,7 @@ fn gpu_traversal_matches_brute_force() {
         environment: None,
         textures: vec![],
         uvs: vec![],
+        tangents: vec![],
         warnings: vec![],
     };
     let gpu = gpu();
@@ -169,6 +170,7 @@ fn single_triangle_and_empty_misses() {
         environment: None,
         textures: vec![],
         uvs: vec![],
+        tangents: vec![],
         warnings: vec![],
     };
     let gpu = gpu();

@@ -68,6 +68,7 @@ fn plane(env: Environment) -> Scene {
         environment: Some(env),
         textures: vec![],
         uvs: vec![],
+        tangents: vec![],
         warnings: vec![],
     }
 }
@@ -170,6 +171,7 @@ fn camera_rays_see_the_texel_the_mapping_names() {
             environment: Some(Environment { image: image.clone(), rotation, strength: 1.0 }),
             textures: vec![],
             uvs: vec![],
+            tangents: vec![],
             warnings: vec![],
         };
         let (img, _) = render(&scene, &settings(4, 4, 1));

@@ -103,6 +103,7 @@ fn one_triangle(p: [Vec3; 3], camera_at: Vec3, look_at: Vec3) -> Scene {
         environment: None,
         textures: vec![],
         uvs: vec![],
+        tangents: vec![],
         warnings: vec![],
     }
 }

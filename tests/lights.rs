@@ -30,6 +30,7 @@ fn plane(light: Light) -> Scene {
         environment: None,
         textures: vec![],
         uvs: vec![],
+        tangents: vec![],
         warnings: vec![],
     }
 }

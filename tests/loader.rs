@@ -104,11 +104,11 @@ fn what_is_not_modelled_is_reported_once() {
     bytes_doc["textures"] = json!([{"source": 0}]);
     bytes_doc["images"] = json!([{"uri": "missing.png"}]);
     bytes_doc["materials"][1]["pbrMetallicRoughness"]["baseColorTexture"] = json!({"index": 0});
-    bytes_doc["materials"][1]["normalTexture"] = json!({"index": 0});
+    bytes_doc["materials"][1]["occlusionTexture"] = json!({"index": 0});
     let (_, bin) = triangle_gltf(&TRI, [0.0; 3]);
     let scene = load_slice(&glb(&bytes_doc, &bin), "w.glb", None, None).unwrap();
     let all = scene.warnings.join("\n");
-    for needle in ["KHR_materials_clearcoat", "textures", "rough transmission", "specular colour", "no emissive"] {
+    for needle in ["KHR_materials_clearcoat", "occlusion", "specular colour", "no emissive"] {
         assert_eq!(
             scene.warnings.iter().filter(|w| w.contains(needle)).count(),
             1,

@@ -26,10 +26,31 @@ fn schlick(f0: f64, c: f64) -> f64 {
     f0 + (1.0 - f0) * (1.0 - c.abs()).powi(5)
 }
 
-/// The directional albedo of `m` (no glass) for a view at cosine `cos_v`,
-/// per channel, by midpoint quadrature: the microfacet part over half
-/// vectors distributed as D cos (l = reflect(v, h), dl = 4 v.h dh), the
-/// diffuse part over cosine-distributed directions.
+/// The exact Fresnel reflectance of a dielectric interface at cosine `c`
+/// for relative IOR `eta`, and the refracted cosine (0 past the critical angle).
+fn fresnel_dielectric(c: f64, eta: f64) -> (f64, f64) {
+    let sin2_t = (1.0 - c * c) / (eta * eta);
+    if sin2_t >= 1.0 {
+        return (1.0, 0.0);
+    }
+    let ct = (1.0 - sin2_t).sqrt();
+    let rs = (c - eta * ct) / (c + eta * ct);
+    let rp = (eta * c - ct) / (eta * c + ct);
+    (0.5 * (rs * rs + rp * rp), ct)
+}
+
+/// Height-correlated Smith G2 for GGX at cosines `a`, `b` (> 0).
+fn smith_g2(a: f64, b: f64, alpha: f64) -> f64 {
+    let lambda = |c: f64| 0.5 * ((1.0 + alpha * alpha * (1.0 - c * c) / (c * c)).sqrt() - 1.0);
+    1.0 / (1.0 + lambda(a) + lambda(b))
+}
+
+/// The directional albedo of `m` for a view at cosine `cos_v`, per
+/// channel, by midpoint quadrature: the microfacet parts over half vectors
+/// distributed as D cos (l = reflect(v, h), dl = 4 v.h dh; for rough glass
+/// also l refracted about h, f_t cos dl = (1 - F) D G2 v.h / (v.z eta^2)
+/// dh, Walter et al. 2007, seen from outside: eta = the IOR), the diffuse
+/// part over cosine-distributed directions.
 fn albedo(m: &Material, cos_v: f64) -> [f64; 3] {
     const N: usize = 1024;
     let v = DVec3::new((1.0 - cos_v * cos_v).sqrt(), 0.0, cos_v);
@@ -37,7 +58,7 @@ fn albedo(m: &Material, cos_v: f64) -> [f64; 3] {
     let alpha = (m.roughness as f64).powi(2);
     let f0 = ((m.ior as f64 - 1.0) / (m.ior as f64 + 1.0)).powi(2);
     let s = m.specular as f64;
-    let (metal, dielectric) = (m.w_metal as f64, m.w_dielectric as f64);
+    let (metal, dielectric, glass) = (m.w_metal as f64, m.w_dielectric as f64, m.w_glass as f64);
     let mut total = DVec3::ZERO;
     for i in 0..N {
         let xi = (i as f64 + 0.5) / N as f64;
@@ -54,6 +75,18 @@ fn albedo(m: &Material, cos_v: f64) -> [f64; 3] {
                 let w = v_ggx(l.z, cos_v, alpha) * l.z * 4.0 * vh / ch;
                 let fm = DVec3::new(schlick(c.x, vh), schlick(c.y, vh), schlick(c.z, vh));
                 total += (metal * fm + DVec3::splat(dielectric * s * schlick(f0, vh))) * w;
+            }
+            if glass > 0.0 && vh > 0.0 {
+                let eta = m.ior as f64;
+                let (f, ct) = fresnel_dielectric(vh, eta);
+                if l.z > 0.0 {
+                    total += DVec3::splat(glass * f * smith_g2(l.z, cos_v, alpha) * vh / (cos_v * ch));
+                }
+                let t = -v / eta + (vh / eta - ct) * h;
+                if f < 1.0 && t.z < 0.0 {
+                    let g = smith_g2(-t.z, cos_v, alpha);
+                    total += glass * c * ((1.0 - f) * g * vh / (cos_v * ch * eta * eta));
+                }
             }
             // Diffuse: cosine-distributed l, f cos / pdf = (1 - s F(v.h)) c.
             let r = xi.sqrt();
@@ -100,6 +133,7 @@ fn sample_scene(material: Material, theta: f64, surround: Surround) -> Scene {
         }),
         textures: vec![],
         uvs: vec![],
+        tangents: vec![],
         warnings: vec![],
     }
 }
@@ -109,6 +143,16 @@ fn metal(color: Vec3, roughness: f32) -> Material {
     m.w_dielectric = 0.0;
     m.w_metal = 1.0;
     m.roughness = roughness;
+    m
+}
+
+fn rough_glass(color: Vec3, roughness: f32, ior: f32) -> Material {
+    let mut m = Material::diffuse("glass", color);
+    m.w_dielectric = 0.0;
+    m.w_glass = 1.0;
+    m.transmission = 1.0;
+    m.roughness = roughness;
+    m.ior = ior;
     m
 }
 
@@ -218,9 +262,10 @@ const PHI_BINS: usize = 48;
 /// Midpoint quadrature points per bin and axis for the expected counts.
 const SUB: usize = 10;
 
-/// The bin (uniform in cos theta and in phi) of an upper-hemisphere direction.
-fn bin_of(d: Vec3) -> usize {
-    let t = (((1.0 - d.z) * THETA_BINS as f32) as usize).min(THETA_BINS - 1);
+/// The bin (uniform in cos theta and in phi) of a direction, over the
+/// upper hemisphere (`z_span` 1) or the sphere (2: a lobe that transmits).
+fn bin_of(d: Vec3, z_span: f32) -> usize {
+    let t = (((1.0 - d.z) / z_span * THETA_BINS as f32) as usize).min(THETA_BINS - 1);
     let phi = d.y.atan2(d.x).rem_euclid(std::f32::consts::TAU);
     let p = ((phi / std::f32::consts::TAU * PHI_BINS as f32) as usize).min(PHI_BINS - 1);
     t * PHI_BINS + p
@@ -249,9 +294,10 @@ fn lobe_chi_square(
     let share = chosen.len() as f64 / n as f64;
     let sd = (p_lobe * (1.0 - p_lobe) / n as f64).sqrt();
     assert!((share - p_lobe).abs() <= 5.0 * sd + 1e-9, "lobe {lobe} chosen {share}, expected {p_lobe}");
+    let z_span = if lobe == pipecast::render::contract::LOBE_ROUGH_GLASS { 2.0 } else { 1.0 };
     let mut observed = vec![0f64; THETA_BINS * PHI_BINS];
     for s in chosen.iter().filter(|s| s.ok) {
-        observed[bin_of(s.dir)] += 1.0;
+        observed[bin_of(s.dir, z_span)] += 1.0;
     }
     // Each sample's pdf and weight against the evaluation at its direction.
     let kept: Vec<_> = chosen.iter().filter(|s| s.ok).take(4096).collect();
@@ -275,7 +321,7 @@ fn lobe_chi_square(
         for p in 0..PHI_BINS {
             for a in 0..SUB {
                 for b in 0..SUB {
-                    let z = 1.0 - (t as f32 + (a as f32 + 0.5) / SUB as f32) / THETA_BINS as f32;
+                    let z = 1.0 - z_span * (t as f32 + (a as f32 + 0.5) / SUB as f32) / THETA_BINS as f32;
                     let phi = std::f32::consts::TAU * (p as f32 + (b as f32 + 0.5) / SUB as f32) / PHI_BINS as f32;
                     let r = (1.0 - z * z).max(0.0).sqrt();
                     points.push(BsdfProbe { v, l: Vec3::new(r * phi.cos(), r * phi.sin(), z), lobe });
@@ -283,7 +329,7 @@ fn lobe_chi_square(
             }
         }
     }
-    let d_omega = (1.0 / THETA_BINS as f64) * (2.0 * PI / PHI_BINS as f64) / (SUB * SUB) as f64;
+    let d_omega = (z_span as f64 / THETA_BINS as f64) * (2.0 * PI / PHI_BINS as f64) / (SUB * SUB) as f64;
     let mut expected = vec![0f64; THETA_BINS * PHI_BINS];
     for (i, e) in bsdf_samples(gpu, density, &points, 3).unwrap().iter().enumerate() {
         expected[i / (SUB * SUB)] += e.eval_pdf as f64 * d_omega * chosen.len() as f64;
@@ -310,7 +356,7 @@ fn lobe_chi_square(
 
 #[test]
 fn each_lobe_samples_its_own_density() {
-    use pipecast::render::contract::{LOBE_DIFFUSE, LOBE_LAYER, LOBE_METAL};
+    use pipecast::render::contract::{LOBE_DIFFUSE, LOBE_LAYER, LOBE_METAL, LOBE_ROUGH_GLASS};
     let gpu = gpu();
     let red = Vec3::new(0.6, 0.06, 0.05);
     let share = |s: f32, cos: f32| layer_share(&layered(red, 0.5, s, 1.5), cos).1;
@@ -321,6 +367,10 @@ fn each_lobe_samples_its_own_density() {
         (layered(red, 0.6, 1.0, 1.5), 0.5, LOBE_LAYER, share(1.0, 0.5)),
         (layered(red, 0.6, 1.0, 1.5), 0.5, LOBE_DIFFUSE, 1.0 - share(1.0, 0.5)),
         (layered(red, 0.4, 0.5, 1.5), 0.15, LOBE_LAYER, share(0.5, 0.15)),
+        (rough_glass(Vec3::ONE, 0.5, 1.5), 0.7, LOBE_ROUGH_GLASS, 1.0),
+        (rough_glass(Vec3::new(0.9, 0.6, 0.3), 0.3, 1.33), 0.2, LOBE_ROUGH_GLASS, 1.0),
+        // Seen from inside (relative IOR below 1), past the critical angle too.
+        (rough_glass(Vec3::ONE, 0.6, 1.0 / 1.5), 0.5, LOBE_ROUGH_GLASS, 1.0),
     ] {
         let z = lobe_chi_square(&gpu, &m, &m, cos_v, lobe, p);
         assert!(z < 4.3, "lobe {lobe} of {m:?} at cos_v {cos_v}: chi-square deviate {z:.2} (p < 1e-5)");
@@ -331,4 +381,30 @@ fn each_lobe_samples_its_own_density() {
         assert!(z > 10.0, "roughness 0.5 sampled, roughness {r}'s density: deviate only {z:.2}");
     }
     assert_clean(&gpu);
+}
+
+#[test]
+fn rough_glass_renders_its_reflection_and_transmission() {
+    // Seen from outside, a rough interface in a uniform white surround
+    // reflects F and transmits (1 - F) / eta^2 of it (radiance compressed
+    // into the glass's solid angle), less single-scattering GGX's loss.
+    // The quadrature at a tiny roughness is the smooth closed form.
+    let mu = 30f64.to_radians().cos();
+    let (f, _) = fresnel_dielectric(mu, 1.5);
+    let smooth = albedo(&rough_glass(Vec3::ONE, 0.01, 1.5), mu)[0];
+    assert!((smooth - (f + (1.0 - f) / 2.25)).abs() < 1e-3, "{smooth} vs {}", f + (1.0 - f) / 2.25);
+    for (m, theta, what) in [
+        (rough_glass(Vec3::ONE, 0.3, 1.5), 30.0f64, "rough glass 0.3"),
+        (rough_glass(Vec3::ONE, 0.7, 1.5), 30.0, "rough glass 0.7"),
+        (rough_glass(Vec3::new(0.9, 0.6, 0.3), 0.5, 1.33), 60.0, "tinted rough glass, IOR 1.33"),
+    ] {
+        eprintln!("{what}: albedo {:?}", albedo(&m, theta.to_radians().cos()));
+        check(m, theta, 5e-3, what);
+    }
+    // At IOR 1 the interface is not there: the surround itself, exactly.
+    let scene = sample_scene(rough_glass(Vec3::ONE, 0.5, 1.0), 0.5, Surround::Background);
+    let mut s = settings(16, 64, 2);
+    s.background = Vec3::ONE;
+    let (img, _) = render(&scene, &s);
+    assert!(img.pixels.iter().all(|p| p.iter().all(|&c| (c - 1.0).abs() < 1e-6)), "{:?}", img.mean());
 }

@@ -22,6 +22,10 @@ fn variants() -> Vec<SceneFeatures> {
             lights: bits & 64 != 0,
             environment: bits & 128 != 0,
             textures: bits & 256 != 0,
+            // Each on and off with the others varied (2048 variants would
+            // quadruple the test's time for code that shares no branch).
+            normal_maps: bits & 257 == 257,
+            alpha: bits & 260 == 4 || bits & 258 == 258,
         })
         .collect()
 }

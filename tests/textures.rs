@@ -47,6 +47,12 @@ fn quad_gltf(material: Value, image: Value, sampler: Value) -> Vec<u8> {
 /// As `quad_gltf`, with `extra` bytes after the geometry in the GLB's
 /// buffer as buffer view 3 (for an image stored there).
 fn quad_glb_with(material: Value, image: Value, sampler: Value, extra: &[u8]) -> Vec<u8> {
+    let (doc, bin) = quad_doc(material, image, sampler, extra);
+    glb(&doc, &bin)
+}
+
+/// `quad_glb_with`'s document and buffer, to edit before `glb`.
+fn quad_doc(material: Value, image: Value, sampler: Value, extra: &[u8]) -> (Value, Vec<u8>) {
     let pos: [[f32; 3]; 4] = [[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [1.0, 1.0, 0.0], [-1.0, 1.0, 0.0]];
     let uv: [[f32; 2]; 4] = [[0.0, 1.0], [1.0, 1.0], [1.0, 0.0], [0.0, 0.0]];
     let idx: [u32; 6] = [0, 1, 2, 0, 2, 3];
@@ -85,7 +91,7 @@ fn quad_glb_with(material: Value, image: Value, sampler: Value, extra: &[u8]) ->
             .unwrap()
             .push(json!({"buffer": 0, "byteOffset": 104, "byteLength": extra.len()}));
     }
-    glb(&doc, &bin)
+    (doc, bin)
 }
 
 fn data_uri(png: &[u8]) -> Value {
@@ -299,4 +305,223 @@ fn png_colour_types_and_depths_decode_to_rgba8() {
     }
     let e = decode(&wide).unwrap_err().to_string();
     assert!(e.contains("16384"), "{e}");
+}
+
+/// A one-texel PNG of `rgb`.
+fn texel_png(rgb: [u8; 3]) -> Vec<u8> {
+    let mut bytes = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut bytes, 1, 1);
+        enc.set_color(png::ColorType::Rgb);
+        enc.write_header().unwrap().write_image_data(&rgb).unwrap();
+    }
+    bytes
+}
+
+/// The normal a normal-map texel encodes, as the kernels decode it
+/// (2 c - 1, x and y times `scale`, normalised): glTF's tangent space.
+fn texel_normal(rgb: [u8; 3], scale: f32) -> glam::Vec3 {
+    let c = rgb.map(|v| 2.0 * v as f32 / 255.0 - 1.0);
+    glam::Vec3::new(c[0] * scale, c[1] * scale, c[2]).normalize()
+}
+
+#[test]
+fn a_normal_map_turns_the_shading_normal_as_the_tangent_frame_says() {
+    use glam::Vec3;
+    use pipecast::scene::{Light, LightKind};
+    // The quad faces +z with u along +x and v down the image (-y): its
+    // tangent frame is (+x, +y, +z), so a texel's normal (x, y, z) is the
+    // world normal (x, y, z). A directional light from `to_light` makes
+    // each pixel of the Lambertian quad E / pi * max(0, n.l) at depth 2.
+    let cases: [([u8; 3], f32, Vec3); 4] = [
+        ([128, 200, 230], 1.0, Vec3::new(0.0, 0.6, 0.8)),
+        ([220, 128, 200], 1.0, Vec3::new(0.6, 0.0, 0.8)),
+        ([220, 128, 200], 1.0, Vec3::new(-0.6, 0.0, 0.8)),
+        ([40, 90, 220], 0.5, Vec3::new(-0.48, -0.36, 0.8)),
+    ];
+    for (rgb, scale, to_light) in cases {
+        let n = texel_normal(rgb, scale);
+        let want = 2.0 / std::f32::consts::PI * n.dot(to_light).max(0.0);
+        assert!((want - 2.0 / std::f32::consts::PI * 0.8).abs() > 0.05, "the case must differ from the flat normal");
+        let material = json!({"pbrMetallicRoughness": {"metallicFactor": 0.0},
+            "normalTexture": {"index": 0, "scale": scale},
+            "extensions": {"KHR_materials_specular": {"specularFactor": 0.0}}});
+        let (doc, bin) = quad_doc(material, data_uri(&texel_png(rgb)), json!({}), &[]);
+        // Three ways to one frame: MikkTSpace's tangents; an explicit
+        // TANGENT (+x, w = 1); and the quad mirrored by its node (x -> -x)
+        // with u reversed to match, so the frame must come out the same.
+        let mut with_tangent = doc.clone();
+        let mut bin_t = bin.clone();
+        let at = bin_t.len();
+        for _ in 0..4 {
+            [1.0f32, 0.0, 0.0, 1.0].iter().for_each(|f| bin_t.extend_from_slice(&f.to_le_bytes()));
+        }
+        with_tangent["buffers"][0]["byteLength"] = json!(bin_t.len());
+        with_tangent["bufferViews"]
+            .as_array_mut()
+            .unwrap()
+            .push(json!({"buffer": 0, "byteOffset": at, "byteLength": 64}));
+        with_tangent["accessors"]
+            .as_array_mut()
+            .unwrap()
+            .push(json!({"bufferView": 3, "componentType": 5126, "count": 4, "type": "VEC4"}));
+        with_tangent["meshes"][0]["primitives"][0]["attributes"]["TANGENT"] = json!(3);
+        let mut mirrored = doc.clone();
+        let mut bin_m = bin.clone();
+        let uv: [[f32; 2]; 4] = [[1.0, 1.0], [0.0, 1.0], [0.0, 0.0], [1.0, 0.0]];
+        bin_m[48..80].copy_from_slice(&uv.iter().flatten().flat_map(|f| f.to_le_bytes()).collect::<Vec<u8>>());
+        mirrored["nodes"][0]["scale"] = json!([-1.0, 1.0, 1.0]);
+        for (what, doc, bin) in
+            [("generated", &doc, &bin), ("TANGENT", &with_tangent, &bin_t), ("mirrored", &mirrored, &bin_m)]
+        {
+            let mut scene = load_slice(&glb(doc, bin), "normal.glb", None, None).unwrap();
+            assert!(
+                scene.warnings.iter().all(|w| !w.contains("normal m") && !w.contains("TANGENT")),
+                "{:?}",
+                scene.warnings
+            );
+            scene.lights.push(Light {
+                kind: LightKind::Directional,
+                position: Vec3::ZERO,
+                direction: -to_light,
+                intensity: Vec3::splat(2.0),
+            });
+            let s = settings(8, 4, 2);
+            let (img, stats) = render(&scene, &s);
+            for p in &img.pixels {
+                assert!((0..3).all(|c| (p[c] - want).abs() < 1e-4 * want.max(1.0)), "{what} {rgb:?}: {p:?} vs {want}");
+            }
+            assert_vertex_pipe_is_path(&scene, &s, &img, &stats, what);
+        }
+    }
+}
+
+#[test]
+fn alpha_mask_cuts_out_and_blend_lets_its_share_through() {
+    // An emissive quad (radiance 1) before a background of 0.25, at depth 1.
+    // MASK with a checkerboard of alpha 0.2 and 0.8 (cutoff 0.5): each
+    // texel's 4 x 4 pixels see the quad or the background exactly.
+    let texels: Vec<[u8; 4]> =
+        (0..16u32).map(|i| [255, 255, 255, if (i % 4 + i / 4).is_multiple_of(2) { 204 } else { 51 }]).collect();
+    let mut png_bytes = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut png_bytes, 4, 4);
+        enc.set_color(png::ColorType::Rgba);
+        enc.write_header().unwrap().write_image_data(&texels.concat()).unwrap();
+    }
+    let mut s = settings(16, 16, 1);
+    s.background = glam::Vec3::splat(0.25);
+    let material = json!({"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}, "metallicFactor": 0.0},
+        "emissiveFactor": [1.0, 1.0, 1.0], "alphaMode": "MASK"});
+    let scene =
+        load_slice(&quad_gltf(material, data_uri(&png_bytes), json!({"magFilter": 9728})), "mask.glb", None, None)
+            .unwrap();
+    assert!(scene.warnings.iter().all(|w| !w.contains("alpha")), "{:?}", scene.warnings);
+    let (img, stats) = render(&scene, &s);
+    let expect = |x: usize, y: usize| [if (x + y).is_multiple_of(2) { 1.0 } else { 0.25 }; 3];
+    check_texels(&img, &expect, 0, 1e-6, "MASK");
+    assert_vertex_pipe_is_path(&scene, &s, &img, &stats, "MASK");
+
+    // BLEND at alpha 0.3 (the factor alone): each camera ray meets the quad
+    // with probability 0.3, so the image is 0.3 + 0.7 x 0.25 = 0.475 in
+    // expectation; 256 samples a pixel, each 0 or 1 of that choice.
+    let material = json!({"pbrMetallicRoughness": {"baseColorFactor": [1.0, 1.0, 1.0, 0.3], "metallicFactor": 0.0},
+        "emissiveFactor": [1.0, 1.0, 1.0], "alphaMode": "BLEND"});
+    let scene = load_slice(&quad_gltf(material, data_uri(&png_bytes), json!({})), "blend.glb", None, None).unwrap();
+    s.spp = 256;
+    let (img, _) = render(&scene, &s);
+    let per_sample = 0.75 * (0.3f64 * 0.7).sqrt();
+    let mean = img.pixels.iter().map(|p| p[0] as f64).sum::<f64>() / 256.0;
+    let sigma = per_sample / (256.0f64 * 256.0).sqrt();
+    assert!((mean - 0.475).abs() < 4.0 * sigma, "image mean {mean} vs 0.475 (sigma {sigma})");
+    // Per pixel within 5 sigma of 256 samples: the hash decides each ray
+    // independently (a pixel whose rays all chose alike would be 1 or 0.25).
+    let pixel_sigma = per_sample / 16.0;
+    for p in &img.pixels {
+        assert!((p[0] as f64 - 0.475).abs() < 5.0 * pixel_sigma, "pixel {p:?}");
+    }
+}
+
+#[test]
+fn light_through_a_blend_surface_and_from_a_cut_out_emitter_is_its_opacity() {
+    use glam::Vec3;
+    use pipecast::scene::{AlphaMode, Material, Scene};
+    // A Lambertian floor (z = 0) lit by an emissive square above it (facing
+    // down), with a square sheet between them. With the sheet and the
+    // emitter opaque and the sheet absent the floor gets E; with the sheet
+    // BLEND at alpha 0.4 it gets 0.6 E (the sheet black, one-sided: it
+    // only absorbs); with the emitter MASK-cut to nothing, 0; with the
+    // emitter BLEND at alpha 0.5, 0.5 E, through both next-event samples
+    // and BSDF-sampled rays (depth 3: the floor's light, and the sheet's
+    // second bounce is black).
+    let floor = quad(
+        Vec3::new(-4.0, -4.0, 0.0),
+        Vec3::new(4.0, -4.0, 0.0),
+        Vec3::new(4.0, 4.0, 0.0),
+        Vec3::new(-4.0, 4.0, 0.0),
+        0,
+    );
+    let sheet = quad(
+        Vec3::new(-3.0, -3.0, 1.0),
+        Vec3::new(3.0, -3.0, 1.0),
+        Vec3::new(3.0, 3.0, 1.0),
+        Vec3::new(-3.0, 3.0, 1.0),
+        1,
+    );
+    let lamp = quad(
+        Vec3::new(-1.0, -1.0, 2.0),
+        Vec3::new(-1.0, 1.0, 2.0),
+        Vec3::new(1.0, 1.0, 2.0),
+        Vec3::new(1.0, -1.0, 2.0),
+        2,
+    );
+    let scene_with = |sheet_alpha: Option<f32>, lamp_mode: AlphaMode, lamp_alpha: f32| {
+        let mut tris = floor.to_vec();
+        tris.extend_from_slice(&lamp);
+        let mut s = Material::diffuse("sheet", Vec3::ZERO);
+        if let Some(a) = sheet_alpha {
+            tris.extend_from_slice(&sheet);
+            s.alpha_mode = AlphaMode::Blend;
+            s.alpha = a;
+        }
+        let mut l = Material::diffuse("lamp", Vec3::ZERO);
+        l.emission = Vec3::splat(4.0);
+        l.alpha_mode = lamp_mode;
+        l.alpha = lamp_alpha;
+        Scene {
+            triangles: tris,
+            materials: vec![Material::diffuse("floor", Vec3::splat(0.5)), s, l],
+            camera: pipecast::scene::Camera {
+                origin: Vec3::new(6.0, 0.0, 0.5),
+                forward: Vec3::new(-6.0, 0.0, -0.5).normalize(),
+                up: Vec3::new(-0.5, 0.0, 6.0).normalize(),
+                yfov: 40f32.to_radians(),
+                aspect: None,
+            },
+            lights: vec![],
+            environment: None,
+            textures: vec![],
+            uvs: vec![],
+            tangents: vec![],
+            warnings: vec![],
+        }
+    };
+    // The image's lower half (the camera's up is +z): camera rays that meet
+    // the floor before they could reach the sheet (its upper half sees the
+    // lamp directly).
+    let s = settings(32, 512, 3);
+    let mean = |scene: &Scene| {
+        let (img, _) = render(scene, &s);
+        img.pixels[16 * 32..].iter().map(|p| p[0] as f64).sum::<f64>() / (16.0 * 32.0)
+    };
+    let open = mean(&scene_with(None, AlphaMode::Opaque, 1.0));
+    assert!(open > 0.01, "{open}");
+    for (what, scene, ratio) in [
+        ("sheet BLEND 0.4", scene_with(Some(0.4), AlphaMode::Opaque, 1.0), 0.6),
+        ("emitter MASK below cutoff", scene_with(None, AlphaMode::Mask { cutoff: 0.5 }, 0.3), 0.0),
+        ("emitter BLEND 0.5", scene_with(None, AlphaMode::Blend, 0.5), 0.5),
+    ] {
+        let m = mean(&scene);
+        assert!((m - ratio * open).abs() < 0.02 * open, "{what}: {m} vs {ratio} x {open}");
+    }
 }

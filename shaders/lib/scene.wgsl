@@ -15,7 +15,9 @@ override SHADING_SPLIT: u32 = 0u;
 override SPLIT_NODES: bool = false;
 override NODES_SPLIT: u32 = 0u;
 
-// Per triangle, three entries: p0, e1 = p1 - p0, e2 = p2 - p0 (xyz).
+// Per triangle, three entries: p0, e1 = p1 - p0, e2 = p2 - p0 (xyz); w of
+// the first holds its flags (bits): TRI_ALPHA where its material may let
+// rays through.
 @group(0) @binding(0) var<storage, read> tri_verts_a: array<vec4<f32>>;
 @group(0) @binding(1) var<storage, read> tri_verts_b: array<vec4<f32>>;
 // Per triangle, three entries: the vertex normals (xyz); w of the first
@@ -39,11 +41,14 @@ override NODES_SPLIT: u32 = 0u;
 // Textures (lib/textures.wgsl): per triangle three entries, its corners'
 // (u0, v0, u1, v1) of TEXCOORD_0 and _1; every texel, RGBA8; per texture
 // (first texel, width, height, wrap and filter flags); per material its
-// `MaterialTextures`.
+// `MaterialTextures` (also its alpha mode).
 @group(0) @binding(11) var<storage, read> tri_uvs: array<vec4<f32>>;
 @group(0) @binding(12) var<storage, read> tex_texels: array<u32>;
 @group(0) @binding(13) var<storage, read> tex_info: array<vec4<u32>>;
 @group(0) @binding(14) var<storage, read> material_textures: array<MaterialTextures>;
+// Normal maps: per triangle three entries, its corners' unit tangents (xyz)
+// and bitangent signs (w), glTF's TANGENT (src/scene/tangents.rs).
+@group(0) @binding(15) var<storage, read> tri_tangents: array<vec4<f32>>;
 
 fn tri_vert(i: u32) -> vec4<f32> {
     if SPLIT_VERTS && i >= VERTS_SPLIT {

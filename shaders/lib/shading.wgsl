@@ -55,6 +55,34 @@ fn surface_point(hit: Hit, org: vec3<f32>, dir: vec3<f32>) -> SurfacePoint {
     return SurfacePoint(p, ng, ns, front, bitcast<u32>(n0.w), n1.w);
 }
 
+// The shading normal of `sp` (surface_point) bent by material `index`'s
+// normal map at barycentrics b of `tri`: the texel's tangent-space normal
+// (2 rgb - 1, x and y times the map's scale) in the frame of the
+// interpolated tangent t (made orthogonal to the interpolated normal n),
+// bitangent w cross(n, t), and n; turned to the side sp.ns faces. glTF's
+// convention: +x along u, +y up the image (along -v).
+fn normal_mapped(sp: SurfacePoint, index: u32, tri: u32, b: vec2<f32>) -> SurfacePoint {
+    let t = material_textures[index];
+    if !has_texture(t.normal) {
+        return sp;
+    }
+    let c = texture_slot(t.normal, texcoords(tri, b), false);
+    let tn = normalize(vec3<f32>((2.0 * c.xy - 1.0) * t.factors.w, 2.0 * c.z - 1.0));
+    let w = 1.0 - b.x - b.y;
+    let n = normalize(w * tri_shading(3u * tri).xyz + b.x * tri_shading(3u * tri + 1u).xyz + b.y * tri_shading(3u * tri + 2u).xyz);
+    let tw = w * tri_tangents[3u * tri] + b.x * tri_tangents[3u * tri + 1u] + b.y * tri_tangents[3u * tri + 2u];
+    var tangent = tw.xyz - n * dot(n, tw.xyz);
+    if dot(tangent, tangent) < 1e-12 {
+        tangent = basis(n)[0];
+    }
+    tangent = normalize(tangent);
+    let bitangent = cross(n, tangent) * select(1.0, -1.0, tri_tangents[3u * tri].w < 0.0);
+    let bent = normalize(tn.x * tangent + tn.y * bitangent + tn.z * n);
+    var out = sp;
+    out.ns = select(bent, -bent, dot(sp.ns, n) < 0.0);
+    return out;
+}
+
 // `emission` is a material's emission field (rgb radiance, w = two-sided).
 fn emitted(emission: vec4<f32>, front: bool) -> vec3<f32> {
     return select(vec3<f32>(0.0), emission.xyz, front || emission.w > 0.5);
@@ -97,10 +125,10 @@ fn env_direct(sp: SurfacePoint, m: Material, lobe: u32, dir: vec3<f32>, u1: f32,
     let s = env_sample(u1, u2);
     let wi = s.xyz;
     let pdf_light = env_select() * s.w;
-    if pdf_light <= 0.0 || dot(sp.ns, wi) <= 0.0 || dot(sp.ng, wi) <= 0.0 {
+    if pdf_light <= 0.0 || !lit_side(sp, lobe, wi) {
         return vec3<f32>(0.0);
     }
-    let f = unshadowed_lobe(sp, m, lobe, dir, wi, offset_origin(sp.p, sp.ng, params.scene_eps), 3.0e38);
+    let f = unshadowed_lobe(sp, m, lobe, dir, wi, offset_origin(sp.p, shadow_side(sp, lobe, wi), params.scene_eps), 3.0e38);
     if all(f.xyz == vec3<f32>(0.0)) {
         return vec3<f32>(0.0);
     }
@@ -129,8 +157,9 @@ fn sky(dir: vec3<f32>, bsdf_pdf: f32) -> vec3<f32> {
 // E; times the lobe's f cos / p(lobe), over the light's selection
 // probability.
 fn light_direct(sp: SurfacePoint, m: Material, lobe: u32, dir: vec3<f32>, light: Light) -> vec3<f32> {
-    let org = offset_origin(sp.p, sp.ng, params.scene_eps);
     let kind = bitcast<u32>(light.position.w);
+    let towards = select(light.position.xyz - sp.p, -light.direction.xyz, kind == LIGHT_DIRECTIONAL);
+    let org = offset_origin(sp.p, shadow_side(sp, lobe, towards), params.scene_eps);
     var wi = -light.direction.xyz;
     var t_max = 3.0e38;
     var e = light.intensity.xyz;
@@ -145,7 +174,7 @@ fn light_direct(sp: SurfacePoint, m: Material, lobe: u32, dir: vec3<f32>, light:
             e *= a * a;
         }
     }
-    if dot(sp.ns, wi) <= 0.0 || dot(sp.ng, wi) <= 0.0 || all(e == vec3<f32>(0.0)) {
+    if !lit_side(sp, lobe, wi) || all(e == vec3<f32>(0.0)) {
         return vec3<f32>(0.0);
     }
     return e * unshadowed_lobe(sp, m, lobe, dir, wi, org, t_max).xyz / light.direction.w;
@@ -181,16 +210,20 @@ fn sample_direct(sp: SurfacePoint, m: Material, lobe: u32, dir: vec3<f32>, rng: 
             emission = vec4<f32>(emission.xyz * texture_slot(slot, texcoords(e.tri, b), true).xyz, emission.w);
         }
     }
+    if HAS_ALPHA {
+        // Where the emitter is cut out it emits nothing; where it is partly
+        // there, the fraction a BSDF-sampled ray would hit.
+        emission = vec4<f32>(emission.xyz * opacity(mi, e.tri, b), emission.w);
+    }
     let emitter_pdf_area = tri_shading(3u * e.tri + 1u).w;
-    let org = offset_origin(sp.p, sp.ng, params.scene_eps);
+    let org = offset_origin(sp.p, shadow_side(sp, lobe, y - sp.p), params.scene_eps);
     let to_light = y - org;
     let dist2 = dot(to_light, to_light);
     let dist = sqrt(dist2);
     let wi = to_light / dist;
-    let cos_x = dot(sp.ns, wi);
     let cos_l = dot(nl, -wi);
     let le = emitted(emission, cos_l > 0.0);
-    if cos_x <= 0.0 || dot(sp.ng, wi) <= 0.0 || cos_l == 0.0 || all(le == vec3<f32>(0.0)) {
+    if !lit_side(sp, lobe, wi) || cos_l == 0.0 || all(le == vec3<f32>(0.0)) {
         return vec3<f32>(0.0);
     }
     // Stop short of the emitter by the same relative margin as the origin.
@@ -263,6 +296,9 @@ fn arrive(org: vec3<f32>, dir: vec3<f32>, bsdf_pdf: f32) -> Arrival {
     a.m = materials[a.sp.material];
     if HAS_TEXTURES {
         a.m = textured(a.m, a.sp.material, a.hit.tri, vec2<f32>(a.hit.u, a.hit.v));
+        if HAS_NORMAL_MAPS {
+            a.sp = normal_mapped(a.sp, a.sp.material, a.hit.tri, vec2<f32>(a.hit.u, a.hit.v));
+        }
     }
     let le = emitted(a.m.emission, a.sp.front);
     if any(le != vec3<f32>(0.0)) {
@@ -281,13 +317,33 @@ fn survival(segment: u32, beta: vec3<f32>) -> f32 {
 }
 
 // The lobes (LOBE_*) come from the prelude: the Lambertian base, a smooth
-// metal (a perfect mirror of reflectance base colour), glass, a rough metal
-// (GGX, Schlick's Fresnel from the base colour), and a dielectric's
-// specular layer, smooth (a mirror) or rough (GGX).
+// metal (a perfect mirror of reflectance base colour), smooth glass, a
+// rough metal (GGX, Schlick's Fresnel from the base colour), a dielectric's
+// specular layer, smooth (a mirror) or rough (GGX), and rough glass (GGX
+// reflection and transmission, rough_glass_eval).
 
 // The lobes sampled with a density (next-event estimation and MIS apply).
 fn is_microfacet(lobe: u32) -> bool {
-    return HAS_GGX && (lobe == LOBE_METAL || lobe == LOBE_LAYER);
+    return HAS_GGX && (lobe == LOBE_METAL || lobe == LOBE_LAYER || lobe == LOBE_ROUGH_GLASS);
+}
+
+// True when light arriving from wi can reach the viewer through `lobe`:
+// from above the surface (shading and geometric normal agreeing), or for
+// rough glass from below it too.
+fn lit_side(sp: SurfacePoint, lobe: u32, wi: vec3<f32>) -> bool {
+    let s = dot(sp.ns, wi);
+    let g = dot(sp.ng, wi);
+    if HAS_GGX && HAS_GLASS && lobe == LOBE_ROUGH_GLASS {
+        return s * g > 0.0;
+    }
+    return s > 0.0 && g > 0.0;
+}
+
+// The side normal a shadow ray towards `towards` leaves from: below the
+// surface for rough glass transmitting light from there.
+fn shadow_side(sp: SurfacePoint, lobe: u32, towards: vec3<f32>) -> vec3<f32> {
+    let below = HAS_GGX && HAS_GLASS && lobe == LOBE_ROUGH_GLASS && dot(towards, sp.ng) < 0.0;
+    return select(sp.ng, -sp.ng, below);
 }
 
 // The dielectric's layer weight times its Fresnel reflectance at cosine c:
@@ -316,7 +372,9 @@ fn choose_lobe(m: Material, cos_v: f32, u: f32) -> u32 {
         return select(LOBE_MIRROR, LOBE_METAL, HAS_GGX && m.base_color.w > 0.0);
     }
     if HAS_GLASS && u < m.lobes.x + m.lobes.y {
-        return LOBE_GLASS;
+        // At IOR 1 the interface is not there (pbrt's rule): smooth glass
+        // passes the ray straight on.
+        return select(LOBE_GLASS, LOBE_ROUGH_GLASS, HAS_GGX && m.base_color.w > 0.0 && m.lobes.z != 1.0);
     }
     if HAS_COAT && u < m.lobes.x + m.lobes.y + (1.0 - m.lobes.x - m.lobes.y) * layer_share(m, cos_v) {
         return select(LOBE_LAYER_MIRROR, LOBE_LAYER, HAS_GGX && m.base_color.w > 0.0);
@@ -358,6 +416,10 @@ fn microfacet_fresnel(m: Material, lobe: u32, cos_vh: f32, cos_v: f32) -> vec3<f
 // (per unit albedo for the diffuse base), w = the lobe's solid-angle pdf.
 fn lobe_eval(sp: SurfacePoint, m: Material, lobe: u32, v: vec3<f32>, l: vec3<f32>) -> vec4<f32> {
     let cos_l = dot(sp.ns, l);
+    if HAS_GLASS && lobe == LOBE_ROUGH_GLASS {
+        let frame = basis(sp.ns);
+        return rough_glass_eval(m, select(1.0 / m.lobes.z, m.lobes.z, sp.front), v * frame, l * frame);
+    }
     if is_microfacet(lobe) {
         let frame = basis(sp.ns);
         let lv = v * frame;
@@ -370,6 +432,45 @@ fn lobe_eval(sp: SurfacePoint, m: Material, lobe: u32, v: vec3<f32>, l: vec3<f32
         return vec4<f32>(f * e.x, e.y);
     }
     return vec4<f32>(vec3<f32>(INV_PI * cos_l * base_factor(m, v, l, sp.ns)), cos_l * INV_PI);
+}
+
+// Rough glass (Walter et al. 2007) at (v, l) in the shading frame, v
+// above, for relative IOR eta = eta_t / eta_i of the side v is on: rgb =
+// f cos_l, w = the density bounce samples l with (visible normals, then
+// reflection with probability F(v.h), else refraction). Reflection (l
+// above): F D G2 / (4 v.z), pdf F G1(v) D / (4 v.z). Transmission (l below,
+// h = normalize(v + eta l) turned up): (1 - F) D G2 |l.h| (v.h) / (v.z
+// denom eta^2) times the tint (radiance compressed into the denser side's
+// solid angle, as for smooth glass), denom = (l.h + v.h / eta)^2, pdf
+// (1 - F) G1(v) D (v.h) |l.h| / (v.z denom). Microfacets facing away from
+// either direction contribute nothing.
+fn rough_glass_eval(m: Material, eta: f32, v: vec3<f32>, l: vec3<f32>) -> vec4<f32> {
+    let alpha = m.base_color.w;
+    if v.z <= 0.0 || l.z == 0.0 {
+        return vec4<f32>(0.0);
+    }
+    if l.z > 0.0 {
+        let h = normalize(v + l);
+        let f = fresnel_dielectric(dot(v, h), eta).x;
+        let e = ggx_eval(v, l, alpha);
+        return vec4<f32>(vec3<f32>(f * e.x), f * e.y);
+    }
+    var h = normalize(v + eta * l);
+    h = select(h, -h, h.z < 0.0);
+    let vh = dot(v, h);
+    let lh = dot(l, h);
+    if vh <= 0.0 || lh >= 0.0 {
+        return vec4<f32>(0.0);
+    }
+    let a2 = alpha * alpha;
+    let d = ggx_d(h.z, a2);
+    let lv = ggx_lambda(v.z, a2);
+    let ll = ggx_lambda(-l.z, a2);
+    let t = 1.0 - fresnel_dielectric(vh, eta).x;
+    let root = lh + vh / eta;
+    let denom = root * root;
+    let q = t * d * vh * -lh / (v.z * denom);
+    return vec4<f32>(m.base_color.xyz * (q / ((1.0 + lv + ll) * eta * eta)), q / (1.0 + lv));
 }
 
 // A sampled continuation: direction, origin, throughput factor (f cos / pdf
@@ -416,6 +517,32 @@ fn bounce(sp: SurfacePoint, m: Material, lobe: u32, albedo: vec3<f32>, dir: vec3
         let down = offset_origin(sp.p, -sp.ng, params.scene_eps);
         let w = m.base_color.xyz / (eta * eta);
         return Bounce(t, down, w, w, 0.0, dot(t, sp.ng) < 0.0);
+    }
+    if HAS_GLASS && lobe == LOBE_ROUGH_GLASS {
+        // A visible normal, then Fresnel's choice about it: either way
+        // f cos / pdf = G2 / G1(v) (over eta^2, times the tint, refracted).
+        let eta = select(1.0 / m.lobes.z, m.lobes.z, sp.front);
+        let frame = basis(sp.ns);
+        let v = -dir * frame;
+        let h = ggx_sample_visible(v, m.base_color.w, rng_next(rng), rng_next(rng));
+        let cos_i = dot(v, h);
+        let f = fresnel_dielectric(cos_i, eta);
+        let above = rng_next(rng) < f.x;
+        var l = -v / eta + (cos_i / eta - f.y) * h;
+        if above {
+            l = reflect(-v, h);
+        }
+        let e = rough_glass_eval(m, eta, v, l);
+        let r = frame * l;
+        // A reflection below the surface or a refraction above it is
+        // shadowed by the microfacets themselves: the path ends.
+        let side = select(l.z < 0.0 && dot(r, sp.ng) < 0.0, l.z > 0.0 && dot(r, sp.ng) > 0.0, above);
+        let ok = v.z > 0.0 && e.w > 0.0 && side;
+        let a2 = m.base_color.w * m.base_color.w;
+        let g = (1.0 + ggx_lambda(v.z, a2)) / (1.0 + ggx_lambda(v.z, a2) + ggx_lambda(abs(l.z), a2));
+        let w = select(m.base_color.xyz * (g / (eta * eta)), vec3<f32>(g), above);
+        let down = offset_origin(sp.p, -sp.ng, params.scene_eps);
+        return Bounce(r, select(down, up, above), w, w, e.w, ok);
     }
     if is_microfacet(lobe) {
         // f cos / pdf = F G2 / G1(v) for visible-normal sampling.

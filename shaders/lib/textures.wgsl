@@ -8,20 +8,27 @@
 // samples a pixel average what a footprint would.
 
 override HAS_TEXTURES: bool = true;
+// Some material has a normal map; some lets rays through (alpha MASK or
+// BLEND). Off by default, for the kernels that trace without shading.
+override HAS_NORMAL_MAPS: bool = true;
+override HAS_ALPHA: bool = false;
 
 fn srgb_decode(c: vec3<f32>) -> vec3<f32> {
     return select(pow((c + 0.055) / 1.055, vec3<f32>(2.4)), c / 12.92, c <= vec3<f32>(0.04045));
 }
 
+// In float arithmetic: integer remainders are a loop over the lanes on
+// lavapipe (no vector division), and the four bilinear taps take eight.
+// Exact while |i| stays below 2^24 / n periods; clamped besides.
 fn wrap_texel(i: i32, n: i32, mode: u32) -> i32 {
     if mode == TEX_WRAP_CLAMP {
         return clamp(i, 0, n - 1);
     }
-    if mode == TEX_WRAP_MIRROR {
-        let p = ((i % (2 * n)) + 2 * n) % (2 * n);
-        return select(p, 2 * n - 1 - p, p >= n);
-    }
-    return ((i % n) + n) % n;
+    let period = select(n, 2 * n, mode == TEX_WRAP_MIRROR);
+    let fi = f32(i);
+    let fp = f32(period);
+    let p = clamp(i32(fi - fp * floor(fi / fp)), 0, period - 1);
+    return select(p, period - 1 - p, p >= n);
 }
 
 fn fetch_texel(info: vec4<u32>, x: i32, y: i32, srgb: bool) -> vec4<f32> {
@@ -103,4 +110,42 @@ fn textured(m: Material, index: u32, tri: u32, b: vec2<f32>) -> Material {
         out.emission = vec4<f32>(m.emission.xyz * e.xyz, m.emission.w);
     }
     return out;
+}
+
+// The opacity of material `index` at barycentrics b of `tri`: its base
+// colour factor's alpha times the base colour texture's; a MASK material
+// is 1 at or above its cutoff and 0 below it.
+fn opacity(index: u32, tri: u32, b: vec2<f32>) -> f32 {
+    let t = material_textures[index];
+    let mode = bitcast<u32>(t.alpha.x);
+    if mode == ALPHA_OPAQUE {
+        return 1.0;
+    }
+    var a = t.alpha.z;
+    if has_texture(t.base_color) {
+        // Alpha is linear: no sRGB decode.
+        a *= texture_slot(t.base_color, texcoords(tri, b), false).w;
+    }
+    if mode == ALPHA_MASK {
+        return select(0.0, 1.0, a >= t.alpha.y);
+    }
+    return a;
+}
+
+// True when a ray from `org` along `dir` passes through triangle `tri` at
+// barycentrics b (a cut-out): a MASK material where its alpha is below
+// the cutoff, a BLEND material with probability 1 - alpha, decided by a
+// hash of the ray and the triangle (stochastic transparency: the same ray
+// always decides the same way, as pipe casting's retraced camera segments
+// need, and different rays independently).
+fn cut_out(tri: u32, b: vec2<f32>, org: vec3<f32>, dir: vec3<f32>) -> bool {
+    let index = bitcast<u32>(tri_shading(3u * tri).w);
+    let a = opacity(index, tri, b);
+    if a >= 1.0 {
+        return false;
+    }
+    let o = bitcast<vec3<u32>>(org);
+    let d = bitcast<vec3<u32>>(dir);
+    let h = pcg_hash(tri ^ pcg_hash(d.x ^ pcg_hash(d.y ^ pcg_hash(d.z ^ pcg_hash(o.x ^ pcg_hash(o.y ^ pcg_hash(o.z)))))));
+    return f32(h >> 8u) * (1.0 / 16777216.0) >= a;
 }

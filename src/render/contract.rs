@@ -64,16 +64,21 @@ gpu_struct! {
 gpu_struct! {
     /// A material's textures as the kernels read them (`material_textures`
     /// in lib/scene.wgsl), one per material: for the base colour, the
-    /// metallic-roughness and the emissive texture, two entries each:
-    /// (texture index bits, NO_TEXTURE for none; TEXCOORD set bits; t0, t1)
-    /// and (t2, t3, t4, t5), the uv transform `TextureRef::transform`.
+    /// metallic-roughness, the emissive and the normal texture, two entries
+    /// each: (texture index bits, NO_TEXTURE for none; TEXCOORD set bits;
+    /// t0, t1) and (t2, t3, t4, t5), the uv transform `TextureRef::transform`.
     #[repr(C, align(16))]
     pub struct MaterialTextures {
         pub base_color: [[f32; 4]; 2],
         pub metallic_roughness: [[f32; 4]; 2],
         pub emissive: [[f32; 4]; 2],
-        /// metallicFactor, roughnessFactor, the transmission factor.
+        pub normal: [[f32; 4]; 2],
+        /// metallicFactor, roughnessFactor, the transmission factor, the
+        /// normal map's scale.
         pub factors: [f32; 4],
+        /// The alpha mode (ALPHA_* bits), the MASK cutoff and the base
+        /// colour factor's alpha.
+        pub alpha: [f32; 4],
     }
 }
 
@@ -230,14 +235,16 @@ gpu_constants! {
     pub const FLAG_LOOP_LIMIT: u32 = 0x8000_0000;
 
     /// The BSDF lobes of lib/shading.wgsl (`choose_lobe`): the Lambertian
-    /// base, a smooth metal (a perfect mirror), glass, a rough metal (GGX),
-    /// and the dielectric's specular layer, smooth or rough (GGX).
+    /// base, a smooth metal (a perfect mirror), smooth glass, a rough metal
+    /// (GGX), the dielectric's specular layer, smooth or rough (GGX), and
+    /// rough glass (GGX reflection and transmission, Walter et al. 2007).
     pub const LOBE_DIFFUSE: u32 = 0;
     pub const LOBE_MIRROR: u32 = 1;
     pub const LOBE_GLASS: u32 = 2;
     pub const LOBE_METAL: u32 = 3;
     pub const LOBE_LAYER_MIRROR: u32 = 4;
     pub const LOBE_LAYER: u32 = 5;
+    pub const LOBE_ROUGH_GLASS: u32 = 6;
 
     /// Punctual light kinds (`Light::position` w), and the flag of an
     /// emitter-table entry that is a light.
@@ -253,6 +260,13 @@ gpu_constants! {
     pub const TEX_WRAP_CLAMP: u32 = 1;
     pub const TEX_WRAP_MIRROR: u32 = 2;
     pub const TEX_NEAREST: u32 = 16;
+    /// A triangle's flag (`tri_verts`' first w, bits): its material may
+    /// let rays through (alpha MASK or BLEND).
+    pub const TRI_ALPHA: u32 = 1;
+    /// `MaterialTextures::alpha` x: glTF's alphaMode.
+    pub const ALPHA_OPAQUE: u32 = 0;
+    pub const ALPHA_MASK: u32 = 1;
+    pub const ALPHA_BLEND: u32 = 2;
     /// Smallest GGX alpha of a rough lobe, as in Mitsuba: below it the
     /// distribution's peak (1 / (pi alpha^2)) nears single precision's range.
     pub const ALPHA_MIN: f32 = 1e-4;

@@ -3,12 +3,13 @@
 //! their shading data, nodes, materials, emitters.
 
 use super::contract::{
-    Emitter, Light, Material, MaterialTextures, ALPHA_MIN, ENV_EMITTER, LIGHT_DIRECTIONAL, LIGHT_EMITTER, LIGHT_POINT,
-    LIGHT_SPOT, NO_TEXTURE, TEX_NEAREST, TEX_WRAP_CLAMP, TEX_WRAP_MIRROR, TEX_WRAP_REPEAT,
+    Emitter, Light, Material, MaterialTextures, ALPHA_BLEND, ALPHA_MASK, ALPHA_MIN, ALPHA_OPAQUE, ENV_EMITTER,
+    LIGHT_DIRECTIONAL, LIGHT_EMITTER, LIGHT_POINT, LIGHT_SPOT, NO_TEXTURE, TEX_NEAREST, TEX_WRAP_CLAMP,
+    TEX_WRAP_MIRROR, TEX_WRAP_REPEAT, TRI_ALPHA,
 };
 use crate::gpu::{Buffer, Gpu, Kernel};
 use crate::scene::bvh::Bvh;
-use crate::scene::{Environment, LightKind, Scene};
+use crate::scene::{AlphaMode, Environment, LightKind, Scene};
 use anyhow::{bail, Result};
 use glam::Vec3;
 use std::time::Instant;
@@ -32,8 +33,11 @@ pub struct SceneFeatures {
     pub lights: bool,
     /// An environment image instead of the constant background.
     pub environment: bool,
-    /// Some material has a texture.
+    /// Some material has a texture; some has a normal map; some lets rays
+    /// through (alpha MASK or BLEND).
     pub textures: bool,
+    pub normal_maps: bool,
+    pub alpha: bool,
     /// Where the vertex, shading and node arrays continue in their second
     /// binding (in vec4 entries), for arrays larger than one binding.
     pub splits: [Option<u32>; 3],
@@ -52,6 +56,8 @@ impl SceneFeatures {
             ("HAS_LIGHTS", b(self.lights)),
             ("HAS_ENV", b(self.environment)),
             ("HAS_TEXTURES", b(self.textures)),
+            ("HAS_NORMAL_MAPS", b(self.normal_maps)),
+            ("HAS_ALPHA", b(self.alpha)),
         ];
         o.extend(self.layout_overrides());
         o
@@ -162,11 +168,18 @@ fn gpu_material_textures(m: &crate::scene::Material) -> MaterialTextures {
         }
         None => [[f32::from_bits(NO_TEXTURE), 0.0, 0.0, 0.0], [0.0; 4]],
     };
+    let (mode, cutoff) = match m.alpha_mode {
+        AlphaMode::Opaque => (ALPHA_OPAQUE, 0.0),
+        AlphaMode::Mask { cutoff } => (ALPHA_MASK, cutoff),
+        AlphaMode::Blend => (ALPHA_BLEND, 0.0),
+    };
     MaterialTextures {
         base_color: slot(&m.base_color_texture),
         metallic_roughness: slot(&m.metallic_roughness_texture),
         emissive: slot(&m.emissive_texture),
-        factors: [m.metallic, m.roughness, m.transmission, 0.0],
+        normal: slot(&m.normal_texture),
+        factors: [m.metallic, m.roughness, m.transmission, m.normal_scale],
+        alpha: [f32::from_bits(if m.has_alpha() { mode } else { ALPHA_OPAQUE }), cutoff, m.alpha, 0.0],
     }
 }
 
@@ -226,6 +239,7 @@ pub struct GpuScene {
     env_texels: Buffer,
     env_cdf: Buffer,
     tri_uvs: Buffer,
+    tri_tangents: Buffer,
     tex_texels: Buffer,
     tex_info: Buffer,
     material_textures: Buffer,
@@ -255,6 +269,7 @@ impl GpuScene {
         all.extend([("env_texels", &self.env_texels), ("env_cdf", &self.env_cdf)]);
         all.extend([
             ("tri_uvs", &self.tri_uvs),
+            ("tri_tangents", &self.tri_tangents),
             ("tex_texels", &self.tex_texels),
             ("tex_info", &self.tex_info),
             ("material_textures", &self.material_textures),
@@ -286,8 +301,9 @@ impl GpuScene {
             let tri = &scene.triangles[t as usize];
             let m = &scene.materials[tri.material as usize];
             let [p0, p1, p2] = tri.p;
-            for p in [p0, p1 - p0, p2 - p0] {
-                verts.push([p.x, p.y, p.z, 0.0]);
+            let flags = f32::from_bits(if m.has_alpha() { TRI_ALPHA } else { 0 });
+            for (p, w) in [(p0, flags), (p1 - p0, 0.0), (p2 - p0, 0.0)] {
+                verts.push([p.x, p.y, p.z, w]);
             }
             let w = [f32::from_bits(tri.material), 0.0, 0.0];
             for (k, n) in tri.n.iter().enumerate() {
@@ -357,9 +373,15 @@ impl GpuScene {
         let (tex_texels, tex_info) = texture_buffers(scene);
         // Per triangle in GPU order, its corners' UV sets (with textures only).
         let mut tri_uvs: Vec<[f32; 4]> = Vec::new();
+        let mut tri_tangents: Vec<[f32; 4]> = Vec::new();
         if !scene.uvs.is_empty() {
             for &t in &bvh.order {
                 tri_uvs.extend_from_slice(&scene.uvs[t as usize]);
+            }
+        }
+        if !scene.tangents.is_empty() {
+            for &t in &bvh.order {
+                tri_tangents.extend_from_slice(&scene.tangents[t as usize]);
             }
         }
         let used = |f: fn(&crate::scene::Material) -> bool| {
@@ -378,6 +400,8 @@ impl GpuScene {
             lights: !lights.is_empty(),
             environment: env.is_some(),
             textures: !tri_uvs.is_empty() && used(|m| m.has_textures()),
+            normal_maps: !tri_uvs.is_empty() && !tri_tangents.is_empty() && used(|m| m.normal_texture.is_some()),
+            alpha: used(|m| m.has_alpha()),
             splits: [verts_split, shading_split, nodes_split],
         };
         let emitter_count = emitters.len() as u32;
@@ -392,6 +416,7 @@ impl GpuScene {
             env_texels: binding(gpu, &env_texels, "the environment image (--env)")?,
             env_cdf: binding(gpu, &env_cdf, "the environment's sampling tables")?,
             tri_uvs: binding(gpu, &tri_uvs, "the texture coordinates")?,
+            tri_tangents: binding(gpu, &tri_tangents, "the tangents")?,
             tex_texels: binding(gpu, &tex_texels, "the textures")?,
             tex_info: binding(gpu, &tex_info, "the texture sizes")?,
             material_textures: gpu.buffer_with(&material_textures, "the materials' textures")?,

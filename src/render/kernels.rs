@@ -133,7 +133,7 @@ impl KernelSource {
             KernelSource::PathTrace => {
                 &[DISPATCH, SCENE, RNG, SAMPLING, BVH, FILM, TEXTURES, ENVIRONMENT, MICROFACET, SHADING, WALK]
             }
-            KernelSource::BvhProbe => &[DISPATCH, SCENE, SAMPLING, BVH],
+            KernelSource::BvhProbe => &[DISPATCH, SCENE, RNG, SAMPLING, TEXTURES, BVH],
             KernelSource::BsdfProbe => {
                 &[DISPATCH, SCENE, RNG, SAMPLING, BVH, FILM, TEXTURES, ENVIRONMENT, MICROFACET, SHADING]
             }

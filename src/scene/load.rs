@@ -24,7 +24,7 @@
 //!   `specularFactor` (1 by default, 0 leaves pure Lambert).
 
 use super::texture::{self, Texture, TextureRef, Wrap};
-use super::{Camera, Light, LightKind, Material, Scene, Triangle};
+use super::{AlphaMode, Camera, Light, LightKind, Material, Scene, Triangle};
 use anyhow::{anyhow, bail, Result};
 use glam::{DMat4, DVec3, Vec3};
 use gltf::accessor::{DataType, Dimensions};
@@ -72,11 +72,13 @@ pub fn load_slice(bytes: &[u8], name: &str, base: Option<&Path>, camera: Option<
         textures: Vec::new(),
         texture_slots: Default::default(),
         textured: false,
+        normal_maps: Vec::new(),
         triangles: Vec::new(),
     };
     loader.check_extensions();
     let materials = loader.materials();
     loader.textured = materials.iter().any(Material::has_textures);
+    loader.normal_maps = materials.iter().map(|m| m.normal_texture.map(|t| t.texcoord)).collect();
     let default_material = materials.len() as u32;
     let scene = doc.default_scene().or_else(|| doc.scenes().next());
     let roots: Vec<gltf::Node> = match &scene {
@@ -93,7 +95,7 @@ pub fn load_slice(bytes: &[u8], name: &str, base: Option<&Path>, camera: Option<
     let mut materials = materials;
     materials.push(Material::diffuse("(default)", Vec3::splat(0.8)));
     let center = loader.center();
-    let (triangles, uvs) = loader.rebase(center);
+    let (triangles, uvs, tangents) = loader.rebase(center);
     for (cam, origin) in &mut loader.cameras {
         cam.origin = (*origin - center).as_vec3();
     }
@@ -108,6 +110,7 @@ pub fn load_slice(bytes: &[u8], name: &str, base: Option<&Path>, camera: Option<
         environment: None,
         textures: std::mem::take(&mut loader.textures),
         uvs,
+        tangents,
         warnings: Vec::new(),
     };
     let (lo, hi) = scene.bounds();
@@ -224,9 +227,23 @@ fn validate(doc: &gltf::Document, name: &str) -> Result<()> {
     }
 }
 
-/// World-space corners in f64, unit vertex normals, material, and the
-/// corners' (TEXCOORD_0, TEXCOORD_1) when the scene is textured.
-type LoadedTriangle = ([DVec3; 3], [Vec3; 3], u32, [[f32; 4]; 3]);
+/// A triangle as loaded: world-space corners in f64, unit vertex normals,
+/// material, the corners' (TEXCOORD_0, TEXCOORD_1) when the scene is
+/// textured, and their tangents (`Scene::tangents`) when it is normal-mapped.
+/// Three corners' vec4s (UV sets, tangents).
+type PerCorner = [[f32; 4]; 3];
+
+/// `KHR_texture_transform`: offset, rotation, scale, the TEXCOORD set it
+/// overrides with.
+type UvTransform = ([f32; 2], f32, [f32; 2], Option<u32>);
+
+struct LoadedTriangle {
+    p: [DVec3; 3],
+    n: [Vec3; 3],
+    material: u32,
+    uv: [[f32; 4]; 3],
+    tangent: [[f32; 4]; 3],
+}
 
 struct Loader<'a> {
     name: &'a str,
@@ -243,8 +260,10 @@ struct Loader<'a> {
     /// (None: it could not be, and was warned about).
     textures: Vec<Texture>,
     texture_slots: std::collections::HashMap<usize, Option<u32>>,
-    /// Some material has a texture: triangles carry their UV sets.
+    /// Some material has a texture: triangles carry their UV sets; and
+    /// per material, the TEXCOORD set of its normal map, if it has one.
     textured: bool,
+    normal_maps: Vec<Option<u32>>,
     triangles: Vec<LoadedTriangle>,
 }
 
@@ -283,7 +302,13 @@ impl<'a> Loader<'a> {
             };
             let tris = super::procedural::torus_knot(DVec3::from(m.center), m.radius, m.triangles)
                 .map_err(|e| anyhow!("{name}: extras.pipecast_procedural: {e}"))?;
-            self.triangles.extend(tris.into_iter().map(|(p, n)| (p, n.map(|v| v.as_vec3()), material, [[0.0; 4]; 3])));
+            self.triangles.extend(tris.into_iter().map(|(p, n)| LoadedTriangle {
+                p,
+                n: n.map(|v| v.as_vec3()),
+                material,
+                uv: [[0.0; 4]; 3],
+                tangent: [[1.0, 0.0, 0.0, 1.0]; 3],
+            }));
         }
         Ok(())
     }
@@ -292,8 +317,8 @@ impl<'a> Loader<'a> {
     fn center(&self) -> DVec3 {
         let mut lo = DVec3::splat(f64::INFINITY);
         let mut hi = DVec3::splat(f64::NEG_INFINITY);
-        for (p, _, _, _) in &self.triangles {
-            for q in p {
+        for t in &self.triangles {
+            for q in &t.p {
                 lo = lo.min(*q);
                 hi = hi.max(*q);
             }
@@ -305,18 +330,23 @@ impl<'a> Loader<'a> {
         }
     }
 
-    /// The triangles in f32, relative to `center`; those whose area
-    /// vanishes in single precision are dropped with a warning.
-    fn rebase(&mut self, center: DVec3) -> (Vec<Triangle>, Vec<[[f32; 4]; 3]>) {
+    /// The triangles in f32, relative to `center`, with their UV sets and
+    /// tangents where the scene needs them; those whose area vanishes in
+    /// single precision are dropped with a warning.
+    fn rebase(&mut self, center: DVec3) -> (Vec<Triangle>, Vec<PerCorner>, Vec<PerCorner>) {
         let mut out = Vec::with_capacity(self.triangles.len());
-        let mut uvs = Vec::new();
+        let (mut uvs, mut tangents) = (Vec::new(), Vec::new());
+        let normal_mapped = self.normal_maps.iter().any(Option::is_some);
         let mut collapsed = 0usize;
-        for (p, n, material, uv) in &self.triangles {
-            let p = p.map(|q| (q - center).as_vec3());
+        for t in &self.triangles {
+            let p = t.p.map(|q| (q - center).as_vec3());
             if (p[1] - p[0]).cross(p[2] - p[0]).length_squared() > 0.0 {
-                out.push(Triangle { p, n: *n, material: *material });
+                out.push(Triangle { p, n: t.n, material: t.material });
                 if self.textured {
-                    uvs.push(*uv);
+                    uvs.push(t.uv);
+                }
+                if normal_mapped {
+                    tangents.push(t.tangent);
                 }
             } else {
                 collapsed += 1;
@@ -325,7 +355,7 @@ impl<'a> Loader<'a> {
         if collapsed > 0 {
             self.warnings.insert(format!("{collapsed} triangle(s) have zero area in single precision and are skipped"));
         }
-        (out, uvs)
+        (out, uvs, tangents)
     }
 
     fn check_extensions(&mut self) {
@@ -341,9 +371,54 @@ impl<'a> Loader<'a> {
     /// missing or undecodable or the TEXCOORD set is not 0 or 1; the
     /// material then uses its factor alone.
     fn texture_ref(&mut self, info: &gltf::texture::Info, material: &str, slot: &str) -> Option<TextureRef> {
-        let (offset, rotation, scale, texcoord) = match info.texture_transform() {
-            Some(t) => (t.offset(), t.rotation(), t.scale(), t.tex_coord().unwrap_or(info.tex_coord())),
-            None => ([0.0; 2], 0.0, [1.0; 2], info.tex_coord()),
+        let transform = info.texture_transform().map(|t| (t.offset(), t.rotation(), t.scale(), t.tex_coord()));
+        self.texture_use(info.texture(), info.tex_coord(), transform, material, slot)
+    }
+
+    /// As `texture_ref` for a normal map, whose `KHR_texture_transform`
+    /// the glTF crate leaves as JSON.
+    fn normal_texture_ref(&mut self, info: &gltf::material::NormalTexture, material: &str) -> Option<TextureRef> {
+        #[derive(serde::Deserialize)]
+        #[serde(rename_all = "camelCase")]
+        struct Transform {
+            #[serde(default)]
+            offset: [f32; 2],
+            #[serde(default)]
+            rotation: f32,
+            #[serde(default = "unit_scale")]
+            scale: [f32; 2],
+            tex_coord: Option<u32>,
+        }
+        fn unit_scale() -> [f32; 2] {
+            [1.0; 2]
+        }
+        let mut transform = None;
+        if let Some(v) = info.extension_value("KHR_texture_transform") {
+            match serde_json::from_value::<Transform>(v.clone()) {
+                Ok(t) => transform = Some((t.offset, t.rotation, t.scale, t.tex_coord)),
+                Err(e) => {
+                    self.warnings.insert(format!(
+                        "material '{material}': normalTexture's KHR_texture_transform is malformed ({e}): ignored"
+                    ));
+                }
+            }
+        }
+        self.texture_use(info.texture(), info.tex_coord(), transform, material, "normalTexture")
+    }
+
+    /// A texture with its TEXCOORD set and KHR_texture_transform (offset,
+    /// rotation, scale, the set it overrides with).
+    fn texture_use(
+        &mut self,
+        t: gltf::texture::Texture,
+        tex_coord: u32,
+        transform: Option<UvTransform>,
+        material: &str,
+        slot: &str,
+    ) -> Option<TextureRef> {
+        let (offset, rotation, scale, texcoord) = match transform {
+            Some((o, r, s, set)) => (o, r, s, set.unwrap_or(tex_coord)),
+            None => ([0.0; 2], 0.0, [1.0; 2], tex_coord),
         };
         if texcoord > 1 {
             self.warnings.insert(format!(
@@ -356,7 +431,6 @@ impl<'a> Loader<'a> {
             self.warnings.insert(format!("material '{material}': {slot}'s texture transform is not finite: ignored"));
             return None;
         }
-        let t = info.texture();
         let slot_index = match self.texture_slots.get(&t.index()) {
             Some(cached) => *cached,
             None => {
@@ -469,11 +543,6 @@ impl<'a> Loader<'a> {
             let w_glass = (1.0 - metallic) * transmission;
             let roughness = pbr.roughness_factor();
             let roughness = if roughness.is_finite() { roughness.clamp(0.0, 1.0) } else { 1.0 };
-            if w_glass > 0.0 && roughness > 0.0 {
-                self.warnings.insert(format!(
-                    "material '{name}': rough transmission (roughness {roughness}) is not modelled, rendered as smooth glass"
-                ));
-            }
             let mut specular = 1.0;
             if let Some(s) = m.specular() {
                 let f = s.specular_factor();
@@ -494,15 +563,23 @@ impl<'a> Loader<'a> {
             let metallic_roughness_texture =
                 pbr.metallic_roughness_texture().and_then(|i| self.texture_ref(&i, &name, "metallicRoughnessTexture"));
             let emissive_texture = m.emissive_texture().and_then(|i| self.texture_ref(&i, &name, "emissiveTexture"));
-            if m.normal_texture().is_some() || m.occlusion_texture().is_some() {
+            let normal_texture = m.normal_texture().and_then(|i| self.normal_texture_ref(&i, &name));
+            let normal_scale = m.normal_texture().map_or(1.0, |i| i.scale());
+            let normal_scale = if normal_scale.is_finite() { normal_scale } else { 1.0 };
+            if m.occlusion_texture().is_some() {
                 self.warnings.insert(format!(
-                    "material '{name}': normal and occlusion textures are not modelled (the mesh's normals are used)"
+                    "material '{name}': the occlusion texture is not modelled (a path tracer computes occlusion)"
                 ));
             }
-            if m.alpha_mode() != gltf::material::AlphaMode::Opaque {
-                self.warnings
-                    .insert(format!("material '{name}': alpha {:?} is not modelled: rendered opaque", m.alpha_mode()));
-            }
+            let alpha = if c[3].is_finite() { c[3].clamp(0.0, 1.0) } else { 1.0 };
+            let alpha_mode = match m.alpha_mode() {
+                gltf::material::AlphaMode::Opaque => AlphaMode::Opaque,
+                gltf::material::AlphaMode::Mask => {
+                    let cutoff = m.alpha_cutoff().unwrap_or(0.5);
+                    AlphaMode::Mask { cutoff: if cutoff.is_finite() { cutoff.max(0.0) } else { 0.5 } }
+                }
+                gltf::material::AlphaMode::Blend => AlphaMode::Blend,
+            };
             let base_color = Vec3::new(c[0], c[1], c[2]);
             let base_color =
                 if base_color.is_finite() { base_color.clamp(Vec3::ZERO, Vec3::ONE) } else { Vec3::splat(0.8) };
@@ -522,6 +599,10 @@ impl<'a> Loader<'a> {
                 base_color_texture,
                 metallic_roughness_texture,
                 emissive_texture,
+                normal_texture,
+                normal_scale,
+                alpha_mode,
+                alpha,
             });
         }
         out
@@ -644,15 +725,39 @@ impl<'a> Loader<'a> {
             if world_pos.iter().any(|p| !p.is_finite()) {
                 bail!("{}: mesh {mesh_name} has non-finite (NaN or infinite) vertex positions", self.name);
             }
+            // Per corner, the object-space tangent of a normal-mapped material.
+            let mut tangents: Option<Vec<[[f32; 4]; 3]>> = None;
+            if let Some(Some(set)) = self.normal_maps.get(material as usize) {
+                tangents = Some(match prim.get(&gltf::Semantic::Tangents) {
+                    Some(a) => {
+                        let t = self.read_floats::<4>(&a, Dimensions::Vec4, &format!("mesh {mesh_name} tangents"))?;
+                        if t.len() != positions.len() {
+                            bail!("{}: mesh {mesh_name}: TANGENT and POSITION counts differ", self.name);
+                        }
+                        corners.iter().map(|c| c.map(|i| t[i as usize])).collect()
+                    }
+                    None => {
+                        let uv = sets[*set as usize].as_deref();
+                        if uv.is_none() {
+                            self.warnings.insert(format!(
+                                "mesh {mesh_name}: its normal map reads TEXCOORD_{set}, which the mesh lacks: the map is read at (0, 0)"
+                            ));
+                        }
+                        super::tangents::generate(&positions, normals.as_deref(), uv, &corners)
+                    }
+                });
+            }
             let mut degenerate = 0usize;
-            for c in corners {
+            for (f, c) in corners.into_iter().enumerate() {
                 let mut p = c.map(|i| world_pos[i as usize]);
                 let face = (p[1] - p[0]).cross(p[2] - p[0]);
                 if face.length_squared() <= 0.0 || !face.is_finite() {
                     degenerate += 1;
                     continue;
                 }
-                let face_n = face.normalize().as_vec3();
+                // The front face's normal: a mirroring transform reverses
+                // the winding (glTF), so the corners are swapped below.
+                let face_n = if flip { -face } else { face }.normalize().as_vec3();
                 let mut n = match &normals {
                     Some(ns) => c.map(|i| {
                         let v = (normal_matrix * ns[i as usize]).normalize_or_zero();
@@ -669,12 +774,25 @@ impl<'a> Loader<'a> {
                     let (a, b) = (at(&sets[0]), at(&sets[1]));
                     [a[0], a[1], b[0], b[1]]
                 });
+                // Tangents are surface directions (the linear map, not the
+                // normals' inverse transpose); a mirroring transform turns
+                // the bitangent cross(n, t) around, so its sign flips.
+                let mut tangent = [[1.0, 0.0, 0.0, 1.0]; 3];
+                if let Some(t) = &tangents {
+                    tangent = std::array::from_fn(|k| {
+                        let [x, y, z, w] = t[f][k];
+                        let v = (linear.as_mat3() * Vec3::new(x, y, z)).normalize_or_zero();
+                        let sign = if (w < 0.0) != flip { -1.0 } else { 1.0 };
+                        [v.x, v.y, v.z, sign]
+                    });
+                }
                 if flip {
                     p.swap(1, 2);
                     n.swap(1, 2);
                     uv.swap(1, 2);
+                    tangent.swap(1, 2);
                 }
-                self.triangles.push((p, n, material, uv));
+                self.triangles.push(LoadedTriangle { p, n, material, uv, tangent });
             }
             if degenerate > 0 {
                 self.warnings.insert(format!("mesh {mesh_name}: {degenerate} zero-area triangle(s) skipped"));
@@ -717,15 +835,19 @@ impl<'a> Loader<'a> {
     }
 
     fn read_vec3(&self, acc: &gltf::Accessor, what: &str) -> Result<Vec<Vec3>> {
-        if acc.data_type() != DataType::F32 || acc.dimensions() != Dimensions::Vec3 {
-            bail!("{}: {what}: expected float VEC3, found {:?} {:?}", self.name, acc.data_type(), acc.dimensions());
+        Ok(self.read_floats::<3>(acc, Dimensions::Vec3, what)?.into_iter().map(Vec3::from).collect())
+    }
+
+    /// A float accessor of N components (`dims`).
+    fn read_floats<const N: usize>(&self, acc: &gltf::Accessor, dims: Dimensions, what: &str) -> Result<Vec<[f32; N]>> {
+        if acc.data_type() != DataType::F32 || acc.dimensions() != dims {
+            bail!("{}: {what}: expected float {dims:?}, found {:?} {:?}", self.name, acc.data_type(), acc.dimensions());
         }
         let (data, stride, _, count) = self.accessor_bytes(acc, what)?;
         Ok((0..count)
             .map(|i| {
                 let o = i * stride;
-                let f = |k: usize| f32::from_le_bytes(data[o + 4 * k..o + 4 * k + 4].try_into().expect("4 bytes"));
-                Vec3::new(f(0), f(1), f(2))
+                std::array::from_fn(|k| f32::from_le_bytes(data[o + 4 * k..o + 4 * k + 4].try_into().expect("4 bytes")))
             })
             .collect())
     }

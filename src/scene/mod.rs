@@ -5,15 +5,17 @@
 pub mod bvh;
 pub mod load;
 pub mod procedural;
+mod tangents;
 pub mod texture;
 
 use crate::image::Image;
 use glam::Vec3;
 
 /// A material as pipecast models it: glTF's metallic-roughness BRDF with
-/// smooth transmission (docs/materials.md), a mixture of a metal (a perfect
+/// transmission (docs/materials.md), a mixture of a metal (a perfect
 /// mirror at roughness 0, else GGX with Schlick's Fresnel from the base
-/// colour), a smooth glass, and the rest a dielectric (a Lambertian base
+/// colour), a glass (smooth at roughness 0, else GGX reflection and
+/// transmission), and the rest a dielectric (a Lambertian base
 /// under a specular layer of weight `specular`, smooth or GGX, whose
 /// Fresnel has F0 = ((ior - 1) / (ior + 1))^2), plus emission.
 #[derive(Clone, Debug, PartialEq)]
@@ -29,7 +31,7 @@ pub struct Material {
     pub w_glass: f32,
     pub ior: f32,
     /// glTF's perceptual roughness in [0, 1] (GGX alpha = roughness^2) of
-    /// the metal and of the dielectric's specular layer.
+    /// the metal, the glass and the dielectric's specular layer.
     pub roughness: f32,
     /// Weight in [0, 1] of the dielectric's specular layer
     /// (`KHR_materials_specular`'s factor, 1 by default); 0 leaves a pure
@@ -44,6 +46,25 @@ pub struct Material {
     pub base_color_texture: Option<texture::TextureRef>,
     pub metallic_roughness_texture: Option<texture::TextureRef>,
     pub emissive_texture: Option<texture::TextureRef>,
+    /// A tangent-space normal map (glTF's `normalTexture`) and its `scale`
+    /// (x and y of the texel's normal are multiplied by it).
+    pub normal_texture: Option<texture::TextureRef>,
+    pub normal_scale: f32,
+    /// glTF's `alphaMode` with the alpha of `baseColorFactor` (times the
+    /// base colour texture's alpha where there is one).
+    pub alpha_mode: AlphaMode,
+    pub alpha: f32,
+}
+
+/// How a material's alpha cuts it out (glTF's `alphaMode`): `Mask` leaves
+/// the surface where alpha >= the cutoff and removes it elsewhere; `Blend`
+/// keeps it with probability alpha (stochastic transparency: a ray passes
+/// through it otherwise).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum AlphaMode {
+    Opaque,
+    Mask { cutoff: f32 },
+    Blend,
 }
 
 impl Material {
@@ -65,6 +86,10 @@ impl Material {
             base_color_texture: None,
             metallic_roughness_texture: None,
             emissive_texture: None,
+            normal_texture: None,
+            normal_scale: 1.0,
+            alpha_mode: AlphaMode::Opaque,
+            alpha: 1.0,
         }
     }
 
@@ -74,16 +99,27 @@ impl Material {
         (self.w_dielectric > 0.0 || self.metallic_roughness_texture.is_some()) && self.specular > 0.0
     }
 
-    /// Some texture modulates the material.
+    /// Some texture modulates the material (or bends its normals).
     pub fn has_textures(&self) -> bool {
         self.base_color_texture.is_some()
             || self.metallic_roughness_texture.is_some()
             || self.emissive_texture.is_some()
+            || self.normal_texture.is_some()
     }
 
-    /// Some lobe is a GGX microfacet lobe (a rough metal or a rough layer).
+    /// Rays may pass through the surface somewhere.
+    pub fn has_alpha(&self) -> bool {
+        match self.alpha_mode {
+            AlphaMode::Opaque => false,
+            AlphaMode::Mask { cutoff } => self.base_color_texture.is_some() || self.alpha < cutoff,
+            AlphaMode::Blend => self.base_color_texture.is_some() || self.alpha < 1.0,
+        }
+    }
+
+    /// Some lobe is a GGX microfacet lobe (a rough metal, layer or glass;
+    /// glass at IOR 1 is no interface, rough or not).
     pub fn has_microfacets(&self) -> bool {
-        self.roughness > 0.0 && (self.w_metal > 0.0 || self.has_coat())
+        self.roughness > 0.0 && (self.w_metal > 0.0 || self.has_coat() || (self.w_glass > 0.0 && self.ior != 1.0))
     }
 
     pub fn is_emitter(&self) -> bool {
@@ -184,6 +220,10 @@ pub struct Scene {
     /// one) its corners' TEXCOORD_0 and TEXCOORD_1 as (u0, v0, u1, v1).
     pub textures: Vec<texture::Texture>,
     pub uvs: Vec<[[f32; 4]; 3]>,
+    /// Per triangle (when any material has a normal map) its corners' unit
+    /// tangents (xyz) and bitangent signs (w): the bitangent is
+    /// w cross(normal, tangent), as glTF's TANGENT defines it.
+    pub tangents: Vec<[[f32; 4]; 3]>,
     /// Messages about content that is ignored or approximated.
     pub warnings: Vec<String>,
 }

@@ -171,6 +171,7 @@ pub fn furnace(le: f32, albedo: f32) -> Scene {
         environment: None,
         textures: vec![],
         uvs: vec![],
+        tangents: vec![],
         warnings: vec![],
     }
 }

@@ -11,8 +11,11 @@ KHR_materials_ior), or glTF's metallic-roughness BRDF otherwise (rough
 metals, dielectrics with their specular layer: the `gltf` BSDF below, the
 specification's formulas written afresh in Dr.Jit, sampled by its own
 strategy, GGX normals by D cos and cosine-weighted directions, one-sample
-MIS), one-sided area emitters, and a perspective camera. Usage (from the
-repository root):
+MIS), one-sided area emitters, and a perspective camera; and the textured
+scene's textures (class Textures: base colour, metallic-roughness,
+emissive and normal textures from embedded PNGs, KHR_texture_transform's
+scale and offset, alpha MASK through Mitsuba's `mask` under `volpath`).
+Usage (from the repository root):
 
     pip install mitsuba==3.9.1
     python3 scripts/mitsuba_reference.py scenes/cornell-box.gltf \
@@ -25,6 +28,9 @@ repository root):
     python3 scripts/mitsuba_reference.py scenes/material-grid.gltf \
         tests/data/material-grid-sky-mitsuba-64.exr --size 64 --spp 65536 --depth 8 \
         --variant llvm_ad_rgb --env scenes/sky.hdr --env-rotate 30
+    python3 scripts/mitsuba_reference.py scenes/textured.gltf \
+        tests/data/textured-mitsuba-64.exr --size 64 --spp 65536 --depth 8 \
+        --variant llvm_ad_rgb
 
 The committed references were made with exactly these commands (the first
 two with the scalar_rgb variant, which needs no LLVM; the `gltf` BSDF is
@@ -32,7 +38,10 @@ a Python plugin, which the llvm_ad_rgb variant runs vectorised: Dr.Jit
 3.9 needs an LLVM newer than Debian 12's default 15, so these ran with
 `apt-get install libllvm19` and
 DRJIT_LIBLLVM_PATH=/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1). --size is
-the image height; the width follows the camera's aspect ratio.
+the image height; the width follows the camera's aspect ratio. The script
+now renders in passes of 4096 spp (see main); the references before the
+textured scene's were made in one pass, the same estimate with other
+random numbers.
 """
 import argparse
 import base64
@@ -49,7 +58,7 @@ import mitsuba as mi
 def accessor(doc, blob, index):
     acc = doc["accessors"][index]
     view = doc["bufferViews"][acc["bufferView"]]
-    comps = {"SCALAR": 1, "VEC3": 3}[acc["type"]]
+    comps = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}[acc["type"]]
     fmt = {5126: "f", 5125: "I", 5123: "H"}[acc["componentType"]]
     size = struct.calcsize(fmt) * comps
     stride = view.get("byteStride", size)
@@ -104,72 +113,97 @@ def register_gltf():
             mi.BSDF.__init__(self, props)
             self.color = mi.Color3f(props["r"], props["g"], props["b"])
             self.metallic = props["metallic"]
+            self.roughness = props["roughness"]
             self.alpha = props["roughness"] ** 2
             self.specular = props["specular"]
             self.f0 = ((props["ior"] - 1.0) / (props["ior"] + 1.0)) ** 2
-            # Share of samples for the GGX lobe (with a diffuse base).
-            self.p_spec = 1.0 if self.metallic == 1.0 else 0.5
-            self.smooth_layer = self.alpha == 0.0
+            # glTF's baseColorTexture (sRGB decoded) and metallicRoughnessTexture
+            # (blue: metallic, green: roughness), scaling the factors.
+            self.color_tex = props["base_color_tex"] if "base_color_tex" in props else None
+            self.mr_tex = props["mr_tex"] if "mr_tex" in props else None
+            self.smooth_layer = self.alpha == 0.0 and self.mr_tex is None
             flags = mi.BSDFFlags.FrontSide
             flags |= mi.BSDFFlags.DeltaReflection if self.smooth_layer else mi.BSDFFlags.GlossyReflection
-            if self.metallic < 1.0:
+            if self.metallic < 1.0 or self.mr_tex is not None:
                 flags |= mi.BSDFFlags.DiffuseReflection
             self.m_components = [flags]
             self.m_flags = flags
 
-        def d(self, h):
-            a2 = self.alpha * self.alpha
+        def params(self, si, active=True):
+            """The base colour, metallic and GGX alpha at `si`: the factors
+            times the textures (alpha as pipecast: roughness^2, at least 1e-4
+            where the roughness is not 0)."""
+            c = self.color if self.color_tex is None else self.color * self.color_tex.eval(si, active)
+            metallic, alpha = mi.Float(self.metallic), mi.Float(self.alpha)
+            if self.mr_tex is not None:
+                mr = self.mr_tex.eval(si, active)
+                metallic = self.metallic * mr.z
+                r = self.roughness * mr.y
+                alpha = dr.select(r > 0.0, dr.maximum(r * r, 1e-4), 0.0)
+            return c, metallic, alpha
+
+        def d(self, h, alpha):
+            a2 = alpha * alpha
             t = h.z * h.z * (a2 - 1.0) + 1.0
             return a2 / (dr.pi * t * t)
 
-        def v(self, nl, nv):
-            a2 = self.alpha * self.alpha
+        def v(self, nl, nv, alpha):
+            a2 = alpha * alpha
             return 0.5 / (nl * dr.sqrt(nv * nv * (1.0 - a2) + a2) + nv * dr.sqrt(nl * nl * (1.0 - a2) + a2))
 
-        def delta_share(self, wi):
+        def delta_share(self, wi, metallic):
             """The probability of the smooth layer's delta reflection."""
-            return (1.0 - self.metallic) * self.specular * schlick(self.f0, mi.Frame3f.cos_theta(wi))
+            return (1.0 - metallic) * self.specular * schlick(self.f0, mi.Frame3f.cos_theta(wi))
 
-        def value(self, wi, wo):
-            """f cos_o, the delta layer left out."""
+        def value(self, wi, wo, p):
+            """f cos_o, the delta layer left out; p = params(si)."""
+            c, metallic, alpha = p
             ci, co = mi.Frame3f.cos_theta(wi), mi.Frame3f.cos_theta(wo)
             h = dr.normalize(wi + wo)
             vh = dr.dot(wi, h)
-            diffuse = (1.0 - self.metallic) * (1.0 - self.specular * schlick(self.f0, vh)) * self.color / dr.pi
+            diffuse = (1.0 - metallic) * (1.0 - self.specular * schlick(self.f0, vh)) * c / dr.pi
             f = mi.Color3f(diffuse)
             if not self.smooth_layer:
-                dv = self.d(h) * self.v(co, ci)
-                metal = mi.Color3f(schlick(self.color.x, vh), schlick(self.color.y, vh), schlick(self.color.z, vh))
-                f += (self.metallic * metal + (1.0 - self.metallic) * self.specular * schlick(self.f0, vh)) * dv
+                dv = self.d(h, alpha) * self.v(co, ci, alpha)
+                metal = mi.Color3f(schlick(c.x, vh), schlick(c.y, vh), schlick(c.z, vh))
+                f += (metallic * metal + (1.0 - metallic) * self.specular * schlick(self.f0, vh)) * dv
             return dr.select((ci > 0) & (co > 0), f * co, 0.0)
 
-        def density(self, wi, wo):
+        def p_spec(self, metallic):
+            """Share of samples for the GGX lobe (with a diffuse base)."""
+            return dr.select(metallic == 1.0, 1.0, 0.5)
+
+        def density(self, wi, wo, p):
+            _, metallic, alpha = p
             ci, co = mi.Frame3f.cos_theta(wi), mi.Frame3f.cos_theta(wo)
             if self.smooth_layer:
-                p = (1.0 - self.delta_share(wi)) * co / dr.pi
+                pd = (1.0 - self.delta_share(wi, metallic)) * co / dr.pi
             else:
                 h = dr.normalize(wi + wo)
-                spec = self.d(h) * h.z / (4.0 * dr.abs(dr.dot(wi, h)))
-                p = self.p_spec * spec + (1.0 - self.p_spec) * co / dr.pi
-            return dr.select((ci > 0) & (co > 0), p, 0.0)
+                spec = self.d(h, alpha) * h.z / (4.0 * dr.abs(dr.dot(wi, h)))
+                ps = self.p_spec(metallic)
+                pd = ps * spec + (1.0 - ps) * co / dr.pi
+            return dr.select((ci > 0) & (co > 0), pd, 0.0)
 
         def sample(self, ctx, si, sample1, sample2, active):
             wi = si.wi
+            p = self.params(si, active)
+            _, metallic, alpha = p
             bs = mi.BSDFSample3f()
             cos_dir = mi.warp.square_to_cosine_hemisphere(sample2)
             if self.smooth_layer:
-                pd = self.delta_share(wi)
+                pd = self.delta_share(wi, metallic)
                 delta = sample1 < pd
                 wo = dr.select(delta, mi.Vector3f(-wi.x, -wi.y, wi.z), cos_dir)
                 bs.wo = wo
-                bs.pdf = dr.select(delta, pd, self.density(wi, wo))
+                bs.pdf = dr.select(delta, pd, self.density(wi, wo, p))
                 bs.sampled_type = dr.select(delta, mi.UInt32(+mi.BSDFFlags.DeltaReflection),
                                             mi.UInt32(+mi.BSDFFlags.DiffuseReflection))
-                weight = dr.select(delta, mi.Color3f(1.0), self.value(wi, wo) / bs.pdf)
+                weight = dr.select(delta, mi.Color3f(1.0), self.value(wi, wo, p) / bs.pdf)
             else:
-                spec = sample1 < self.p_spec
+                spec = sample1 < self.p_spec(metallic)
                 # A GGX normal with density D(h) cos(theta_h).
-                a2 = self.alpha * self.alpha
+                a2 = alpha * alpha
                 c2 = (1.0 - sample2.x) / (1.0 + (a2 - 1.0) * sample2.x)
                 sin_t = dr.sqrt(clamp01(1.0 - c2))
                 phi = 2.0 * dr.pi * sample2.y
@@ -177,28 +211,88 @@ def register_gltf():
                 refl = 2.0 * dr.dot(wi, h) * h - wi
                 wo = dr.select(spec, refl, cos_dir)
                 bs.wo = wo
-                bs.pdf = self.density(wi, wo)
+                bs.pdf = self.density(wi, wo, p)
                 bs.sampled_type = dr.select(spec, mi.UInt32(+mi.BSDFFlags.GlossyReflection),
                                             mi.UInt32(+mi.BSDFFlags.DiffuseReflection))
-                weight = self.value(wi, wo) / bs.pdf
+                weight = self.value(wi, wo, p) / bs.pdf
             bs.eta = 1.0
             bs.sampled_component = 0
             ok = active & (mi.Frame3f.cos_theta(wi) > 0) & (mi.Frame3f.cos_theta(bs.wo) > 0) & (bs.pdf > 0)
             return (bs, dr.select(ok, weight, 0.0))
 
         def eval(self, ctx, si, wo, active):
-            return self.value(si.wi, wo)
+            return self.value(si.wi, wo, self.params(si, active))
 
         def pdf(self, ctx, si, wo, active):
-            return self.density(si.wi, wo)
+            return self.density(si.wi, wo, self.params(si, active))
 
         def eval_pdf(self, ctx, si, wo, active):
-            return self.value(si.wi, wo), self.density(si.wi, wo)
+            p = self.params(si, active)
+            return self.value(si.wi, wo, p), self.density(si.wi, wo, p)
 
         def to_string(self):
             return "GltfBsdf[]"
 
     mi.register_bsdf("gltf", lambda props: GltfBsdf(props))
+
+
+def srgb_decode(c):
+    import numpy as np
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+class Textures:
+    """glTF textures as Mitsuba `bitmap` textures: embedded PNGs decoded to
+    float arrays here (sRGB decoded for colour, raw for data), the sampler's
+    magnification filter (nearest or bilinear; repeat wrapping, the only
+    mode the bundled scenes use) and KHR_texture_transform's scale and
+    offset as the bitmap's `to_uv`. pipecast's and Mitsuba's texture
+    coordinates agree as written in the PLY files (v down the image)."""
+
+    def __init__(self, doc, tmp):
+        self.doc, self.tmp = doc, tmp
+
+    def texels(self, info):
+        """The texture's RGBA texels as floats in [0, 1], rows top to bottom."""
+        import numpy as np
+        image = self.doc["images"][self.doc["textures"][info["index"]]["source"]]
+        path = self.tmp / f"image{info['index']}.png"
+        path.write_bytes(base64.b64decode(image["uri"].split(",", 1)[1]))
+        # The 8-bit values as stored (a conversion would decode sRGB for
+        # the data textures too).
+        raw = np.array(mi.Bitmap(str(path)))
+        if raw.dtype != np.uint8:
+            raise SystemExit(f"image {path.name}: only 8-bit PNGs are translated")
+        raw = raw.astype(np.float64) / 255.0
+        if raw.shape[2] == 3:
+            raw = np.concatenate([raw, np.ones_like(raw[:, :, :1])], axis=2)
+        return raw
+
+    def bitmap(self, info, array):
+        """A bitmap texture of `array` (linear values) as `info` samples it."""
+        tex = self.doc["textures"][info["index"]]
+        sampler = self.doc.get("samplers", [{}])[tex["sampler"]] if "sampler" in tex else {}
+        transform = info.get("extensions", {}).get("KHR_texture_transform", {})
+        if transform.get("rotation", 0.0) != 0.0 or "texCoord" in transform or info.get("texCoord", 0) != 0:
+            raise SystemExit("texture transforms with rotation, and TEXCOORD_1, are not translated")
+        scale = transform.get("scale", [1.0, 1.0])
+        offset = transform.get("offset", [0.0, 0.0])
+        to_uv = mi.ScalarTransform3f().translate(offset) @ mi.ScalarTransform3f().scale(scale)
+        return {"type": "bitmap", "bitmap": mi.Bitmap(array.astype("float32")), "raw": True,
+                "filter_type": "nearest" if sampler.get("magFilter") == 9728 else "bilinear",
+                "wrap_mode": "repeat", "to_uv": to_uv}
+
+    def colour(self, info, factor=(1.0, 1.0, 1.0)):
+        """An sRGB colour texture times `factor`, linear."""
+        import numpy as np
+        t = self.texels(info)
+        return self.bitmap(info, srgb_decode(t[:, :, :3]) * np.array(factor))
+
+    def data(self, info):
+        return self.bitmap(info, self.texels(info)[:, :, :3])
+
+    def alpha(self, info):
+        return self.bitmap(info, self.texels(info)[:, :, 3:4])
 
 
 def main():
@@ -221,6 +315,7 @@ def main():
     blob = base64.b64decode(uri.split(",", 1)[1])
     scene = {"type": "scene", "integrator": {"type": "path", "max_depth": args.depth}}
     tmp = Path(tempfile.mkdtemp())
+    textures = Textures(doc, tmp)
     for n, node in enumerate(doc["nodes"]):
         offset, rot, scale = node_transform(node)
         if "camera" in node:
@@ -243,16 +338,20 @@ def main():
             pos = accessor(doc, blob, prim["attributes"]["POSITION"])
             nor = accessor(doc, blob, prim["attributes"]["NORMAL"]) if "NORMAL" in prim["attributes"] else None
             idx = accessor(doc, blob, prim["indices"])
+            uv = accessor(doc, blob, prim["attributes"]["TEXCOORD_0"]) if "TEXCOORD_0" in prim["attributes"] else None
             ply = tmp / f"mesh{n}_{p}.ply"
             props = ["property float x", "property float y", "property float z"]
             if nor:
                 props += ["property float nx", "property float ny", "property float nz"]
+            if uv:
+                props += ["property float u", "property float v"]
             lines = ["ply", "format ascii 1.0", f"element vertex {len(pos)}", *props,
                      f"element face {len(idx) // 3}", "property list uchar int vertex_indices", "end_header"]
             for i, p_ in enumerate(pos):
                 q = apply(rot, p_)
                 v = " ".join(str(scale * q[k] + offset[k]) for k in range(3))
-                lines.append(v + (" {} {} {}".format(*apply(rot, nor[i])) if nor else ""))
+                lines.append(v + (" {} {} {}".format(*apply(rot, nor[i])) if nor else "")
+                             + (" {} {}".format(*uv[i]) if uv else ""))
             lines += [f"3 {idx[i]} {idx[i + 1]} {idx[i + 2]}" for i in range(0, len(idx), 3)]
             ply.write_text("\n".join(lines) + "\n")
             mat = doc["materials"][prim["material"]]
@@ -264,7 +363,21 @@ def main():
             roughness = pbr.get("roughnessFactor", 1.0)
             specular = ext.get("KHR_materials_specular", {}).get("specularFactor", 1.0)
             ior = ext.get("KHR_materials_ior", {}).get("ior", 1.5)
-            if metallic == 1.0 and roughness == 0.0:
+            textured = "baseColorTexture" in pbr or "metallicRoughnessTexture" in pbr
+            if textured and not (transmission == 0.0 and (roughness > 0.0 or specular == 0.0)):
+                raise SystemExit(f"material {mat.get('name')}: textures are translated on rough or Lambertian materials")
+            if textured and specular == 0.0 and metallic == 0.0 and "metallicRoughnessTexture" not in pbr:
+                bsdf = {"type": "twosided", "bsdf": {
+                    "type": "diffuse", "reflectance": textures.colour(pbr["baseColorTexture"], color)}}
+            elif textured:
+                plugin = {"type": "gltf", "r": color[0], "g": color[1], "b": color[2], "metallic": float(metallic),
+                          "roughness": float(roughness), "specular": float(specular), "ior": float(ior)}
+                if "baseColorTexture" in pbr:
+                    plugin["base_color_tex"] = textures.colour(pbr["baseColorTexture"])
+                if "metallicRoughnessTexture" in pbr:
+                    plugin["mr_tex"] = textures.data(pbr["metallicRoughnessTexture"])
+                bsdf = {"type": "twosided", "bsdf": plugin}
+            elif metallic == 1.0 and roughness == 0.0:
                 bsdf = {"type": "conductor", "material": "none",
                         "specular_reflectance": {"type": "rgb", "value": color}}
             elif transmission == 1.0 and roughness == 0.0:
@@ -279,10 +392,32 @@ def main():
                     "roughness": float(roughness), "specular": float(specular), "ior": float(ior)}}
             else:
                 raise SystemExit(f"material {mat.get('name')}: lobe mixtures are not translated")
+            if "normalTexture" in mat:
+                # Mitsuba's frame: x along dp/du, y along n x dp/du: glTF's
+                # MikkTSpace frame where the bitangent sign is +1 (the
+                # bundled scenes' maps).
+                if mat["normalTexture"].get("scale", 1.0) != 1.0:
+                    raise SystemExit(f"material {mat.get('name')}: a normal map scale is not translated")
+                # Mitsuba's own artefact controls (since 3.7.1: flipping a
+                # bent normal that faces away, and a terminator-shadowing
+                # term) are off: the plain model, as pipecast renders it.
+                bsdf["bsdf"] = {"type": "normalmap", "normalmap": textures.data(mat["normalTexture"]),
+                                "flip_invalid_normals": False, "use_shadowing_function": False,
+                                "bsdf": bsdf["bsdf"]}
+            if mat.get("alphaMode") == "MASK":
+                # A cut-out: glTF's alpha test, for 0/1 alpha texels exactly
+                # Mitsuba's opacity (volpath passes shadow rays through it).
+                if "baseColorTexture" not in pbr:
+                    raise SystemExit(f"material {mat.get('name')}: MASK without a texture is not translated")
+                bsdf = {"type": "mask", "opacity": textures.alpha(pbr["baseColorTexture"]), "bsdf": bsdf}
+                scene["integrator"]["type"] = "volpath"
             shape = {"type": "ply", "filename": str(ply), "face_normals": nor is None, "bsdf": bsdf}
             emissive = mat.get("emissiveFactor", [0, 0, 0])
             strength = ext.get("KHR_materials_emissive_strength", {}).get("emissiveStrength", 1.0)
-            if max(emissive) > 0:
+            if max(emissive) > 0 and "emissiveTexture" in mat:
+                shape["emitter"] = {"type": "area", "radiance": textures.colour(
+                    mat["emissiveTexture"], [c * strength for c in emissive])}
+            elif max(emissive) > 0:
                 shape["emitter"] = {"type": "area", "radiance": {"type": "rgb",
                                                                  "value": [c * strength for c in emissive]}}
             scene[f"shape{n}_{p}"] = shape
@@ -297,8 +432,19 @@ def main():
             "type": "envmap", "bitmap": mi.Bitmap(texels), "scale": args.env_strength,
             "to_world": mi.ScalarTransform4f().rotate(axis=[0, 1, 0], angle=args.env_rotate),
         }
-    image = mi.render(mi.load_dict(scene))
-    mi.util.write_bitmap(args.output, image)
+    # In passes of at most 4096 samples per pixel with seeds 0, 1, ...,
+    # averaged: one LLVM wavefront of all the samples of a 64-pixel-high
+    # image at 65,536 spp (268 million lanes) ran for over ten minutes
+    # where sixteen passes of 4096 take four.
+    loaded = mi.load_dict(scene)
+    passes = max(1, (args.spp + 4095) // 4096)
+    if args.spp % passes:
+        raise SystemExit(f"--spp {args.spp} must split into {passes} equal passes")
+    image = None
+    for seed in range(passes):
+        part = mi.render(loaded, seed=seed, spp=args.spp // passes)
+        image = part if image is None else image + part
+    mi.util.write_bitmap(args.output, image / passes)
 
 
 if __name__ == "__main__":

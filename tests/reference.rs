@@ -190,6 +190,27 @@ fn material_grid_under_the_sky_matches_mitsuba() {
 }
 
 #[test]
+fn textured_scene_matches_mitsuba() {
+    // scenes/textured.gltf: base-colour textures (sRGB; nearest on the
+    // floor, bilinear and scaled by KHR_texture_transform on the striped
+    // sphere), a metallic-roughness texture on the banded metal (the `gltf`
+    // BSDF reading the same texture in Mitsuba), an emissive texture, the
+    // floor's normal map (pipecast's MikkTSpace tangents against Mitsuba's
+    // frame from dp/du, with its 3.7.1 flipping and terminator shadowing
+    // off) and an alpha-MASK screen (Mitsuba's `mask` under `volpath`, so
+    // that shadow rays pass its holes too), against Mitsuba 3's bitmap
+    // textures: image means within 0.5%, 8x8 blocks within 5% (the dark
+    // corners carry 1024 spp of glossy and emissive noise: 4% in one).
+    let scene = load_scene(Some(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/textured.gltf")), None).unwrap();
+    let (img, stats) = render(&scene, &settings(64, 1024, 8));
+    assert_eq!(stats.nonfinite, 0);
+    let rel = compare(&img, &reference("textured-mitsuba-64.exr"), 0.005, 8, 0.05);
+    let median = rel[rel.len() / 2];
+    eprintln!("median relative per-pixel difference {median:.4}");
+    assert!(median < 0.06, "median per-pixel relative difference {median}");
+}
+
+#[test]
 fn error_against_mitsuba_falls_as_one_over_spp() {
     // L2 is a sum of squared errors: the variance part falls as 1/spp, so
     // 16x the samples should cut it by close to 16x while the bias is nil.

@@ -297,7 +297,15 @@ fn arrive(org: vec3<f32>, dir: vec3<f32>, bsdf_pdf: f32) -> Arrival {
     if HAS_TEXTURES {
         a.m = textured(a.m, a.sp.material, a.hit.tri, vec2<f32>(a.hit.u, a.hit.v));
         if HAS_NORMAL_MAPS {
+            let ns = a.sp.ns;
             a.sp = normal_mapped(a.sp, a.sp.material, a.hit.tri, vec2<f32>(a.hit.u, a.hit.v));
+            // Where the view is below the bent normal the surface reflects
+            // nothing, as in Mitsuba and pbrt (their BSDFs vanish for a
+            // view below the shading frame); its emission stays.
+            if any(a.sp.ns != ns) && dot(a.sp.ns, dir) >= 0.0 {
+                a.m.base_color = vec4<f32>(0.0);
+                a.m.lobes = vec4<f32>(0.0, 0.0, a.m.lobes.z, 0.0);
+            }
         }
     }
     let le = emitted(a.m.emission, a.sp.front);

@@ -682,6 +682,11 @@ MANIFEST = [
 
 def write_manifest(path):
     scenes = [{"file": f, "depth": d, "exposure": e, "thesis": t} for f, d, e, t in MANIFEST]
+    # Scene 16: the material grid under the sky (its ceiling light as well).
+    scenes.append({"file": "../material-grid.gltf", "depth": 8, "exposure": 0.0,
+                   "thesis": "(not in the thesis) the material grid under scenes/sky.hdr turned 30 degrees "
+                             "(the environment's importance sampling with the glossy spheres)",
+                   "env": "../sky.hdr", "env_rotate": 30.0})
     Path(path).write_text(json.dumps({"scenes": scenes}, indent=1) + "\n")
 
 

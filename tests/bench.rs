@@ -22,20 +22,20 @@ fn quick_bench_writes_every_output() {
     };
     let first = run();
     assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
-    // Fifteen scenes (the thesis's twelve, the material grid, the punctual
-    // lights and the textured room), each with a cached reference and its
-    // command.
+    // Sixteen scenes (the thesis's twelve, the material grid, the punctual
+    // lights, the textured room and the material grid under the sky), each
+    // with a cached reference and its command.
     let exrs: Vec<_> = std::fs::read_dir(&refs)
         .unwrap()
         .flatten()
         .filter(|e| e.path().extension().is_some_and(|x| x == "exr"))
         .collect();
-    assert_eq!(exrs.len(), 15);
+    assert_eq!(exrs.len(), 16);
     let modified = |p: &std::path::Path| std::fs::metadata(p).unwrap().modified().unwrap();
     let before: Vec<_> = exrs.iter().map(|e| modified(&e.path())).collect();
     let results: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("results.json")).unwrap()).unwrap();
     let scenes = results["scenes"].as_array().unwrap();
-    assert_eq!(scenes.len(), 15);
+    assert_eq!(scenes.len(), 16);
     for s in scenes {
         let points = s["points"].as_array().unwrap();
         // 3 spp x 2 repeats x 2 methods on the ladder, then the sweep.
@@ -96,7 +96,7 @@ fn quick_bench_writes_every_output() {
     let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
     assert!(summary.contains("| # | scene | depth | ratio (L2 RGB) |") && summary.contains("Suite: mean ratio"));
     assert!(summary.contains("| ratio (rel MSE) |") && summary.contains("Relative MSE: suite mean ratio"));
-    // Three tables of the 15 scenes: the summary, and the ratio at every
+    // Three tables of the 16 scenes: the summary, and the ratio at every
     // ladder point (a percentage, or a bound where it is not bracketed) for
     // L2 RGB and for relative MSE.
     let estimates = |l: &&str| ["| path |", "| pipe |", "| method |"].iter().any(|p| l.starts_with(p));
@@ -105,12 +105,12 @@ fn quick_bench_writes_every_output() {
         .filter(|l| l.starts_with("| ") && !l.starts_with("| #") && !l.starts_with("| -") && !estimates(l))
         .collect();
     // And a fourth: `--method auto` against the best fixed choice.
-    assert_eq!(rows.len(), 60);
+    assert_eq!(rows.len(), 64);
     // The error estimates' table: each method on each scene, estimated over
     // measured at the ladder's points from 2 spp (a number, or - where the
     // measured error does not exceed the reference's own).
     let table: Vec<&str> = summary.lines().filter(|l| l.starts_with("| path |") || l.starts_with("| pipe |")).collect();
-    assert_eq!(table.len(), 30);
+    assert_eq!(table.len(), 32);
     for row in &table {
         let cells: Vec<&str> = row.trim_matches('|').split('|').skip(3).map(str::trim).collect();
         assert_eq!(cells.len(), 2, "{row}");
@@ -119,7 +119,7 @@ fn quick_bench_writes_every_output() {
     assert!(summary.contains("within a factor of 1.5"));
     assert!(summary.contains("| # | scene | 1 | 2 | 4 |"));
     assert!(summary.contains("| # | scene | target | auto's choice |"));
-    for row in &rows[45..] {
+    for row in &rows[48..] {
         let cells: Vec<&str> = row.trim_matches('|').split('|').map(str::trim).collect();
         assert_eq!(cells.len(), 15, "{row}");
         assert!(cells[3].starts_with("path") || cells[3].starts_with("pipe (cells "), "{row}");
@@ -127,14 +127,14 @@ fn quick_bench_writes_every_output() {
         assert!(positive(cells[5]) && positive(cells[7]), "{row}");
     }
     assert!(summary.contains("Auto over the best fixed choice"));
-    for row in &rows[15..45] {
+    for row in &rows[16..48] {
         for cell in row.trim_matches('|').split('|').skip(2) {
             let cell = cell.trim().trim_start_matches("<= ").trim_start_matches(">= ");
             assert!(cell.ends_with('%') && cell.trim_end_matches('%').parse::<f64>().is_ok(), "{row}");
         }
     }
     let plots: Vec<_> = std::fs::read_dir(out.join("plots")).unwrap().flatten().collect();
-    assert_eq!(plots.len(), 16);
+    assert_eq!(plots.len(), 17);
     for p in plots {
         let svg = std::fs::read_to_string(p.path()).unwrap();
         assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>") && svg.contains("polyline"));
@@ -151,7 +151,7 @@ fn quick_bench_writes_every_output() {
 fn bench_flags_are_checked() {
     for (args, needle) in [
         (&["--spp-ladder", "4,2"][..], "increase"),
-        (&["--scenes", "16"], "scenes 1 to 15"),
+        (&["--scenes", "17"], "scenes 1 to 16"),
         (&["--repeats", "0"], "--repeats"),
         (&["--grid-sweep", "4097"], "--grid-sweep 4097"),
         (&["--pipe-grid", "64", "--pipe-cell-pixels", "2"], "--pipe-grid adaptive"),

@@ -157,13 +157,20 @@ impl BenchConfig {
     }
 }
 
-/// One scene of the suite manifest.
+/// One scene of the suite manifest: a glTF file, its light depth and
+/// preview exposure, what it stands for, and optionally an environment
+/// (an `--env` image, relative to the manifest, turned by `env_rotate`
+/// degrees as `--env-rotate` does).
 #[derive(Clone, Debug, Deserialize, Serialize)]
 pub struct SuiteScene {
     pub file: PathBuf,
     pub depth: u32,
     pub exposure: f32,
     pub thesis: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub env: Option<PathBuf>,
+    #[serde(default)]
+    pub env_rotate: f32,
 }
 
 #[derive(Deserialize)]
@@ -176,7 +183,10 @@ pub fn read_suite(path: &Path) -> Result<Vec<SuiteScene>> {
     let m: Manifest =
         serde_json::from_str(&text).map_err(|e| anyhow!("{}: not a suite manifest: {e}", path.display()))?;
     let base = path.parent().unwrap_or(Path::new("."));
-    Ok(m.scenes.into_iter().map(|s| SuiteScene { file: base.join(&s.file), ..s }).collect())
+    Ok(m.scenes
+        .into_iter()
+        .map(|s| SuiteScene { file: base.join(&s.file), env: s.env.as_ref().map(|e| base.join(e)), ..s })
+        .collect())
 }
 
 /// The errors of one image against its reference: the thesis's four and
@@ -373,7 +383,14 @@ fn run_scene(
 ) -> Result<SceneRun> {
     let name = file.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
     bar.set_message(format!("{number} {name}"));
-    let scene: Scene = load::load_file(file, None)?;
+    let mut scene: Scene = load::load_file(file, None)?;
+    let mut env_bytes = Vec::new();
+    if let Some(env) = &entry.env {
+        let image = crate::image::read_environment(env)?;
+        scene.environment =
+            Some(crate::scene::Environment { image, rotation: entry.env_rotate.to_radians(), strength: 1.0 });
+        env_bytes = std::fs::read(env).with_context(|| format!("cannot read {}", env.display()))?;
+    }
     let gpu_scene = GpuScene::upload(gpu, &scene)?;
     let pipe_method = |grid: Grid| Method::Pipe(config.pipe_settings(grid));
     let tracer = Renderer::new(gpu, &gpu_scene, Method::Path)?;
@@ -384,7 +401,7 @@ fn run_scene(
     // The reference: the user's, or a converged path-traced image, reused
     // while the scene file and the settings that made it are unchanged.
     let bytes = std::fs::read(file).with_context(|| format!("cannot read {}", file.display()))?;
-    let command = format!(
+    let mut command = format!(
         "pipecast render {} --width {} --height {} --spp {} --depth {} --seed {} --method path",
         file.display(),
         config.width,
@@ -393,6 +410,9 @@ fn run_scene(
         entry.depth,
         REFERENCE_SEED
     );
+    if let Some(env) = &entry.env {
+        command += &format!(" --env {} --env-rotate {}", env.display(), entry.env_rotate);
+    }
     let (reference_path, reference) = match config.reference_files.iter().find(|(k, _)| *k == number) {
         Some((_, exr)) => {
             let r = read_exr(exr)?;
@@ -409,7 +429,13 @@ fn run_scene(
             (exr.clone(), r)
         }
         None => {
-            let key = fingerprint(&[&bytes, command.as_bytes(), env!("CARGO_PKG_VERSION").as_bytes()]);
+            // The environment's bytes only where there is one, so that the
+            // other scenes' cached references keep their names.
+            let mut parts: Vec<&[u8]> = vec![&bytes, command.as_bytes(), env!("CARGO_PKG_VERSION").as_bytes()];
+            if entry.env.is_some() {
+                parts.insert(1, &env_bytes);
+            }
+            let key = fingerprint(&parts);
             let path = config.references.join(format!("{name}-{:016x}.exr", key));
             match read_exr(&path) {
                 Ok(r) => (path, r),

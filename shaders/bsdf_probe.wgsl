@@ -17,7 +17,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         return;
     }
     let q = bsdf_queries[i];
-    let m = Material(q.base_color, q.emission, q.lobes);
+    let m = Material(q.base_color, q.emission, q.lobes, q.specular);
     let n = vec3<f32>(0.0, 0.0, 1.0);
     let sp = SurfacePoint(vec3<f32>(0.0), n, n, true, 0u, 0.0);
     var rng = rng_new(i, bitcast<u32>(q.v.w), 0u);

@@ -93,7 +93,7 @@ fn what_is_not_modelled_is_reported_once() {
                 {"name": "rough glass", "pbrMetallicRoughness": {"metallicFactor": 0.0, "roughnessFactor": 0.5},
                  "extensions": {"KHR_materials_transmission": {"transmissionFactor": 1.0}}},
                 {"name": "tinted", "pbrMetallicRoughness": {"metallicFactor": 0.0},
-                 "extensions": {"KHR_materials_specular": {"specularFactor": 0.5, "specularColorFactor": [1.0, 0.5, 0.5]}}}
+                 "extensions": {"KHR_materials_specular": {"specularFactor": 0.5, "specularColorFactor": [1.0, -0.5, 0.5]}}}
             ]),
             &["KHR_lights_punctual", "KHR_materials_specular", "KHR_materials_transmission", "KHR_materials_clearcoat"],
         );
@@ -108,7 +108,7 @@ fn what_is_not_modelled_is_reported_once() {
     let (_, bin) = triangle_gltf(&TRI, [0.0; 3]);
     let scene = load_slice(&glb(&bytes_doc, &bin), "w.glb", None, None).unwrap();
     let all = scene.warnings.join("\n");
-    for needle in ["KHR_materials_clearcoat", "occlusion", "specular colour", "no emissive"] {
+    for needle in ["KHR_materials_clearcoat", "occlusion", "specularColorFactor", "no emissive"] {
         assert_eq!(
             scene.warnings.iter().filter(|w| w.contains(needle)).count(),
             1,
@@ -116,6 +116,11 @@ fn what_is_not_modelled_is_reported_once() {
         );
     }
     assert!(scene.warnings.iter().all(|w| w.starts_with("w.glb: ")), "{all}");
+    // A negative specular colour falls back to white; a valid one is read.
+    assert_eq!(scene.materials[1].specular_color, Vec3::ONE);
+    bytes_doc["materials"][1]["extensions"]["KHR_materials_specular"]["specularColorFactor"] = json!([1.0, 0.5, 0.25]);
+    let scene = load_slice(&glb(&bytes_doc, &bin), "w.glb", None, None).unwrap();
+    assert_eq!(scene.materials[1].specular_color, Vec3::new(1.0, 0.5, 0.25));
 }
 
 #[test]

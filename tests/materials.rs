@@ -59,6 +59,13 @@ fn albedo(m: &Material, cos_v: f64) -> [f64; 3] {
     let f0 = ((m.ior as f64 - 1.0) / (m.ior as f64 + 1.0)).powi(2);
     let s = m.specular as f64;
     let (metal, dielectric, glass) = (m.w_metal as f64, m.w_dielectric as f64, m.w_glass as f64);
+    // The layer's Fresnel per channel (KHR_materials_specular: F0 times the
+    // specular colour, at most 1; the base loses its largest channel).
+    let tint = m.specular_color.as_dvec3();
+    let layer_f = |x: f64| {
+        let f0c = (f0 * tint).min(DVec3::ONE);
+        DVec3::new(schlick(f0c.x, x), schlick(f0c.y, x), schlick(f0c.z, x))
+    };
     let mut total = DVec3::ZERO;
     for i in 0..N {
         let xi = (i as f64 + 0.5) / N as f64;
@@ -74,7 +81,7 @@ fn albedo(m: &Material, cos_v: f64) -> [f64; 3] {
                 // f cos / (D cos_h) dl/dh with f = F V D.
                 let w = v_ggx(l.z, cos_v, alpha) * l.z * 4.0 * vh / ch;
                 let fm = DVec3::new(schlick(c.x, vh), schlick(c.y, vh), schlick(c.z, vh));
-                total += (metal * fm + DVec3::splat(dielectric * s * schlick(f0, vh))) * w;
+                total += (metal * fm + dielectric * s * layer_f(vh)) * w;
             }
             if glass > 0.0 && vh > 0.0 {
                 let eta = m.ior as f64;
@@ -92,7 +99,7 @@ fn albedo(m: &Material, cos_v: f64) -> [f64; 3] {
             let r = xi.sqrt();
             let l = DVec3::new(r * phi.cos(), r * phi.sin(), (1.0 - xi).sqrt());
             let hv = (v + l).normalize();
-            total += dielectric * (1.0 - s * schlick(f0, v.dot(hv))) * c;
+            total += dielectric * (1.0 - s * layer_f(v.dot(hv)).max_element()) * c;
         }
     }
     (total / (N * N) as f64).to_array()
@@ -243,9 +250,20 @@ fn layered_dielectric_renders_its_fresnel_mix() {
         (layered(red, 0.2, 0.5, 2.0), 45.0, "half layer, IOR 2, roughness 0.2"),
         (layered(Vec3::splat(0.8), 1.0, 1.0, 1.5), 60.0, "white plastic, roughness 1"),
         (layered(red, 0.0, 1.0, 1.5), 60.0, "red plastic, smooth layer"),
+        (tinted(0.4), 30.0, "tinted layer (specular colour), roughness 0.4"),
+        (tinted(0.4), 75.0, "tinted layer (specular colour), roughness 0.4"),
+        (tinted(0.0), 45.0, "tinted smooth layer"),
     ] {
         check(m, theta, 5e-3, what);
     }
+}
+
+/// A grey dielectric whose layer KHR_materials_specular tints: F0 = 0.04 x
+/// (4, 1.5, 0.5), the red channel's 0.16 the largest, which the base loses.
+fn tinted(roughness: f32) -> Material {
+    let mut m = layered(Vec3::splat(0.3), roughness, 1.0, 1.5);
+    m.specular_color = Vec3::new(4.0, 1.5, 0.5);
+    m
 }
 
 /// The dielectric's layer weight s F(n.v) at a view of cosine `cos_v`, and
@@ -253,7 +271,8 @@ fn layered_dielectric_renders_its_fresnel_mix() {
 /// (1 - s F(n.v)) mean(base colour).
 fn layer_share(m: &Material, cos_v: f32) -> (f64, f64) {
     let f0 = ((m.ior as f64 - 1.0) / (m.ior as f64 + 1.0)).powi(2);
-    let f = m.specular as f64 * schlick(f0, cos_v as f64);
+    let f0c = (f0 * m.specular_color.as_dvec3()).min(DVec3::ONE);
+    let f = m.specular as f64 * schlick(f0c.max_element(), cos_v as f64);
     (f, f / (f + (1.0 - f) * m.base_color.element_sum() as f64 / 3.0))
 }
 
@@ -367,6 +386,8 @@ fn each_lobe_samples_its_own_density() {
         (layered(red, 0.6, 1.0, 1.5), 0.5, LOBE_LAYER, share(1.0, 0.5)),
         (layered(red, 0.6, 1.0, 1.5), 0.5, LOBE_DIFFUSE, 1.0 - share(1.0, 0.5)),
         (layered(red, 0.4, 0.5, 1.5), 0.15, LOBE_LAYER, share(0.5, 0.15)),
+        (tinted(0.5), 0.6, LOBE_LAYER, layer_share(&tinted(0.5), 0.6).1),
+        (tinted(0.5), 0.6, LOBE_DIFFUSE, 1.0 - layer_share(&tinted(0.5), 0.6).1),
         (rough_glass(Vec3::ONE, 0.5, 1.5), 0.7, LOBE_ROUGH_GLASS, 1.0),
         (rough_glass(Vec3::new(0.9, 0.6, 0.3), 0.3, 1.33), 0.2, LOBE_ROUGH_GLASS, 1.0),
         // Seen from inside (relative IOR below 1), past the critical angle too.

@@ -204,7 +204,10 @@ fn textured_scene_matches_mitsuba() {
     let scene = load_scene(Some(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/textured.gltf")), None).unwrap();
     let (img, stats) = render(&scene, &settings(64, 1024, 8));
     assert_eq!(stats.nonfinite, 0);
-    let rel = compare(&img, &reference("textured-mitsuba-64.exr"), 0.005, 8, 0.05);
+    let reference = reference("textured-mitsuba-64.exr");
+    let (m, r) = (img.mean(), reference.mean());
+    eprintln!("image means over Mitsuba's: {:.4} {:.4} {:.4}", m[0] / r[0], m[1] / r[1], m[2] / r[2]);
+    let rel = compare(&img, &reference, 0.005, 8, 0.05);
     let median = rel[rel.len() / 2];
     eprintln!("median relative per-pixel difference {median:.4}");
     assert!(median < 0.06, "median per-pixel relative difference {median}");

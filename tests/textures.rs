@@ -488,23 +488,14 @@ fn light_through_a_blend_surface_and_from_a_cut_out_emitter_is_its_opacity() {
         l.emission = Vec3::splat(4.0);
         l.alpha_mode = lamp_mode;
         l.alpha = lamp_alpha;
-        Scene {
-            triangles: tris,
-            materials: vec![Material::diffuse("floor", Vec3::splat(0.5)), s, l],
-            camera: pipecast::scene::Camera {
-                origin: Vec3::new(6.0, 0.0, 0.5),
-                forward: Vec3::new(-6.0, 0.0, -0.5).normalize(),
-                up: Vec3::new(-0.5, 0.0, 6.0).normalize(),
-                yfov: 40f32.to_radians(),
-                aspect: None,
-            },
-            lights: vec![],
-            environment: None,
-            textures: vec![],
-            uvs: vec![],
-            tangents: vec![],
-            warnings: vec![],
-        }
+        let camera = pipecast::scene::Camera {
+            origin: Vec3::new(6.0, 0.0, 0.5),
+            forward: Vec3::new(-6.0, 0.0, -0.5).normalize(),
+            up: Vec3::new(-0.5, 0.0, 6.0).normalize(),
+            yfov: 40f32.to_radians(),
+            aspect: None,
+        };
+        Scene::new(tris, vec![Material::diffuse("floor", Vec3::splat(0.5)), s, l], camera)
     };
     // The image's lower half (the camera's up is +z): camera rays that meet
     // the floor before they could reach the sheet (its upper half sees the
@@ -523,5 +514,75 @@ fn light_through_a_blend_surface_and_from_a_cut_out_emitter_is_its_opacity() {
     ] {
         let m = mean(&scene);
         assert!((m - ratio * open).abs() < 0.02 * open, "{what}: {m} vs {ratio} x {open}");
+    }
+}
+
+#[test]
+fn malformed_tangents_are_one_line_errors() {
+    // TANGENT must be float VEC4 with one entry per vertex.
+    let material = json!({"pbrMetallicRoughness": {"metallicFactor": 0.0}, "normalTexture": {"index": 0}});
+    let (doc, bin) = quad_doc(material, data_uri(&texel_png([128, 128, 255])), json!({}), &[]);
+    for (kind, count, needle) in [("VEC3", 4, "tangents: expected float Vec4"), ("VEC4", 3, "TANGENT and POSITION")] {
+        let mut doc = doc.clone();
+        let mut bin = bin.clone();
+        let at = bin.len();
+        bin.extend(std::iter::repeat_n(0u8, 64));
+        doc["buffers"][0]["byteLength"] = json!(bin.len());
+        doc["bufferViews"].as_array_mut().unwrap().push(json!({"buffer": 0, "byteOffset": at, "byteLength": 64}));
+        doc["accessors"]
+            .as_array_mut()
+            .unwrap()
+            .push(json!({"bufferView": 3, "componentType": 5126, "count": count, "type": kind}));
+        doc["meshes"][0]["primitives"][0]["attributes"]["TANGENT"] = json!(3);
+        let e = load_slice(&glb(&doc, &bin), "tangent.glb", None, None).unwrap_err().to_string();
+        assert!(e.starts_with("tangent.glb: ") && e.contains(needle) && !e.contains('\n'), "{e}");
+    }
+}
+
+#[test]
+fn specular_textures_scale_the_layer_as_its_factors_do() {
+    // KHR_materials_specular's specularColorTexture (sRGB: 255 and 0 decode
+    // to 1 and 0 exactly) times the colour factor, and specularTexture's
+    // alpha times the weight, render what the factors alone would.
+    let rgba = |p: [u8; 4]| {
+        let mut bytes = Vec::new();
+        {
+            let mut enc = png::Encoder::new(&mut bytes, 1, 1);
+            enc.set_color(png::ColorType::Rgba);
+            enc.write_header().unwrap().write_image_data(&p).unwrap();
+        }
+        data_uri(&bytes)
+    };
+    let sky = |scene: &mut Scene| {
+        let white = Image { width: 4, height: 2, pixels: vec![[1.0; 3]; 8] };
+        scene.environment = Some(Environment { image: white, rotation: 0.0, strength: 1.0 });
+    };
+    let base = |ext: Value| {
+        json!({"pbrMetallicRoughness": {"baseColorFactor": [0.3, 0.3, 0.3, 1.0], "metallicFactor": 0.0,
+            "roughnessFactor": 0.4}, "extensions": {"KHR_materials_specular": ext}})
+    };
+    let s = settings(8, 64, 2);
+    for (textured, image, plain) in [
+        (
+            json!({"specularColorFactor": [4.0, 1.5, 0.5], "specularColorTexture": {"index": 0}}),
+            rgba([255, 0, 255, 255]),
+            json!({"specularColorFactor": [4.0, 0.0, 0.5]}),
+        ),
+        (
+            json!({"specularFactor": 1.0, "specularTexture": {"index": 0}}),
+            rgba([9, 9, 9, 0]),
+            json!({"specularFactor": 0.0}),
+        ),
+    ] {
+        let mut a = load_slice(&quad_gltf(base(textured), image.clone(), json!({})), "a.glb", None, None).unwrap();
+        let mut b = load_slice(&quad_gltf(base(plain), image, json!({})), "b.glb", None, None).unwrap();
+        sky(&mut a);
+        sky(&mut b);
+        let (ia, _) = render(&a, &s);
+        let (ib, _) = render(&b, &s);
+        assert!(ia.mean()[0] > 0.05, "{:?}", ia.mean());
+        for (p, q) in ia.pixels.iter().zip(&ib.pixels) {
+            assert!((0..3).all(|c| (p[c] - q[c]).abs() <= 1e-6 * q[c].max(1.0)), "{p:?} vs {q:?}");
+        }
     }
 }

@@ -354,19 +354,28 @@ fn shadow_side(sp: SurfacePoint, lobe: u32, towards: vec3<f32>) -> vec3<f32> {
     return select(sp.ng, -sp.ng, below);
 }
 
-// The dielectric's layer weight times its Fresnel reflectance at cosine c:
-// the specification's fresnel_mix weight, with F0 from the IOR.
-fn layer_fresnel(m: Material, c: f32) -> f32 {
+// The dielectric's layer weight times its Fresnel reflectance at cosine c,
+// per channel: the specification's fresnel_mix weight s F(c), with F0 =
+// min(F0(IOR) x the specular colour, 1) (KHR_materials_specular; white by
+// default, where every channel is the same).
+fn layer_fresnel(m: Material, c: f32) -> vec3<f32> {
     let r = (m.lobes.z - 1.0) / (m.lobes.z + 1.0);
-    return m.lobes.w * schlick(vec3<f32>(r * r), c).x;
+    return m.lobes.w * schlick(min(vec3<f32>(r * r) * m.specular.xyz, vec3<f32>(1.0)), c);
+}
+
+// What the layer takes from the base: the largest channel of its weight
+// (KHR_materials_specular's max_value, so that no channel gains energy).
+fn layer_max(m: Material, c: f32) -> f32 {
+    let f = layer_fresnel(m, c);
+    return max(f.x, max(f.y, f.z));
 }
 
 // The layer's share of the dielectric's samples for a view at cosine
 // cos_v, in proportion to the two lobes' reflectance estimates there
 // (Mitsuba's roughplastic does the same): s F(n.v) for the layer,
-// (1 - s F(n.v)) mean(base colour) for the base.
+// (1 - s F(n.v)) mean(base colour) for the base (F's largest channel).
 fn layer_share(m: Material, cos_v: f32) -> f32 {
-    let f = layer_fresnel(m, cos_v);
+    let f = layer_max(m, cos_v);
     let base = (1.0 - f) * (m.base_color.x + m.base_color.y + m.base_color.z) * (1.0 / 3.0);
     return select(0.0, f / (f + base), f > 0.0);
 }
@@ -399,7 +408,7 @@ fn base_albedo(m: Material, cos_v: f32) -> vec3<f32> {
     if !HAS_COAT {
         return m.base_color.xyz;
     }
-    return m.base_color.xyz * ((1.0 - layer_fresnel(m, cos_v)) / max(1.0 - layer_share(m, cos_v), 1e-7));
+    return m.base_color.xyz * ((1.0 - layer_max(m, cos_v)) / max(1.0 - layer_share(m, cos_v), 1e-7));
 }
 
 fn base_factor(m: Material, v: vec3<f32>, l: vec3<f32>, ns: vec3<f32>) -> f32 {
@@ -407,7 +416,7 @@ fn base_factor(m: Material, v: vec3<f32>, l: vec3<f32>, ns: vec3<f32>) -> f32 {
         return 1.0;
     }
     let h = normalize(v + l);
-    return (1.0 - layer_fresnel(m, dot(v, h))) / max(1.0 - layer_fresnel(m, dot(v, ns)), 1e-7);
+    return (1.0 - layer_max(m, dot(v, h))) / max(1.0 - layer_max(m, dot(v, ns)), 1e-7);
 }
 
 // A microfacet lobe's Fresnel factor over its selection probability's
@@ -417,7 +426,7 @@ fn microfacet_fresnel(m: Material, lobe: u32, cos_vh: f32, cos_v: f32) -> vec3<f
     if lobe == LOBE_METAL {
         return schlick(m.base_color.xyz, cos_vh);
     }
-    return vec3<f32>(layer_fresnel(m, cos_vh) / max(layer_share(m, cos_v), 1e-30));
+    return layer_fresnel(m, cos_vh) / max(layer_share(m, cos_v), 1e-30);
 }
 
 // The chosen lobe at (v, l) for next-event estimation: rgb = f cos / p(lobe)

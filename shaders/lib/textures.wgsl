@@ -1,6 +1,7 @@
 // Textures of glTF materials (src/scene/texture.rs): a material's base
 // colour (sRGB), metallic-roughness (blue: metallic, green: roughness,
-// linear) and emissive (sRGB) textures scale its factors at the hit point,
+// linear), emissive (sRGB) and KHR_materials_specular (alpha: weight;
+// sRGB colour) textures scale its factors at the hit point,
 // read at the corners' TEXCOORD set interpolated by the hit's barycentrics
 // and mapped by KHR_texture_transform; texels are decoded (sRGB to linear)
 // before bilinear filtering, or the nearest is taken when the sampler's
@@ -89,7 +90,8 @@ fn roughness_alpha(r: f32) -> f32 {
 // Material `index` with its textures applied at barycentrics b of `tri`.
 fn textured(m: Material, index: u32, tri: u32, b: vec2<f32>) -> Material {
     let t = material_textures[index];
-    if !(has_texture(t.base_color) || has_texture(t.metallic_roughness) || has_texture(t.emissive)) {
+    if !(has_texture(t.base_color) || has_texture(t.metallic_roughness) || has_texture(t.emissive)
+        || has_texture(t.specular) || has_texture(t.specular_color)) {
         return m;
     }
     let uvs = texcoords(tri, b);
@@ -108,6 +110,16 @@ fn textured(m: Material, index: u32, tri: u32, b: vec2<f32>) -> Material {
     let e = texture_slot(t.emissive, uvs, true);
     if e.w >= 0.0 {
         out.emission = vec4<f32>(m.emission.xyz * e.xyz, m.emission.w);
+    }
+    // KHR_materials_specular: the layer's weight times the alpha of
+    // specularTexture, its colour times specularColorTexture (sRGB).
+    let s = texture_slot(t.specular, uvs, false);
+    if s.w >= 0.0 {
+        out.lobes.w = m.lobes.w * s.w;
+    }
+    let sc = texture_slot(t.specular_color, uvs, true);
+    if sc.w >= 0.0 {
+        out.specular = vec4<f32>(m.specular.xyz * sc.xyz, m.specular.w);
     }
     return out;
 }

@@ -47,6 +47,9 @@ gpu_struct! {
         /// x: metal weight, y: glass weight, z: IOR, w: the specular
         /// layer's weight over the rest (the dielectric; 0: pure Lambert).
         pub lobes: [f32; 4],
+        /// rgb: the specular layer's colour (`KHR_materials_specular`'s
+        /// specularColorFactor, scaling F0).
+        pub specular: [f32; 4],
     }
 }
 
@@ -73,6 +76,10 @@ gpu_struct! {
         pub metallic_roughness: [[f32; 4]; 2],
         pub emissive: [[f32; 4]; 2],
         pub normal: [[f32; 4]; 2],
+        /// `KHR_materials_specular`'s specularTexture (its alpha scales the
+        /// layer's weight) and specularColorTexture (sRGB, scaling its colour).
+        pub specular: [[f32; 4]; 2],
+        pub specular_color: [[f32; 4]; 2],
         /// metallicFactor, roughnessFactor, the transmission factor, the
         /// normal map's scale.
         pub factors: [f32; 4],
@@ -107,6 +114,7 @@ gpu_struct! {
         pub base_color: [f32; 4],
         pub emission: [f32; 4],
         pub lobes: [f32; 4],
+        pub specular: [f32; 4],
         /// xyz: towards the viewer; w: the random stream (bits).
         pub v: [f32; 4],
         /// xyz: the direction to evaluate; w: the lobe to evaluate (bits).

@@ -178,6 +178,8 @@ fn gpu_material_textures(m: &crate::scene::Material) -> MaterialTextures {
         metallic_roughness: slot(&m.metallic_roughness_texture),
         emissive: slot(&m.emissive_texture),
         normal: slot(&m.normal_texture),
+        specular: slot(&m.specular_texture),
+        specular_color: slot(&m.specular_color_texture),
         factors: [m.metallic, m.roughness, m.transmission, m.normal_scale],
         alpha: [f32::from_bits(if m.has_alpha() { mode } else { ALPHA_OPAQUE }), cutoff, m.alpha, 0.0],
     }
@@ -207,6 +209,7 @@ pub fn gpu_material(m: &crate::scene::Material) -> Material {
         base_color: [m.base_color.x, m.base_color.y, m.base_color.z, ggx_alpha(m.roughness)],
         emission: [m.emission.x, m.emission.y, m.emission.z, if m.double_sided { 1.0 } else { 0.0 }],
         lobes: [m.w_metal, m.w_glass, m.ior, if m.has_coat() { m.specular } else { 0.0 }],
+        specular: m.specular_color.extend(0.0).into(),
     }
 }
 

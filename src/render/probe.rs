@@ -88,6 +88,7 @@ pub fn bsdf_samples(gpu: &Gpu, material: &Material, queries: &[BsdfProbe], strea
             base_color: m.base_color,
             emission: m.emission,
             lobes: m.lobes,
+            specular: m.specular,
             v: q.v.extend(f32::from_bits(stream)).into(),
             l: q.l.extend(f32::from_bits(q.lobe)).into(),
         })

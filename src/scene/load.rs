@@ -544,14 +544,22 @@ impl<'a> Loader<'a> {
             let roughness = pbr.roughness_factor();
             let roughness = if roughness.is_finite() { roughness.clamp(0.0, 1.0) } else { 1.0 };
             let mut specular = 1.0;
+            let mut specular_color = Vec3::ONE;
+            let (mut specular_texture, mut specular_color_texture) = (None, None);
             if let Some(s) = m.specular() {
                 let f = s.specular_factor();
                 specular = if f.is_finite() { f.clamp(0.0, 1.0) } else { 1.0 };
-                if specular > 0.0 && s.specular_color_factor() != [1.0; 3] {
+                let c = Vec3::from(s.specular_color_factor());
+                if c.is_finite() && c.min_element() >= 0.0 {
+                    specular_color = c;
+                } else {
                     self.warnings.insert(format!(
-                        "material '{name}': the specular colour (KHR_materials_specular) is not modelled: the layer is white"
+                        "material '{name}': specularColorFactor {c} is not finite and non-negative; using white"
                     ));
                 }
+                specular_texture = s.specular_texture().and_then(|i| self.texture_ref(&i, &name, "specularTexture"));
+                specular_color_texture =
+                    s.specular_color_texture().and_then(|i| self.texture_ref(&i, &name, "specularColorTexture"));
             }
             let mut ior = m.ior().unwrap_or(1.5);
             if !(ior.is_finite() && ior >= 1.0) {
@@ -601,6 +609,9 @@ impl<'a> Loader<'a> {
                 emissive_texture,
                 normal_texture,
                 normal_scale,
+                specular_color,
+                specular_texture,
+                specular_color_texture,
                 alpha_mode,
                 alpha,
             });

@@ -37,6 +37,9 @@ pub struct Material {
     /// (`KHR_materials_specular`'s factor, 1 by default); 0 leaves a pure
     /// Lambertian dielectric.
     pub specular: f32,
+    /// `KHR_materials_specular`'s specularColorFactor (white by default):
+    /// the layer's F0 is min(F0(ior) x this, 1) per channel.
+    pub specular_color: Vec3,
     /// glTF's `metallicFactor` and transmission factor (w_metal and w_glass
     /// follow from them; a metallic-roughness texture scales the first).
     pub metallic: f32,
@@ -50,6 +53,10 @@ pub struct Material {
     /// (x and y of the texel's normal are multiplied by it).
     pub normal_texture: Option<texture::TextureRef>,
     pub normal_scale: f32,
+    /// `KHR_materials_specular`'s specularTexture (alpha: the layer's
+    /// weight) and specularColorTexture (sRGB: its colour).
+    pub specular_texture: Option<texture::TextureRef>,
+    pub specular_color_texture: Option<texture::TextureRef>,
     /// glTF's `alphaMode` with the alpha of `baseColorFactor` (times the
     /// base colour texture's alpha where there is one).
     pub alpha_mode: AlphaMode,
@@ -81,6 +88,7 @@ impl Material {
             ior: 1.5,
             roughness: 1.0,
             specular: 0.0,
+            specular_color: Vec3::ONE,
             metallic: 0.0,
             transmission: 0.0,
             base_color_texture: None,
@@ -88,6 +96,8 @@ impl Material {
             emissive_texture: None,
             normal_texture: None,
             normal_scale: 1.0,
+            specular_texture: None,
+            specular_color_texture: None,
             alpha_mode: AlphaMode::Opaque,
             alpha: 1.0,
         }
@@ -105,6 +115,8 @@ impl Material {
             || self.metallic_roughness_texture.is_some()
             || self.emissive_texture.is_some()
             || self.normal_texture.is_some()
+            || self.specular_texture.is_some()
+            || self.specular_color_texture.is_some()
     }
 
     /// Rays may pass through the surface somewhere.
@@ -229,6 +241,22 @@ pub struct Scene {
 }
 
 impl Scene {
+    /// A scene of `triangles` and `materials` seen by `camera`, with no
+    /// lights, environment or textures (what a test or a generator builds).
+    pub fn new(triangles: Vec<Triangle>, materials: Vec<Material>, camera: Camera) -> Scene {
+        Scene {
+            triangles,
+            materials,
+            camera,
+            lights: Vec::new(),
+            environment: None,
+            textures: Vec::new(),
+            uvs: Vec::new(),
+            tangents: Vec::new(),
+            warnings: Vec::new(),
+        }
+    }
+
     /// Axis-aligned bounds of every triangle.
     pub fn bounds(&self) -> (Vec3, Vec3) {
         let mut lo = Vec3::splat(f32::INFINITY);

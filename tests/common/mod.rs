@@ -163,17 +163,7 @@ pub fn camera(origin: Vec3, target: Vec3, yfov_deg: f32) -> Camera {
 pub fn furnace(le: f32, albedo: f32) -> Scene {
     let mut wall = Material::diffuse("wall", Vec3::splat(albedo));
     wall.emission = Vec3::splat(le);
-    Scene {
-        triangles: inward_cube(1.0, 0),
-        materials: vec![wall],
-        camera: camera(Vec3::new(0.1, 0.2, 0.3), Vec3::new(0.5, 0.1, -1.0), 60.0),
-        lights: vec![],
-        environment: None,
-        textures: vec![],
-        uvs: vec![],
-        tangents: vec![],
-        warnings: vec![],
-    }
+    Scene::new(inward_cube(1.0, 0), vec![wall], camera(Vec3::new(0.1, 0.2, 0.3), Vec3::new(0.5, 0.1, -1.0), 60.0))
 }
 
 /// The furnace's exact radiance at light depth `depth`: le (1 + a + ... + a^(D-1)).

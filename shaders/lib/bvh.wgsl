@@ -63,8 +63,9 @@ fn safe_inverse(d: vec3<f32>) -> vec3<f32> {
 // the ray goes on from there, skipping that triangle, at most ALPHA_PASSES
 // times (then the last is kept). Testing cut_out inside the leaf loop
 // instead doubled the cost of a textured scene with one cut-out screen on
-// lavapipe (0.37 to 0.75 s/spp). A shadow ray takes the closest hit too
-// then: going on past an any-hit, not the nearest, could skip nearer ones.
+// lavapipe (0.37 to 0.75 s/spp, a development run). A shadow ray takes
+// the closest hit too then: going on past an any-hit, not the nearest,
+// could skip nearer ones.
 fn trace(org: vec3<f32>, dir: vec3<f32>, t_max: f32, any_hit: bool, iterations: ptr<private, u32>) -> Hit {
     if !HAS_ALPHA {
         return traverse(org, dir, 0.0, NO_HIT, t_max, any_hit, iterations);

@@ -14,7 +14,9 @@ strategy, GGX normals by D cos and cosine-weighted directions, one-sample
 MIS), one-sided area emitters, and a perspective camera; and the textured
 scene's textures (class Textures: base colour, metallic-roughness,
 emissive and normal textures from embedded PNGs, KHR_texture_transform's
-scale and offset, alpha MASK through Mitsuba's `mask` under `volpath`).
+scale and offset, alpha MASK through Mitsuba's `mask` under `volpath`);
+and KHR_lights_punctual point and directional lights as Mitsuba's `point`
+and `directional` emitters (spots only left out, with --skip-spots).
 Usage (from the repository root):
 
     pip install mitsuba==3.9.1
@@ -31,6 +33,9 @@ Usage (from the repository root):
     python3 scripts/mitsuba_reference.py scenes/textured.gltf \
         tests/data/textured-mitsuba-64.exr --size 64 --spp 65536 --depth 8 \
         --variant llvm_ad_rgb
+    python3 scripts/mitsuba_reference.py scenes/punctual-lights.gltf \
+        tests/data/punctual-point-mitsuba-64.exr --size 64 --spp 65536 --depth 8 \
+        --variant llvm_ad_rgb --skip-spots
 
 The committed references were made with exactly these commands (the first
 two with the scalar_rgb variant, which needs no LLVM; the `gltf` BSDF is
@@ -306,6 +311,8 @@ def main():
     ap.add_argument("--env", help="an equirectangular environment, as pipecast's --env")
     ap.add_argument("--env-rotate", type=float, default=0.0, help="degrees about +y, as pipecast's --env-rotate")
     ap.add_argument("--env-strength", type=float, default=1.0)
+    ap.add_argument("--skip-spots", action="store_true",
+                    help="leave KHR_lights_punctual spot lights out (their falloff has no Mitsuba equivalent)")
     args = ap.parse_args()
     mi.set_variant(args.variant)
     register_gltf()
@@ -332,6 +339,20 @@ def main():
                          "rfilter": {"type": "box"}, "pixel_format": "rgb"},
                 "sampler": {"type": "independent", "sample_count": args.spp},
             }
+        light = node.get("extensions", {}).get("KHR_lights_punctual")
+        if light is not None:
+            spec = doc["extensions"]["KHR_lights_punctual"]["lights"][light["light"]]
+            value = [c * spec.get("intensity", 1.0) for c in spec.get("color", [1.0, 1.0, 1.0])]
+            if spec["type"] == "point":
+                # Radiant intensity, irradiance I cos / r^2: pipecast's units.
+                scene[f"light{n}"] = {"type": "point", "position": offset,
+                                      "intensity": {"type": "rgb", "value": value}}
+            elif spec["type"] == "directional":
+                scene[f"light{n}"] = {"type": "directional", "direction": apply(rot, [0.0, 0.0, -1.0]),
+                                      "irradiance": {"type": "rgb", "value": value}}
+            elif not args.skip_spots:
+                raise SystemExit("spot lights are not translated (Mitsuba's cone falloff is not glTF's): "
+                                 "--skip-spots leaves them out")
         if "mesh" not in node:
             continue
         for p, prim in enumerate(doc["meshes"][node["mesh"]]["primitives"]):

@@ -214,6 +214,30 @@ fn textured_scene_matches_mitsuba() {
 }
 
 #[test]
+fn point_light_room_matches_mitsuba() {
+    // scenes/punctual-lights.gltf without its spot light (glTF's cone
+    // falloff is not Mitsuba's): the Cornell room lit only by its
+    // KHR_lights_punctual point light, against Mitsuba's `point` emitter of
+    // the same radiant intensity (tests/lights.rs holds the spot to the
+    // analytic radiance instead). Image means within 0.5%, 8x8 blocks
+    // within 5% (the room is dim and lit indirectly in most blocks).
+    let mut scene =
+        load_scene(Some(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/punctual-lights.gltf")), None).unwrap();
+    let spots = scene.lights.len();
+    scene.lights.retain(|l| !matches!(l.kind, pipecast::scene::LightKind::Spot { .. }));
+    assert_eq!((spots, scene.lights.len()), (2, 1));
+    let (img, stats) = render(&scene, &settings(64, 1024, 8));
+    assert_eq!(stats.nonfinite, 0);
+    let reference = reference("punctual-point-mitsuba-64.exr");
+    let (m, r) = (img.mean(), reference.mean());
+    eprintln!("image means over Mitsuba's: {:.4} {:.4} {:.4}", m[0] / r[0], m[1] / r[1], m[2] / r[2]);
+    let rel = compare(&img, &reference, 0.005, 8, 0.05);
+    let median = rel[rel.len() / 2];
+    eprintln!("median relative per-pixel difference {median:.4}");
+    assert!(median < 0.05, "median per-pixel relative difference {median}");
+}
+
+#[test]
 fn error_against_mitsuba_falls_as_one_over_spp() {
     // L2 is a sum of squared errors: the variance part falls as 1/spp, so
     // 16x the samples should cut it by close to 16x while the bias is nil.

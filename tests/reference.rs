@@ -202,15 +202,22 @@ fn textured_scene_matches_mitsuba() {
     // textures: image means within 0.5%, 8x8 blocks within 5% (the dark
     // corners carry 1024 spp of glossy and emissive noise: 4% in one).
     let scene = load_scene(Some(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/textured.gltf")), None).unwrap();
-    let (img, stats) = render(&scene, &settings(64, 1024, 8));
+    against_mitsuba_64(&scene, "textured-mitsuba-64.exr", 0.06);
+}
+
+/// `scene` at 64x64, 1024 spp, depth 8 against a Mitsuba reference: image
+/// means within 0.5%, 8x8 blocks within 5%, the median per-pixel relative
+/// difference below `median_tol`.
+fn against_mitsuba_64(scene: &pipecast::scene::Scene, reference_name: &str, median_tol: f64) {
+    let (img, stats) = render(scene, &settings(64, 1024, 8));
     assert_eq!(stats.nonfinite, 0);
-    let reference = reference("textured-mitsuba-64.exr");
+    let reference = reference(reference_name);
     let (m, r) = (img.mean(), reference.mean());
     eprintln!("image means over Mitsuba's: {:.4} {:.4} {:.4}", m[0] / r[0], m[1] / r[1], m[2] / r[2]);
     let rel = compare(&img, &reference, 0.005, 8, 0.05);
     let median = rel[rel.len() / 2];
     eprintln!("median relative per-pixel difference {median:.4}");
-    assert!(median < 0.06, "median per-pixel relative difference {median}");
+    assert!(median < median_tol, "median per-pixel relative difference {median}");
 }
 
 #[test]
@@ -226,15 +233,7 @@ fn point_light_room_matches_mitsuba() {
     let spots = scene.lights.len();
     scene.lights.retain(|l| !matches!(l.kind, pipecast::scene::LightKind::Spot { .. }));
     assert_eq!((spots, scene.lights.len()), (2, 1));
-    let (img, stats) = render(&scene, &settings(64, 1024, 8));
-    assert_eq!(stats.nonfinite, 0);
-    let reference = reference("punctual-point-mitsuba-64.exr");
-    let (m, r) = (img.mean(), reference.mean());
-    eprintln!("image means over Mitsuba's: {:.4} {:.4} {:.4}", m[0] / r[0], m[1] / r[1], m[2] / r[2]);
-    let rel = compare(&img, &reference, 0.005, 8, 0.05);
-    let median = rel[rel.len() / 2];
-    eprintln!("median relative per-pixel difference {median:.4}");
-    assert!(median < 0.05, "median per-pixel relative difference {median}");
+    against_mitsuba_64(&scene, "punctual-point-mitsuba-64.exr", 0.05);
 }
 
 #[test]

@@ -537,7 +537,8 @@ fn bounce(sp: SurfacePoint, m: Material, lobe: u32, albedo: vec3<f32>, dir: vec3
     }
     if HAS_GLASS && lobe == LOBE_ROUGH_GLASS {
         // A visible normal, then Fresnel's choice about it: either way
-        // f cos / pdf = G2 / G1(v) (over eta^2, times the tint, refracted).
+        // f cos / pdf = G2 / G1(v) (over eta^2, times the tint, refracted),
+        // the evaluation's f cos over its density.
         let eta = select(1.0 / m.lobes.z, m.lobes.z, sp.front);
         let frame = basis(sp.ns);
         let v = -dir * frame;
@@ -555,9 +556,7 @@ fn bounce(sp: SurfacePoint, m: Material, lobe: u32, albedo: vec3<f32>, dir: vec3
         // shadowed by the microfacets themselves: the path ends.
         let side = select(l.z < 0.0 && dot(r, sp.ng) < 0.0, l.z > 0.0 && dot(r, sp.ng) > 0.0, above);
         let ok = v.z > 0.0 && e.w > 0.0 && side;
-        let a2 = m.base_color.w * m.base_color.w;
-        let g = (1.0 + ggx_lambda(v.z, a2)) / (1.0 + ggx_lambda(v.z, a2) + ggx_lambda(abs(l.z), a2));
-        let w = select(m.base_color.xyz * (g / (eta * eta)), vec3<f32>(g), above);
+        let w = select(vec3<f32>(0.0), e.xyz / e.w, e.w > 0.0);
         let down = offset_origin(sp.p, -sp.ng, params.scene_eps);
         return Bounce(r, select(down, up, above), w, w, e.w, ok);
     }

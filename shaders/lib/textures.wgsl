@@ -21,7 +21,7 @@ fn srgb_decode(c: vec3<f32>) -> vec3<f32> {
 
 // In float arithmetic: integer remainders are a loop over the lanes on
 // lavapipe (no vector division), and the four bilinear taps take eight.
-// Exact while |i| stays below 2^24 / n periods; clamped besides.
+// Exact for |i| below 2^24 (where floats hold every integer); clamped besides.
 fn wrap_texel(i: i32, n: i32, mode: u32) -> i32 {
     if mode == TEX_WRAP_CLAMP {
         return clamp(i, 0, n - 1);

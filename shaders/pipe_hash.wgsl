@@ -2,7 +2,8 @@
 // a list of keys (the hash tests), packing cells into keys (the key-packing
 // test), and growing a table by rehashing its keys into a larger one
 // (`insert` over the old table's slots) and moving each joint's persistent
-// data to its new slot (`move_vec4`, `move_scalar`).
+// data to its new slot (`move_vec4`, `move_scalar`), and the slots that the
+// graph's segments name (`remap_edges`, `remap_runs`, `remap_pixels`).
 
 var<immediate> hash: HashParams;
 
@@ -21,6 +22,10 @@ var<immediate> hash: HashParams;
 @group(0) @binding(6) var<storage, read> move_scalar_src: array<f32>;
 @group(0) @binding(7) var<storage, read_write> move_scalar_dst: array<f32>;
 @group(0) @binding(8) var<storage, read> cells: array<vec4<u32>>;
+// A segment's sorted edges (destination slot + 1 under the flags in w), its
+// runs (slot in x) or its pixel records (two entries a path, j(x_1) or
+// NO_JOINT in the first's w), renamed to the grown table's slots.
+@group(0) @binding(9) var<storage, read_write> remap: array<vec4<u32>>;
 
 var<private> loop_iterations: u32;
 
@@ -70,5 +75,39 @@ fn move_scalar(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workg
     let to = slots[i];
     if to != NO_SLOT {
         move_scalar_dst[to] = move_scalar_src[i];
+    }
+}
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn remap_edges(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = invocation(gid, groups);
+    if i >= hash.count {
+        return;
+    }
+    let w = remap[i].w;
+    let dest = w & DEST_MASK;
+    if dest != 0u {
+        remap[i].w = (w & ~DEST_MASK) | (slots[dest - 1u] + 1u);
+    }
+}
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn remap_runs(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = invocation(gid, groups);
+    if i >= hash.count {
+        return;
+    }
+    remap[i].x = slots[remap[i].x];
+}
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn remap_pixels(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = invocation(gid, groups);
+    if i >= hash.count {
+        return;
+    }
+    let j = remap[2u * i].w;
+    if j != NO_JOINT {
+        remap[2u * i].w = slots[j];
     }
 }

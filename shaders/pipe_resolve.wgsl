@@ -35,9 +35,10 @@
 // read (pipe_sweep.wgsl), for the final gather's short first edges.
 @group(0) @binding(24) var<storage, read> record_values_prev: array<vec4<f32>>;
 // Per path: the path tracer's estimate of the path (f32 bits, from the
-// trace), replaced here by the path's own camera sample's estimate less
-// it, whose mean is pipe casting's bias (src/render/estimate.rs).
-@group(0) @binding(25) var<storage, read_write> bias_film: array<vec4<u32>>;
+// trace); and the path's own camera sample's estimate less it, whose mean
+// is pipe casting's bias (src/render/estimate.rs).
+@group(0) @binding(25) var<storage, read> path_film: array<vec4<u32>>;
+@group(0) @binding(26) var<storage, read_write> bias_film: array<vec4<u32>>;
 
 // The walk of one extra camera sample, kept by the walk's hooks: what it
 // has collected, its throughput, the diffuse vertices it has passed, and
@@ -174,7 +175,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     if loop_iterations > LOOP_GUARD {
         w |= FLAG_LOOP_LIMIT;
     }
-    var difference = own - bitcast<vec3<f32>>(bias_film[i].xyz);
+    var difference = own - bitcast<vec3<f32>>(path_film[i].xyz);
     if (b.w & FLAG_NONFINITE) != 0u || !finite(l) {
         w |= FLAG_NONFINITE;
         l = vec3<f32>(0.0);

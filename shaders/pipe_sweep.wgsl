@@ -6,19 +6,25 @@
 //   L_d(j) = (1/N_j) sum_r D_r + (1/K_j) sum_(r known) T_r L_(d-1)(dest_r)
 // where the K_j "known" records are those whose edge ends the path or leads
 // to a joint with an estimate at level d - 1 (see `terms`).
-// Each level is two entry points. `terms_first` (level 0) or `terms`
-// (level d) sums each joint's run of sorted records in blocks of
-// SWEEP_BLOCK records counted from the run's start, each block in record
-// order, into `run_sums` at the block's first position; one invocation
-// takes the blocks that start in its SWEEP_BLOCK positions. `fold_first`
-// (level 0) or `fold` (level d), one invocation per joint, adds its
-// blocks' sums in order to the joint's persistent sums (the sum of D and
-// N_j at level 0, S_d at level d; past batches' terms were evaluated with
-// the values of their own batch) and writes L_d. Blocks start where the run
+// The graph is made of segments, one per batch traced into it
+// (src/render/pipe/graph.rs): each holds its records' edges in sorted order
+// and its runs, one per joint it has records of. A level is `terms_first`
+// (level 0, once per segment, as its batch is traced) or `terms` (level d),
+// which sums each run of a segment in blocks of SWEEP_BLOCK records counted
+// from the run's start, each block in record order, into `run_sums` at the
+// block's first position (one invocation takes the blocks that start in its
+// SWEEP_BLOCK positions); then `fold_first` or `fold`, one invocation per
+// run, which adds the run's block sums in order to its joint's sums (the
+// sum of D and N_j at level 0, S_d and P_d at level d); and, once every
+// segment of the level is folded, `finish_first` or `finish`, one
+// invocation per table slot, which writes L_d. Blocks start where the run
 // starts, wherever the run lies in the sorted order (which depends on the
 // slots the joints won in the hash table), so a joint's sums are the same,
-// bit for bit, for the same seed. pipe_resolve.wgsl turns the last level's
-// values into film samples.
+// bit for bit, for the same seed. A graph of all the render's samples
+// sweeps every segment against the same values of the level below; when
+// batches are swept one by one (`--graph batches`), a batch's terms use the
+// values of its own sweep and S_d keeps the sums of the batches before.
+// pipe_resolve.wgsl turns the last level's values into film samples.
 //
 // Short segments (docs/pipe-casting.md): a record r whose edge is flagged
 // SHORT_EDGE takes its edge's value from the path's next record r + 1
@@ -31,6 +37,8 @@ var<immediate> sweep: SweepParams;
 
 // Per joint: [start, end) of its sorted records in this batch.
 @group(0) @binding(0) var<storage, read> ranges: array<vec2<u32>>;
+// Per joint the batch has records of: (slot, start, end, 0) of its run.
+@group(0) @binding(19) var<storage, read> runs: array<vec4<u32>>;
 // Record indices in sorted order, and their joints.
 @group(0) @binding(1) var<storage, read> record_order: array<u32>;
 @group(0) @binding(2) var<storage, read> sorted_joints: array<u32>;
@@ -189,7 +197,7 @@ fn terms(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
     }
 }
 
-// The sums of joint j's blocks in window [window_start, window_start +
+// The sums of a run's blocks in window [window_start, window_start +
 // window_len): rgb and paths, and the records that were not known.
 struct WindowSum {
     sum: vec4<f32>,
@@ -197,53 +205,70 @@ struct WindowSum {
     records: u32,
 }
 
-fn window_sum(j: u32) -> WindowSum {
-    let run = ranges[j];
-    var w = WindowSum(vec4<f32>(0.0), 0u, run.y - run.x);
+fn window_sum(run: vec4<u32>) -> WindowSum {
+    var w = WindowSum(vec4<f32>(0.0), 0u, run.z - run.y);
     let blocks = (w.records + SWEEP_BLOCK - 1u) / SWEEP_BLOCK;
     let last = min(blocks, sweep.window_start + sweep.window_len);
     for (var b = sweep.window_start; b < last; b++) {
-        let at = run.x + b * SWEEP_BLOCK;
+        let at = run.y + b * SWEEP_BLOCK;
         w.sum += run_sums[at];
         w.unknown += run_unknown[at];
     }
     return w;
 }
 
-// Joint j's value at level 0 (sweep.count = table slots): the mean of D.
+// Level 0, run i of the batch (sweep.count = its runs): the joint's sum of
+// D and N_j.
 @compute @workgroup_size(WORKGROUP_SIZE)
 fn fold_first(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = invocation(gid, groups);
+    if i >= sweep.count {
+        return;
+    }
+    let run = runs[i];
+    let w = window_sum(run);
+    let jd = joint_d[run.x];
+    let n = bitcast<u32>(jd.w) + select(0u, w.records, sweep.window_start == 0u);
+    joint_d[run.x] = vec4<f32>(jd.xyz + w.sum.xyz, bitcast<f32>(n));
+}
+
+// Level d >= 1, run i of the batch: the joint's S_d, its unknown records
+// and the paths its known records represent.
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn fold(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = invocation(gid, groups);
+    if i >= sweep.count {
+        return;
+    }
+    let run = runs[i];
+    let j = run.x;
+    let w = window_sum(run);
+    let s = joint_s[j];
+    joint_s[j] = vec4<f32>(s.xyz + w.sum.xyz, bitcast<f32>(bitcast<u32>(s.w) + w.unknown));
+    joint_p[j] += w.sum.w;
+}
+
+// Joint j's value at level 0 (sweep.count = table slots): the mean of D.
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn finish_first(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let j = invocation(gid, groups);
     if j >= sweep.count {
         return;
     }
-    let w = window_sum(j);
-    var jd = joint_d[j];
-    let n = bitcast<u32>(jd.w) + select(0u, w.records, sweep.window_start == 0u);
-    jd = vec4<f32>(jd.xyz + w.sum.xyz, bitcast<f32>(n));
-    if w.records > 0u {
-        joint_d[j] = jd;
-    }
+    let jd = joint_d[j];
+    let n = bitcast<u32>(jd.w);
     store_value(j, mean(jd.xyz, n), f32(n));
 }
 
 // Joint j's value at level d >= 1 (sweep.count = table slots).
 @compute @workgroup_size(WORKGROUP_SIZE)
-fn fold(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+fn finish(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let j = invocation(gid, groups);
     if j >= sweep.count {
         return;
     }
-    let w = window_sum(j);
     let jd = joint_d[j];
-    var s = joint_s[j];
-    var joint_paths = joint_p[j];
-    if w.records > 0u {
-        s = vec4<f32>(s.xyz + w.sum.xyz, bitcast<f32>(bitcast<u32>(s.w) + w.unknown));
-        joint_s[j] = s;
-        joint_paths += w.sum.w;
-        joint_p[j] = joint_paths;
-    }
+    let s = joint_s[j];
     let n = bitcast<u32>(jd.w);
     let known = n - bitcast<u32>(s.w);
     // A joint left with no known record has no estimate at this level
@@ -252,5 +277,5 @@ fn fold(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     // the path tracer does.
     let has_estimate = n > 0u && (known > 0u || sweep.per_vertex != 0u);
     let value = mean(jd.xyz, n) + mean(s.xyz, known);
-    store_value(j, value, select(0.0, min(f32(n) + joint_paths, 3.0e38), has_estimate));
+    store_value(j, value, select(0.0, min(f32(n) + joint_p[j], 3.0e38), has_estimate));
 }

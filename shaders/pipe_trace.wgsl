@@ -41,7 +41,7 @@
 // Per path: the path tracer's estimate of this very path (f32 bits; w 0),
 // E_0 + sum_k (T_0 ... T_(k-1)) D_k, unbiased, which the resolve turns
 // into the bias estimate's film (pipe_resolve.wgsl).
-@group(0) @binding(22) var<storage, read_write> bias_film: array<vec4<u32>>;
+@group(0) @binding(22) var<storage, read_write> path_film: array<vec4<u32>>;
 
 // A full table (NO_SLOT) is counted in `status`; the host then grows the
 // table and traces the batch again, so such records are never used. Once
@@ -215,5 +215,5 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     flush_probe_length();
     pixel_records[2u * index] = vec4<u32>(bitcast<vec3<u32>>(e0), j1);
     pixel_records[2u * index + 1u] = vec4<u32>(bitcast<vec3<u32>>(t0), w);
-    bias_film[index] = vec4<u32>(bitcast<vec3<u32>>(l_path), 0u);
+    path_film[index] = vec4<u32>(bitcast<vec3<u32>>(l_path), 0u);
 }

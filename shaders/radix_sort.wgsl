@@ -6,8 +6,9 @@
 // below llvmpipe's 65535 loop iterations per invocation); the digit
 // histograms (digit-major, chunk minor) are scanned in three steps. A round
 // is count, scan_reduce, scan_top, scan_apply, scatter; then `mark_runs` marks
-// where each joint's run of sorted records starts and ends, and `longest_run`
-// finds the longest run (the host sizes the sweeps' fold windows by it).
+// where each joint's run of sorted records starts and ends, and `list_runs`
+// lists the runs (the sweeps fold one joint per run) and finds the longest
+// (the host sizes the sweeps' fold windows by it).
 
 var<immediate> sort: SortParams;
 
@@ -20,6 +21,8 @@ var<immediate> sort: SortParams;
 // Per joint: [start, end) of its sorted records (zeroed before `mark_runs`).
 @group(0) @binding(6) var<storage, read_write> ranges: array<vec2<u32>>;
 @group(0) @binding(7) var<storage, read_write> status: array<atomic<u32>>;
+// The batch's runs, one per joint it has records of (`list_runs`).
+@group(0) @binding(8) var<storage, read_write> runs: array<vec4<u32>>;
 
 fn digit(key: u32) -> u32 {
     return (key >> sort.shift) & (RADIX_DIGITS - 1u);
@@ -124,9 +127,12 @@ fn mark_runs(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
     }
 }
 
-// Per joint (sort.count = table slots): the longest run into STATUS_LONGEST_RUN.
+// Per joint (sort.count = table slots): the joints this batch has records
+// of, listed in `runs` as (slot, start, end, 0) in any order (each joint's
+// fold is its own: the order changes no sum), their count in STATUS_RUNS,
+// and the longest run into STATUS_LONGEST_RUN.
 @compute @workgroup_size(WORKGROUP_SIZE)
-fn longest_run(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+fn list_runs(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let j = invocation(gid, groups);
     if j >= sort.count {
         return;
@@ -134,5 +140,6 @@ fn longest_run(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workg
     let run = ranges[j];
     if run.y > run.x {
         atomicMax(&status[STATUS_LONGEST_RUN], run.y - run.x);
+        runs[atomicAdd(&status[STATUS_RUNS], 1u)] = vec4<u32>(j, run.x, run.y, 0u);
     }
 }

@@ -229,6 +229,12 @@ pub fn render(job: &RenderJob) -> Result<String> {
     if let Some(n) = stats.pipe().map(|p| p.nonfinite_joints).filter(|&n| n > 0) {
         eprintln!("pipecast: warning: {n} joint value(s) overflowed and were dropped");
     }
+    if let Some(p) = stats.pipe().filter(|p| p.settings.whole_graph && !job.quiet) {
+        if let Some(why) = &p.batches_because {
+            let (whole, all) = (p.graph_batches, p.batches);
+            eprintln!("pipecast: note: pipe casting swept {} of {all} batches one by one (not in one graph of all samples): {why}", all - whole);
+        }
+    }
     let errors = reference.as_ref().map(|r| Errors::between(&image, r)).transpose()?;
     let scene_name =
         job.scene.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| crate::DEFAULT_SCENE_NAME.into());

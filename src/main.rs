@@ -137,6 +137,9 @@ struct RenderArgs {
     /// Pipe casting: device memory to stay within, in bytes (suffixes K, M, G) [default: 1G].
     #[arg(long, value_name = "BYTES", value_parser = parse_bytes)]
     memory: Option<u64>,
+    /// Pipe casting: `whole` traces every batch into one graph, swept and resolved once (no batch sees other joint values than the rest); `batches` sweeps and resolves each batch on its own against the joints so far (less memory; early batches see noisier joints). A graph that outgrows --memory goes on in batches [default: whole].
+    #[arg(long, value_name = "whole|batches", value_parser = parse_graph)]
+    graph: Option<bool>,
 }
 
 #[derive(clap::Args)]
@@ -343,6 +346,14 @@ fn parse_on_off(s: &str) -> Result<bool, String> {
     }
 }
 
+fn parse_graph(s: &str) -> Result<bool, String> {
+    match s {
+        "whole" => Ok(true),
+        "batches" => Ok(false),
+        _ => Err(format!("'{s}': expected whole or batches")),
+    }
+}
+
 fn parse_bytes(s: &str) -> Result<u64, String> {
     let (digits, unit) = match s.trim().to_ascii_uppercase() {
         t if t.ends_with('K') => (t[..t.len() - 1].to_string(), 1u64 << 10),
@@ -408,6 +419,7 @@ fn render(a: RenderArgs) -> anyhow::Result<()> {
         ("--camera-samples", a.camera_samples.is_some()),
         ("--short-segments", a.short_segments.is_some()),
         ("--memory", a.memory.is_some()),
+        ("--graph", a.graph.is_some()),
     ];
     let pipe_flag = pipe_only.iter().find(|(_, given)| *given).map(|(flag, _)| flag);
     let method = match a.method {
@@ -422,6 +434,7 @@ fn render(a: RenderArgs) -> anyhow::Result<()> {
                 cell_growth: a.cell_growth.unwrap_or(d.cell_growth),
                 camera_samples: a.camera_samples.map_or(d.camera_samples, |k| k.0),
                 short_segments: a.short_segments.unwrap_or(d.short_segments),
+                whole_graph: a.graph.unwrap_or(d.whole_graph),
                 memory: a.memory.unwrap_or(d.memory),
                 initial_slots: None,
             }))

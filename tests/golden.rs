@@ -2,9 +2,12 @@
 //! last rewritten by the commit that gave each half of a pixel's samples
 //! its own camera sequence and pipe casting's halves their own joints,
 //! docs/error-estimate.md, which changes every image): the path tracer's
-//! are the same bit for bit, and pipe casting's within 1e-6 relative. Pipe casting's image is also the same, bit for
-//! bit, run after run and whatever the table's size, at a coarse grid with
-//! 4 batches, where every joint sums hundreds of records a batch.
+//! are the same bit for bit, and pipe casting's, swept a batch at a time
+//! (`--graph batches`, as every render was then), within 1e-6 relative.
+//! Pipe casting's image is also the same, bit for bit, run after run and
+//! whatever the table's size, at a coarse grid with 4 batches in one graph
+//! (the table grows under its kept segments), where every joint sums
+//! hundreds of records a batch.
 
 mod common;
 use common::*;
@@ -50,18 +53,21 @@ fn worst_relative(a: &Image, b: &Image) -> f32 {
 
 #[test]
 fn pipe_casting_agrees_with_before_to_float_rounding() {
-    // pipecast render --method pipe --grid 8 --batch 2 ... (4 batches)
+    // pipecast render --method pipe --grid 8 --batch 2 --graph batches ...
+    // (4 batches, each swept and resolved on its own as every render was
+    // when the images were written)
     let mut s = settings32();
     s.batch = Some(2);
-    let p = PipeSettings { grid: Grid::Cells(8), camera_samples: Some(1), ..PipeSettings::default() };
+    let batches = PipeSettings { whole_graph: false, ..PipeSettings::default() };
+    let p = PipeSettings { grid: Grid::Cells(8), camera_samples: Some(1), ..batches.clone() };
     let (img, stats) = render_pipe(&cornell(), &s, &p);
     assert_eq!(stats.pipe().unwrap().batches, 4);
     let e = worst_relative(&img, &golden("golden-pipe-cornell-32.exr"));
     eprintln!("Cornell box, grid 8: worst relative difference {e:e}");
     assert!(e < 1e-6, "Cornell box, grid 8: worst relative difference {e:e}");
-    // scenes/mirror-glass.gltf --method pipe --grid 16 --batch 2 --rr 3
+    // scenes/mirror-glass.gltf --method pipe --grid 16 --batch 2 --graph batches --rr 3
     s.russian_roulette = Some(3);
-    let p = PipeSettings { grid: Grid::Cells(16), camera_samples: Some(1), ..PipeSettings::default() };
+    let p = PipeSettings { grid: Grid::Cells(16), camera_samples: Some(1), ..batches };
     let (img, _) = render_pipe(&mirror_glass(), &s, &p);
     let e = worst_relative(&img, &golden("golden-pipe-mirror-glass-32.exr"));
     eprintln!("mirror and glass, grid 16: worst relative difference {e:e}");

@@ -493,17 +493,87 @@ fn same_seed_same_image_bit_for_bit_and_batches_agree() {
     assert!(stats.pipe().unwrap().short_edges > 0);
     assert_eq!(e.pixels, render_pipe(&scene, &s, &short).0.pixels, "short segments, same seed");
     assert_ne!(e.pixels, render_pipe(&scene, &s, &PipeSettings { short_segments: 0.0, ..short }).0.pixels);
-    // One sample per batch: joints persist across the 8 batches, the early
+    // One sample per batch, each swept and resolved on its own
+    // (`--graph batches`): joints persist across the 8 batches, the early
     // ones evaluated against fewer records, so the image differs a little.
     s.batch = Some(1);
-    let (c, stats) = render_pipe(&scene, &s, &p);
+    let lagged = PipeSettings { whole_graph: false, ..p.clone() };
+    let (c, stats) = render_pipe(&scene, &s, &lagged);
     assert_eq!(stats.pipe().unwrap().batches, 8);
     let (ma, mc) = (a.mean(), c.mean());
     for ch in 0..3 {
         assert!((ma[ch] - mc[ch]).abs() < 0.02 * ma[ch], "channel {ch}: {} vs {}", ma[ch], mc[ch]);
     }
     let rel = pipecast::image::Errors::between(&c, &a).unwrap().rel_mse;
-    assert!(rel < 0.05, "batched vs whole relative MSE {rel}");
+    assert!(rel > 0.0 && rel < 0.05, "batched vs whole relative MSE {rel}");
+}
+
+/// Largest |a - b| / (|b| + 1e-3) over every pixel and channel.
+fn worst_relative(a: &pipecast::image::Image, b: &pipecast::image::Image) -> f32 {
+    a.pixels
+        .iter()
+        .flatten()
+        .zip(b.pixels.iter().flatten())
+        .map(|(x, y)| (x - y).abs() / (y.abs() + 1e-3))
+        .fold(0.0, f32::max)
+}
+
+#[test]
+fn one_graph_gives_the_same_image_whatever_the_batches() {
+    // Every batch traced into one graph, swept once and resolved from the
+    // final values: 1, 4 and 16 batches give the same image to float
+    // rounding (each batch's sums of D and of the edge terms are added to
+    // the joints' a batch at a time, so their last bits depend on the
+    // batching), on the Cornell box and the mirror-and-glass scene with
+    // roulette, at grids 4, 16 and 64 and on the adaptive grid.
+    let mirror_glass = pipecast::app::load_scene(
+        Some(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/mirror-glass.gltf")),
+        None,
+    )
+    .unwrap();
+    let mut worst = 0.0f32;
+    for (name, scene, rr) in [("Cornell box", cornell(), None), ("mirror and glass", mirror_glass, Some(3))] {
+        for grid in [Grid::Cells(4), Grid::Cells(16), Grid::Cells(64), Grid::Adaptive] {
+            let mut s = settings(32, 16, 8);
+            s.russian_roulette = rr;
+            let p = PipeSettings { grid, ..PipeSettings::default() };
+            let (one, stats) = render_pipe(&scene, &s, &p);
+            assert_eq!(stats.pipe().unwrap().batches, 1);
+            for (rows, batches) in [(4, 4), (1, 16)] {
+                s.batch = Some(rows);
+                let (img, stats) = render_pipe(&scene, &s, &p);
+                let ps = stats.pipe().unwrap();
+                assert_eq!((ps.batches, ps.graph_batches), (batches, batches), "{name}, {grid:?}");
+                let e = worst_relative(&img, &one);
+                worst = worst.max(e);
+                assert!(e < 1e-6, "{name}, {grid:?}, {batches} batches: worst relative difference {e:e}");
+            }
+        }
+    }
+    eprintln!("one graph, 4 and 16 batches against 1: worst relative difference {worst:e}");
+}
+
+#[test]
+fn a_graph_larger_than_the_budget_goes_on_in_batches() {
+    // 16 MiB holds the batch buffers and the graph of a few batches of the
+    // 64x64, 16-spp render, not of all: the batches from there on are
+    // swept one by one, the render says why, and its image stays close.
+    let scene = cornell();
+    let s = settings(64, 16, 8);
+    let p = PipeSettings::default();
+    let (whole, stats) = render_pipe(&scene, &s, &p);
+    assert_eq!(stats.pipe().unwrap().graph_batches, 1);
+    let tight = PipeSettings { memory: 16 << 20, ..p };
+    let (img, stats) = render_pipe(&scene, &s, &tight);
+    let ps = stats.pipe().unwrap();
+    eprintln!("16 MiB: {} of {} batches in the graph; {:?}", ps.graph_batches, ps.batches, ps.batches_because);
+    assert!(ps.graph_batches >= 1 && ps.graph_batches < ps.batches, "{} of {}", ps.graph_batches, ps.batches);
+    assert!(ps.batches_because.as_deref().is_some_and(|w| w.contains("--memory 16 MiB")), "{:?}", ps.batches_because);
+    assert!(stats.peak_memory <= 16 << 20, "peak {} bytes", stats.peak_memory);
+    let (ma, mi) = (whole.mean(), img.mean());
+    for ch in 0..3 {
+        assert!((ma[ch] - mi[ch]).abs() < 0.02 * ma[ch], "channel {ch}: {} vs {}", ma[ch], mi[ch]);
+    }
 }
 
 #[test]

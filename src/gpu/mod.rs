@@ -864,6 +864,18 @@ impl Recording<'_> {
         self.finish_command();
     }
 
+    /// Copies the first `bytes` bytes of `from` to the start of `to`.
+    pub fn copy(&mut self, from: &Buffer, to: &Buffer, bytes: u64) {
+        assert!(bytes <= from.size && bytes <= to.size, "buffer copy within both buffers");
+        if bytes > 0 {
+            let region = vk::BufferCopy::default().size(bytes);
+            // SAFETY: both buffers are live, created with TRANSFER_SRC and
+            // TRANSFER_DST, and the region lies within both.
+            unsafe { self.gpu.device.cmd_copy_buffer(self.cb, from.buffer, to.buffer, &[region]) };
+        }
+        self.finish_command();
+    }
+
     /// Writes `data` (at most 64 KiB, a multiple of 4 bytes) at the start
     /// of `b`, in order with the commands around it.
     pub fn write(&mut self, b: &Buffer, data: &[u8]) {

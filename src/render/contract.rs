@@ -204,10 +204,11 @@ gpu_struct! {
     /// Immediate block of pipe_sweep.wgsl.
     #[repr(C)]
     pub struct SweepParams {
-        /// Invocations: record chunks (terms) or table slots (fold).
+        /// Invocations: record chunks (terms), runs (fold) or table slots
+        /// (finish).
         pub count: u32,
         /// fold: this window covers blocks [window_start, window_start +
-        /// window_len) of each joint's run.
+        /// window_len) of each run.
         pub window_start: u32,
         pub window_len: u32,
         /// The level being computed.
@@ -317,7 +318,9 @@ gpu_constants! {
     pub const STATUS_EDGES: u32 = 5;
     pub const STATUS_NONFINITE_JOINTS: u32 = 6;
     pub const STATUS_SHORT_EDGES: u32 = 7;
-    pub const STATUS_WORDS: u32 = 8;
+    /// The joints a batch has records of (its runs, `list_runs`).
+    pub const STATUS_RUNS: u32 = 8;
+    pub const STATUS_WORDS: u32 = 9;
 
     /// Records per chunk of the radix sort's count and scatter.
     pub const SORT_CHUNK: u32 = 1024;

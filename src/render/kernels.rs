@@ -115,10 +115,12 @@ impl KernelSource {
             | KernelSource::PipeTrace
             | KernelSource::PipeResolve => &["main"],
             KernelSource::RadixSort => {
-                &["count", "scan_reduce", "scan_top", "scan_apply", "scatter", "mark_runs", "longest_run"]
+                &["count", "scan_reduce", "scan_top", "scan_apply", "scatter", "mark_runs", "list_runs"]
             }
-            KernelSource::PipeSweep => &["terms_first", "terms", "fold_first", "fold"],
-            KernelSource::PipeHash => &["insert", "move_vec4", "move_scalar"],
+            KernelSource::PipeSweep => &["terms_first", "terms", "fold_first", "fold", "finish_first", "finish"],
+            KernelSource::PipeHash => {
+                &["insert", "move_vec4", "move_scalar", "remap_edges", "remap_runs", "remap_pixels"]
+            }
         }
     }
 

@@ -24,6 +24,7 @@ type Array = (&'static str, Per, u64, usize, bool);
 
 const PIXEL_RECORDS: Array = ("the pixel records", Per::Path, 32, 1, false);
 const FILM: Array = ("the film", Per::Path, 16, 1, true);
+const PATH_FILM: Array = ("the path tracer's estimates", Per::Path, 16, 1, false);
 const BIAS_FILM: Array = ("the bias estimate's film", Per::Path, 16, 1, true);
 const REPRESENTED: Array = ("the path counts", Per::Path, 4, 1, true);
 const VERTEX_RECORDS: Array = ("the vertex records", Per::Record, 32, 1, false);
@@ -35,13 +36,16 @@ const RUN_SUMS: Array = ("the sweeps' block sums", Per::Record, 16, 1, false);
 const RUN_UNKNOWN: Array = ("the sweeps' block counts", Per::Record, 4, 1, false);
 const SORTED_EDGES: Array = ("the sorted edges", Per::Record, 16, 1, false);
 const CHUNK_SPANS: Array = ("the sweeps' chunk spans", Per::SweepChunk, 8, 1, false);
+/// At most one run a record (and one a joint).
+const RUNS: Array = ("the joints' runs", Per::Record, 16, 1, false);
 /// Only with short segments on (a 16-byte stand-in otherwise): the values
 /// the sweeps keep per level for the next records of short edges.
 const RECORD_VALUES: Array = ("the short edges' record values", Per::Record, 16, 2, false);
 
-const ARRAYS: [Array; 13] = [
+const ARRAYS: [Array; 15] = [
     PIXEL_RECORDS,
     FILM,
+    PATH_FILM,
     BIAS_FILM,
     REPRESENTED,
     VERTEX_RECORDS,
@@ -53,6 +57,7 @@ const ARRAYS: [Array; 13] = [
     RUN_UNKNOWN,
     SORTED_EDGES,
     CHUNK_SPANS,
+    RUNS,
 ];
 
 /// The buffers of one batch of paths, each named as the kernels bind it.
@@ -70,11 +75,13 @@ pub(super) struct BatchBuffers {
     pub run_unknown: Buffer,
     pub sorted_edges: Buffer,
     pub chunk_spans: Buffer,
+    pub runs: Buffer,
     /// Per level's parity: V of the short edges' next records.
     pub record_values: [Buffer; 2],
     pub film: Buffer,
-    /// Per path: its own camera sample's estimate less the path tracer's
-    /// (the bias estimate's).
+    /// Per path: the path tracer's estimate (from the trace), and its own
+    /// camera sample's estimate less it (the bias estimate's).
+    pub path_film: Buffer,
     pub bias_film: Buffer,
     pub represented: Buffer,
 }
@@ -126,12 +133,14 @@ impl BatchBuffers {
             run_unknown: one(RUN_UNKNOWN)?,
             sorted_edges: one(SORTED_EDGES)?,
             chunk_spans: one(CHUNK_SPANS)?,
+            runs: one(RUNS)?,
             record_values: if short {
                 two(RECORD_VALUES)?
             } else {
                 [gpu.buffer(16, RECORD_VALUES.0)?, gpu.buffer(16, RECORD_VALUES.0)?]
             },
             film: one(FILM)?,
+            path_film: one(PATH_FILM)?,
             bias_film: one(BIAS_FILM)?,
             represented: one(REPRESENTED)?,
         })
@@ -151,19 +160,20 @@ pub(super) struct Budget {
 }
 
 impl Budget {
-    /// Paths per batch beside a table of `slots` slots.
-    pub fn batch_paths(&self, slots: u64) -> Result<u64> {
+    /// Paths per batch beside a table of `slots` slots and `kept` bytes
+    /// of the graph's segments.
+    pub fn batch_paths(&self, slots: u64, kept: u64) -> Result<u64> {
         if slots > self.table_limit {
             bail!(
                 "a joint table of {slots} slots is more than one binding of this device holds ({})",
                 self.table_limit
             );
         }
-        let taken = self.fixed + self.per_slot * slots;
+        let taken = self.fixed + self.per_slot * slots + kept;
         let paths = self.memory.saturating_sub(taken) / self.per_path;
         if paths < MIN_BATCH_PATHS {
             bail!(
-                "--memory {} MiB is too small: the scene and a table of {slots} joint slots take {} MiB; lower --grid or raise --memory",
+                "--memory {} MiB is too small: the scene, a table of {slots} joint slots and the graph take {} MiB; lower --grid or raise --memory",
                 self.memory >> 20,
                 taken >> 20
             );
@@ -173,8 +183,9 @@ impl Budget {
 
     /// The table size after `slots` for `joints` joints: doubled until under
     /// the load limit, within one binding and (old and new side by side
-    /// while rehashing) within the budget.
-    pub fn grown(&self, slots: u64, joints: u64) -> Result<u64> {
+    /// while rehashing, beside `kept` bytes of the graph's segments) within
+    /// the budget.
+    pub fn grown(&self, slots: u64, joints: u64, kept: u64) -> Result<u64> {
         let mut next = slots * 2;
         while joints as f64 > super::MAX_LOAD * next as f64 {
             next *= 2;
@@ -185,7 +196,7 @@ impl Budget {
                 self.table_limit
             );
         }
-        let need = self.fixed + self.per_slot * (slots + next);
+        let need = self.fixed + self.per_slot * (slots + next) + kept;
         if need + MIN_BATCH_PATHS * self.per_path > self.memory {
             bail!(
                 "pipe casting needs {} MiB for {joints}+ joints, more than --memory {} MiB; lower --grid or raise --memory",

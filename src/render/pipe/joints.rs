@@ -3,6 +3,7 @@
 //! P_d) and what each batch recomputes (two levels of values, the batch's
 //! record ranges). The table grows by rehashing into a larger one.
 
+use super::graph::Segment;
 use super::passes::Kernels;
 use super::MAX_PROBE;
 use crate::gpu::{Buffer, Gpu};
@@ -65,8 +66,16 @@ impl Joints {
     }
 
     /// Rehashes every key into a table of `slots` slots and moves each
-    /// joint's persistent sums along, in one submission.
-    pub fn grow(&mut self, gpu: &Gpu, kernels: &Kernels, slots: u64, levels: u32) -> Result<crate::gpu::PassTimes> {
+    /// joint's persistent sums along, and renames the slots that the
+    /// graph's `segments` name, in one submission.
+    pub fn grow(
+        &mut self,
+        gpu: &Gpu,
+        kernels: &Kernels,
+        slots: u64,
+        levels: u32,
+        segments: &[Segment],
+    ) -> Result<crate::gpu::PassTimes> {
         let mut next = Joints::new(gpu, slots, levels)?;
         let map = gpu.buffer(self.slots * 4, "the table's rehash map")?;
         let status = gpu.readback_buffer(STATUS_WORDS as u64 * 4, "the pipe-casting counters")?;
@@ -83,6 +92,17 @@ impl Joints {
             for (from, to) in self.joint_p.iter().zip(&next.joint_p) {
                 let b = [("slots", &map), ("move_scalar_src", from), ("move_scalar_dst", to)];
                 r.dispatch(&kernels.move_scalar, &b, &params, n)?;
+            }
+            for seg in segments {
+                let renames = [
+                    (&kernels.remap_edges, &seg.sorted_edges, seg.records),
+                    (&kernels.remap_runs, &seg.run_list, seg.runs),
+                    (&kernels.remap_pixels, &seg.pixel_records, seg.paths),
+                ];
+                for (kernel, words, count) in renames {
+                    let p = HashParams { count, ..params };
+                    r.dispatch(kernel, &[("slots", &map), ("remap", words)], &p, count)?;
+                }
             }
             Ok(())
         })?;

@@ -8,14 +8,19 @@
 //! memory budget, `passes` the recorded GPU passes.
 //!
 //! A render is a sequence of batches of camera samples, each as large as the
-//! memory budget and the device's binding limits allow. Joints persist
-//! across batches (their record counts, sums of D, and per level the sums of
-//! T L(dest) with the values of the batch that recorded them); each batch
-//! inserts, sorts, sweeps every level and resolves its own samples. So the
-//! first batches see noisier joint values than the last (a lag that fades as
-//! batches accumulate); one batch means none.
+//! memory budget and the device's binding limits allow, traced into one
+//! graph: each batch inserts its joints, sorts its records and keeps a
+//! segment of the graph (`graph.rs`); once every batch is traced the levels
+//! are swept over every segment and every path resolved from the final
+//! values, so the image does not depend on how the samples were batched.
+//! Where the graph does not fit the budget (or with `--graph batches`,
+//! `--gather` or short segments, whose per-record arrays a segment does not
+//! keep), the batches from there on are swept and resolved one at a time
+//! against the joints so far: each batch's terms and pixels then use the
+//! values of its own sweep, a lag that fades as batches accumulate.
 
 mod batch;
+mod graph;
 mod joints;
 mod passes;
 
@@ -24,7 +29,7 @@ use passes::Kernels;
 
 use super::contract::{
     GraphParams, DEST_MASK, MAX_GRID, STATUS_EDGES, STATUS_JOINTS, STATUS_LONGEST_PROBE, STATUS_LONGEST_RUN,
-    STATUS_NONFINITE_JOINTS, STATUS_RECORDS, STATUS_SHORT_EDGES, STATUS_TABLE_FULL,
+    STATUS_NONFINITE_JOINTS, STATUS_RECORDS, STATUS_RUNS, STATUS_SHORT_EDGES, STATUS_TABLE_FULL,
 };
 use super::estimate::estimate;
 use super::film::{tracing_params, Accumulator};
@@ -36,8 +41,9 @@ use crate::image::Image;
 use crate::scene::Camera;
 use anyhow::{bail, Result};
 use batch::{BatchBuffers, Budget};
+use graph::{segment_bytes, Segment, SegmentView};
 use joints::Joints;
-use passes::{SweepJob, TraceJob};
+use passes::{GraphShape, TraceJob};
 use std::time::Instant;
 
 /// How vertices map to joints.
@@ -126,6 +132,9 @@ pub struct PipeSettings {
     /// cell sides of its own takes its value from the path, not from the
     /// destination joint (0: off).
     pub short_segments: f32,
+    /// Trace every batch into one graph, swept and resolved once (`false`:
+    /// sweep and resolve each batch on its own, `--graph batches`).
+    pub whole_graph: bool,
     /// Device memory the render may use, scene included.
     pub memory: u64,
     /// Table slots to start from (rounded up to a power of two); None sizes
@@ -144,6 +153,7 @@ impl Default for PipeSettings {
             cell_growth: 1.0,
             camera_samples: None,
             short_segments: 0.0,
+            whole_graph: true,
             memory: DEFAULT_MEMORY,
             initial_slots: None,
         }
@@ -239,6 +249,14 @@ pub struct PipeStats {
     pub paths: f64,
     pub batches: u32,
     pub paths_per_batch: u32,
+    /// Batches traced into the one graph of all samples (all of them unless
+    /// the graph did not fit, or `whole_graph` was off), its segments'
+    /// largest device footprint, and why the rest were swept one by one.
+    pub graph_batches: u32,
+    pub graph_bytes: u64,
+    pub batches_because: Option<String>,
+    /// Joint runs folded per level (one per joint of each segment).
+    pub runs: u64,
     /// Joint values that overflowed to a non-finite number (dropped, counted).
     pub nonfinite_joints: u64,
     /// Batches traced again after the table filled, and table growths.
@@ -287,7 +305,12 @@ impl PipeStats {
             ("paths_represented", format!("{:.4e}", self.paths)),
             ("paths_per_ray", format!("{:.3}", self.paths / stats.rays.max(1) as f64)),
             ("nonfinite_joint_values", self.nonfinite_joints.to_string()),
+            ("graph", if p.whole_graph { "whole" } else { "batches" }.into()),
             ("batches", self.batches.to_string()),
+            ("graph_batches", self.graph_batches.to_string()),
+            ("graph_segment_bytes", self.graph_bytes.to_string()),
+            ("swept_one_by_one_because", self.batches_because.clone().unwrap_or_else(|| "-".into())),
+            ("joint_runs_per_level", self.runs.to_string()),
             ("paths_per_batch", self.paths_per_batch.to_string()),
             ("submissions_per_batch", format!("{:.2}", self.submissions_per_batch(stats))),
             ("table_growths", self.growths.to_string()),
@@ -418,19 +441,6 @@ impl PipeCaster {
             paths_cap: (gpu.info.max_storage_buffer_range / (32 * vertex_slots as u64)).min(1 << 22),
             table_limit,
         };
-        // A render stopped by time or target takes its samples in steps
-        // (stop.rs), the first of two: its batch buffers hold the largest
-        // step so far, grown as steps grow, not the whole --spp (at
-        // 128x128 and --spp 512, 392 MiB whose setup took 0.1 to 0.2 s).
-        let stepped = settings.time.is_some() || settings.target_error.is_some();
-        let mut step_paths = if stepped { (2 * pixels).min(total_paths) } else { total_paths };
-        let mut batch_paths = budget.batch_paths(slots)?.min(step_paths);
-        let mut batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots, short)?);
-        let mut joints = Joints::new(gpu, slots, levels)?;
-        let mut params = tracing_params(scene, camera, settings);
-        let mut sum = Accumulator::new(pixels)?;
-        let mut bias_sum = Accumulator::new(pixels)?;
-        let mut stats = RenderStats::default();
         let mut ps = PipeStats {
             settings: pipe.clone(),
             grid: grid_n,
@@ -438,6 +448,45 @@ impl PipeCaster {
             camera_samples: graph.camera_samples,
             ..PipeStats::default()
         };
+        // One graph of every sample, unless asked otherwise, or unless the
+        // final gather or short segments would need the per-record arrays
+        // that a segment does not keep.
+        let mut whole = pipe.whole_graph;
+        if whole && (pipe.gather || short) {
+            whole = false;
+            ps.batches_because =
+                Some("--gather and --short-segments read per-record arrays the graph does not keep".into());
+        }
+        // A segment of `paths` paths at most: every record slot a record and a run.
+        let record_slots = |paths: u64| paths * vertex_slots as u64;
+        let worst_segment = |paths: u64| segment_bytes(paths, record_slots(paths), record_slots(paths));
+        // Room kept for the graph beside the batch buffers: the render's
+        // worst case, at most half of what the table leaves.
+        let reserve = |whole: bool, slots: u64| {
+            let left = budget.memory.saturating_sub(budget.fixed + budget.per_slot * slots);
+            if whole {
+                worst_segment(total_paths).min(left / 2)
+            } else {
+                0
+            }
+        };
+        // A render stopped by time or target takes its samples in steps
+        // (stop.rs), the first of two: its batch buffers hold the largest
+        // step so far, grown as steps grow, not the whole --spp (at
+        // 128x128 and --spp 512, 392 MiB whose setup took 0.1 to 0.2 s).
+        let stepped = settings.time.is_some() || settings.target_error.is_some();
+        let mut step_paths = if stepped { (2 * pixels).min(total_paths) } else { total_paths };
+        let mut batch_paths = budget.batch_paths(slots, reserve(whole, slots))?.min(step_paths);
+        let mut batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots, short)?);
+        let mut joints = Joints::new(gpu, slots, levels)?;
+        let mut params = tracing_params(scene, camera, settings);
+        let mut sum = Accumulator::new(pixels)?;
+        let mut bias_sum = Accumulator::new(pixels)?;
+        let mut stats = RenderStats::default();
+        // The graph's segments, and the device bytes they hold.
+        let mut segments: Vec<Segment> = Vec::new();
+        let mut kept = 0u64;
+        let sweep = GraphShape { scene, graph, levels, per_vertex, gather: pipe.gather, pixels };
         // Paths in sample-major order: path g is pixel g % pixels of sample
         // g / pixels. The stopper is asked at each whole sample how many
         // more it allows.
@@ -452,9 +501,18 @@ impl PipeCaster {
         loop {
             let (pixel, sample) = (next % pixels, (next / pixels) as u32);
             if pixel == 0 && sample == allowed {
+                if whole && stepped && sample > 0 {
+                    // The stopper weighs the error of the graph so far:
+                    // swept and resolved again (its rays counted once, by
+                    // the last resolve).
+                    let b = batch.as_ref().expect("batch buffers between growths");
+                    let g = self.resolve_graph(gpu, &sweep, b, &joints, &segments, &mut RenderStats::default())?;
+                    (sum, bias_sum) = (g.sum, g.bias_sum);
+                }
                 let error = || estimate(&sum, Some(&bias_sum), sample, settings.width);
                 // A step as large as the budget allows, whatever the buffers hold now.
-                let most = rows_in(budget.batch_paths(joints.slots)?.min(total_paths));
+                let most =
+                    rows_in(budget.batch_paths(joints.slots, kept.max(reserve(whole, joints.slots)))?.min(total_paths));
                 match stop.next(sample, most, error) {
                     Some(c) => allowed = sample + c,
                     None => break,
@@ -462,7 +520,8 @@ impl PipeCaster {
                 let wanted = (allowed - sample) as u64 * pixels;
                 if wanted > step_paths {
                     step_paths = wanted.max(2 * step_paths).min(total_paths);
-                    let grown = budget.batch_paths(joints.slots)?.min(step_paths);
+                    let grown =
+                        budget.batch_paths(joints.slots, kept.max(reserve(whole, joints.slots)))?.min(step_paths);
                     if grown > batch_paths {
                         drop(batch.take());
                         batch_paths = grown;
@@ -485,15 +544,31 @@ impl PipeCaster {
             params.sample_count = count;
             let paths = n * count;
             let b = batch.as_ref().expect("batch buffers between growths");
-            graph.table_mask = (joints.slots - 1) as u32;
-            graph.max_probe = MAX_PROBE.min(joints.slots as u32);
-            graph.invalid_key = joints.slots as u32;
+            if whole {
+                // Does the graph take this batch too?
+                let held = budget.fixed + budget.per_slot * joints.slots + budget.per_path * batch_paths + kept;
+                if held + worst_segment(paths as u64) > budget.memory {
+                    let g = self.resolve_graph(gpu, &sweep, b, &joints, &segments, &mut stats)?;
+                    (sum, bias_sum) = (g.sum, g.bias_sum);
+                    (ps.paths, ps.nonfinite_joints) = (g.paths, g.nonfinite);
+                    ps.batches_because = Some(format!(
+                        "the graph of {} batches ({} MiB) and the next would pass --memory {} MiB",
+                        segments.len(),
+                        kept >> 20,
+                        budget.memory >> 20
+                    ));
+                    segments.clear();
+                    kept = 0;
+                    whole = false;
+                }
+            }
+            set_table(&mut graph, joints.slots);
             let trace = TraceJob {
                 scene,
                 params: &params,
                 graph: bytemuck::bytes_of(&graph),
                 paths,
-                record_slots: paths as u64 * vertex_slots as u64,
+                record_slots: record_slots(paths as u64),
             };
             let mut sorted = 0;
             let times = gpu.record(|r| {
@@ -511,26 +586,50 @@ impl PipeCaster {
                 ps.edges += counter(STATUS_EDGES) as u64;
                 ps.short_edges += counter(STATUS_SHORT_EDGES) as u64;
                 ps.longest_run = ps.longest_run.max(counter(STATUS_LONGEST_RUN));
-                let job = SweepJob {
-                    sorted,
-                    records: counter(STATUS_RECORDS),
-                    longest_run: counter(STATUS_LONGEST_RUN),
-                    levels,
-                    gather: pipe.gather,
-                    per_vertex,
-                };
-                let recorded = gpu.record(|r| passes::record_sweeps_and_resolve(r, kernels, b, &joints, &job, &trace));
-                stats.passes.merge(&recorded?);
-                ps.nonfinite_joints += gpu.download_as::<u32>(&b.status)?[STATUS_NONFINITE_JOINTS as usize] as u64;
-                sum.add(&gpu.download_as(&b.film)?, pixel, n, (sample, count), &mut stats)?;
-                bias_sum.add(&gpu.download_as(&b.bias_film)?, pixel, n, (sample, count), &mut stats)?;
-                let represented: Vec<f32> = gpu.download_as(&b.represented)?;
-                ps.paths += represented[..paths as usize].iter().map(|&p| p as f64).sum::<f64>();
+                ps.runs += counter(STATUS_RUNS) as u64;
+                let counts = (counter(STATUS_RECORDS), counter(STATUS_RUNS), counter(STATUS_LONGEST_RUN));
+                let view = b.view(&params, paths, counts, sorted);
+                if whole {
+                    let seg = Segment::new(gpu, params, paths, counts.0, counts.1, counts.2)?;
+                    let recorded = gpu.record(|r| {
+                        passes::record_first_level(r, kernels, b, &joints, &view)?;
+                        seg.keep(r, b);
+                        Ok(())
+                    });
+                    stats.passes.merge(&recorded?);
+                    kept += seg.bytes();
+                    ps.graph_bytes = ps.graph_bytes.max(kept);
+                    ps.graph_batches += 1;
+                    segments.push(seg);
+                } else {
+                    let recorded = gpu.record(|r| {
+                        passes::record_first_level(r, kernels, b, &joints, &view)?;
+                        passes::record_sweeps(r, kernels, b, &joints, &[view], &sweep, false)?;
+                        passes::record_resolve(r, kernels, b, &joints, &sweep, &view, &b.films())
+                    });
+                    stats.passes.merge(&recorded?);
+                    ps.nonfinite_joints += gpu.download_as::<u32>(&b.status)?[STATUS_NONFINITE_JOINTS as usize] as u64;
+                    sum.add(&gpu.download_as(&b.film)?, pixel, n, (sample, count), &mut stats)?;
+                    bias_sum.add(&gpu.download_as(&b.bias_film)?, pixel, n, (sample, count), &mut stats)?;
+                    let represented: Vec<f32> = gpu.download_as(&b.represented)?;
+                    ps.paths += represented[..paths as usize].iter().map(|&p| p as f64).sum::<f64>();
+                }
                 ps.batches += 1;
                 next += paths as u64;
                 if next.is_multiple_of(pixels) {
                     let done = (next / pixels) as u32;
-                    let image = || sum.image(settings.width, settings.height, done);
+                    // The graph so far, swept and resolved only if the image is asked for.
+                    let image = || {
+                        if whole {
+                            let mut scratch = RenderStats::default();
+                            match self.resolve_graph(gpu, &sweep, b, &joints, &segments, &mut scratch) {
+                                Ok(g) => g.sum.image(settings.width, settings.height, done),
+                                Err(_) => sum.image(settings.width, settings.height, done),
+                            }
+                        } else {
+                            sum.image(settings.width, settings.height, done)
+                        }
+                    };
                     progress(&Progress { spp: done, rays: stats.rays, image: &image });
                 }
             } else {
@@ -538,14 +637,21 @@ impl PipeCaster {
             }
             if full || ps.joints as f64 > MAX_LOAD * joints.slots as f64 {
                 // Grow with the batch buffers dropped, then size them to what is left.
-                let slots = budget.grown(joints.slots, ps.joints)?;
+                let slots = budget.grown(joints.slots, ps.joints, kept)?;
                 drop(batch.take());
-                stats.passes.merge(&joints.grow(gpu, kernels, slots, levels)?);
+                stats.passes.merge(&joints.grow(gpu, kernels, slots, levels, &segments)?);
                 ps.growths += 1;
-                batch_paths = budget.batch_paths(slots)?.min(step_paths);
+                batch_paths = budget.batch_paths(slots, kept.max(reserve(whole, slots)))?.min(step_paths);
                 batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots, short)?);
             }
         }
+        if whole {
+            let b = batch.as_ref().expect("batch buffers between growths");
+            let g = self.resolve_graph(gpu, &sweep, b, &joints, &segments, &mut stats)?;
+            (sum, bias_sum) = (g.sum, g.bias_sum);
+            (ps.paths, ps.nonfinite_joints) = (g.paths, g.nonfinite);
+        }
+        drop(segments);
         ps.table_slots = joints.slots;
         let done = (next / pixels) as u32;
         stats.seconds = start.elapsed().as_secs_f64();
@@ -556,4 +662,67 @@ impl PipeCaster {
         stats.method = MethodStats::Pipe(ps);
         Ok((sum.image(settings.width, settings.height, done), stats))
     }
+
+    /// Sweeps every level over the graph's `segments`, from sums of zero,
+    /// and resolves every segment's paths: the image of the graph so far,
+    /// its rays and dropped samples counted into `stats`.
+    fn resolve_graph(
+        &self,
+        gpu: &Gpu,
+        sweep: &GraphShape,
+        b: &BatchBuffers,
+        joints: &Joints,
+        segments: &[Segment],
+        stats: &mut RenderStats,
+    ) -> Result<Resolved> {
+        let kernels = &self.kernels;
+        let mut graph = sweep.graph;
+        set_table(&mut graph, joints.slots);
+        let views: Vec<SegmentView> = segments.iter().map(Segment::view).collect();
+        let most = segments.iter().map(|s| s.paths as u64).max().unwrap_or(0);
+        let out = graph::FilmBuffers::new(gpu, most)?;
+        let times = gpu.record(|r| {
+            r.pass("sweep");
+            r.write(&b.graph, bytemuck::bytes_of(&graph));
+            r.zero(&b.status);
+            passes::record_sweeps(r, kernels, b, joints, &views, sweep, true)
+        })?;
+        stats.passes.merge(&times);
+        let nonfinite = gpu.download_as::<u32>(&b.status)?[STATUS_NONFINITE_JOINTS as usize] as u64;
+        let mut g = Resolved {
+            sum: Accumulator::new(sweep.pixels)?,
+            bias_sum: Accumulator::new(sweep.pixels)?,
+            paths: 0.0,
+            nonfinite,
+        };
+        let films = out.bind();
+        for view in &views {
+            let times = gpu.record(|r| passes::record_resolve(r, kernels, b, joints, sweep, view, &films))?;
+            stats.passes.merge(&times);
+            let p = view.params;
+            let rows = (p.pixel_offset as u64, p.pixel_count, (p.sample_start, p.sample_count));
+            g.sum.add(&gpu.download_as(&out.film)?, rows.0, rows.1, rows.2, stats)?;
+            g.bias_sum.add(&gpu.download_as(&out.bias_film)?, rows.0, rows.1, rows.2, stats)?;
+            let represented: Vec<f32> = gpu.download_as(&out.represented)?;
+            g.paths += represented[..view.paths as usize].iter().map(|&p| p as f64).sum::<f64>();
+        }
+        Ok(g)
+    }
+}
+
+/// A graph's image: its film sums, the paths its pixels represent, and its
+/// joint values that overflowed.
+struct Resolved {
+    sum: Accumulator,
+    bias_sum: Accumulator,
+    paths: f64,
+    nonfinite: u64,
+}
+
+/// The table's size in the graph parameters (the trace inserts into it,
+/// the resolve looks camera samples' joints up in it).
+fn set_table(graph: &mut GraphParams, slots: u64) {
+    graph.table_mask = (slots - 1) as u32;
+    graph.max_probe = MAX_PROBE.min(slots as u32);
+    graph.invalid_key = slots as u32;
 }

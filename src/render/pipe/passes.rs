@@ -1,11 +1,16 @@
 //! Pipe casting's GPU passes, recorded into submissions: trace (the walk
 //! with its records and joint insertions) and sort (records grouped by
-//! joint) in one; the sweeps of every level and the resolve in the next.
+//! joint) in one; level 0's terms (each record's edge gathered into sorted
+//! order) in the next; the sweeps of the levels above over a graph's
+//! segments, and the resolve of each segment.
 
 use super::batch::BatchBuffers;
+use super::graph::{Films, SegmentView};
 use super::joints::Joints;
 use crate::gpu::{Buffer, Gpu, Kernel, Recording};
-use crate::render::contract::{Params, SortParams, SweepParams, RADIX_BITS, RADIX_DIGITS, SORT_CHUNK, SWEEP_BLOCK};
+use crate::render::contract::{
+    GraphParams, Params, SortParams, SweepParams, RADIX_BITS, RADIX_DIGITS, SORT_CHUNK, SWEEP_BLOCK,
+};
 use crate::render::gpu_scene::GpuScene;
 use crate::render::kernels::KernelSource;
 use anyhow::{anyhow, Result};
@@ -23,15 +28,20 @@ pub struct Kernels {
     pub scan_apply: Kernel,
     pub scatter: Kernel,
     pub mark_runs: Kernel,
-    pub longest_run: Kernel,
+    pub list_runs: Kernel,
     pub terms_first: Kernel,
     pub terms: Kernel,
     pub fold_first: Kernel,
     pub fold: Kernel,
+    pub finish_first: Kernel,
+    pub finish: Kernel,
     pub resolve: Kernel,
     pub insert: Kernel,
     pub move_vec4: Kernel,
     pub move_scalar: Kernel,
+    pub remap_edges: Kernel,
+    pub remap_runs: Kernel,
+    pub remap_pixels: Kernel,
 }
 
 fn take<const N: usize>(source: KernelSource, gpu: &Gpu) -> Result<[Kernel; N]> {
@@ -41,11 +51,12 @@ fn take<const N: usize>(source: KernelSource, gpu: &Gpu) -> Result<[Kernel; N]> 
 impl Kernels {
     pub fn new(gpu: &Gpu, scene: &GpuScene) -> Result<Kernels> {
         let trace = gpu.kernel(&KernelSource::PipeTrace.compile("main", &scene.features.overrides())?)?;
-        let [count, scan_reduce, scan_top, scan_apply, scatter, mark_runs, longest_run] =
+        let [count, scan_reduce, scan_top, scan_apply, scatter, mark_runs, list_runs] =
             take(KernelSource::RadixSort, gpu)?;
-        let [terms_first, terms, fold_first, fold] = take(KernelSource::PipeSweep, gpu)?;
+        let [terms_first, terms, fold_first, fold, finish_first, finish] = take(KernelSource::PipeSweep, gpu)?;
         let resolve = gpu.kernel(&KernelSource::PipeResolve.compile("main", &scene.features.overrides())?)?;
-        let [insert, move_vec4, move_scalar] = take(KernelSource::PipeHash, gpu)?;
+        let [insert, move_vec4, move_scalar, remap_edges, remap_runs, remap_pixels] =
+            take(KernelSource::PipeHash, gpu)?;
         Ok(Kernels {
             trace,
             count,
@@ -54,15 +65,20 @@ impl Kernels {
             scan_apply,
             scatter,
             mark_runs,
-            longest_run,
+            list_runs,
             terms_first,
             terms,
             fold_first,
             fold,
+            finish_first,
+            finish,
             resolve,
             insert,
             move_vec4,
             move_scalar,
+            remap_edges,
+            remap_runs,
+            remap_pixels,
         })
     }
 }
@@ -96,15 +112,15 @@ pub(super) fn record_trace_and_sort(
         ("table", &joints.table),
         ("status", &b.status),
         ("graph", &b.graph),
-        ("bias_film", &b.bias_film),
+        ("path_film", &b.path_film),
     ]);
     r.dispatch(&k.trace, &bindings, job.params, job.paths)?;
     r.pass("sort");
     sort_records(r, k, b, joints, job.record_slots)
 }
 
-/// Sorts the batch's records by joint (stably), marks each joint's run and
-/// finds the longest.
+/// Sorts the batch's records by joint (stably), marks each joint's run,
+/// lists the runs and finds the longest.
 fn sort_records(r: &mut Recording, k: &Kernels, b: &BatchBuffers, joints: &Joints, records: u64) -> Result<usize> {
     let chunks = records.div_ceil(SORT_CHUNK as u64) as u32;
     let bits = 64 - joints.slots.leading_zeros();
@@ -141,109 +157,154 @@ fn sort_records(r: &mut Recording, k: &Kernels, b: &BatchBuffers, joints: &Joint
     r.zero(&joints.ranges);
     r.dispatch(&k.mark_runs, &[("keys_in", &b.record_joints[sorted]), ("ranges", &joints.ranges)], &p, p.count)?;
     let slots = SortParams { count: joints.slots as u32, ..p };
-    r.dispatch(&k.longest_run, &[("ranges", &joints.ranges), ("status", &b.status)], &slots, slots.count)?;
+    let list = [("ranges", &joints.ranges), ("status", &b.status), ("runs", &b.runs)];
+    r.dispatch(&k.list_runs, &list, &slots, slots.count)?;
     Ok(sorted)
 }
 
-/// What the sweeps need to know of a batch.
-pub(super) struct SweepJob {
-    /// Which ping-pong buffers hold the sorted records.
-    pub sorted: usize,
-    /// Records that belong to a joint (they sort before the unused slots).
-    pub records: u32,
-    /// The most records of one joint.
-    pub longest_run: u32,
+/// What sweeping and resolving a graph needs beyond its buffers.
+pub(super) struct GraphShape<'a> {
+    pub scene: &'a GpuScene,
+    /// The graph's parameters (the table's fields set where they are used).
+    pub graph: GraphParams,
     pub levels: u32,
-    pub gather: bool,
     pub per_vertex: bool,
+    pub gather: bool,
+    pub pixels: u64,
 }
 
-/// Records the sweeps that fold the batch into the joints level by level,
-/// then the resolve of its samples (`trace`'s paths) into the film.
-pub(super) fn record_sweeps_and_resolve(
+/// The fold's windows for runs of at most `longest_run` records.
+fn fold_windows(longest_run: u32) -> u32 {
+    longest_run.div_ceil(SWEEP_BLOCK).div_ceil(FOLD_WINDOW).max(1)
+}
+
+/// Records level 0 of a batch just traced and sorted (`seg`: the batch's
+/// own arrays): each run's sum of D and N_j folded into the joints, and
+/// each record's edge gathered into sorted order for the levels above.
+pub(super) fn record_first_level(
     r: &mut Recording,
     k: &Kernels,
     b: &BatchBuffers,
     joints: &Joints,
-    job: &SweepJob,
-    trace: &TraceJob,
+    seg: &SegmentView,
 ) -> Result<()> {
-    let chunks = job.records.div_ceil(SWEEP_BLOCK);
-    let windows = job.longest_run.div_ceil(SWEEP_BLOCK).div_ceil(FOLD_WINDOW).max(1);
-    let mut p = SweepParams {
-        window_len: FOLD_WINDOW,
-        per_vertex: job.per_vertex as u32,
-        records: job.records,
-        ..SweepParams::default()
-    };
-    let levels = job.levels.max(1);
+    let chunks = seg.records.div_ceil(SWEEP_BLOCK);
+    let mut p = SweepParams { window_len: FOLD_WINDOW, records: seg.records, count: chunks, ..SweepParams::default() };
+    r.pass("sweep");
+    let terms = [
+        ("ranges", &joints.ranges),
+        ("sorted_joints", &b.record_joints[seg.sorted]),
+        ("record_order", &b.record_order[seg.sorted]),
+        ("vertex_records", &b.vertex_records),
+        ("sorted_edges", seg.sorted_edges),
+        ("chunk_spans", seg.chunk_spans),
+        ("run_sums", &b.run_sums),
+        ("run_unknown", &b.run_unknown),
+        ("record_values", &b.record_values[0]),
+    ];
+    r.dispatch(&k.terms_first, &terms, &p, chunks)?;
+    let fold = [
+        ("runs", seg.run_list),
+        ("run_sums", &b.run_sums),
+        ("run_unknown", &b.run_unknown),
+        ("joint_d", &joints.joint_d),
+    ];
+    p.count = seg.runs;
+    for window in 0..fold_windows(seg.longest_run) {
+        p.window_start = window * FOLD_WINDOW;
+        r.dispatch(&k.fold_first, &fold, &p, p.count)?;
+    }
+    Ok(())
+}
+
+/// Records the sweeps of levels 0 ..= `levels - 1` over a graph's
+/// segments, every segment of a level against the values of the level
+/// below. `reset`: S_d and P_d start from zero (a graph swept again as it
+/// grows); otherwise they keep the sums of the batches swept before (one
+/// batch at a time, `--graph batches`).
+pub(super) fn record_sweeps(
+    r: &mut Recording,
+    k: &Kernels,
+    b: &BatchBuffers,
+    joints: &Joints,
+    segments: &[SegmentView],
+    shape: &GraphShape,
+    reset: bool,
+) -> Result<()> {
+    let levels = shape.levels;
     let values = |level: u32| &joints.values[level as usize % 2];
     let record_values = |level: u32| &b.record_values[level as usize % 2];
+    let mut p = SweepParams { window_len: FOLD_WINDOW, per_vertex: shape.per_vertex as u32, ..SweepParams::default() };
     r.pass("sweep");
-    for level in 0..levels {
+    p.count = joints.slots as u32;
+    let finish = [("joint_d", &joints.joint_d), ("values", values(0)), ("status", &b.status)];
+    r.dispatch(&k.finish_first, &finish, &p, p.count)?;
+    for level in 1..levels.max(1) {
         p.level = level;
-        let ranges = ("ranges", &joints.ranges);
-        let (run_sums, run_unknown) = (("run_sums", &b.run_sums), ("run_unknown", &b.run_unknown));
-        let (spans, edges) = (("chunk_spans", &b.chunk_spans), ("sorted_edges", &b.sorted_edges));
-        p.count = chunks;
-        if level == 0 {
+        let d = level as usize - 1;
+        let (joint_s, joint_p) = (("joint_s", &joints.joint_s[d]), ("joint_p", &joints.joint_p[d]));
+        if reset {
+            r.zero(joint_s.1);
+            r.zero(joint_p.1);
+        }
+        for seg in segments {
+            let (run_sums, run_unknown) = (("run_sums", &b.run_sums), ("run_unknown", &b.run_unknown));
             let terms = [
-                ranges,
-                ("sorted_joints", &b.record_joints[job.sorted]),
-                ("record_order", &b.record_order[job.sorted]),
-                ("vertex_records", &b.vertex_records),
-                edges,
-                spans,
-                run_sums,
-                run_unknown,
-                ("record_values", record_values(level)),
-            ];
-            r.dispatch(&k.terms_first, &terms, &p, chunks)?;
-        } else {
-            let terms = [
-                edges,
-                spans,
+                ("sorted_edges", seg.sorted_edges),
+                ("chunk_spans", seg.chunk_spans),
                 ("values_prev", values(level + 1)),
                 run_sums,
                 run_unknown,
-                ("record_order", &b.record_order[job.sorted]),
+                ("record_order", &b.record_order[seg.sorted]),
                 ("vertex_records", &b.vertex_records),
                 ("record_values_prev", record_values(level + 1)),
                 ("record_values", record_values(level)),
             ];
-            r.dispatch(&k.terms, &terms, &p, chunks)?;
-        }
-        let mut fold = vec![ranges, run_sums, run_unknown, ("joint_d", &joints.joint_d), ("values", values(level))];
-        fold.push(("status", &b.status));
-        let kernel = match level {
-            0 => &k.fold_first,
-            d => {
-                let d = d as usize - 1;
-                fold.extend([("joint_s", &joints.joint_s[d]), ("joint_p", &joints.joint_p[d])]);
-                &k.fold
+            p.records = seg.records;
+            p.count = seg.records.div_ceil(SWEEP_BLOCK);
+            r.dispatch(&k.terms, &terms, &p, p.count)?;
+            let fold = [("runs", seg.run_list), run_sums, run_unknown, joint_s, joint_p];
+            p.count = seg.runs;
+            for window in 0..fold_windows(seg.longest_run) {
+                p.window_start = window * FOLD_WINDOW;
+                r.dispatch(&k.fold, &fold, &p, p.count)?;
             }
-        };
-        p.count = joints.slots as u32;
-        for window in 0..windows {
-            p.window_start = window * FOLD_WINDOW;
-            r.dispatch(kernel, &fold, &p, p.count)?;
         }
+        p.count = joints.slots as u32;
+        let finish = [("joint_d", &joints.joint_d), joint_s, joint_p, ("values", values(level)), ("status", &b.status)];
+        r.dispatch(&k.finish, &finish, &p, p.count)?;
     }
+    Ok(())
+}
+
+/// Records the resolve of one segment's paths into the batch's films from
+/// the last level's values (`levels` levels swept).
+pub(super) fn record_resolve(
+    r: &mut Recording,
+    k: &Kernels,
+    b: &BatchBuffers,
+    joints: &Joints,
+    shape: &GraphShape,
+    seg: &SegmentView,
+    out: &Films,
+) -> Result<()> {
     // The pixel reads x_1's joint at the last level, or with a final gather
     // x_2's joint at the level before.
     r.pass("resolve");
-    let read = if job.gather { levels } else { levels - 1 };
-    let mut bindings = trace.scene.bindings(&k.resolve);
+    let levels = shape.levels.max(1);
+    let read = if shape.gather { levels } else { levels - 1 };
+    let mut bindings = shape.scene.bindings(&k.resolve);
     bindings.extend([
-        ("pixel_records", &b.pixel_records),
+        ("pixel_records", seg.pixel_records),
         ("vertex_records", &b.vertex_records),
-        ("values_prev", values(read)),
-        ("record_values_prev", record_values(read)),
+        ("values_prev", &joints.values[read as usize % 2]),
+        ("record_values_prev", &b.record_values[read as usize % 2]),
         ("table", &joints.table),
         ("graph", &b.graph),
-        ("film", &b.film),
-        ("represented", &b.represented),
-        ("bias_film", &b.bias_film),
+        ("film", out.film),
+        ("represented", out.represented),
+        ("path_film", seg.path_film),
+        ("bias_film", out.bias_film),
     ]);
-    r.dispatch(&k.resolve, &bindings, trace.params, trace.paths)
+    r.dispatch(&k.resolve, &bindings, seg.params, seg.paths)
 }

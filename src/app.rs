@@ -173,12 +173,16 @@ pub fn render(job: &RenderJob) -> Result<String> {
         bar.set_message(format!("{:.1} Mrays/s", p.rays as f64 / t0.elapsed().as_secs_f64().max(1e-9) / 1e6));
         if let Some(path) = &job.progress_image {
             if progress_error.is_none() && written.is_none_or(|w| w.elapsed().as_secs_f64() >= 1.0) {
-                let image = (p.image)();
-                let spp = [("spp".to_string(), p.spp.to_string())];
-                let result =
-                    if is_png(path) { write_png(path, &image, job.exposure) } else { write_exr(path, &image, &spp) };
-                written = Some(std::time::Instant::now());
-                progress_error = result.err();
+                if let Some(image) = (p.image)() {
+                    let spp = [("spp".to_string(), p.spp.to_string())];
+                    let result = if is_png(path) {
+                        write_png(path, &image, job.exposure)
+                    } else {
+                        write_exr(path, &image, &spp)
+                    };
+                    written = Some(std::time::Instant::now());
+                    progress_error = result.err();
+                }
             }
         }
     };

@@ -146,8 +146,12 @@ pub struct Progress<'a> {
     /// Samples per pixel done, and the rays traced so far.
     pub spp: u32,
     pub rays: u64,
-    /// The image so far (the mean of the samples done; computed on call).
-    pub image: &'a dyn Fn() -> Image,
+    /// The image so far (the mean of the samples done; computed on call),
+    /// or None where this point makes none: pipe casting's graph of all
+    /// samples is swept and resolved for an image only as its samples
+    /// double, so that its previews cost at most one more sweep and resolve
+    /// of the whole graph.
+    pub image: &'a dyn Fn() -> Option<Image>,
 }
 
 /// What to render, independent of the algorithm.

@@ -102,7 +102,7 @@ impl PathTracer {
             }
             done += count;
             let image = || sum.image(settings.width, settings.height, done);
-            progress(&Progress { spp: done, rays: stats.rays, image: &image });
+            progress(&Progress { spp: done, rays: stats.rays, image: &|| Some(image()) });
         }
         stats.seconds = start.elapsed().as_secs_f64();
         stats.peak_memory = gpu.peak_memory();

@@ -36,13 +36,11 @@ const RUN_SUMS: Array = ("the sweeps' block sums", Per::Record, 16, 1, false);
 const RUN_UNKNOWN: Array = ("the sweeps' block counts", Per::Record, 4, 1, false);
 const SORTED_EDGES: Array = ("the sorted edges", Per::Record, 16, 1, false);
 const CHUNK_SPANS: Array = ("the sweeps' chunk spans", Per::SweepChunk, 8, 1, false);
-/// At most one run a record (and one a joint).
-const RUNS: Array = ("the joints' runs", Per::Record, 16, 1, false);
 /// Only with short segments on (a 16-byte stand-in otherwise): the values
 /// the sweeps keep per level for the next records of short edges.
 const RECORD_VALUES: Array = ("the short edges' record values", Per::Record, 16, 2, false);
 
-const ARRAYS: [Array; 15] = [
+const ARRAYS: [Array; 14] = [
     PIXEL_RECORDS,
     FILM,
     PATH_FILM,
@@ -57,7 +55,6 @@ const ARRAYS: [Array; 15] = [
     RUN_UNKNOWN,
     SORTED_EDGES,
     CHUNK_SPANS,
-    RUNS,
 ];
 
 /// The buffers of one batch of paths, each named as the kernels bind it.
@@ -75,7 +72,6 @@ pub(super) struct BatchBuffers {
     pub run_unknown: Buffer,
     pub sorted_edges: Buffer,
     pub chunk_spans: Buffer,
-    pub runs: Buffer,
     /// Per level's parity: V of the short edges' next records.
     pub record_values: [Buffer; 2],
     pub film: Buffer,
@@ -133,7 +129,6 @@ impl BatchBuffers {
             run_unknown: one(RUN_UNKNOWN)?,
             sorted_edges: one(SORTED_EDGES)?,
             chunk_spans: one(CHUNK_SPANS)?,
-            runs: one(RUNS)?,
             record_values: if short {
                 two(RECORD_VALUES)?
             } else {

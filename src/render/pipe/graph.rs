@@ -8,6 +8,7 @@
 //! segment resolved: no batch sees joint values the others do not.
 
 use super::batch::BatchBuffers;
+use super::joints::Joints;
 use crate::gpu::{Buffer, Gpu, Recording};
 use crate::render::contract::{Params, SWEEP_BLOCK};
 use anyhow::Result;
@@ -63,14 +64,14 @@ impl Segment {
         segment_bytes(self.paths as u64, self.records as u64, self.runs as u64)
     }
 
-    /// Copies the batch's arrays in.
-    pub fn keep(&self, r: &mut Recording, b: &BatchBuffers) {
+    /// Copies the batch's arrays in (its runs from the joints').
+    pub fn keep(&self, r: &mut Recording, b: &BatchBuffers, joints: &Joints) {
         let (p, n) = (self.paths as u64, self.records as u64);
         r.copy(&b.pixel_records, &self.pixel_records, 32 * p);
         r.copy(&b.path_film, &self.path_film, 16 * p);
         r.copy(&b.sorted_edges, &self.sorted_edges, PER_RECORD * n);
         r.copy(&b.chunk_spans, &self.chunk_spans, PER_SPAN * n.div_ceil(SWEEP_BLOCK as u64));
-        r.copy(&b.runs, &self.run_list, PER_RUN * self.runs as u64);
+        r.copy(&joints.runs, &self.run_list, PER_RUN * self.runs as u64);
     }
 
     pub fn view(&self) -> SegmentView<'_> {
@@ -109,29 +110,28 @@ pub(super) struct SegmentView<'a> {
     pub run_list: &'a Buffer,
 }
 
-impl BatchBuffers {
-    /// The batch's own arrays as a segment.
-    pub fn view<'a>(
-        &'a self,
-        params: &'a Params,
-        paths: u32,
-        counts: (u32, u32, u32),
-        sorted: usize,
-    ) -> SegmentView<'a> {
-        let (records, runs, longest_run) = counts;
-        SegmentView {
-            params,
-            paths,
-            records,
-            runs,
-            longest_run,
-            sorted,
-            pixel_records: &self.pixel_records,
-            path_film: &self.path_film,
-            sorted_edges: &self.sorted_edges,
-            chunk_spans: &self.chunk_spans,
-            run_list: &self.runs,
-        }
+/// The batch's own arrays (its runs in the joints') as a segment.
+pub(super) fn batch_view<'a>(
+    b: &'a BatchBuffers,
+    joints: &'a Joints,
+    params: &'a Params,
+    paths: u32,
+    counts: (u32, u32, u32),
+    sorted: usize,
+) -> SegmentView<'a> {
+    let (records, runs, longest_run) = counts;
+    SegmentView {
+        params,
+        paths,
+        records,
+        runs,
+        longest_run,
+        sorted,
+        pixel_records: &b.pixel_records,
+        path_film: &b.path_film,
+        sorted_edges: &b.sorted_edges,
+        chunk_spans: &b.chunk_spans,
+        run_list: &joints.runs,
     }
 }
 

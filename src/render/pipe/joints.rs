@@ -1,7 +1,7 @@
 //! The joints: the hash table of joint keys and, per slot, what persists
 //! across batches (N_j and the sum of D; per level d >= 1 the sums S_d and
 //! P_d) and what each batch recomputes (two levels of values, the batch's
-//! record ranges). The table grows by rehashing into a larger one.
+//! record ranges and runs). The table grows by rehashing into a larger one.
 
 use super::graph::Segment;
 use super::passes::Kernels;
@@ -15,7 +15,7 @@ use anyhow::{bail, Result};
 
 /// What one slot holds: (array, bytes per slot, copies) for `levels` levels.
 /// `Joints::new` allocates from this table and the memory budget sums it.
-fn slot_arrays(levels: u32) -> [(&'static str, u64, u32); 6] {
+fn slot_arrays(levels: u32) -> [(&'static str, u64, u32); 7] {
     let above_zero = levels.saturating_sub(1);
     [
         ("the joint table", 8, 1),
@@ -24,6 +24,7 @@ fn slot_arrays(levels: u32) -> [(&'static str, u64, u32); 6] {
         ("the joints' path counts", 4, above_zero),
         ("the joint values", 16, 2),
         ("the joints' record ranges", 8, 1),
+        ("the batch's runs", 16, 1),
     ]
 }
 
@@ -38,6 +39,8 @@ pub(super) struct Joints {
     /// Two levels of values: level d is `values[d % 2]`.
     pub values: [Buffer; 2],
     pub ranges: Buffer,
+    /// The batch's runs, one per joint it has records of (at most one a slot).
+    pub runs: Buffer,
 }
 
 impl Joints {
@@ -62,6 +65,7 @@ impl Joints {
             joint_p: make(3)?,
             values: [values.remove(0), values.remove(0)],
             ranges: one(5)?,
+            runs: one(6)?,
         })
     }
 

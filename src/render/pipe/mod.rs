@@ -448,14 +448,29 @@ impl PipeCaster {
             camera_samples: graph.camera_samples,
             ..PipeStats::default()
         };
-        // One graph of every sample, unless asked otherwise, or unless the
+        // A render stopped by time or target takes its samples in steps
+        // (stop.rs), the first of two: its batch buffers hold the largest
+        // step so far, grown as steps grow, not the whole --spp (at
+        // 128x128 and --spp 512, 392 MiB whose setup took 0.1 to 0.2 s).
+        let stepped = settings.time.is_some() || settings.target_error.is_some();
+        // One graph of every sample, unless asked otherwise; unless the
         // final gather or short segments would need the per-record arrays
-        // that a segment does not keep.
+        // that a segment does not keep; and unless the render stops on its
+        // time or error, which it weighs on each step's image (sweeping
+        // and resolving the whole graph again at every step took 64 spp in
+        // 3.2 s where batches took 88 in 2.25 s: 64x64, --time 2,
+        // docs/performance.md).
         let mut whole = pipe.whole_graph;
-        if whole && (pipe.gather || short) {
+        let why = if pipe.gather || short {
+            Some("--gather and --short-segments read per-record arrays the graph does not keep")
+        } else if stepped {
+            Some("--time and --target-error weigh each step's image as the step ends")
+        } else {
+            None
+        };
+        if whole && why.is_some() {
             whole = false;
-            ps.batches_because =
-                Some("--gather and --short-segments read per-record arrays the graph does not keep".into());
+            ps.batches_because = why.map(String::from);
         }
         // A segment of `paths` paths at most: every record slot a record and a run.
         let record_slots = |paths: u64| paths * vertex_slots as u64;
@@ -470,11 +485,6 @@ impl PipeCaster {
                 0
             }
         };
-        // A render stopped by time or target takes its samples in steps
-        // (stop.rs), the first of two: its batch buffers hold the largest
-        // step so far, grown as steps grow, not the whole --spp (at
-        // 128x128 and --spp 512, 392 MiB whose setup took 0.1 to 0.2 s).
-        let stepped = settings.time.is_some() || settings.target_error.is_some();
         let mut step_paths = if stepped { (2 * pixels).min(total_paths) } else { total_paths };
         let mut batch_paths = budget.batch_paths(slots, reserve(whole, slots))?.min(step_paths);
         let mut batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots, short)?);
@@ -486,6 +496,9 @@ impl PipeCaster {
         // The graph's segments, and the device bytes they hold.
         let mut segments: Vec<Segment> = Vec::new();
         let mut kept = 0u64;
+        // The samples of the last preview of the graph, and its GPU time.
+        let previewed = std::cell::Cell::new(0u32);
+        let preview_passes = std::cell::RefCell::new(crate::gpu::PassTimes::default());
         let sweep = GraphShape { scene, graph, levels, per_vertex, gather: pipe.gather, pixels };
         // Paths in sample-major order: path g is pixel g % pixels of sample
         // g / pixels. The stopper is asked at each whole sample how many
@@ -501,14 +514,6 @@ impl PipeCaster {
         loop {
             let (pixel, sample) = (next % pixels, (next / pixels) as u32);
             if pixel == 0 && sample == allowed {
-                if whole && stepped && sample > 0 {
-                    // The stopper weighs the error of the graph so far:
-                    // swept and resolved again (its rays counted once, by
-                    // the last resolve).
-                    let b = batch.as_ref().expect("batch buffers between growths");
-                    let g = self.resolve_graph(gpu, &sweep, b, &joints, &segments, &mut RenderStats::default())?;
-                    (sum, bias_sum) = (g.sum, g.bias_sum);
-                }
                 let error = || estimate(&sum, Some(&bias_sum), sample, settings.width);
                 // A step as large as the budget allows, whatever the buffers hold now.
                 let most =
@@ -588,12 +593,12 @@ impl PipeCaster {
                 ps.longest_run = ps.longest_run.max(counter(STATUS_LONGEST_RUN));
                 ps.runs += counter(STATUS_RUNS) as u64;
                 let counts = (counter(STATUS_RECORDS), counter(STATUS_RUNS), counter(STATUS_LONGEST_RUN));
-                let view = b.view(&params, paths, counts, sorted);
+                let view = graph::batch_view(b, &joints, &params, paths, counts, sorted);
                 if whole {
                     let seg = Segment::new(gpu, params, paths, counts.0, counts.1, counts.2)?;
                     let recorded = gpu.record(|r| {
                         passes::record_first_level(r, kernels, b, &joints, &view)?;
-                        seg.keep(r, b);
+                        seg.keep(r, b, &joints);
                         Ok(())
                     });
                     stats.passes.merge(&recorded?);
@@ -618,19 +623,25 @@ impl PipeCaster {
                 next += paths as u64;
                 if next.is_multiple_of(pixels) {
                     let done = (next / pixels) as u32;
-                    // The graph so far, swept and resolved only if the image is asked for.
+                    // The graph so far, swept and resolved only if the image
+                    // is asked for and the samples have doubled since the
+                    // last (its GPU time counted, its rays not: the final
+                    // resolve counts them).
                     let image = || {
-                        if whole {
-                            let mut scratch = RenderStats::default();
-                            match self.resolve_graph(gpu, &sweep, b, &joints, &segments, &mut scratch) {
-                                Ok(g) => g.sum.image(settings.width, settings.height, done),
-                                Err(_) => sum.image(settings.width, settings.height, done),
-                            }
-                        } else {
-                            sum.image(settings.width, settings.height, done)
+                        if !whole {
+                            return Some(sum.image(settings.width, settings.height, done));
                         }
+                        if done < 2 * previewed.get() {
+                            return None;
+                        }
+                        previewed.set(done);
+                        let mut scratch = RenderStats::default();
+                        let g = self.resolve_graph(gpu, &sweep, b, &joints, &segments, &mut scratch);
+                        preview_passes.borrow_mut().merge(&scratch.passes);
+                        g.ok().map(|g| g.sum.image(settings.width, settings.height, done))
                     };
                     progress(&Progress { spp: done, rays: stats.rays, image: &image });
+                    stats.passes.merge(&preview_passes.take());
                 }
             } else {
                 ps.retraced += 1;

@@ -157,7 +157,7 @@ fn sort_records(r: &mut Recording, k: &Kernels, b: &BatchBuffers, joints: &Joint
     r.zero(&joints.ranges);
     r.dispatch(&k.mark_runs, &[("keys_in", &b.record_joints[sorted]), ("ranges", &joints.ranges)], &p, p.count)?;
     let slots = SortParams { count: joints.slots as u32, ..p };
-    let list = [("ranges", &joints.ranges), ("status", &b.status), ("runs", &b.runs)];
+    let list = [("ranges", &joints.ranges), ("status", &b.status), ("runs", &joints.runs)];
     r.dispatch(&k.list_runs, &list, &slots, slots.count)?;
     Ok(sorted)
 }

@@ -202,6 +202,7 @@ fn impossible_flags() {
         (&["--cell-pixels", "2"], "--method pipe"),
         (&["--cell-growth", "2"], "--method pipe"),
         (&["--short-segments", "1"], "--method pipe"),
+        (&["--graph", "batches"], "--method pipe"),
         (&["--method", "pipe", "--short-segments", "65"], "--short-segments 65"),
         (&["--method", "pipe", "--short-segments=-1"], "0 (off) to 64"),
         (&["--method", "pipe", "--grid", "vertex", "--short-segments", "1"], "--grid vertex"),
@@ -248,6 +249,7 @@ fn impossible_flags() {
         &["--method", "pipe", "--jitter", "yes"],
         &["--method", "pipe", "--camera-samples", "-1"],
         &["--method", "pipe", "--memory", "lots"],
+        &["--method", "pipe", "--graph", "none"],
         &["--time", "soon"],
         &["--target-error", "small"],
     ] {
@@ -273,10 +275,20 @@ fn pipe_casting_renders_with_its_statistics_in_the_exr() {
         "load_factor:",
         "longest_probe:",
         "paths_represented:",
-        "submissions_per_batch: 2.00",
+        "graph: whole",
+        "graph_batches: 1",
+        // One batch in one graph: trace and sort, level 0 and the segment's
+        // copies, the graph's sweeps, the segment's resolve.
+        "submissions_per_batch: 4.00",
         "sweep ",
     ] {
         assert!(r.stderr.contains(line), "--stats lacks '{line}': {}", r.stderr);
+    }
+    // Swept and resolved a batch at a time: trace and sort, then the rest.
+    let batches = pipecast(&d, &[&args[..], &["--graph", "batches"]].concat());
+    assert!(batches.ok, "{}", batches.stderr);
+    for line in ["graph: batches", "graph_batches: 0", "submissions_per_batch: 2.00"] {
+        assert!(batches.stderr.contains(line), "--graph batches --stats lacks '{line}': {}", batches.stderr);
     }
     let exr = String::from_utf8_lossy(&std::fs::read(d.join("render.exr")).unwrap()).into_owned();
     for key in

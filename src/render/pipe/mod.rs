@@ -284,6 +284,12 @@ impl PipeStats {
             Grid::Adaptive => "adaptive".into(),
         };
         let on_off = |b: bool| if b { "on" } else { "off" }.to_string();
+        // The graph's bytes per record, where every batch went into it.
+        let per_record = if self.graph_batches == self.batches && self.records > 0 {
+            format!("{:.1}", self.graph_bytes as f64 / self.records as f64)
+        } else {
+            "-".into()
+        };
         let pairs = [
             ("grid", grid),
             ("joint_normals", on_off(p.joint_normals)),
@@ -309,6 +315,8 @@ impl PipeStats {
             ("batches", self.batches.to_string()),
             ("graph_batches", self.graph_batches.to_string()),
             ("graph_segment_bytes", self.graph_bytes.to_string()),
+            ("graph_bytes_per_record", per_record),
+            ("edges_per_record", format!("{:.3}", self.edges as f64 / self.records.max(1) as f64)),
             ("swept_one_by_one_because", self.batches_because.clone().unwrap_or_else(|| "-".into())),
             ("joint_runs_per_level", self.runs.to_string()),
             ("paths_per_batch", self.paths_per_batch.to_string()),

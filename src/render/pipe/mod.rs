@@ -556,11 +556,11 @@ impl PipeCaster {
             params.sample_start = sample;
             params.sample_count = count;
             let paths = n * count;
-            let b = batch.as_ref().expect("batch buffers between growths");
             if whole {
                 // Does the graph take this batch too?
                 let held = budget.fixed + budget.per_slot * joints.slots + budget.per_path * batch_paths + kept;
                 if held + worst_segment(paths as u64) > budget.memory {
+                    let b = batch.as_ref().expect("batch buffers between growths");
                     let g = self.resolve_graph(gpu, &sweep, b, &joints, &segments, &mut stats)?;
                     (sum, bias_sum) = (g.sum, g.bias_sum);
                     (ps.paths, ps.nonfinite_joints) = (g.paths, g.nonfinite);
@@ -573,8 +573,16 @@ impl PipeCaster {
                     segments.clear();
                     kept = 0;
                     whole = false;
+                    // The next batches may take what the graph held.
+                    let grown = budget.batch_paths(joints.slots, 0)?.min(step_paths);
+                    if grown > batch_paths {
+                        drop(batch.take());
+                        batch_paths = grown;
+                        batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots, short)?);
+                    }
                 }
             }
+            let b = batch.as_ref().expect("batch buffers between growths");
             set_table(&mut graph, joints.slots);
             let trace = TraceJob {
                 scene,

@@ -554,6 +554,29 @@ fn one_graph_gives_the_same_image_whatever_the_batches() {
 }
 
 #[test]
+fn a_table_grown_under_the_graph_renames_its_slots_and_keeps_the_bits() {
+    // 16 batches of one sample at grid 64: later batches reach cells the
+    // first did not, so a table sized for the first batch grows while the
+    // graph holds segments, whose destinations, runs and pixels' first
+    // joints the growth renames. The image is the big table's, bit for bit.
+    let scene = cornell();
+    let mut s = settings(32, 16, 8);
+    s.batch = Some(1);
+    let p = PipeSettings { grid: Grid::Cells(64), ..PipeSettings::default() };
+    let (big, _) = render_pipe(&scene, &s, &p);
+    let mut renamed = 0;
+    for slots in [256, 512, 1024, 2048] {
+        let small = PipeSettings { initial_slots: Some(slots), ..p.clone() };
+        let (img, stats) = render_pipe(&scene, &s, &small);
+        let ps = stats.pipe().unwrap();
+        assert_eq!(ps.graph_batches, 16);
+        renamed += ps.graph_growths;
+        assert!(img.pixels == big.pixels, "a table from {slots} slots ({} growths under the graph)", ps.graph_growths);
+    }
+    assert!(renamed > 0, "no table grew under the graph");
+}
+
+#[test]
 fn a_graph_larger_than_the_budget_goes_on_in_batches() {
     // 16 MiB holds the batch buffers and the graph of a few batches of the
     // 64x64, 16-spp render, not of all: the batches from there on are

@@ -259,9 +259,12 @@ pub struct PipeStats {
     pub runs: u64,
     /// Joint values that overflowed to a non-finite number (dropped, counted).
     pub nonfinite_joints: u64,
-    /// Batches traced again after the table filled, and table growths.
+    /// Batches traced again after the table filled, and table growths
+    /// (of them, those under kept segments of the graph, whose slot
+    /// numbers the growth renamed).
     pub retraced: u32,
     pub growths: u32,
+    pub graph_growths: u32,
 }
 
 impl PipeStats {
@@ -322,6 +325,7 @@ impl PipeStats {
             ("paths_per_batch", self.paths_per_batch.to_string()),
             ("submissions_per_batch", format!("{:.2}", self.submissions_per_batch(stats))),
             ("table_growths", self.growths.to_string()),
+            ("table_growths_under_the_graph", self.graph_growths.to_string()),
             ("batches_retraced", self.retraced.to_string()),
         ];
         pairs.into_iter().map(|(k, v)| (k.to_string(), v)).collect()
@@ -465,9 +469,9 @@ impl PipeCaster {
         // final gather or short segments would need the per-record arrays
         // that a segment does not keep; and unless the render stops on its
         // time or error, which it weighs on each step's image (sweeping
-        // and resolving the whole graph again at every step took 64 spp in
-        // 3.2 s where batches took 88 in 2.25 s: 64x64, --time 2,
-        // docs/performance.md).
+        // and resolving the whole graph again at every step took 60 spp in
+        // 3.1 s where steps swept one by one took 78 and 86 in 2.3 s: 64x64,
+        // --time 2, bench/results/lavapipe-llvmpipe-one-graph/).
         let mut whole = pipe.whole_graph;
         let why = if pipe.gather || short {
             Some("--gather and --short-segments read per-record arrays the graph does not keep")
@@ -610,7 +614,10 @@ impl PipeCaster {
                 ps.runs += counter(STATUS_RUNS) as u64;
                 let counts = (counter(STATUS_RECORDS), counter(STATUS_RUNS), counter(STATUS_LONGEST_RUN));
                 let view = graph::batch_view(b, &joints, &params, paths, counts, sorted);
-                if whole {
+                // A graph of one batch is swept and resolved from the batch's
+                // own buffers, as a batch on its own is (nothing to keep).
+                let alone = whole && segments.is_empty() && next + paths as u64 == total_paths;
+                if whole && !alone {
                     let seg = Segment::new(gpu, params, paths, counts.0, counts.1, counts.2)?;
                     let recorded = gpu.record(|r| {
                         passes::record_first_level(r, kernels, b, &joints, &view)?;
@@ -634,6 +641,10 @@ impl PipeCaster {
                     bias_sum.add(&gpu.download_as(&b.bias_film)?, pixel, n, (sample, count), &mut stats)?;
                     let represented: Vec<f32> = gpu.download_as(&b.represented)?;
                     ps.paths += represented[..paths as usize].iter().map(|&p| p as f64).sum::<f64>();
+                    if alone {
+                        ps.graph_batches = 1;
+                        whole = false;
+                    }
                 }
                 ps.batches += 1;
                 next += paths as u64;
@@ -668,6 +679,7 @@ impl PipeCaster {
                 drop(batch.take());
                 stats.passes.merge(&joints.grow(gpu, kernels, slots, levels, &segments)?);
                 ps.growths += 1;
+                ps.graph_growths += !segments.is_empty() as u32;
                 batch_paths = budget.batch_paths(slots, kept.max(reserve(whole, slots)))?.min(step_paths);
                 batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots, short)?);
             }

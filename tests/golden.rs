@@ -13,16 +13,10 @@ mod common;
 use common::*;
 use pipecast::image::{read_exr, Image};
 use pipecast::render::pipe::{Grid, PipeSettings};
-use pipecast::scene::Scene;
 use std::path::Path;
 
 fn golden(name: &str) -> Image {
     read_exr(&Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name)).unwrap()
-}
-
-fn mirror_glass() -> Scene {
-    pipecast::app::load_scene(Some(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/mirror-glass.gltf")), None)
-        .unwrap()
 }
 
 /// `pipecast render [SCENE] --width 32 --height 32 --spp 8 --depth 8 --seed 1`.
@@ -39,16 +33,6 @@ fn the_path_tracer_is_bit_identical_to_before() {
     let s = pipecast::render::RenderSettings { russian_roulette: Some(3), ..settings32() };
     let (img, _) = render(&mirror_glass(), &s);
     assert!(img.pixels == golden("golden-path-mirror-glass-32.exr").pixels, "mirror and glass, roulette");
-}
-
-/// Largest |a - b| / (|b| + 1e-3) over every pixel and channel.
-fn worst_relative(a: &Image, b: &Image) -> f32 {
-    a.pixels
-        .iter()
-        .flatten()
-        .zip(b.pixels.iter().flatten())
-        .map(|(x, y)| (x - y).abs() / (y.abs() + 1e-3))
-        .fold(0.0, f32::max)
 }
 
 #[test]

@@ -508,16 +508,6 @@ fn same_seed_same_image_bit_for_bit_and_batches_agree() {
     assert!(rel > 0.0 && rel < 0.05, "batched vs whole relative MSE {rel}");
 }
 
-/// Largest |a - b| / (|b| + 1e-3) over every pixel and channel.
-fn worst_relative(a: &pipecast::image::Image, b: &pipecast::image::Image) -> f32 {
-    a.pixels
-        .iter()
-        .flatten()
-        .zip(b.pixels.iter().flatten())
-        .map(|(x, y)| (x - y).abs() / (y.abs() + 1e-3))
-        .fold(0.0, f32::max)
-}
-
 #[test]
 fn one_graph_gives_the_same_image_whatever_the_batches() {
     // Every batch traced into one graph, swept once and resolved from the
@@ -526,13 +516,8 @@ fn one_graph_gives_the_same_image_whatever_the_batches() {
     // the joints' a batch at a time, so their last bits depend on the
     // batching), on the Cornell box and the mirror-and-glass scene with
     // roulette, at grids 4, 16 and 64 and on the adaptive grid.
-    let mirror_glass = pipecast::app::load_scene(
-        Some(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/mirror-glass.gltf")),
-        None,
-    )
-    .unwrap();
     let mut worst = 0.0f32;
-    for (name, scene, rr) in [("Cornell box", cornell(), None), ("mirror and glass", mirror_glass, Some(3))] {
+    for (name, scene, rr) in [("Cornell box", cornell(), None), ("mirror and glass", mirror_glass(), Some(3))] {
         for grid in [Grid::Cells(4), Grid::Cells(16), Grid::Cells(64), Grid::Adaptive] {
             let mut s = settings(32, 16, 8);
             s.russian_roulette = rr;

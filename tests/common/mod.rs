@@ -230,3 +230,22 @@ pub fn check_uniform(img: &Image, expect: f64, mean_tol: f64, pixel_tol: f64, wh
         img.pixels.iter().flat_map(|p| p.iter()).map(|&v| (v as f64 - expect).abs() / expect).fold(0.0, f64::max);
     assert!(worst <= pixel_tol, "{what}: a pixel is {worst:.4} off (relative) the exact {expect}");
 }
+
+/// The bundled mirror-and-glass scene (scenes/mirror-glass.gltf).
+pub fn mirror_glass() -> Scene {
+    pipecast::app::load_scene(
+        Some(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/mirror-glass.gltf")),
+        None,
+    )
+    .unwrap()
+}
+
+/// Largest |a - b| / (|b| + 1e-3) over every pixel and channel.
+pub fn worst_relative(a: &Image, b: &Image) -> f32 {
+    a.pixels
+        .iter()
+        .flatten()
+        .zip(b.pixels.iter().flatten())
+        .map(|(x, y)| (x - y).abs() / (y.abs() + 1e-3))
+        .fold(0.0, f32::max)
+}

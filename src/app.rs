@@ -170,7 +170,10 @@ pub fn render(job: &RenderJob) -> Result<String> {
     let mut progress_error = None;
     let report = |p: &crate::render::Progress| {
         bar.set_position(p.spp as u64);
-        bar.set_message(format!("{:.1} Mrays/s", p.rays as f64 / t0.elapsed().as_secs_f64().max(1e-9) / 1e6));
+        // Pipe casting's one graph counts its rays as it resolves, at the end.
+        if p.rays > 0 {
+            bar.set_message(format!("{:.1} Mrays/s", p.rays as f64 / t0.elapsed().as_secs_f64().max(1e-9) / 1e6));
+        }
         if let Some(path) = &job.progress_image {
             if progress_error.is_none() && written.is_none_or(|w| w.elapsed().as_secs_f64() >= 1.0) {
                 if let Some(image) = (p.image)() {

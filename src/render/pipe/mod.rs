@@ -487,11 +487,14 @@ impl PipeCaster {
         // A segment of `paths` paths at most: every record slot a record and a run.
         let record_slots = |paths: u64| paths * vertex_slots as u64;
         let worst_segment = |paths: u64| segment_bytes(paths, record_slots(paths), record_slots(paths));
-        // Room kept for the graph beside the batch buffers: the render's
-        // worst case, at most half of what the table leaves.
+        // Room kept for the graph beside the batch buffers: none where one
+        // batch holds the whole render (a graph of one batch keeps
+        // nothing); otherwise the render's worst case, at most half of what
+        // the table leaves.
         let reserve = |whole: bool, slots: u64| {
             let left = budget.memory.saturating_sub(budget.fixed + budget.per_slot * slots);
-            if whole {
+            let one_batch = budget.batch_paths(slots, 0).is_ok_and(|p| p >= total_paths);
+            if whole && !one_batch {
                 worst_segment(total_paths).min(left / 2)
             } else {
                 0

@@ -149,8 +149,8 @@ pub struct Progress<'a> {
     /// The image so far (the mean of the samples done; computed on call),
     /// or None where this point makes none: pipe casting's graph of all
     /// samples is swept and resolved for an image only as its samples
-    /// double, so that its previews cost at most one more sweep and resolve
-    /// of the whole graph.
+    /// at least double, so that its previews cost less than two more sweeps
+    /// and resolves of the whole graph.
     pub image: &'a dyn Fn() -> Option<Image>,
 }
 

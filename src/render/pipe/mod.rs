@@ -487,21 +487,21 @@ impl PipeCaster {
         // A segment of `paths` paths at most: every record slot a record and a run.
         let record_slots = |paths: u64| paths * vertex_slots as u64;
         let worst_segment = |paths: u64| segment_bytes(paths, record_slots(paths), record_slots(paths));
-        // Room kept for the graph beside the batch buffers: none where one
-        // batch holds the whole render (a graph of one batch keeps
-        // nothing); otherwise the render's worst case, at most half of what
-        // the table leaves.
-        let reserve = |whole: bool, slots: u64| {
+        // Room for the graph beside the batch buffers: what its segments
+        // hold, and while it is kept at least the render's worst case, at
+        // most half of what the table leaves (none where one batch holds
+        // the whole render: a graph of one batch keeps nothing).
+        let reserve = |whole: bool, slots: u64, kept: u64| {
             let left = budget.memory.saturating_sub(budget.fixed + budget.per_slot * slots);
             let one_batch = budget.batch_paths(slots, 0).is_ok_and(|p| p >= total_paths);
             if whole && !one_batch {
-                worst_segment(total_paths).min(left / 2)
+                kept.max(worst_segment(total_paths).min(left / 2))
             } else {
-                0
+                kept
             }
         };
         let mut step_paths = if stepped { (2 * pixels).min(total_paths) } else { total_paths };
-        let mut batch_paths = budget.batch_paths(slots, reserve(whole, slots))?.min(step_paths);
+        let mut batch_paths = budget.batch_paths(slots, reserve(whole, slots, 0))?.min(step_paths);
         let mut batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots, short)?);
         let mut joints = Joints::new(gpu, slots, levels)?;
         let mut params = tracing_params(scene, camera, settings);
@@ -532,7 +532,7 @@ impl PipeCaster {
                 let error = || estimate(&sum, Some(&bias_sum), sample, settings.width);
                 // A step as large as the budget allows, whatever the buffers hold now.
                 let most =
-                    rows_in(budget.batch_paths(joints.slots, kept.max(reserve(whole, joints.slots)))?.min(total_paths));
+                    rows_in(budget.batch_paths(joints.slots, reserve(whole, joints.slots, kept))?.min(total_paths));
                 match stop.next(sample, most, error) {
                     Some(c) => allowed = sample + c,
                     None => break,
@@ -540,13 +540,8 @@ impl PipeCaster {
                 let wanted = (allowed - sample) as u64 * pixels;
                 if wanted > step_paths {
                     step_paths = wanted.max(2 * step_paths).min(total_paths);
-                    let grown =
-                        budget.batch_paths(joints.slots, kept.max(reserve(whole, joints.slots)))?.min(step_paths);
-                    if grown > batch_paths {
-                        drop(batch.take());
-                        batch_paths = grown;
-                        batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots, short)?);
-                    }
+                    let grown = budget.batch_paths(joints.slots, reserve(whole, joints.slots, kept))?.min(step_paths);
+                    grow_batch(gpu, &mut batch, &mut batch_paths, grown, vertex_slots, short)?;
                 }
             }
             let rows = rows_in(batch_paths);
@@ -582,11 +577,7 @@ impl PipeCaster {
                     whole = false;
                     // The next batches may take what the graph held.
                     let grown = budget.batch_paths(joints.slots, 0)?.min(step_paths);
-                    if grown > batch_paths {
-                        drop(batch.take());
-                        batch_paths = grown;
-                        batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots, short)?);
-                    }
+                    grow_batch(gpu, &mut batch, &mut batch_paths, grown, vertex_slots, short)?;
                 }
             }
             let b = batch.as_ref().expect("batch buffers between growths");
@@ -640,10 +631,7 @@ impl PipeCaster {
                     });
                     stats.passes.merge(&recorded?);
                     ps.nonfinite_joints += gpu.download_as::<u32>(&b.status)?[STATUS_NONFINITE_JOINTS as usize] as u64;
-                    sum.add(&gpu.download_as(&b.film)?, pixel, n, (sample, count), &mut stats)?;
-                    bias_sum.add(&gpu.download_as(&b.bias_film)?, pixel, n, (sample, count), &mut stats)?;
-                    let represented: Vec<f32> = gpu.download_as(&b.represented)?;
-                    ps.paths += represented[..paths as usize].iter().map(|&p| p as f64).sum::<f64>();
+                    ps.paths += add_films(gpu, &b.films(), &view, (&mut sum, &mut bias_sum), &mut stats)?;
                     if alone {
                         ps.graph_batches = 1;
                         whole = false;
@@ -683,7 +671,7 @@ impl PipeCaster {
                 stats.passes.merge(&joints.grow(gpu, kernels, slots, levels, &segments)?);
                 ps.growths += 1;
                 ps.graph_growths += !segments.is_empty() as u32;
-                batch_paths = budget.batch_paths(slots, kept.max(reserve(whole, slots)))?.min(step_paths);
+                batch_paths = budget.batch_paths(slots, reserve(whole, slots, kept))?.min(step_paths);
                 batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots, short)?);
             }
         }
@@ -693,7 +681,6 @@ impl PipeCaster {
             (sum, bias_sum) = (g.sum, g.bias_sum);
             (ps.paths, ps.nonfinite_joints) = (g.paths, g.nonfinite);
         }
-        drop(segments);
         ps.table_slots = joints.slots;
         let done = (next / pixels) as u32;
         stats.seconds = start.elapsed().as_secs_f64();
@@ -741,12 +728,7 @@ impl PipeCaster {
         for view in &views {
             let times = gpu.record(|r| passes::record_resolve(r, kernels, b, joints, sweep, view, &films))?;
             stats.passes.merge(&times);
-            let p = view.params;
-            let rows = (p.pixel_offset as u64, p.pixel_count, (p.sample_start, p.sample_count));
-            g.sum.add(&gpu.download_as(&out.film)?, rows.0, rows.1, rows.2, stats)?;
-            g.bias_sum.add(&gpu.download_as(&out.bias_film)?, rows.0, rows.1, rows.2, stats)?;
-            let represented: Vec<f32> = gpu.download_as(&out.represented)?;
-            g.paths += represented[..view.paths as usize].iter().map(|&p| p as f64).sum::<f64>();
+            g.paths += add_films(gpu, &films, view, (&mut g.sum, &mut g.bias_sum), stats)?;
         }
         Ok(g)
     }
@@ -759,6 +741,40 @@ struct Resolved {
     bias_sum: Accumulator,
     paths: f64,
     nonfinite: u64,
+}
+
+/// Adds a resolved segment's films to the film sums (rays and dropped
+/// samples counted into `stats`); returns the paths its pixels represent.
+fn add_films(
+    gpu: &Gpu,
+    films: &graph::Films,
+    seg: &SegmentView,
+    (sum, bias_sum): (&mut Accumulator, &mut Accumulator),
+    stats: &mut RenderStats,
+) -> Result<f64> {
+    let p = seg.params;
+    let (offset, rows) = (p.pixel_offset as u64, (p.sample_start, p.sample_count));
+    sum.add(&gpu.download_as(films.film)?, offset, p.pixel_count, rows, stats)?;
+    bias_sum.add(&gpu.download_as(films.bias_film)?, offset, p.pixel_count, rows, stats)?;
+    let represented: Vec<f32> = gpu.download_as(films.represented)?;
+    Ok(represented[..seg.paths as usize].iter().map(|&p| p as f64).sum())
+}
+
+/// Batch buffers for `paths` paths in place of smaller ones.
+fn grow_batch(
+    gpu: &Gpu,
+    batch: &mut Option<BatchBuffers>,
+    batch_paths: &mut u64,
+    paths: u64,
+    vertex_slots: u32,
+    short: bool,
+) -> Result<()> {
+    if paths > *batch_paths {
+        drop(batch.take());
+        *batch_paths = paths;
+        *batch = Some(BatchBuffers::new(gpu, paths, vertex_slots, short)?);
+    }
+    Ok(())
 }
 
 /// The table's size in the graph parameters (the trace inserts into it,

@@ -3,7 +3,7 @@
 // test), and growing a table by rehashing its keys into a larger one
 // (`insert` over the old table's slots) and moving each joint's persistent
 // data to its new slot (`move_vec4`, `move_scalar`), and the slots that the
-// graph's segments name (`remap_edges`, `remap_runs`, `remap_pixels`).
+// graph's segments name (`remap_edges`, `remap_runs`).
 
 var<immediate> hash: HashParams;
 
@@ -22,10 +22,12 @@ var<immediate> hash: HashParams;
 @group(0) @binding(6) var<storage, read> move_scalar_src: array<f32>;
 @group(0) @binding(7) var<storage, read_write> move_scalar_dst: array<f32>;
 @group(0) @binding(8) var<storage, read> cells: array<vec4<u32>>;
-// A segment's sorted edges (destination slot + 1 under the flags in w), its
-// runs (slot in x) or its pixel records (two entries a path, j(x_1) or
-// NO_JOINT in the first's w), renamed to the grown table's slots.
+// A segment's sorted edges (destination slot + 1 under the flags in w) or
+// (remap_pairs) its runs (slot in x), renamed to the grown table's slots (its pixels
+// find j(x_1) by its key in the resolve).
 @group(0) @binding(9) var<storage, read_write> remap: array<vec4<u32>>;
+// A kept segment's runs, (slot, first position) each.
+@group(0) @binding(10) var<storage, read_write> remap_pairs: array<vec2<u32>>;
 
 var<private> loop_iterations: u32;
 
@@ -97,17 +99,5 @@ fn remap_runs(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
     if i >= hash.count {
         return;
     }
-    remap[i].x = slots[remap[i].x];
-}
-
-@compute @workgroup_size(WORKGROUP_SIZE)
-fn remap_pixels(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let i = invocation(gid, groups);
-    if i >= hash.count {
-        return;
-    }
-    let j = remap[2u * i].w;
-    if j != NO_JOINT {
-        remap[2u * i].w = slots[j];
-    }
+    remap_pairs[i].x = slots[remap_pairs[i].x];
 }

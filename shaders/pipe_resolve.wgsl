@@ -15,6 +15,15 @@
 // of the mean (as an unknown edge is left out of a joint's mean). The film
 // sample is the mean over the kept camera samples, the path's own always
 // kept.
+//
+// A graph's kept segments keep no pixel records (graph.own_retraced = 1):
+// the path's own camera sample is then traced again from its seed by the
+// same walk (the random streams are indexed by pixel and sample, and the
+// walk up to x_1 draws the same numbers as the trace's), which gives the
+// same E_0 and T_0, and j(x_1) is found by its key; a path the trace
+// dropped (non-finite) is marked in `dropped`. Its trace's rays and its
+// path-tracer estimate are counted by the host as each batch is traced, so
+// the bias film holds the own sample's estimate alone then.
 
 // Per path, two entries: (E_0 bits, j(x_1)) and (T_0 bits, rays | flags).
 @group(0) @binding(16) var<storage, read> pixel_records: array<vec4<u32>>;
@@ -39,6 +48,9 @@
 // is pipe casting's bias (src/render/estimate.rs).
 @group(0) @binding(25) var<storage, read> path_film: array<vec4<u32>>;
 @group(0) @binding(26) var<storage, read_write> bias_film: array<vec4<u32>>;
+// With graph.own_retraced: one bit per path of the segment, set for paths
+// the trace dropped as non-finite (pipe_trace.wgsl).
+@group(0) @binding(27) var<storage, read> dropped: array<u32>;
 
 // The walk of one extra camera sample, kept by the walk's hooks: what it
 // has collected, its throughput, the diffuse vertices it has passed, and
@@ -89,6 +101,24 @@ fn walk_done() -> bool {
     return reached;
 }
 
+// Walks camera sample `sample` of `pixel` up to x_G (the walk's hooks
+// keep what it collects and its throughput); returns the table slot of
+// x_G's joint, NO_SLOT when x_G is not reached, sends nothing on (the last
+// segment reached it) or its key is not in the table (NO_SLOT is NO_JOINT).
+fn walk_camera(pixel: u32, sample: u32, half: u32) -> u32 {
+    var rng = rng_new(pixel, sample, params.seed);
+    collected = vec3<f32>(0.0);
+    chain = vec3<f32>(1.0);
+    diffuse_vertices = 0u;
+    reached = false;
+    random_walk(pixel, sample, &rng);
+    if !reached || x_g_last {
+        return NO_SLOT;
+    }
+    let key = joint_key(x_g, sample * params.width * params.height + pixel, graph.gather, half);
+    return find_key(key, graph.table_mask, graph.max_probe);
+}
+
 // Whether pixels read a joint at all: x_G's joint has a value only when
 // the light depth allows a segment past it.
 fn reads_joints() -> bool {
@@ -102,8 +132,23 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         return;
     }
     let i = t.index;
-    let a = pixel_records[2u * i];
-    let b = pixel_records[2u * i + 1u];
+    var a: vec4<u32>;
+    var b: vec4<u32>;
+    if graph.own_retraced != 0u {
+        // E_0, j(x_1) and T_0 as the trace found them; the trace's rays are
+        // counted by the host, its dropped paths marked in `dropped` (and
+        // flagged here, as their pixel records are).
+        let j = walk_camera(t.pixel, t.sample, sample_half(t.sample));
+        a = vec4<u32>(bitcast<vec3<u32>>(collected), j);
+        b = vec4<u32>(bitcast<vec3<u32>>(chain), 0u);
+        if ((dropped[i / 32u] >> (i % 32u)) & 1u) != 0u {
+            a = vec4<u32>(0u, 0u, 0u, NO_JOINT);
+            b.w = FLAG_NONFINITE;
+        }
+    } else {
+        a = pixel_records[2u * i];
+        b = pixel_records[2u * i + 1u];
+    }
     // The path's own camera sample.
     var l = bitcast<vec3<f32>>(a.xyz);
     let t0 = bitcast<vec3<f32>>(b.xyz);
@@ -147,24 +192,16 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let first = (graph.spp + 1u) / 2u + (t.sample >> 1u) * extra;
     for (var k = 0u; k < extra; k++) {
         let sample = 2u * (first + k) + half;
-        var rng = rng_new(t.pixel, sample, params.seed);
-        collected = vec3<f32>(0.0);
-        chain = vec3<f32>(1.0);
-        diffuse_vertices = 0u;
-        reached = false;
-        random_walk(t.pixel, sample, &rng);
+        let j = walk_camera(t.pixel, sample, half);
         var s = collected;
-        if reached && !x_g_last {
-            let key = joint_key(x_g, sample * params.width * params.height + t.pixel, graph.gather, half);
-            let j = find_key(key, graph.table_mask, graph.max_probe);
-            if j == NO_SLOT {
-                continue;
-            }
+        if j != NO_SLOT {
             let v = values_prev[j];
             if v.w == 0.0 {
                 continue;
             }
             s += chain * v.xyz;
+        } else if reached && !x_g_last {
+            continue;
         }
         l += s;
         kept += 1u;
@@ -175,7 +212,10 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     if loop_iterations > LOOP_GUARD {
         w |= FLAG_LOOP_LIMIT;
     }
-    var difference = own - bitcast<vec3<f32>>(path_film[i].xyz);
+    var difference = own;
+    if graph.own_retraced == 0u {
+        difference -= bitcast<vec3<f32>>(path_film[i].xyz);
+    }
     if (b.w & FLAG_NONFINITE) != 0u || !finite(l) {
         w |= FLAG_NONFINITE;
         l = vec3<f32>(0.0);

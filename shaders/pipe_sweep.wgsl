@@ -240,7 +240,12 @@ fn fold(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     if i >= sweep.count {
         return;
     }
-    let run = runs[i];
+    fold_run(runs[i]);
+}
+
+// Adds a run's (slot, start, end, 0) block sums to its joint's S_d, unknown
+// count and P_d.
+fn fold_run(run: vec4<u32>) {
     let j = run.x;
     let w = window_sum(run);
     let s = joint_s[j];
@@ -278,4 +283,125 @@ fn finish(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     let has_estimate = n > 0u && (known > 0u || sweep.per_vertex != 0u);
     let value = mean(jd.xyz, n) + mean(s.xyz, known);
     store_value(j, value, select(0.0, min(f32(n) + joint_p[j], 3.0e38), has_estimate));
+}
+
+// Keeping a batch's edges in its graph segment (src/render/pipe/graph.rs):
+// the records without an edge add nothing to any level above 0 (their
+// term is zero and they are known), so a kept segment holds only the
+// records with an edge, in the same order, each run's blocks counted from
+// its first kept record, and its runs in sorted order as (slot, first kept
+// position), each ending where the next begins. `count_edges` counts each
+// chunk's edges and run starts, the host turns the counts into offsets
+// (`edge_offsets`, exclusive, its last entry the totals), `keep_edges`
+// writes each edge at its rank with the blocks' BLOCK_END flags set anew
+// and each run at its rank, and `keep_spans` the kept chunks' spans;
+// `fold_kept` is `fold` over a kept segment's runs.
+// Per chunk of the batch's sorted order: its edges and run starts, then
+// (from the host) those before it; one entry more, the batch's totals.
+@group(0) @binding(20) var<storage, read_write> edge_offsets: array<vec2<u32>>;
+// The segment's edges, runs and chunk spans.
+@group(0) @binding(21) var<storage, read_write> kept_edges: array<vec4<u32>>;
+@group(0) @binding(22) var<storage, read_write> kept_runs: array<vec2<u32>>;
+@group(0) @binding(23) var<storage, read_write> kept_spans: array<vec2<u32>>;
+
+fn has_edge(k: u32) -> bool {
+    return (sorted_edges[k].w & DEST_MASK) != 0u;
+}
+
+fn starts_run(k: u32) -> bool {
+    return k == 0u || sorted_joints[k - 1u] != sorted_joints[k];
+}
+
+// The edges before sorted position p (p <= sweep.records).
+fn rank_at(p: u32) -> u32 {
+    let c = p / SWEEP_BLOCK;
+    var rank = edge_offsets[c].x;
+    for (var q = c * SWEEP_BLOCK; q < p; q++) {
+        rank += u32(has_edge(q));
+    }
+    return rank;
+}
+
+// Chunk c of the batch's sorted order (sweep.count chunks, sweep.records positions).
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn count_edges(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let c = invocation(gid, groups);
+    if c >= sweep.count {
+        return;
+    }
+    var n = vec2<u32>(0u);
+    for (var k = c * SWEEP_BLOCK; k < min(sweep.records, (c + 1u) * SWEEP_BLOCK); k++) {
+        n += vec2<u32>(u32(has_edge(k)), u32(starts_run(k)));
+    }
+    edge_offsets[c] = n;
+}
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn keep_edges(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let c = invocation(gid, groups);
+    if c >= sweep.count {
+        return;
+    }
+    var rank = edge_offsets[c].x;
+    var run = edge_offsets[c].y;
+    // The kept positions [start, end) of the run of the last position.
+    var run_slot = NO_SLOT;
+    var start = 0u;
+    var end = 0u;
+    for (var k = c * SWEEP_BLOCK; k < min(sweep.records, (c + 1u) * SWEEP_BLOCK); k++) {
+        let slot = sorted_joints[k];
+        if starts_run(k) {
+            kept_runs[run] = vec2<u32>(slot, rank);
+            run += 1u;
+        }
+        if slot != run_slot {
+            let r = ranges[slot];
+            start = rank_at(r.x);
+            end = rank_at(r.y);
+            run_slot = slot;
+        }
+        let e = sorted_edges[k];
+        if (e.w & DEST_MASK) == 0u {
+            continue;
+        }
+        let block_ends = (rank - start) % SWEEP_BLOCK == SWEEP_BLOCK - 1u || rank + 1u == end;
+        kept_edges[rank] = vec4<u32>(e.xyz, (e.w & ~BLOCK_END) | select(0u, BLOCK_END, block_ends));
+        rank += 1u;
+    }
+}
+
+// The first block start at or after kept position p (sweep.records: the kept edges).
+fn kept_block_start(p: u32) -> u32 {
+    var q = p;
+    while q > 0u && q < sweep.records && (kept_edges[q - 1u].w & BLOCK_END) == 0u {
+        q += 1u;
+    }
+    return min(q, sweep.records);
+}
+
+// Kept chunk c (sweep.count chunks of the kept edges): the positions of
+// the blocks that start in it, as `terms_first` gives a batch's.
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn keep_spans(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let c = invocation(gid, groups);
+    if c >= sweep.count {
+        return;
+    }
+    let first = kept_block_start(c * SWEEP_BLOCK);
+    kept_spans[c] = vec2<u32>(first, max(first, kept_block_start((c + 1u) * SWEEP_BLOCK)));
+}
+
+// Run i of a kept segment (sweep.count runs, sweep.records edges).
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn fold_kept(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = invocation(gid, groups);
+    if i >= sweep.count {
+        return;
+    }
+    let run = kept_runs[i];
+    var end = sweep.records;
+    if i + 1u < sweep.count {
+        end = kept_runs[i + 1u].y;
+    }
+    fold_run(vec4<u32>(run.x, run.y, end, 0u));
 }

@@ -38,10 +38,16 @@
 @group(0) @binding(19) var<storage, read_write> table: array<atomic<u32>>;
 @group(0) @binding(20) var<storage, read_write> status: array<atomic<u32>>;
 @group(0) @binding(21) var<storage, read> graph: GraphParams;
-// Per path: the path tracer's estimate of this very path (f32 bits; w 0),
-// E_0 + sum_k (T_0 ... T_(k-1)) D_k, unbiased, which the resolve turns
-// into the bias estimate's film (pipe_resolve.wgsl).
+// Per path: the path tracer's estimate of this very path (f32 bits; w the
+// rays and the loop-limit flag of the pixel record), E_0 + sum_k (T_0 ... T_(k-1)) D_k,
+// unbiased, which the resolve turns into the bias estimate's film
+// (pipe_resolve.wgsl), or which the host takes from the bias film of a
+// graph's kept segments.
 @group(0) @binding(22) var<storage, read_write> path_film: array<vec4<u32>>;
+// One bit per path of the batch (zeroed before the trace): set for a path
+// dropped as non-finite, for the resolve of a kept segment, which traces
+// the path's camera sample again instead of reading its pixel record.
+@group(0) @binding(23) var<storage, read_write> dropped: array<atomic<u32>>;
 
 // A full table (NO_SLOT) is counted in `status`; the host then grows the
 // table and traces the batch again, so such records are never used. Once
@@ -194,6 +200,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         used = 0u;
         e0 = vec3<f32>(0.0);
         j1 = NO_JOINT;
+        atomicOr(&dropped[index / 32u], 1u << (index % 32u));
     }
     if !finite_path || !finite(l_path) {
         l_path = vec3<f32>(0.0);
@@ -215,5 +222,5 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     flush_probe_length();
     pixel_records[2u * index] = vec4<u32>(bitcast<vec3<u32>>(e0), j1);
     pixel_records[2u * index + 1u] = vec4<u32>(bitcast<vec3<u32>>(t0), w);
-    path_film[index] = vec4<u32>(bitcast<vec3<u32>>(l_path), 0u);
+    path_film[index] = vec4<u32>(bitcast<vec3<u32>>(l_path), w & ~FLAG_NONFINITE);
 }

@@ -283,12 +283,12 @@ fn pipe_casting_renders_with_its_statistics_in_the_exr() {
     ] {
         assert!(r.stderr.contains(line), "--stats lacks '{line}': {}", r.stderr);
     }
-    // Two batches in one graph: per batch trace and sort, level 0 and the
-    // copies into its segment; then the graph's sweeps and each segment's
-    // resolve.
+    // Two batches in one graph: per batch trace and sort, level 0 with the
+    // edge counts, and the writing of its segment; then the graph's sweeps
+    // and each segment's resolve.
     let two = pipecast(&d, &[&args[..], &["--batch", "1"]].concat());
     assert!(two.ok, "{}", two.stderr);
-    for line in ["graph_batches: 2", "submissions_per_batch: 3.50"] {
+    for line in ["graph_batches: 2", "submissions_per_batch: 4.50"] {
         assert!(two.stderr.contains(line), "--batch 1 --stats lacks '{line}': {}", two.stderr);
     }
     // Swept and resolved a batch at a time: trace and sort, then the rest.

@@ -8,6 +8,7 @@ use glam::Vec3;
 use pipecast::app::load_scene;
 use pipecast::image::tonemap;
 use pipecast::render::pipe::{Grid, PipeSettings};
+use pipecast::render::RenderSettings;
 use pipecast::scene::{Material, Scene, Triangle};
 
 #[test]
@@ -87,6 +88,15 @@ fn a_planted_nan_is_counted_and_contained() {
         assert!(stats.nonfinite > 0, "{grid:?}");
         assert!(stats.pipe().unwrap().records > 0, "{grid:?}: the finite paths still record");
         assert!(pipe.pixels.iter().flatten().all(|v| v.is_finite()), "{grid:?}");
+        // In a graph of four batches, whose kept segments trace each path's
+        // camera sample again and mark the dropped paths in bits of their
+        // own, the same paths are dropped and the image is the one batch's.
+        let four = RenderSettings { batch: Some(1), ..settings(16, 4, 4) };
+        let (kept, kept_stats) = render_pipe(&scene, &four, &p);
+        assert_eq!(kept_stats.pipe().unwrap().graph_batches, 4, "{grid:?}");
+        assert_eq!(kept_stats.nonfinite, stats.nonfinite, "{grid:?}");
+        let worst = worst_relative(&kept, &pipe);
+        assert!(worst < 1e-6, "{grid:?}: {worst}");
     }
 }
 

@@ -564,10 +564,10 @@ fn a_table_grown_under_the_graph_renames_its_slots_and_keeps_the_bits() {
 #[test]
 fn a_graph_larger_than_the_budget_goes_on_in_batches() {
     // 16 MiB holds the batch buffers and the graph of a few batches of the
-    // 64x64, 16-spp render, not of all: the batches from there on are
+    // 64x64, 64-spp render, not of all: the batches from there on are
     // swept one by one, the render says why, and its image stays close.
     let scene = cornell();
-    let s = settings(64, 16, 8);
+    let s = settings(64, 64, 8);
     let p = PipeSettings::default();
     let (whole, stats) = render_pipe(&scene, &s, &p);
     assert_eq!(stats.pipe().unwrap().graph_batches, 1);

@@ -176,8 +176,11 @@ gpu_struct! {
         /// (KEY_HALF in their keys), two independent halves whose
         /// difference estimates the image's variance (render/estimate.rs).
         pub halves: u32,
-        pub pad1: u32,
-        pub pad2: u32,
+        /// 1: the resolve traces each path's own camera sample again
+        /// instead of reading its pixel record (a graph's kept segments,
+        /// which keep no pixel records: src/render/pipe/graph.rs).
+        pub own_retraced: u32,
+        pub pad: u32,
     }
 }
 

@@ -91,6 +91,16 @@ impl Accumulator {
         Ok(())
     }
 
+    /// Takes another accumulator's sums from these.
+    pub fn subtract(&mut self, other: &Accumulator) {
+        for (a, b) in self.sum.iter_mut().zip(&other.sum) {
+            *a = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+        }
+        for (a, b) in self.odd.iter_mut().zip(&other.odd) {
+            *a = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+        }
+    }
+
     /// Pixel `i`'s sums: of every sample, and of the odd-numbered ones.
     pub fn sums(&self, i: usize) -> ([f64; 3], [f64; 3]) {
         (self.sum[i], self.odd[i].map(|v| v as f64))

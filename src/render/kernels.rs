@@ -117,10 +117,19 @@ impl KernelSource {
             KernelSource::RadixSort => {
                 &["count", "scan_reduce", "scan_top", "scan_apply", "scatter", "mark_runs", "list_runs"]
             }
-            KernelSource::PipeSweep => &["terms_first", "terms", "fold_first", "fold", "finish_first", "finish"],
-            KernelSource::PipeHash => {
-                &["insert", "move_vec4", "move_scalar", "remap_edges", "remap_runs", "remap_pixels"]
-            }
+            KernelSource::PipeSweep => &[
+                "terms_first",
+                "terms",
+                "fold_first",
+                "fold",
+                "finish_first",
+                "finish",
+                "count_edges",
+                "keep_edges",
+                "keep_spans",
+                "fold_kept",
+            ],
+            KernelSource::PipeHash => &["insert", "move_vec4", "move_scalar", "remap_edges", "remap_runs"],
         }
     }
 

@@ -17,6 +17,8 @@ enum Per {
     SortChunk,
     /// A chunk of the sweeps (SWEEP_BLOCK record slots).
     SweepChunk,
+    /// A word of one bit per path (32 paths).
+    PathBits,
 }
 
 /// (array, what sizes it, bytes each, copies, read back by the host).
@@ -27,6 +29,7 @@ const FILM: Array = ("the film", Per::Path, 16, 1, true);
 const PATH_FILM: Array = ("the path tracer's estimates", Per::Path, 16, 1, false);
 const BIAS_FILM: Array = ("the bias estimate's film", Per::Path, 16, 1, true);
 const REPRESENTED: Array = ("the path counts", Per::Path, 4, 1, true);
+const DROPPED: Array = ("the dropped paths' bits", Per::PathBits, 4, 1, false);
 const VERTEX_RECORDS: Array = ("the vertex records", Per::Record, 32, 1, false);
 const RECORD_JOINTS: Array = ("the records' joints", Per::Record, 4, 2, false);
 const RECORD_ORDER: Array = ("the sorted records", Per::Record, 4, 2, false);
@@ -40,12 +43,13 @@ const CHUNK_SPANS: Array = ("the sweeps' chunk spans", Per::SweepChunk, 8, 1, fa
 /// the sweeps keep per level for the next records of short edges.
 const RECORD_VALUES: Array = ("the short edges' record values", Per::Record, 16, 2, false);
 
-const ARRAYS: [Array; 14] = [
+const ARRAYS: [Array; 15] = [
     PIXEL_RECORDS,
     FILM,
     PATH_FILM,
     BIAS_FILM,
     REPRESENTED,
+    DROPPED,
     VERTEX_RECORDS,
     RECORD_JOINTS,
     RECORD_ORDER,
@@ -59,6 +63,8 @@ const ARRAYS: [Array; 14] = [
 
 /// The buffers of one batch of paths, each named as the kernels bind it.
 pub(super) struct BatchBuffers {
+    /// Record slots (positions of the sorted order) the buffers hold.
+    pub records: u64,
     pub graph: Buffer,
     pub status: Buffer,
     pub pixel_records: Buffer,
@@ -80,6 +86,8 @@ pub(super) struct BatchBuffers {
     pub path_film: Buffer,
     pub bias_film: Buffer,
     pub represented: Buffer,
+    /// One bit per path: dropped by the trace as non-finite.
+    pub dropped: Buffer,
 }
 
 impl BatchBuffers {
@@ -92,6 +100,7 @@ impl BatchBuffers {
         };
         let records = slots as u64;
         sum(Per::Path)
+            + sum(Per::PathBits).div_ceil(32)
             + records * sum(Per::Record)
             + (records * sum(Per::SortChunk)).div_ceil(SORT_CHUNK as u64)
             + (records * sum(Per::SweepChunk)).div_ceil(SWEEP_BLOCK as u64)
@@ -106,6 +115,7 @@ impl BatchBuffers {
                 Per::Record => records,
                 Per::SortChunk => chunks,
                 Per::SweepChunk => records.div_ceil(SWEEP_BLOCK as u64),
+                Per::PathBits => paths.div_ceil(32),
             };
             (0..copies)
                 .map(|_| if readback { gpu.readback_buffer(n * bytes, what) } else { gpu.buffer(n * bytes, what) })
@@ -117,6 +127,7 @@ impl BatchBuffers {
             Ok([v.remove(0), v.remove(0)])
         };
         Ok(BatchBuffers {
+            records,
             graph: gpu.buffer(std::mem::size_of::<GraphParams>() as u64, "the graph parameters")?,
             status: gpu.readback_buffer(STATUS_WORDS as u64 * 4, "the pipe-casting counters")?,
             pixel_records: one(PIXEL_RECORDS)?,
@@ -138,6 +149,7 @@ impl BatchBuffers {
             path_film: one(PATH_FILM)?,
             bias_film: one(BIAS_FILM)?,
             represented: one(REPRESENTED)?,
+            dropped: one(DROPPED)?,
         })
     }
 }
@@ -147,7 +159,8 @@ pub(super) struct Budget {
     pub memory: u64,
     /// The scene's buffers.
     pub fixed: u64,
-    pub per_slot: u64,
+    /// Bytes per joint slot: fewer while the joints sum one level at a time.
+    pub per_slot: std::cell::Cell<u64>,
     pub per_path: u64,
     /// Most paths a batch's arrays fit in one binding each.
     pub paths_cap: u64,
@@ -164,7 +177,7 @@ impl Budget {
                 self.table_limit
             );
         }
-        let taken = self.fixed + self.per_slot * slots + kept;
+        let taken = self.fixed + self.per_slot.get() * slots + kept;
         let paths = self.memory.saturating_sub(taken) / self.per_path;
         if paths < MIN_BATCH_PATHS {
             bail!(
@@ -191,7 +204,7 @@ impl Budget {
                 self.table_limit
             );
         }
-        let need = self.fixed + self.per_slot * (slots + next) + kept;
+        let need = self.fixed + self.per_slot.get() * (slots + next) + kept;
         if need + MIN_BATCH_PATHS * self.per_path > self.memory {
             bail!(
                 "pipe casting needs {} MiB for {joints}+ joints, more than --memory {} MiB; lower --grid or raise --memory",

@@ -2,27 +2,35 @@
 //! into it, a segment that keeps what the sweeps and the resolve read of
 //! that batch once its trace buffers are reused: its records' edges in
 //! sorted order with the sweeps' chunk spans, its runs (one per joint it
-//! has records of), and per path the pixel record and the path tracer's
-//! estimate. A graph of all the render's samples is swept once, every
-//! segment against the same values of each level below, and then every
-//! segment resolved: no batch sees joint values the others do not.
+//! has records of), and per path one bit: whether the trace dropped it.
+//! The resolve traces each path's own camera sample again rather than keep
+//! its pixel record (32 bytes a path), and the host sums the path tracer's
+//! estimates as each batch is traced (16 bytes a path). A graph of all the
+//! render's samples is swept once, every segment against the same values of
+//! each level below, and then every segment resolved: no batch sees joint
+//! values the others do not.
 
 use super::batch::BatchBuffers;
 use super::joints::Joints;
-use crate::gpu::{Buffer, Gpu, Recording};
+use super::passes::BlockSums;
+use crate::gpu::{Buffer, Gpu};
 use crate::render::contract::{Params, SWEEP_BLOCK};
 use anyhow::Result;
 
-/// Bytes a segment keeps per path (pixel record, path estimate), per
-/// record (sorted edge), per run, and per SWEEP_BLOCK records (chunk span).
-const PER_PATH: u64 = 32 + 16;
+/// Bytes a segment keeps per record with an edge (sorted edge), per run
+/// (slot and first position), per SWEEP_BLOCK edges (chunk span), and per
+/// 32 paths (dropped bits).
 const PER_RECORD: u64 = 16;
-const PER_RUN: u64 = 16;
+const PER_RUN: u64 = 8;
 const PER_SPAN: u64 = 8;
+const PER_32_PATHS: u64 = 4;
 
 /// Device bytes of a segment of `paths` paths, `records` records and `runs` runs.
 pub(super) fn segment_bytes(paths: u64, records: u64, runs: u64) -> u64 {
-    PER_PATH * paths + PER_RECORD * records + PER_RUN * runs + PER_SPAN * records.div_ceil(SWEEP_BLOCK as u64)
+    PER_32_PATHS * paths.div_ceil(32)
+        + PER_RECORD * records
+        + PER_RUN * runs
+        + PER_SPAN * records.div_ceil(SWEEP_BLOCK as u64)
 }
 
 /// One batch's part of the graph.
@@ -33,16 +41,15 @@ pub(super) struct Segment {
     pub records: u32,
     pub runs: u32,
     pub longest_run: u32,
-    pub pixel_records: Buffer,
-    pub path_film: Buffer,
+    pub dropped: Buffer,
     pub sorted_edges: Buffer,
     pub chunk_spans: Buffer,
     pub run_list: Buffer,
 }
 
 impl Segment {
-    /// A segment of the sizes the batch's counters gave, to be filled by
-    /// `keep` from the batch's buffers.
+    /// A segment of `paths` paths, `records` edges and `runs` runs, to be
+    /// filled from the batch's buffers (passes::record_keep).
     pub fn new(gpu: &Gpu, params: Params, paths: u32, records: u32, runs: u32, longest_run: u32) -> Result<Segment> {
         let make = |bytes: u64, what: &str| gpu.buffer(bytes, what);
         let (p, r) = (paths as u64, records as u64);
@@ -52,8 +59,7 @@ impl Segment {
             records,
             runs,
             longest_run,
-            pixel_records: make(32 * p, "a segment's pixel records")?,
-            path_film: make(16 * p, "a segment's path estimates")?,
+            dropped: make(PER_32_PATHS * p.div_ceil(32), "a segment's dropped paths")?,
             sorted_edges: make(PER_RECORD * r, "a segment's sorted edges")?,
             chunk_spans: make(PER_SPAN * r.div_ceil(SWEEP_BLOCK as u64), "a segment's chunk spans")?,
             run_list: make(PER_RUN * runs as u64, "a segment's runs")?,
@@ -64,16 +70,6 @@ impl Segment {
         segment_bytes(self.paths as u64, self.records as u64, self.runs as u64)
     }
 
-    /// Copies the batch's arrays in (its runs from the joints').
-    pub fn keep(&self, r: &mut Recording, b: &BatchBuffers, joints: &Joints) {
-        let (p, n) = (self.paths as u64, self.records as u64);
-        r.copy(&b.pixel_records, &self.pixel_records, 32 * p);
-        r.copy(&b.path_film, &self.path_film, 16 * p);
-        r.copy(&b.sorted_edges, &self.sorted_edges, PER_RECORD * n);
-        r.copy(&b.chunk_spans, &self.chunk_spans, PER_SPAN * n.div_ceil(SWEEP_BLOCK as u64));
-        r.copy(&joints.runs, &self.run_list, PER_RUN * self.runs as u64);
-    }
-
     pub fn view(&self) -> SegmentView<'_> {
         SegmentView {
             params: &self.params,
@@ -82,8 +78,7 @@ impl Segment {
             runs: self.runs,
             longest_run: self.longest_run,
             sorted: 0,
-            pixel_records: &self.pixel_records,
-            path_film: &self.path_film,
+            own: Own::Retraced { dropped: &self.dropped },
             sorted_edges: &self.sorted_edges,
             chunk_spans: &self.chunk_spans,
             run_list: &self.run_list,
@@ -103,11 +98,28 @@ pub(super) struct SegmentView<'a> {
     /// Which of the batch's ping-pong buffers holds the sorted order (read
     /// only with short segments, which a kept segment never has).
     pub sorted: usize,
-    pub pixel_records: &'a Buffer,
-    pub path_film: &'a Buffer,
+    pub own: Own<'a>,
     pub sorted_edges: &'a Buffer,
     pub chunk_spans: &'a Buffer,
     pub run_list: &'a Buffer,
+}
+
+impl SegmentView<'_> {
+    /// A kept segment's: its edges alone, its runs (slot, start) in
+    /// sorted order, its paths' own camera samples traced again.
+    pub fn kept(&self) -> bool {
+        matches!(self.own, Own::Retraced { .. })
+    }
+}
+
+/// Where the resolve takes each path's own camera sample from.
+#[derive(Clone, Copy)]
+pub(super) enum Own<'a> {
+    /// The batch's pixel records and path estimates.
+    Records { pixel_records: &'a Buffer, path_film: &'a Buffer },
+    /// Traced again (`GraphParams::own_retraced`); the paths the trace
+    /// dropped, one bit each.
+    Retraced { dropped: &'a Buffer },
 }
 
 /// The batch's own arrays (its runs in the joints') as a segment.
@@ -127,8 +139,7 @@ pub(super) fn batch_view<'a>(
         runs,
         longest_run,
         sorted,
-        pixel_records: &b.pixel_records,
-        path_film: &b.path_film,
+        own: Own::Records { pixel_records: &b.pixel_records, path_film: &b.path_film },
         sorted_edges: &b.sorted_edges,
         chunk_spans: &b.chunk_spans,
         run_list: &joints.runs,
@@ -152,6 +163,10 @@ pub(super) struct FilmBuffers {
 }
 
 impl FilmBuffers {
+    pub fn bytes(paths: u64) -> u64 {
+        (16 + 16 + 4) * paths
+    }
+
     pub fn new(gpu: &Gpu, paths: u64) -> Result<FilmBuffers> {
         Ok(FilmBuffers {
             film: gpu.readback_buffer(16 * paths, "the graph's film")?,
@@ -168,5 +183,33 @@ impl FilmBuffers {
 impl BatchBuffers {
     pub fn films(&self) -> Films<'_> {
         Films { film: &self.film, bias_film: &self.bias_film, represented: &self.represented }
+    }
+
+    pub fn block_sums(&self) -> BlockSums<'_> {
+        BlockSums { run_sums: &self.run_sums, run_unknown: &self.run_unknown }
+    }
+}
+
+/// Block sums of their own for sweeping segments longer than the batch
+/// buffers of the moment (which may have shrunk since they were traced).
+pub(super) struct BlockSumBuffers {
+    run_sums: Buffer,
+    run_unknown: Buffer,
+}
+
+impl BlockSumBuffers {
+    pub fn bytes(records: u64) -> u64 {
+        (16 + 4) * records
+    }
+
+    pub fn new(gpu: &Gpu, records: u64) -> Result<BlockSumBuffers> {
+        Ok(BlockSumBuffers {
+            run_sums: gpu.buffer(16 * records, "the graph's block sums")?,
+            run_unknown: gpu.buffer(4 * records, "the graph's block counts")?,
+        })
+    }
+
+    pub fn bind(&self) -> BlockSums<'_> {
+        BlockSums { run_sums: &self.run_sums, run_unknown: &self.run_unknown }
     }
 }

@@ -1,7 +1,10 @@
 //! The joints: the hash table of joint keys and, per slot, what persists
 //! across batches (N_j and the sum of D; per level d >= 1 the sums S_d and
 //! P_d) and what each batch recomputes (two levels of values, the batch's
-//! record ranges and runs). The table grows by rehashing into a larger one.
+//! record ranges and runs). A graph of all samples, swept level by level
+//! from zero, needs the sums of one level at a time: its joints keep one
+//! S and P for every level (`summed_levels` 1), unless batches swept one by
+//! one add to each level's. The table grows by rehashing into a larger one.
 
 use super::graph::Segment;
 use super::passes::Kernels;
@@ -13,10 +16,11 @@ use crate::render::contract::{
 use crate::render::kernels::KernelSource;
 use anyhow::{bail, Result};
 
-/// What one slot holds: (array, bytes per slot, copies) for `levels` levels.
+/// What one slot holds: (array, bytes per slot, copies) for `levels` levels
+/// with the sums of `summed` of them (levels - 1, or 1 for a whole graph).
 /// `Joints::new` allocates from this table and the memory budget sums it.
-fn slot_arrays(levels: u32) -> [(&'static str, u64, u32); 7] {
-    let above_zero = levels.saturating_sub(1);
+fn slot_arrays(levels: u32, summed: u32) -> [(&'static str, u64, u32); 7] {
+    let above_zero = levels.saturating_sub(1).min(summed);
     [
         ("the joint table", 8, 1),
         ("the joints' sums", 16, 1),
@@ -33,7 +37,8 @@ pub(super) struct Joints {
     pub table: Buffer,
     /// Per slot: (sum of D, N_j bits).
     pub joint_d: Buffer,
-    /// Per level d >= 1: S_d with the unknown records' count, and P_d.
+    /// Per level d >= 1: S_d with the unknown records' count, and P_d
+    /// (level d in entry (d - 1) % len: one entry for a whole graph).
     pub joint_s: Vec<Buffer>,
     pub joint_p: Vec<Buffer>,
     /// Two levels of values: level d is `values[d % 2]`.
@@ -44,13 +49,13 @@ pub(super) struct Joints {
 }
 
 impl Joints {
-    /// Device bytes per slot for `levels` levels.
-    pub fn bytes_per_slot(levels: u32) -> u64 {
-        slot_arrays(levels).iter().map(|(_, bytes, copies)| bytes * *copies as u64).sum()
+    /// Device bytes per slot for `levels` levels, `summed` of them with sums.
+    pub fn bytes_per_slot(levels: u32, summed: u32) -> u64 {
+        slot_arrays(levels, summed).iter().map(|(_, bytes, copies)| bytes * *copies as u64).sum()
     }
 
-    pub fn new(gpu: &Gpu, slots: u64, levels: u32) -> Result<Joints> {
-        let arrays = slot_arrays(levels);
+    pub fn new(gpu: &Gpu, slots: u64, levels: u32, summed: u32) -> Result<Joints> {
+        let arrays = slot_arrays(levels, summed);
         let make = |i: usize| -> Result<Vec<Buffer>> {
             let (what, bytes, copies) = arrays[i];
             (0..copies).map(|_| gpu.buffer(slots * bytes, what)).collect()
@@ -69,6 +74,17 @@ impl Joints {
         })
     }
 
+    /// Sums of every level of `levels` from here on (before a whole graph's
+    /// last sweep, for batches swept one by one after it).
+    pub fn sum_every_level(&mut self, gpu: &Gpu, levels: u32) -> Result<()> {
+        let [_, _, (what_s, bytes_s, n), (what_p, bytes_p, _), ..] = slot_arrays(levels, levels);
+        while self.joint_s.len() < n as usize {
+            self.joint_s.push(gpu.buffer(self.slots * bytes_s, what_s)?);
+            self.joint_p.push(gpu.buffer(self.slots * bytes_p, what_p)?);
+        }
+        Ok(())
+    }
+
     /// Rehashes every key into a table of `slots` slots and moves each
     /// joint's persistent sums along, and renames the slots that the
     /// graph's `segments` name, in one submission.
@@ -80,7 +96,7 @@ impl Joints {
         levels: u32,
         segments: &[Segment],
     ) -> Result<crate::gpu::PassTimes> {
-        let mut next = Joints::new(gpu, slots, levels)?;
+        let mut next = Joints::new(gpu, slots, levels, self.joint_s.len() as u32)?;
         let map = gpu.buffer(self.slots * 4, "the table's rehash map")?;
         let status = gpu.readback_buffer(STATUS_WORDS as u64 * 4, "the pipe-casting counters")?;
         let params = HashParams { count: self.slots as u32, mask: (slots - 1) as u32, max_probe: MAX_PROBE };
@@ -99,13 +115,12 @@ impl Joints {
             }
             for seg in segments {
                 let renames = [
-                    (&kernels.remap_edges, &seg.sorted_edges, seg.records),
-                    (&kernels.remap_runs, &seg.run_list, seg.runs),
-                    (&kernels.remap_pixels, &seg.pixel_records, seg.paths),
+                    (&kernels.remap_edges, "remap", &seg.sorted_edges, seg.records),
+                    (&kernels.remap_runs, "remap_pairs", &seg.run_list, seg.runs),
                 ];
-                for (kernel, words, count) in renames {
+                for (kernel, name, words, count) in renames {
                     let p = HashParams { count, ..params };
-                    r.dispatch(kernel, &[("slots", &map), ("remap", words)], &p, count)?;
+                    r.dispatch(kernel, &[("slots", &map), (name, words)], &p, count)?;
                 }
             }
             Ok(())

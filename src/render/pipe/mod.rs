@@ -29,7 +29,7 @@ use passes::Kernels;
 
 use super::contract::{
     GraphParams, DEST_MASK, MAX_GRID, STATUS_EDGES, STATUS_JOINTS, STATUS_LONGEST_PROBE, STATUS_LONGEST_RUN,
-    STATUS_NONFINITE_JOINTS, STATUS_RECORDS, STATUS_RUNS, STATUS_SHORT_EDGES, STATUS_TABLE_FULL,
+    STATUS_NONFINITE_JOINTS, STATUS_RECORDS, STATUS_RUNS, STATUS_SHORT_EDGES, STATUS_TABLE_FULL, SWEEP_BLOCK,
 };
 use super::estimate::estimate;
 use super::film::{tracing_params, Accumulator};
@@ -443,23 +443,6 @@ impl PipeCaster {
             Some(s) => (s.max(1) as u64).next_power_of_two(),
             None => ((joints_estimate as f64 / MAX_LOAD) as u64).next_power_of_two().clamp(SMALLEST_TABLE, table_limit),
         };
-        // Within the budget, and within the device's memory where it is smaller.
-        let heap = gpu.info.device_local_heap;
-        let budget = Budget {
-            memory: if heap > 0 { pipe.memory.min(heap - heap / 8) } else { pipe.memory },
-            fixed: scene_bytes,
-            per_slot: Joints::bytes_per_slot(levels),
-            per_path: BatchBuffers::bytes_per_path(vertex_slots, short),
-            paths_cap: (gpu.info.max_storage_buffer_range / (32 * vertex_slots as u64)).min(1 << 22),
-            table_limit,
-        };
-        let mut ps = PipeStats {
-            settings: pipe.clone(),
-            grid: grid_n,
-            cell_pixels,
-            camera_samples: graph.camera_samples,
-            ..PipeStats::default()
-        };
         // A render stopped by time or target takes its samples in steps
         // (stop.rs), the first of two: its batch buffers hold the largest
         // step so far, grown as steps grow, not the whole --spp (at
@@ -482,20 +465,46 @@ impl PipeCaster {
         };
         if whole && why.is_some() {
             whole = false;
-            ps.batches_because = why.map(String::from);
         }
-        // A segment of `paths` paths at most: every record slot a record and a run.
+        // Within the budget, and within the device's memory where it is smaller.
+        let heap = gpu.info.device_local_heap;
+        let budget = Budget {
+            memory: if heap > 0 { pipe.memory.min(heap - heap / 8) } else { pipe.memory },
+            fixed: scene_bytes,
+            per_slot: Joints::bytes_per_slot(levels, if whole { 1 } else { levels }).into(),
+            per_path: BatchBuffers::bytes_per_path(vertex_slots, short),
+            paths_cap: (gpu.info.max_storage_buffer_range / (32 * vertex_slots as u64)).min(1 << 22),
+            table_limit,
+        };
+        let mut ps = PipeStats {
+            settings: pipe.clone(),
+            grid: grid_n,
+            cell_pixels,
+            camera_samples: graph.camera_samples,
+            batches_because: (pipe.whole_graph && !whole).then(|| why.map(String::from)).flatten(),
+            ..PipeStats::default()
+        };
         let record_slots = |paths: u64| paths * vertex_slots as u64;
-        let worst_segment = |paths: u64| segment_bytes(paths, record_slots(paths), record_slots(paths));
+        // A segment of `paths` paths at most: every record slot an edge, and
+        // a run per record slot or table slot.
+        let worst_segment =
+            |paths: u64, slots: u64| segment_bytes(paths, record_slots(paths), record_slots(paths).min(slots));
+        // What the graph's resolve allocates for its segments of at most
+        // `paths` paths and `records` edges: films, and block sums (where
+        // the batch's are shorter).
+        let resolve_scratch =
+            |paths: u64, records: u64| graph::FilmBuffers::bytes(paths) + graph::BlockSumBuffers::bytes(records);
         // Room for the graph beside the batch buffers: what its segments
-        // hold, and while it is kept at least the render's worst case, at
-        // most half of what the table leaves (none where one batch holds
-        // the whole render: a graph of one batch keeps nothing).
+        // hold and, while it is kept, the render's worst case, at most seven
+        // eighths of what the table leaves (a batch is then no larger than
+        // the next, whose sizes the graph's films and block sums follow);
+        // none where one batch holds the whole render (a graph of one batch
+        // keeps nothing).
         let reserve = |whole: bool, slots: u64, kept: u64| {
-            let left = budget.memory.saturating_sub(budget.fixed + budget.per_slot * slots);
+            let left = budget.memory.saturating_sub(budget.fixed + budget.per_slot.get() * slots);
             let one_batch = budget.batch_paths(slots, 0).is_ok_and(|p| p >= total_paths);
             if whole && !one_batch {
-                kept.max(worst_segment(total_paths).min(left / 2))
+                kept.max(worst_segment(total_paths, slots).min(left / 8 * 7))
             } else {
                 kept
             }
@@ -503,14 +512,19 @@ impl PipeCaster {
         let mut step_paths = if stepped { (2 * pixels).min(total_paths) } else { total_paths };
         let mut batch_paths = budget.batch_paths(slots, reserve(whole, slots, 0))?.min(step_paths);
         let mut batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots, short)?);
-        let mut joints = Joints::new(gpu, slots, levels)?;
+        let mut joints = Joints::new(gpu, slots, levels, if whole { 1 } else { levels })?;
         let mut params = tracing_params(scene, camera, settings);
         let mut sum = Accumulator::new(pixels)?;
         let mut bias_sum = Accumulator::new(pixels)?;
+        // The path tracer's estimates of the graph's kept paths, summed as
+        // they are traced (the bias film is their resolved estimates less these).
+        let mut traced_sum = Accumulator::new(pixels)?;
         let mut stats = RenderStats::default();
         // The graph's segments, and the device bytes they hold.
         let mut segments: Vec<Segment> = Vec::new();
         let mut kept = 0u64;
+        // The largest segment's paths and edges.
+        let (mut most_paths, mut most_edges) = (0u64, 0u64);
         // The samples of the last preview of the graph, and its GPU time.
         let previewed = std::cell::Cell::new(0u32);
         let preview_passes = std::cell::RefCell::new(crate::gpu::PassTimes::default());
@@ -559,12 +573,24 @@ impl PipeCaster {
             params.sample_count = count;
             let paths = n * count;
             if whole {
-                // Does the graph take this batch too?
-                let held = budget.fixed + budget.per_slot * joints.slots + budget.per_path * batch_paths + kept;
-                if held + worst_segment(paths as u64) > budget.memory {
-                    let b = batch.as_ref().expect("batch buffers between growths");
-                    let g = self.resolve_graph(gpu, &sweep, b, &joints, &segments, &mut stats)?;
+                // Does the graph take this batch too? Its segment, and the
+                // films and block sums of the graph's resolve, must fit
+                // beside the batch buffers; and, those freed, beside the
+                // sums of every level that batches swept one by one after
+                // the graph add to.
+                let scratch = resolve_scratch(most_paths.max(paths as u64), most_edges.max(record_slots(paths as u64)));
+                let next = worst_segment(paths as u64, joints.slots) + scratch;
+                let with_batch = budget.per_slot.get() * joints.slots + budget.per_path * batch_paths;
+                let after = Joints::bytes_per_slot(levels, levels) * joints.slots + budget.per_path * MIN_BATCH_PATHS;
+                if budget.fixed + kept + next + with_batch.max(after) > budget.memory {
+                    drop(batch.take());
+                    joints.sum_every_level(gpu, levels)?;
+                    budget.per_slot.set(Joints::bytes_per_slot(levels, levels));
+                    let small = BatchBuffers::new(gpu, MIN_BATCH_PATHS, vertex_slots, short)?;
+                    let g = self.resolve_graph(gpu, &sweep, &small, &joints, &segments, &mut stats)?;
+                    drop(small);
                     (sum, bias_sum) = (g.sum, g.bias_sum);
+                    bias_sum.subtract(&traced_sum);
                     (ps.paths, ps.nonfinite_joints) = (g.paths, g.nonfinite);
                     ps.batches_because = Some(format!(
                         "the graph of {} batches ({} MiB) and the next would pass --memory {} MiB",
@@ -576,8 +602,8 @@ impl PipeCaster {
                     kept = 0;
                     whole = false;
                     // The next batches may take what the graph held.
-                    let grown = budget.batch_paths(joints.slots, 0)?.min(step_paths);
-                    grow_batch(gpu, &mut batch, &mut batch_paths, grown, vertex_slots, short)?;
+                    batch_paths = budget.batch_paths(joints.slots, 0)?.min(step_paths);
+                    batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots, short)?);
                 }
             }
             let b = batch.as_ref().expect("batch buffers between growths");
@@ -612,21 +638,44 @@ impl PipeCaster {
                 // own buffers, as a batch on its own is (nothing to keep).
                 let alone = whole && segments.is_empty() && next + paths as u64 == total_paths;
                 if whole && !alone {
-                    let seg = Segment::new(gpu, params, paths, counts.0, counts.1, counts.2)?;
+                    // Level 0, and the batch's edges counted per chunk;
+                    // then the segment keeps the edges alone.
+                    let chunks = counts.0.div_ceil(SWEEP_BLOCK) as usize;
+                    let offsets = gpu.readback_buffer(8 * (chunks as u64 + 1), "the kept edges' offsets")?;
                     let recorded = gpu.record(|r| {
                         passes::record_first_level(r, kernels, b, &joints, &view)?;
-                        seg.keep(r, b, &joints);
-                        Ok(())
+                        passes::record_edge_counts(r, kernels, b, &view, &offsets)
                     });
                     stats.passes.merge(&recorded?);
+                    let mut words: Vec<[u32; 2]> = gpu.download_as(&offsets)?;
+                    let (mut edges, mut runs) = (0u32, 0u32);
+                    for w in &mut words[..chunks] {
+                        (*w, edges, runs) = ([edges, runs], edges + w[0], runs + w[1]);
+                    }
+                    words[chunks] = [edges, runs];
+                    if edges != counter(STATUS_EDGES) || runs != counts.1 {
+                        bail!(
+                            "internal error: a batch's sorted order holds {edges} edges and {runs} runs, its trace made {} and {}",
+                            counter(STATUS_EDGES),
+                            counts.1
+                        );
+                    }
+                    gpu.upload(&offsets, bytemuck::cast_slice(&words[..=chunks]))?;
+                    let seg = Segment::new(gpu, params, paths, edges, counts.1, counts.2)?;
+                    let recorded = gpu.record(|r| passes::record_keep(r, kernels, b, &joints, &view, &offsets, &seg));
+                    stats.passes.merge(&recorded?);
+                    let rows = (params.sample_start, params.sample_count);
+                    traced_sum.add(&gpu.download_as(&b.path_film)?, params.pixel_offset as u64, n, rows, &mut stats)?;
                     kept += seg.bytes();
+                    (most_paths, most_edges) = (most_paths.max(paths as u64), most_edges.max(edges as u64));
                     ps.graph_bytes = ps.graph_bytes.max(kept);
                     ps.graph_batches += 1;
                     segments.push(seg);
                 } else {
                     let recorded = gpu.record(|r| {
                         passes::record_first_level(r, kernels, b, &joints, &view)?;
-                        passes::record_sweeps(r, kernels, b, &joints, &[view], &sweep, false)?;
+                        let one = passes::Sweep { segments: &[view], sums: b.block_sums(), reset: false };
+                        passes::record_sweeps(r, kernels, b, &joints, &one, &sweep)?;
                         passes::record_resolve(r, kernels, b, &joints, &sweep, &view, &b.films())
                     });
                     stats.passes.merge(&recorded?);
@@ -679,6 +728,7 @@ impl PipeCaster {
             let b = batch.as_ref().expect("batch buffers between growths");
             let g = self.resolve_graph(gpu, &sweep, b, &joints, &segments, &mut stats)?;
             (sum, bias_sum) = (g.sum, g.bias_sum);
+            bias_sum.subtract(&traced_sum);
             (ps.paths, ps.nonfinite_joints) = (g.paths, g.nonfinite);
         }
         ps.table_slots = joints.slots;
@@ -705,16 +755,20 @@ impl PipeCaster {
         stats: &mut RenderStats,
     ) -> Result<Resolved> {
         let kernels = &self.kernels;
-        let mut graph = sweep.graph;
+        let mut graph = GraphParams { own_retraced: 1, ..sweep.graph };
         set_table(&mut graph, joints.slots);
         let views: Vec<SegmentView> = segments.iter().map(Segment::view).collect();
         let most = segments.iter().map(|s| s.paths as u64).max().unwrap_or(0);
         let out = graph::FilmBuffers::new(gpu, most)?;
+        let longest = segments.iter().map(|s| s.records as u64).max().unwrap_or(0);
+        let own_sums = (longest > b.records).then(|| graph::BlockSumBuffers::new(gpu, longest)).transpose()?;
+        let sums = own_sums.as_ref().map_or_else(|| b.block_sums(), |s| s.bind());
         let times = gpu.record(|r| {
             r.pass("sweep");
             r.write(&b.graph, bytemuck::bytes_of(&graph));
             r.zero(&b.status);
-            passes::record_sweeps(r, kernels, b, joints, &views, sweep, true)
+            let all = passes::Sweep { segments: &views, sums, reset: true };
+            passes::record_sweeps(r, kernels, b, joints, &all, sweep)
         })?;
         stats.passes.merge(&times);
         let nonfinite = gpu.download_as::<u32>(&b.status)?[STATUS_NONFINITE_JOINTS as usize] as u64;

@@ -5,7 +5,7 @@
 //! segments, and the resolve of each segment.
 
 use super::batch::BatchBuffers;
-use super::graph::{Films, SegmentView};
+use super::graph::{Films, Own, Segment, SegmentView};
 use super::joints::Joints;
 use crate::gpu::{Buffer, Gpu, Kernel, Recording};
 use crate::render::contract::{
@@ -35,13 +35,16 @@ pub struct Kernels {
     pub fold: Kernel,
     pub finish_first: Kernel,
     pub finish: Kernel,
+    pub count_edges: Kernel,
+    pub keep_edges: Kernel,
+    pub keep_spans: Kernel,
+    pub fold_kept: Kernel,
     pub resolve: Kernel,
     pub insert: Kernel,
     pub move_vec4: Kernel,
     pub move_scalar: Kernel,
     pub remap_edges: Kernel,
     pub remap_runs: Kernel,
-    pub remap_pixels: Kernel,
 }
 
 fn take<const N: usize>(source: KernelSource, gpu: &Gpu) -> Result<[Kernel; N]> {
@@ -53,10 +56,10 @@ impl Kernels {
         let trace = gpu.kernel(&KernelSource::PipeTrace.compile("main", &scene.features.overrides())?)?;
         let [count, scan_reduce, scan_top, scan_apply, scatter, mark_runs, list_runs] =
             take(KernelSource::RadixSort, gpu)?;
-        let [terms_first, terms, fold_first, fold, finish_first, finish] = take(KernelSource::PipeSweep, gpu)?;
+        let [terms_first, terms, fold_first, fold, finish_first, finish, count_edges, keep_edges, keep_spans, fold_kept] =
+            take(KernelSource::PipeSweep, gpu)?;
         let resolve = gpu.kernel(&KernelSource::PipeResolve.compile("main", &scene.features.overrides())?)?;
-        let [insert, move_vec4, move_scalar, remap_edges, remap_runs, remap_pixels] =
-            take(KernelSource::PipeHash, gpu)?;
+        let [insert, move_vec4, move_scalar, remap_edges, remap_runs] = take(KernelSource::PipeHash, gpu)?;
         Ok(Kernels {
             trace,
             count,
@@ -72,13 +75,16 @@ impl Kernels {
             fold,
             finish_first,
             finish,
+            count_edges,
+            keep_edges,
+            keep_spans,
+            fold_kept,
             resolve,
             insert,
             move_vec4,
             move_scalar,
             remap_edges,
             remap_runs,
-            remap_pixels,
         })
     }
 }
@@ -104,6 +110,7 @@ pub(super) fn record_trace_and_sort(
     r.pass("trace");
     r.write(&b.graph, job.graph);
     r.zero(&b.status);
+    r.zero(&b.dropped);
     let mut bindings = job.scene.bindings(&k.trace);
     bindings.extend([
         ("pixel_records", &b.pixel_records),
@@ -113,6 +120,7 @@ pub(super) fn record_trace_and_sort(
         ("status", &b.status),
         ("graph", &b.graph),
         ("path_film", &b.path_film),
+        ("dropped", &b.dropped),
     ]);
     r.dispatch(&k.trace, &bindings, job.params, job.paths)?;
     r.pass("sort");
@@ -217,20 +225,89 @@ pub(super) fn record_first_level(
     Ok(())
 }
 
+/// Records the count of each sweep chunk's edges (records with a
+/// destination) and run starts, of a batch whose first level is recorded,
+/// into `offsets` (two words a chunk; the host makes them offsets).
+pub(super) fn record_edge_counts(
+    r: &mut Recording,
+    k: &Kernels,
+    b: &BatchBuffers,
+    seg: &SegmentView,
+    offsets: &Buffer,
+) -> Result<()> {
+    let chunks = seg.records.div_ceil(SWEEP_BLOCK);
+    let p = SweepParams { records: seg.records, count: chunks, ..SweepParams::default() };
+    let counts = [
+        ("sorted_edges", seg.sorted_edges),
+        ("sorted_joints", &b.record_joints[seg.sorted]),
+        ("edge_offsets", offsets),
+    ];
+    r.dispatch(&k.count_edges, &counts, &p, chunks)
+}
+
+/// Records the keeping of a batch's edges, runs and dropped paths in its
+/// segment `kept` (`seg`: the batch's own arrays, `offsets` the chunks'
+/// edge offsets).
+pub(super) fn record_keep(
+    r: &mut Recording,
+    k: &Kernels,
+    b: &BatchBuffers,
+    joints: &Joints,
+    seg: &SegmentView,
+    offsets: &Buffer,
+    kept: &Segment,
+) -> Result<()> {
+    r.pass("sweep");
+    let chunks = seg.records.div_ceil(SWEEP_BLOCK);
+    let mut p = SweepParams { records: seg.records, count: chunks, ..SweepParams::default() };
+    let edges = [
+        ("sorted_edges", seg.sorted_edges),
+        ("sorted_joints", &b.record_joints[seg.sorted]),
+        ("ranges", &joints.ranges),
+        ("edge_offsets", offsets),
+        ("kept_edges", &kept.sorted_edges),
+        ("kept_runs", &kept.run_list),
+    ];
+    r.dispatch(&k.keep_edges, &edges, &p, chunks)?;
+    p.records = kept.records;
+    p.count = kept.records.div_ceil(SWEEP_BLOCK);
+    let spans = [("kept_edges", &kept.sorted_edges), ("kept_spans", &kept.chunk_spans)];
+    r.dispatch(&k.keep_spans, &spans, &p, p.count)?;
+    r.copy(&b.dropped, &kept.dropped, seg.paths.div_ceil(32) as u64 * 4);
+    Ok(())
+}
+
+/// Where the sweeps of levels d >= 1 write their blocks' sums: one entry
+/// per sorted position of the largest segment swept.
+pub(super) struct BlockSums<'a> {
+    pub run_sums: &'a Buffer,
+    pub run_unknown: &'a Buffer,
+}
+
+/// What one sweep of every level covers: the graph's `segments`, where
+/// their blocks' sums go, and whether S_d and P_d start from zero
+/// (`reset`: a graph swept again as it grows) or keep the sums of the
+/// batches swept before (one batch at a time, `--graph batches`), unless
+/// the joints sum one level at a time (a whole graph's, whose one batch is
+/// swept on its own: nothing before it to keep).
+pub(super) struct Sweep<'a> {
+    pub segments: &'a [SegmentView<'a>],
+    pub sums: BlockSums<'a>,
+    pub reset: bool,
+}
+
 /// Records the sweeps of levels 0 ..= `levels - 1` over a graph's
 /// segments, every segment of a level against the values of the level
-/// below. `reset`: S_d and P_d start from zero (a graph swept again as it
-/// grows); otherwise they keep the sums of the batches swept before (one
-/// batch at a time, `--graph batches`).
+/// below.
 pub(super) fn record_sweeps(
     r: &mut Recording,
     k: &Kernels,
     b: &BatchBuffers,
     joints: &Joints,
-    segments: &[SegmentView],
+    sweep: &Sweep,
     shape: &GraphShape,
-    reset: bool,
 ) -> Result<()> {
+    let Sweep { segments, sums, reset } = sweep;
     let levels = shape.levels;
     let values = |level: u32| &joints.values[level as usize % 2];
     let record_values = |level: u32| &b.record_values[level as usize % 2];
@@ -241,14 +318,14 @@ pub(super) fn record_sweeps(
     r.dispatch(&k.finish_first, &finish, &p, p.count)?;
     for level in 1..levels.max(1) {
         p.level = level;
-        let d = level as usize - 1;
+        let d = (level as usize - 1) % joints.joint_s.len();
         let (joint_s, joint_p) = (("joint_s", &joints.joint_s[d]), ("joint_p", &joints.joint_p[d]));
-        if reset {
+        if *reset || joints.joint_s.len() < levels as usize - 1 {
             r.zero(joint_s.1);
             r.zero(joint_p.1);
         }
-        for seg in segments {
-            let (run_sums, run_unknown) = (("run_sums", &b.run_sums), ("run_unknown", &b.run_unknown));
+        for seg in segments.iter() {
+            let (run_sums, run_unknown) = (("run_sums", sums.run_sums), ("run_unknown", sums.run_unknown));
             let terms = [
                 ("sorted_edges", seg.sorted_edges),
                 ("chunk_spans", seg.chunk_spans),
@@ -263,11 +340,13 @@ pub(super) fn record_sweeps(
             p.records = seg.records;
             p.count = seg.records.div_ceil(SWEEP_BLOCK);
             r.dispatch(&k.terms, &terms, &p, p.count)?;
-            let fold = [("runs", seg.run_list), run_sums, run_unknown, joint_s, joint_p];
+            // A kept segment's runs are (slot, start) in sorted order.
+            let (fold, runs) = if seg.kept() { (&k.fold_kept, "kept_runs") } else { (&k.fold, "runs") };
+            let bindings = [(runs, seg.run_list), run_sums, run_unknown, joint_s, joint_p];
             p.count = seg.runs;
             for window in 0..fold_windows(seg.longest_run) {
                 p.window_start = window * FOLD_WINDOW;
-                r.dispatch(&k.fold, &fold, &p, p.count)?;
+                r.dispatch(fold, &bindings, &p, p.count)?;
             }
         }
         p.count = joints.slots as u32;
@@ -293,9 +372,15 @@ pub(super) fn record_resolve(
     r.pass("resolve");
     let levels = shape.levels.max(1);
     let read = if shape.gather { levels } else { levels - 1 };
+    // A kept segment's resolve reads no pixel records nor path estimates:
+    // the batch's stand in for their bindings.
+    let (pixel_records, path_film, dropped) = match seg.own {
+        Own::Records { pixel_records, path_film } => (pixel_records, path_film, &b.dropped),
+        Own::Retraced { dropped } => (&b.pixel_records, &b.path_film, dropped),
+    };
     let mut bindings = shape.scene.bindings(&k.resolve);
     bindings.extend([
-        ("pixel_records", seg.pixel_records),
+        ("pixel_records", pixel_records),
         ("vertex_records", &b.vertex_records),
         ("values_prev", &joints.values[read as usize % 2]),
         ("record_values_prev", &b.record_values[read as usize % 2]),
@@ -303,8 +388,9 @@ pub(super) fn record_resolve(
         ("graph", &b.graph),
         ("film", out.film),
         ("represented", out.represented),
-        ("path_film", seg.path_film),
+        ("path_film", path_film),
         ("bias_film", out.bias_film),
+        ("dropped", dropped),
     ]);
     r.dispatch(&k.resolve, &bindings, seg.params, seg.paths)
 }

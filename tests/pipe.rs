@@ -582,6 +582,15 @@ fn a_graph_larger_than_the_budget_goes_on_in_batches() {
     for ch in 0..3 {
         assert!((ma[ch] - mi[ch]).abs() < 0.02 * ma[ch], "channel {ch}: {} vs {}", ma[ch], mi[ch]);
     }
+    // The batches after the graph add to every level's sums of the graph,
+    // read back as it was swept: they lag less than batches swept one by
+    // one from the start (a level's sums lost or swapped would lag more).
+    let batches = PipeSettings { whole_graph: false, ..tight };
+    let (one_by_one, _) = render_pipe(&scene, &s, &batches);
+    let lag = |img: &pipecast::image::Image| pipecast::image::Errors::between(img, &whole).unwrap().rel_mse;
+    let (fallback, from_start) = (lag(&img), lag(&one_by_one));
+    eprintln!("against one graph: relative MSE {fallback:e} after the fallback, {from_start:e} in batches");
+    assert!(fallback < from_start, "{fallback:e} against {from_start:e}");
 }
 
 #[test]

@@ -509,8 +509,17 @@ impl PipeCaster {
                 kept
             }
         };
+        // Samples per batch that `paths` batch paths hold (within --batch).
+        let rows_in = |paths: u64| {
+            let rows = if paths >= pixels { (paths / pixels) as u32 } else { 1 };
+            settings.batch.unwrap_or(rows).min(rows)
+        };
+        // The paths that batches use of buffers for `paths`: whole samples
+        // of every pixel, or part of one (the rest would be memory the
+        // graph can use).
+        let used = |paths: u64| if paths >= pixels { rows_in(paths) as u64 * pixels } else { paths };
         let mut step_paths = if stepped { (2 * pixels).min(total_paths) } else { total_paths };
-        let mut batch_paths = budget.batch_paths(slots, reserve(whole, slots, 0))?.min(step_paths);
+        let mut batch_paths = used(budget.batch_paths(slots, reserve(whole, slots, 0))?.min(step_paths));
         let mut batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots, short)?);
         let mut joints = Joints::new(gpu, slots, levels, if whole { 1 } else { levels })?;
         let mut params = tracing_params(scene, camera, settings);
@@ -535,11 +544,6 @@ impl PipeCaster {
         let mut stop = Stopper::new(settings, start);
         let mut allowed = 0u32;
         let mut next = 0u64;
-        // Samples per batch that `paths` batch paths hold (within --batch).
-        let rows_in = |paths: u64| {
-            let rows = if paths >= pixels { (paths / pixels) as u32 } else { 1 };
-            settings.batch.unwrap_or(rows).min(rows)
-        };
         loop {
             let (pixel, sample) = (next % pixels, (next / pixels) as u32);
             if pixel == 0 && sample == allowed {
@@ -554,7 +558,8 @@ impl PipeCaster {
                 let wanted = (allowed - sample) as u64 * pixels;
                 if wanted > step_paths {
                     step_paths = wanted.max(2 * step_paths).min(total_paths);
-                    let grown = budget.batch_paths(joints.slots, reserve(whole, joints.slots, kept))?.min(step_paths);
+                    let grown =
+                        used(budget.batch_paths(joints.slots, reserve(whole, joints.slots, kept))?.min(step_paths));
                     grow_batch(gpu, &mut batch, &mut batch_paths, grown, vertex_slots, short)?;
                 }
             }
@@ -575,34 +580,45 @@ impl PipeCaster {
             if whole {
                 // Does the graph take this batch too? Its segment, and the
                 // films and block sums of the graph's resolve, must fit
-                // beside the batch buffers; and, those freed, beside the
-                // sums of every level that batches swept one by one after
-                // the graph add to.
+                // beside the table and the batch buffers; and, those freed
+                // for a fallback, beside the staging of its sums' readback.
                 let scratch = resolve_scratch(most_paths.max(paths as u64), most_edges.max(record_slots(paths as u64)));
                 let next = worst_segment(paths as u64, joints.slots) + scratch;
-                let with_batch = budget.per_slot.get() * joints.slots + budget.per_path * batch_paths;
-                let after = Joints::bytes_per_slot(levels, levels) * joints.slots + budget.per_path * MIN_BATCH_PATHS;
-                if budget.fixed + kept + next + with_batch.max(after) > budget.memory {
+                let with_batch = budget.per_path * batch_paths;
+                let falling_back = 16 * joints.slots + budget.per_path * MIN_BATCH_PATHS;
+                let table = budget.per_slot.get() * joints.slots;
+                if budget.fixed + kept + next + table + with_batch.max(falling_back) > budget.memory {
+                    // The batches from here on add to every level's sums:
+                    // the graph's are read back level by level as it is
+                    // swept (the joints hold one level's), and once its
+                    // segments are freed, given to the joints' every level.
                     drop(batch.take());
-                    joints.sum_every_level(gpu, levels)?;
-                    budget.per_slot.set(Joints::bytes_per_slot(levels, levels));
+                    let graph_batches = segments.len();
                     let small = BatchBuffers::new(gpu, MIN_BATCH_PATHS, vertex_slots, short)?;
-                    let g = self.resolve_graph(gpu, &sweep, &small, &joints, &segments, &mut stats)?;
+                    let mut level_sums = Vec::new();
+                    let g =
+                        self.resolve_graph(gpu, &sweep, &small, &joints, &segments, &mut stats, Some(&mut level_sums))?;
                     drop(small);
+                    segments.clear();
+                    joints.sum_every_level(gpu, levels)?;
+                    for (d, (s, p)) in level_sums.iter().enumerate() {
+                        gpu.upload(&joints.joint_s[d], s)?;
+                        gpu.upload(&joints.joint_p[d], p)?;
+                    }
+                    budget.per_slot.set(Joints::bytes_per_slot(levels, levels));
                     (sum, bias_sum) = (g.sum, g.bias_sum);
                     bias_sum.subtract(&traced_sum);
                     (ps.paths, ps.nonfinite_joints) = (g.paths, g.nonfinite);
                     ps.batches_because = Some(format!(
                         "the graph of {} batches ({} MiB) and the next would pass --memory {} MiB",
-                        segments.len(),
+                        graph_batches,
                         kept >> 20,
                         budget.memory >> 20
                     ));
-                    segments.clear();
                     kept = 0;
                     whole = false;
                     // The next batches may take what the graph held.
-                    batch_paths = budget.batch_paths(joints.slots, 0)?.min(step_paths);
+                    batch_paths = used(budget.batch_paths(joints.slots, 0)?.min(step_paths));
                     batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots, short)?);
                 }
             }
@@ -674,7 +690,12 @@ impl PipeCaster {
                 } else {
                     let recorded = gpu.record(|r| {
                         passes::record_first_level(r, kernels, b, &joints, &view)?;
-                        let one = passes::Sweep { segments: &[view], sums: b.block_sums(), reset: false };
+                        let one = passes::Sweep {
+                            segments: &[view],
+                            sums: b.block_sums(),
+                            reset: false,
+                            levels: 0..levels.max(1),
+                        };
                         passes::record_sweeps(r, kernels, b, &joints, &one, &sweep)?;
                         passes::record_resolve(r, kernels, b, &joints, &sweep, &view, &b.films())
                     });
@@ -703,7 +724,7 @@ impl PipeCaster {
                         }
                         previewed.set(done);
                         let mut scratch = RenderStats::default();
-                        let g = self.resolve_graph(gpu, &sweep, b, &joints, &segments, &mut scratch);
+                        let g = self.resolve_graph(gpu, &sweep, b, &joints, &segments, &mut scratch, None);
                         preview_passes.borrow_mut().merge(&scratch.passes);
                         g.ok().map(|g| g.sum.image(settings.width, settings.height, done))
                     };
@@ -720,13 +741,13 @@ impl PipeCaster {
                 stats.passes.merge(&joints.grow(gpu, kernels, slots, levels, &segments)?);
                 ps.growths += 1;
                 ps.graph_growths += !segments.is_empty() as u32;
-                batch_paths = budget.batch_paths(slots, reserve(whole, slots, kept))?.min(step_paths);
+                batch_paths = used(budget.batch_paths(slots, reserve(whole, slots, kept))?.min(step_paths));
                 batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots, short)?);
             }
         }
         if whole {
             let b = batch.as_ref().expect("batch buffers between growths");
-            let g = self.resolve_graph(gpu, &sweep, b, &joints, &segments, &mut stats)?;
+            let g = self.resolve_graph(gpu, &sweep, b, &joints, &segments, &mut stats, None)?;
             (sum, bias_sum) = (g.sum, g.bias_sum);
             bias_sum.subtract(&traced_sum);
             (ps.paths, ps.nonfinite_joints) = (g.paths, g.nonfinite);
@@ -744,7 +765,9 @@ impl PipeCaster {
 
     /// Sweeps every level over the graph's `segments`, from sums of zero,
     /// and resolves every segment's paths: the image of the graph so far,
-    /// its rays and dropped samples counted into `stats`.
+    /// its rays and dropped samples counted into `stats`. With `levels_out`,
+    /// each level's S_d and P_d (the joints hold one level's) are read back
+    /// into it as the level is swept, one submission a level.
     fn resolve_graph(
         &self,
         gpu: &Gpu,
@@ -753,6 +776,7 @@ impl PipeCaster {
         joints: &Joints,
         segments: &[Segment],
         stats: &mut RenderStats,
+        levels_out: Option<&mut Vec<(Vec<u8>, Vec<u8>)>>,
     ) -> Result<Resolved> {
         let kernels = &self.kernels;
         let mut graph = GraphParams { own_retraced: 1, ..sweep.graph };
@@ -763,14 +787,26 @@ impl PipeCaster {
         let longest = segments.iter().map(|s| s.records as u64).max().unwrap_or(0);
         let own_sums = (longest > b.records).then(|| graph::BlockSumBuffers::new(gpu, longest)).transpose()?;
         let sums = own_sums.as_ref().map_or_else(|| b.block_sums(), |s| s.bind());
-        let times = gpu.record(|r| {
-            r.pass("sweep");
-            r.write(&b.graph, bytemuck::bytes_of(&graph));
-            r.zero(&b.status);
-            let all = passes::Sweep { segments: &views, sums, reset: true };
-            passes::record_sweeps(r, kernels, b, joints, &all, sweep)
-        })?;
-        stats.passes.merge(&times);
+        let all = 0..sweep.levels.max(1);
+        let steps: Vec<std::ops::Range<u32>> =
+            if levels_out.is_some() { all.clone().map(|l| l..l + 1).collect() } else { vec![all] };
+        let mut levels_out = levels_out;
+        for levels in steps {
+            let level = levels.start;
+            let times = gpu.record(|r| {
+                r.pass("sweep");
+                if level == 0 {
+                    r.write(&b.graph, bytemuck::bytes_of(&graph));
+                    r.zero(&b.status);
+                }
+                let these = passes::Sweep { segments: &views, sums, reset: true, levels };
+                passes::record_sweeps(r, kernels, b, joints, &these, sweep)
+            })?;
+            stats.passes.merge(&times);
+            if let (Some(out), true) = (levels_out.as_deref_mut(), level > 0) {
+                out.push((gpu.download_as(&joints.joint_s[0])?, gpu.download_as(&joints.joint_p[0])?));
+            }
+        }
         let nonfinite = gpu.download_as::<u32>(&b.status)?[STATUS_NONFINITE_JOINTS as usize] as u64;
         let mut g = Resolved {
             sum: Accumulator::new(sweep.pixels)?,

@@ -279,6 +279,7 @@ pub(super) fn record_keep(
 
 /// Where the sweeps of levels d >= 1 write their blocks' sums: one entry
 /// per sorted position of the largest segment swept.
+#[derive(Clone, Copy)]
 pub(super) struct BlockSums<'a> {
     pub run_sums: &'a Buffer,
     pub run_unknown: &'a Buffer,
@@ -294,11 +295,13 @@ pub(super) struct Sweep<'a> {
     pub segments: &'a [SegmentView<'a>],
     pub sums: BlockSums<'a>,
     pub reset: bool,
+    /// The levels to record, in order (all: 0 .. the shape's levels, at least 1).
+    pub levels: std::ops::Range<u32>,
 }
 
-/// Records the sweeps of levels 0 ..= `levels - 1` over a graph's
-/// segments, every segment of a level against the values of the level
-/// below.
+/// Records the sweeps of the levels `sweep.levels` of 0 ..= `levels - 1`
+/// over a graph's segments, every segment of a level against the values
+/// of the level below.
 pub(super) fn record_sweeps(
     r: &mut Recording,
     k: &Kernels,
@@ -307,16 +310,19 @@ pub(super) fn record_sweeps(
     sweep: &Sweep,
     shape: &GraphShape,
 ) -> Result<()> {
-    let Sweep { segments, sums, reset } = sweep;
+    let Sweep { segments, sums, reset, .. } = sweep;
     let levels = shape.levels;
     let values = |level: u32| &joints.values[level as usize % 2];
     let record_values = |level: u32| &b.record_values[level as usize % 2];
     let mut p = SweepParams { window_len: FOLD_WINDOW, per_vertex: shape.per_vertex as u32, ..SweepParams::default() };
     r.pass("sweep");
-    p.count = joints.slots as u32;
-    let finish = [("joint_d", &joints.joint_d), ("values", values(0)), ("status", &b.status)];
-    r.dispatch(&k.finish_first, &finish, &p, p.count)?;
-    for level in 1..levels.max(1) {
+    for level in sweep.levels.clone() {
+        if level == 0 {
+            p.count = joints.slots as u32;
+            let finish = [("joint_d", &joints.joint_d), ("values", values(0)), ("status", &b.status)];
+            r.dispatch(&k.finish_first, &finish, &p, p.count)?;
+            continue;
+        }
         p.level = level;
         let d = (level as usize - 1) % joints.joint_s.len();
         let (joint_s, joint_p) = (("joint_s", &joints.joint_s[d]), ("joint_p", &joints.joint_p[d]));

@@ -596,8 +596,14 @@ impl PipeCaster {
                     let graph_batches = segments.len();
                     let small = BatchBuffers::new(gpu, MIN_BATCH_PATHS, vertex_slots, short)?;
                     let mut level_sums = Vec::new();
-                    let g =
-                        self.resolve_graph(gpu, &sweep, &small, &joints, &segments, &mut stats, Some(&mut level_sums))?;
+                    let g = self.resolve_graph(
+                        gpu,
+                        &sweep,
+                        &small,
+                        (&joints, &segments),
+                        &mut stats,
+                        Some(&mut level_sums),
+                    )?;
                     drop(small);
                     segments.clear();
                     joints.sum_every_level(gpu, levels)?;
@@ -724,7 +730,7 @@ impl PipeCaster {
                         }
                         previewed.set(done);
                         let mut scratch = RenderStats::default();
-                        let g = self.resolve_graph(gpu, &sweep, b, &joints, &segments, &mut scratch, None);
+                        let g = self.resolve_graph(gpu, &sweep, b, (&joints, &segments), &mut scratch, None);
                         preview_passes.borrow_mut().merge(&scratch.passes);
                         g.ok().map(|g| g.sum.image(settings.width, settings.height, done))
                     };
@@ -747,7 +753,7 @@ impl PipeCaster {
         }
         if whole {
             let b = batch.as_ref().expect("batch buffers between growths");
-            let g = self.resolve_graph(gpu, &sweep, b, &joints, &segments, &mut stats, None)?;
+            let g = self.resolve_graph(gpu, &sweep, b, (&joints, &segments), &mut stats, None)?;
             (sum, bias_sum) = (g.sum, g.bias_sum);
             bias_sum.subtract(&traced_sum);
             (ps.paths, ps.nonfinite_joints) = (g.paths, g.nonfinite);
@@ -763,7 +769,7 @@ impl PipeCaster {
         Ok((sum.image(settings.width, settings.height, done), stats))
     }
 
-    /// Sweeps every level over the graph's `segments`, from sums of zero,
+    /// Sweeps every level over the graph (its joints and `segments`), from sums of zero,
     /// and resolves every segment's paths: the image of the graph so far,
     /// its rays and dropped samples counted into `stats`. With `levels_out`,
     /// each level's S_d and P_d (the joints hold one level's) are read back
@@ -773,8 +779,7 @@ impl PipeCaster {
         gpu: &Gpu,
         sweep: &GraphShape,
         b: &BatchBuffers,
-        joints: &Joints,
-        segments: &[Segment],
+        (joints, segments): (&Joints, &[Segment]),
         stats: &mut RenderStats,
         levels_out: Option<&mut Vec<(Vec<u8>, Vec<u8>)>>,
     ) -> Result<Resolved> {

@@ -125,31 +125,9 @@ fn reads_joints() -> bool {
     return params.max_depth >= 2u + graph.gather;
 }
 
-@compute @workgroup_size(WORKGROUP_SIZE)
-fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let t = task(gid, groups);
-    if !t.valid {
-        return;
-    }
-    let i = t.index;
-    var a: vec4<u32>;
-    var b: vec4<u32>;
-    if graph.own_retraced != 0u {
-        // E_0, j(x_1) and T_0 as the trace found them; the trace's rays are
-        // counted by the host, its dropped paths marked in `dropped` (and
-        // flagged here, as their pixel records are).
-        let j = walk_camera(t.pixel, t.sample, sample_half(t.sample));
-        a = vec4<u32>(bitcast<vec3<u32>>(collected), j);
-        b = vec4<u32>(bitcast<vec3<u32>>(chain), 0u);
-        if ((dropped[i / 32u] >> (i % 32u)) & 1u) != 0u {
-            a = vec4<u32>(0u, 0u, 0u, NO_JOINT);
-            b.w = FLAG_NONFINITE;
-        }
-    } else {
-        a = pixel_records[2u * i];
-        b = pixel_records[2u * i + 1u];
-    }
-    // The path's own camera sample.
+// The path's own camera sample's estimate from its pixel record (a: E_0
+// bits and j(x_1); b: T_0 bits and the flags) and the paths it represents.
+fn own_estimate(i: u32, a: vec4<u32>, b: vec4<u32>) -> vec4<f32> {
     var l = bitcast<vec3<f32>>(a.xyz);
     let t0 = bitcast<vec3<f32>>(b.xyz);
     var paths = 1.0;
@@ -179,7 +157,28 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         l += t0 * v.xyz;
         paths = max(v.w, 1.0);
     }
-    let own = l;
+    return vec4<f32>(l, paths);
+}
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let t = task(gid, groups);
+    if !t.valid {
+        return;
+    }
+    let i = t.index;
+    // The path's own camera sample: from its pixel record, or traced again
+    // as the first of the walks below (one call of the walk, so that the
+    // kernel holds one copy of it).
+    let retraced = u32(graph.own_retraced != 0u);
+    var own = vec4<f32>(0.0);
+    var flags = 0u;
+    if retraced == 0u {
+        let b = pixel_records[2u * i + 1u];
+        own = own_estimate(i, pixel_records[2u * i], b);
+        flags = b.w;
+    }
+    var l = own.xyz;
     // The pixel's further camera samples, numbered after every path's and
     // in the path's own half (lib/shading.wgsl: the even and the odd
     // numbers are two independent camera sequences): path sample s, half
@@ -190,9 +189,27 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let extra = graph.camera_samples - 1u;
     let half = sample_half(t.sample);
     let first = (graph.spp + 1u) / 2u + (t.sample >> 1u) * extra;
-    for (var k = 0u; k < extra; k++) {
-        let sample = 2u * (first + k) + half;
+    for (var k = 0u; k < extra + retraced; k++) {
+        let is_own = retraced != 0u && k == 0u;
+        var sample = t.sample;
+        if !is_own {
+            sample = 2u * (first + k - retraced) + half;
+        }
         let j = walk_camera(t.pixel, sample, half);
+        if is_own {
+            // E_0, j(x_1) and T_0 as the trace found them; the trace's rays
+            // are counted by the host, its dropped paths marked in
+            // `dropped` (and flagged here, as their pixel records are).
+            var a = vec4<u32>(bitcast<vec3<u32>>(collected), j);
+            flags = 0u;
+            if ((dropped[i / 32u] >> (i % 32u)) & 1u) != 0u {
+                a = vec4<u32>(0u, 0u, 0u, NO_JOINT);
+                flags = FLAG_NONFINITE;
+            }
+            own = own_estimate(i, a, vec4<u32>(bitcast<vec3<u32>>(chain), flags));
+            l = own.xyz;
+            continue;
+        }
         var s = collected;
         if j != NO_SLOT {
             let v = values_prev[j];
@@ -207,20 +224,20 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         kept += 1u;
     }
     l /= f32(kept);
-    represented[i] = paths;
-    var w = min((b.w & RAYS_MASK) + rays_traced, RAYS_MASK) | (b.w & FLAG_LOOP_LIMIT);
+    represented[i] = own.w;
+    var w = min((flags & RAYS_MASK) + rays_traced, RAYS_MASK) | (flags & FLAG_LOOP_LIMIT);
     if loop_iterations > LOOP_GUARD {
         w |= FLAG_LOOP_LIMIT;
     }
-    var difference = own;
-    if graph.own_retraced == 0u {
+    var difference = own.xyz;
+    if retraced == 0u {
         difference -= bitcast<vec3<f32>>(path_film[i].xyz);
     }
-    if (b.w & FLAG_NONFINITE) != 0u || !finite(l) {
+    if (flags & FLAG_NONFINITE) != 0u || !finite(l) {
         w |= FLAG_NONFINITE;
         l = vec3<f32>(0.0);
     }
-    if (b.w & FLAG_NONFINITE) != 0u || !finite(difference) {
+    if (flags & FLAG_NONFINITE) != 0u || !finite(difference) {
         difference = vec3<f32>(0.0);
     }
     film[i] = vec4<u32>(bitcast<vec3<u32>>(l), w);

@@ -542,8 +542,9 @@ fn one_graph_gives_the_same_image_whatever_the_batches() {
 fn a_table_grown_under_the_graph_renames_its_slots_and_keeps_the_bits() {
     // 16 batches of one sample at grid 64: later batches reach cells the
     // first did not, so a table sized for the first batch grows while the
-    // graph holds segments, whose destinations, runs and pixels' first
-    // joints the growth renames. The image is the big table's, bit for bit.
+    // graph holds segments, whose destinations and runs the growth renames
+    // (the resolve finds the pixels' first joints by their keys). The image
+    // is the big table's, bit for bit.
     let scene = cornell();
     let mut s = settings(32, 16, 8);
     s.batch = Some(1);
@@ -563,7 +564,7 @@ fn a_table_grown_under_the_graph_renames_its_slots_and_keeps_the_bits() {
 
 #[test]
 fn a_graph_larger_than_the_budget_goes_on_in_batches() {
-    // 16 MiB holds the batch buffers and the graph of a few batches of the
+    // 16 MiB holds the batch buffers and the graph of most batches of the
     // 64x64, 64-spp render, not of all: the batches from there on are
     // swept one by one, the render says why, and its image stays close.
     let scene = cornell();

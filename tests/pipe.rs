@@ -595,6 +595,35 @@ fn a_graph_larger_than_the_budget_goes_on_in_batches() {
 }
 
 #[test]
+fn a_graph_whose_runs_are_merged_keeps_every_batch_and_the_image() {
+    // At grid 32 each of the 64x64, 64-spp render's 128 batches has a run
+    // for most joints, so its runs are much of the graph: in 20 MiB the
+    // graph fits only once its runs are merged across the segments (one a
+    // joint, or one per slice of the merged edges). Every batch stays in
+    // the one graph, the runs fall to a fraction, the peak stays within
+    // the budget, and the image is the one-batch render's to float
+    // rounding (each joint's terms summed in other blocks).
+    let scene = cornell();
+    let s = settings(64, 64, 8);
+    let p = PipeSettings { grid: Grid::Cells(32), ..PipeSettings::default() };
+    let (one, stats) = render_pipe(&scene, &s, &p);
+    assert_eq!(stats.pipe().unwrap().batches, 1);
+    let tight = PipeSettings { memory: 20 << 20, ..p };
+    let (img, stats) = render_pipe(&scene, &s, &tight);
+    let ps = stats.pipe().unwrap();
+    eprintln!(
+        "20 MiB: {} of {} batches in the graph, {} merges, runs {} of {}",
+        ps.graph_batches, ps.batches, ps.compactions, ps.graph_runs, ps.runs
+    );
+    assert!(ps.compactions >= 1 && ps.batches > 16, "{} merges, {} batches", ps.compactions, ps.batches);
+    assert_eq!((ps.graph_batches, ps.batches_because.as_deref()), (ps.batches, None));
+    assert!(ps.graph_runs > 0 && ps.graph_runs * 4 < ps.runs, "{} runs of {}", ps.graph_runs, ps.runs);
+    assert!(stats.peak_memory <= 20 << 20, "peak {} bytes", stats.peak_memory);
+    let e = worst_relative(&img, &one);
+    assert!(e < 1e-6, "worst relative difference {e:e}");
+}
+
+#[test]
 fn error_shrinks_as_the_grid_refines_and_beats_path_tracing_at_equal_spp() {
     // Against Mitsuba 3's converged Cornell box (tests/data, 64x64): at 64
     // spp, coarse grids are dominated by the bias of their cells, which

@@ -298,7 +298,7 @@ impl RenderStats {
 #[derive(Clone, Debug)]
 pub enum MethodStats {
     Path(path::PathStats),
-    Pipe(PipeStats),
+    Pipe(Box<PipeStats>),
 }
 
 impl Default for MethodStats {

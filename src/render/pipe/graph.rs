@@ -11,6 +11,7 @@
 //! values the others do not.
 
 use super::batch::BatchBuffers;
+use super::compact::{Merge, Merged, Slice};
 use super::joints::Joints;
 use super::passes::BlockSums;
 use crate::gpu::{Buffer, Gpu};
@@ -66,8 +67,21 @@ impl Segment {
         })
     }
 
+    /// A slice of a merged graph (compact.rs): edges and runs, no paths.
+    fn slice(gpu: &Gpu, merged: &Merged, slice: &Slice) -> Result<Segment> {
+        let edges = merged.slice_edges(slice);
+        let records = edges.len() as u32;
+        let seg =
+            Segment::new(gpu, bytemuck::Zeroable::zeroed(), 0, records, slice.runs.len() as u32, slice.longest_run)?;
+        gpu.upload(&seg.sorted_edges, bytemuck::cast_slice(edges))?;
+        gpu.upload(&seg.run_list, bytemuck::cast_slice(&slice.runs))?;
+        gpu.upload(&seg.chunk_spans, bytemuck::cast_slice(&slice.spans))?;
+        Ok(seg)
+    }
+
+    /// Device bytes it holds.
     pub fn bytes(&self) -> u64 {
-        segment_bytes(self.paths as u64, self.records as u64, self.runs as u64)
+        [&self.dropped, &self.sorted_edges, &self.chunk_spans, &self.run_list].iter().map(|b| b.size()).sum()
     }
 
     pub fn view(&self) -> SegmentView<'_> {
@@ -84,6 +98,43 @@ impl Segment {
             run_list: &self.run_list,
         }
     }
+}
+
+/// Merges the runs of the graph's `segments` across them (compact.rs),
+/// for a table of `slots` slots: each segment's runs and edges are read
+/// back and its device copies freed, in order, and the merged edges become
+/// slices of at most `slice_edges` edges, segments of no paths appended to
+/// the list; the batches' segments keep their paths (and dropped bits) for
+/// the resolve. Returns the graph's device bytes after.
+pub(super) fn compact(gpu: &Gpu, segments: &mut Vec<Segment>, slots: u64, slice_edges: u32) -> Result<u64> {
+    let runs = segments
+        .iter()
+        .map(|s| {
+            let mut runs: Vec<[u32; 2]> = gpu.download_as(&s.run_list)?;
+            runs.truncate(s.runs as usize);
+            Ok((runs, s.records))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let mut merge = Merge::new(slots as usize, &runs, slice_edges);
+    drop(runs);
+    for (i, seg) in segments.iter_mut().enumerate() {
+        if seg.records > 0 {
+            let mut edges: Vec<[u32; 4]> = gpu.download_as(&seg.sorted_edges)?;
+            edges.truncate(seg.records as usize);
+            merge.place(i, &edges);
+        }
+        let none = |what: &str| gpu.buffer(0, what);
+        (seg.records, seg.runs, seg.longest_run) = (0, 0, 0);
+        seg.sorted_edges = none("a segment's sorted edges")?;
+        seg.chunk_spans = none("a segment's chunk spans")?;
+        seg.run_list = none("a segment's runs")?;
+    }
+    segments.retain(|s| s.paths > 0);
+    let merged = merge.finish();
+    for slice in &merged.slices {
+        segments.push(Segment::slice(gpu, &merged, slice)?);
+    }
+    Ok(segments.iter().map(Segment::bytes).sum())
 }
 
 /// What the sweeps and the resolve read of one segment: a kept segment's

@@ -20,6 +20,7 @@
 //! values of its own sweep, a lag that fades as batches accumulate.
 
 mod batch;
+mod compact;
 mod graph;
 mod joints;
 mod passes;
@@ -265,6 +266,11 @@ pub struct PipeStats {
     pub retraced: u32,
     pub growths: u32,
     pub graph_growths: u32,
+    /// Merges of the graph's runs across its segments (compact.rs), their
+    /// host time, and the runs the graph's sweeps fold per level at the end.
+    pub compactions: u32,
+    pub compaction_seconds: f64,
+    pub graph_runs: u64,
 }
 
 impl PipeStats {
@@ -322,6 +328,9 @@ impl PipeStats {
             ("edges_per_record", format!("{:.3}", self.edges as f64 / self.records.max(1) as f64)),
             ("swept_one_by_one_because", self.batches_because.clone().unwrap_or_else(|| "-".into())),
             ("joint_runs_per_level", self.runs.to_string()),
+            ("graph_runs", self.graph_runs.to_string()),
+            ("graph_compactions", self.compactions.to_string()),
+            ("graph_compaction_seconds", format!("{:.3}", self.compaction_seconds)),
             ("paths_per_batch", self.paths_per_batch.to_string()),
             ("submissions_per_batch", format!("{:.2}", self.submissions_per_batch(stats))),
             ("table_growths", self.growths.to_string()),
@@ -587,13 +596,30 @@ impl PipeCaster {
                 let with_batch = budget.per_path * batch_paths;
                 let falling_back = 16 * joints.slots + budget.per_path * MIN_BATCH_PATHS;
                 let table = budget.per_slot.get() * joints.slots;
-                if budget.fixed + kept + next + table + with_batch.max(falling_back) > budget.memory {
+                let over = |kept: u64| {
+                    (budget.fixed + kept + next + table + with_batch.max(falling_back)).saturating_sub(budget.memory)
+                };
+                // Merging the graph's runs across its segments leaves about
+                // one a joint (compact.rs): done where that makes room, and
+                // frees a sixteenth of the graph at least (each merge reads
+                // the whole graph back).
+                let runs: u64 = segments.iter().map(|s| s.runs as u64).sum();
+                let edges: u64 = segments.iter().map(|s| s.records as u64).sum();
+                let slice = most_edges.max(SWEEP_BLOCK as u64);
+                let frees = segment_bytes(0, 0, runs.saturating_sub(ps.joints + edges.div_ceil(slice)));
+                if over(kept) > 0 && frees >= over(kept).max(kept / 16) {
+                    let merging = Instant::now();
+                    kept = graph::compact(gpu, &mut segments, joints.slots, slice as u32)?;
+                    ps.compactions += 1;
+                    ps.compaction_seconds += merging.elapsed().as_secs_f64();
+                }
+                if over(kept) > 0 {
                     // The batches from here on add to every level's sums:
                     // the graph's are read back level by level as it is
                     // swept (the joints hold one level's), and once its
                     // segments are freed, given to the joints' every level.
                     drop(batch.take());
-                    let graph_batches = segments.len();
+                    let graph_batches = segments.iter().filter(|s| s.paths > 0).count();
                     let small = BatchBuffers::new(gpu, MIN_BATCH_PATHS, vertex_slots, short)?;
                     let mut level_sums = Vec::new();
                     let g = self.resolve_graph(
@@ -752,6 +778,7 @@ impl PipeCaster {
             }
         }
         if whole {
+            ps.graph_runs = segments.iter().map(|s| s.runs as u64).sum();
             let b = batch.as_ref().expect("batch buffers between growths");
             let g = self.resolve_graph(gpu, &sweep, b, (&joints, &segments), &mut stats, None)?;
             (sum, bias_sum) = (g.sum, g.bias_sum);
@@ -765,7 +792,7 @@ impl PipeCaster {
         stats.spp = done;
         stats.stopped = stop.reason;
         stats.estimate = estimate(&sum, Some(&bias_sum), done, settings.width);
-        stats.method = MethodStats::Pipe(ps);
+        stats.method = MethodStats::Pipe(Box::new(ps));
         Ok((sum.image(settings.width, settings.height, done), stats))
     }
 
@@ -820,7 +847,7 @@ impl PipeCaster {
             nonfinite,
         };
         let films = out.bind();
-        for view in &views {
+        for view in views.iter().filter(|v| v.paths > 0) {
             let times = gpu.record(|r| passes::record_resolve(r, kernels, b, joints, sweep, view, &films))?;
             stats.passes.merge(&times);
             g.paths += add_films(gpu, &films, view, (&mut g.sum, &mut g.bias_sum), stats)?;

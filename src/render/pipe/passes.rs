@@ -330,7 +330,7 @@ pub(super) fn record_sweeps(
             r.zero(joint_s.1);
             r.zero(joint_p.1);
         }
-        for seg in segments.iter() {
+        for seg in segments.iter().filter(|s| s.records > 0) {
             let (run_sums, run_unknown) = (("run_sums", sums.run_sums), ("run_unknown", sums.run_unknown));
             let terms = [
                 ("sorted_edges", seg.sorted_edges),

@@ -565,10 +565,11 @@ fn a_table_grown_under_the_graph_renames_its_slots_and_keeps_the_bits() {
 #[test]
 fn a_graph_larger_than_the_budget_goes_on_in_batches() {
     // 16 MiB holds the batch buffers and the graph of most batches of the
-    // 64x64, 64-spp render, not of all: the batches from there on are
-    // swept one by one, the render says why, and its image stays close.
+    // 64x64, 128-spp render, not of all, even with its runs merged: the
+    // batches from there on are swept one by one, the render says why, and
+    // its image stays close.
     let scene = cornell();
-    let s = settings(64, 64, 8);
+    let s = settings(64, 128, 8);
     let p = PipeSettings::default();
     let (whole, stats) = render_pipe(&scene, &s, &p);
     assert_eq!(stats.pipe().unwrap().graph_batches, 1);
@@ -596,29 +597,30 @@ fn a_graph_larger_than_the_budget_goes_on_in_batches() {
 
 #[test]
 fn a_graph_whose_runs_are_merged_keeps_every_batch_and_the_image() {
-    // At grid 32 each of the 64x64, 64-spp render's 128 batches has a run
-    // for most joints, so its runs are much of the graph: in 20 MiB the
-    // graph fits only once its runs are merged across the segments (one a
-    // joint, or one per slice of the merged edges). Every batch stays in
-    // the one graph, the runs fall to a fraction, the peak stays within
-    // the budget, and the image is the one-batch render's to float
-    // rounding (each joint's terms summed in other blocks).
+    // At grid 32 each of the 64x64, 64-spp render's batches has a run for
+    // most joints, so its runs are much of the graph: in 17 MiB the graph
+    // fits only once its runs are merged across the segments (one a joint,
+    // or one per slice of the merged edges) and its last batches are made
+    // smaller. Every batch stays in the one graph, the runs fall to a
+    // fraction, the peak stays within the budget, and the image is the
+    // one-batch render's to float rounding (each joint's terms summed in
+    // other blocks).
     let scene = cornell();
     let s = settings(64, 64, 8);
     let p = PipeSettings { grid: Grid::Cells(32), ..PipeSettings::default() };
     let (one, stats) = render_pipe(&scene, &s, &p);
     assert_eq!(stats.pipe().unwrap().batches, 1);
-    let tight = PipeSettings { memory: 20 << 20, ..p };
+    let tight = PipeSettings { memory: 17 << 20, ..p };
     let (img, stats) = render_pipe(&scene, &s, &tight);
     let ps = stats.pipe().unwrap();
     eprintln!(
-        "20 MiB: {} of {} batches in the graph, {} merges, runs {} of {}",
-        ps.graph_batches, ps.batches, ps.compactions, ps.graph_runs, ps.runs
+        "17 MiB: {} of {} batches in the graph, {} merges, {} smaller batches, runs {} of {}",
+        ps.graph_batches, ps.batches, ps.compactions, ps.batch_shrinks, ps.graph_runs, ps.runs
     );
-    assert!(ps.compactions >= 1 && ps.batches > 16, "{} merges, {} batches", ps.compactions, ps.batches);
+    assert!(ps.compactions >= 1 && ps.batch_shrinks >= 1, "{} merges, {} shrinks", ps.compactions, ps.batch_shrinks);
     assert_eq!((ps.graph_batches, ps.batches_because.as_deref()), (ps.batches, None));
-    assert!(ps.graph_runs > 0 && ps.graph_runs * 4 < ps.runs, "{} runs of {}", ps.graph_runs, ps.runs);
-    assert!(stats.peak_memory <= 20 << 20, "peak {} bytes", stats.peak_memory);
+    assert!(ps.graph_runs > 0 && ps.graph_runs * 2 < ps.runs, "{} runs of {}", ps.graph_runs, ps.runs);
+    assert!(stats.peak_memory <= 17 << 20, "peak {} bytes", stats.peak_memory);
     let e = worst_relative(&img, &one);
     assert!(e < 1e-6, "worst relative difference {e:e}");
 }

@@ -81,6 +81,12 @@ impl Buffer {
     pub fn size(&self) -> u64 {
         self.size
     }
+
+    /// Whether the host reads and writes it in place (`Gpu::download_as`
+    /// and `Gpu::upload` then need no staging buffer).
+    pub fn is_mapped(&self) -> bool {
+        self.mapped.is_some()
+    }
 }
 
 impl Drop for Buffer {

@@ -3,6 +3,9 @@
 //! that batch once its trace buffers are reused: its records' edges in
 //! sorted order with the sweeps' chunk spans, its runs (one per joint it
 //! has records of), and per path one bit: whether the trace dropped it.
+//! Where the budget asks, the segments' runs are merged (compact.rs): the
+//! batches' segments then keep their paths alone, and slices of the merged
+//! edges, segments of no paths, hold every edge.
 //! The resolve traces each path's own camera sample again rather than keep
 //! its pixel record (32 bytes a path), and the host sums the path tracer's
 //! estimates as each batch is traced (16 bytes a path). A graph of all the

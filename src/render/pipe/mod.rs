@@ -270,6 +270,8 @@ pub struct PipeStats {
     /// host time, and the runs the graph's sweeps fold per level at the end.
     pub compactions: u32,
     pub compaction_seconds: f64,
+    /// Times the batch buffers were halved (or more) to keep the graph.
+    pub batch_shrinks: u32,
     pub graph_runs: u64,
 }
 
@@ -331,6 +333,7 @@ impl PipeStats {
             ("graph_runs", self.graph_runs.to_string()),
             ("graph_compactions", self.compactions.to_string()),
             ("graph_compaction_seconds", format!("{:.3}", self.compaction_seconds)),
+            ("batch_shrinks", self.batch_shrinks.to_string()),
             ("paths_per_batch", self.paths_per_batch.to_string()),
             ("submissions_per_batch", format!("{:.2}", self.submissions_per_batch(stats))),
             ("table_growths", self.growths.to_string()),
@@ -530,6 +533,7 @@ impl PipeCaster {
         let mut step_paths = if stepped { (2 * pixels).min(total_paths) } else { total_paths };
         let mut batch_paths = used(budget.batch_paths(slots, reserve(whole, slots, 0))?.min(step_paths));
         let mut batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots, short)?);
+        let least_batch = (batch_paths / 64).max(MIN_BATCH_PATHS);
         let mut joints = Joints::new(gpu, slots, levels, if whole { 1 } else { levels })?;
         let mut params = tracing_params(scene, camera, settings);
         let mut sum = Accumulator::new(pixels)?;
@@ -541,6 +545,8 @@ impl PipeCaster {
         // The graph's segments, and the device bytes they hold.
         let mut segments: Vec<Segment> = Vec::new();
         let mut kept = 0u64;
+        // The paths and edges traced into the graph.
+        let (mut graph_paths, mut graph_edges) = (0u64, 0u64);
         // The largest segment's paths and edges.
         let (mut most_paths, mut most_edges) = (0u64, 0u64);
         // The samples of the last preview of the graph, and its GPU time.
@@ -591,14 +597,19 @@ impl PipeCaster {
                 // films and block sums of the graph's resolve, must fit
                 // beside the table and the batch buffers; and, those freed
                 // for a fallback, beside the staging of its sums' readback.
-                let scratch = resolve_scratch(most_paths.max(paths as u64), most_edges.max(record_slots(paths as u64)));
-                let next = worst_segment(paths as u64, joints.slots) + scratch;
-                let with_batch = budget.per_path * batch_paths;
-                let falling_back = 16 * joints.slots + budget.per_path * MIN_BATCH_PATHS;
-                let table = budget.per_slot.get() * joints.slots;
-                let over = |kept: u64| {
-                    (budget.fixed + kept + next + table + with_batch.max(falling_back)).saturating_sub(budget.memory)
+                // What a graph of `kept` bytes needs past the budget for a
+                // next segment of `paths` paths beside batch buffers for `buffers`.
+                let over_for = |kept: u64, paths: u64, buffers: u64| {
+                    let scratch = resolve_scratch(most_paths.max(paths), most_edges.max(record_slots(paths)));
+                    let next = worst_segment(paths, joints.slots) + scratch;
+                    // (no staging where the host reads the sums in place)
+                    let staging = if joints.joint_d.is_mapped() { 0 } else { 16 * joints.slots };
+                    let falling_back = staging + budget.per_path * MIN_BATCH_PATHS;
+                    let table = budget.per_slot.get() * joints.slots;
+                    let with_batch = (budget.per_path * buffers).max(falling_back);
+                    (budget.fixed + kept + next + table + with_batch).saturating_sub(budget.memory)
                 };
+                let over = |kept: u64| over_for(kept, paths as u64, batch_paths);
                 // Merging the graph's runs across its segments leaves about
                 // one a joint (compact.rs): done where that makes room, and
                 // frees a sixteenth of the graph at least (each merge reads
@@ -606,12 +617,38 @@ impl PipeCaster {
                 let runs: u64 = segments.iter().map(|s| s.runs as u64).sum();
                 let edges: u64 = segments.iter().map(|s| s.records as u64).sum();
                 let slice = most_edges.max(SWEEP_BLOCK as u64);
-                let frees = segment_bytes(0, 0, runs.saturating_sub(ps.joints + edges.div_ceil(slice)));
+                let mut frees = segment_bytes(0, 0, runs.saturating_sub(ps.joints + edges.div_ceil(slice)));
                 if over(kept) > 0 && frees >= over(kept).max(kept / 16) {
-                    let merging = Instant::now();
-                    kept = graph::compact(gpu, &mut segments, joints.slots, slice as u32)?;
-                    ps.compactions += 1;
-                    ps.compaction_seconds += merging.elapsed().as_secs_f64();
+                    kept = merge_runs(gpu, &mut segments, joints.slots, slice as u32, &mut ps)?;
+                    frees = 0;
+                }
+                // Smaller batches, down to a 64th of the first: the largest
+                // halving with which the graph goes on (the rest of the
+                // render then takes more, smaller segments), where the rest's
+                // edges, at the graph's edges per path so far, would fit
+                // beside the graph with its runs merged (else many small
+                // batches would only put the fallback off).
+                let rest = total_paths - next;
+                let rest_edges = (graph_edges as f64 / graph_paths.max(1) as f64 * rest as f64) as u64;
+                let merged = kept - frees.min(kept);
+                let may_finish = over_for(merged + segment_bytes(rest, rest_edges, 0), least_batch, least_batch) == 0;
+                let mut smaller = used(batch_paths / 2);
+                while smaller >= least_batch && over_for(kept, smaller, smaller) > 0 {
+                    smaller = used(smaller / 2);
+                }
+                if over(kept) > 0 && may_finish && smaller >= least_batch {
+                    drop(batch.take());
+                    batch_paths = smaller;
+                    batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots, short)?);
+                    ps.batch_shrinks += 1;
+                    continue;
+                }
+                // Batches as small as they go: merged runs, however few, are
+                // the last resort before the fallback (the estimate of what
+                // a merge frees errs low, so this is not repeated for nothing).
+                if over(kept) > 0 && may_finish && frees >= over(kept) {
+                    kept = merge_runs(gpu, &mut segments, joints.slots, slice as u32, &mut ps)?;
+                    continue;
                 }
                 if over(kept) > 0 {
                     // The batches from here on add to every level's sums:
@@ -718,6 +755,7 @@ impl PipeCaster {
                     (most_paths, most_edges) = (most_paths.max(paths as u64), most_edges.max(edges as u64));
                     ps.graph_bytes = ps.graph_bytes.max(kept);
                     ps.graph_batches += 1;
+                    (graph_paths, graph_edges) = (graph_paths + paths as u64, graph_edges + edges as u64);
                     segments.push(seg);
                 } else {
                     let recorded = gpu.record(|r| {
@@ -880,6 +918,16 @@ fn add_films(
     bias_sum.add(&gpu.download_as(films.bias_film)?, offset, p.pixel_count, rows, stats)?;
     let represented: Vec<f32> = gpu.download_as(films.represented)?;
     Ok(represented[..seg.paths as usize].iter().map(|&p| p as f64).sum())
+}
+
+/// Merges the graph's runs across its segments (`graph::compact`), counted
+/// and timed in `ps`; returns the graph's device bytes after.
+fn merge_runs(gpu: &Gpu, segments: &mut Vec<Segment>, slots: u64, slice: u32, ps: &mut PipeStats) -> Result<u64> {
+    let merging = Instant::now();
+    let kept = graph::compact(gpu, segments, slots, slice)?;
+    ps.compactions += 1;
+    ps.compaction_seconds += merging.elapsed().as_secs_f64();
+    Ok(kept)
 }
 
 /// Batch buffers for `paths` paths in place of smaller ones.

@@ -623,6 +623,31 @@ fn a_graph_whose_runs_are_merged_keeps_every_batch_and_the_image() {
     assert!(stats.peak_memory <= 17 << 20, "peak {} bytes", stats.peak_memory);
     let e = worst_relative(&img, &one);
     assert!(e < 1e-6, "worst relative difference {e:e}");
+    // The same through staging copies, as on a discrete GPU: each merge
+    // reads every segment back through a staging buffer and uploads each
+    // slice through one, within the budget.
+    use pipecast::gpu::{Gpu, GpuOptions};
+    let gpu = Gpu::new(&GpuOptions { validation: true, staged: true, ..GpuOptions::default() }).unwrap();
+    let gs = pipecast::render::gpu_scene::GpuScene::upload(&gpu, &scene).unwrap();
+    let method = pipecast::render::Method::Pipe(tight.clone());
+    let (staged, stats) = pipecast::render::render(&gpu, &gs, &scene.camera, &s, &method, |_| {}).unwrap();
+    drop(gs);
+    assert_clean(&gpu);
+    let ps = stats.pipe().unwrap();
+    eprintln!(
+        "staged: {} of {} batches, {} merges, peak {} bytes",
+        ps.graph_batches, ps.batches, ps.compactions, stats.peak_memory
+    );
+    assert!(
+        ps.compactions >= 1 && ps.graph_batches == ps.batches,
+        "{} merges, {} of {}",
+        ps.compactions,
+        ps.graph_batches,
+        ps.batches
+    );
+    assert!(stats.peak_memory <= 17 << 20, "staged: peak {} bytes", stats.peak_memory);
+    let e = worst_relative(&staged, &one);
+    assert!(e < 1e-6, "staged: worst relative difference {e:e}");
 }
 
 #[test]

@@ -108,7 +108,11 @@ impl Segment {
 /// back and its device copies freed, in order, and the merged edges become
 /// slices of at most `slice_edges` edges, segments of no paths appended to
 /// the list; the batches' segments keep their paths (and dropped bits) for
-/// the resolve. Returns the graph's device bytes after.
+/// the resolve. Returns the graph's device bytes after. Where the host
+/// cannot read device memory in place, each readback and upload is staged,
+/// one buffer at a time: at most the largest segment's edges, 16 bytes an
+/// edge, within the resolve's block sums (20 bytes an edge of the largest
+/// segment) that the budget reserved beside the graph and is not holding.
 pub(super) fn compact(gpu: &Gpu, segments: &mut Vec<Segment>, slots: u64, slice_edges: u32) -> Result<u64> {
     let runs = segments
         .iter()

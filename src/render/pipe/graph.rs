@@ -114,9 +114,14 @@ impl Segment {
 /// edge, within the resolve's block sums (20 bytes an edge of the largest
 /// segment) that the budget reserved beside the graph and is not holding.
 pub(super) fn compact(gpu: &Gpu, segments: &mut Vec<Segment>, slots: u64, slice_edges: u32) -> Result<u64> {
+    // (segments emptied by an earlier merge hold nothing to read or free)
+    let empty = |s: &Segment| s.records == 0 && s.runs == 0;
     let runs = segments
         .iter()
         .map(|s| {
+            if empty(s) {
+                return Ok((Vec::new(), 0));
+            }
             let mut runs: Vec<[u32; 2]> = gpu.download_as(&s.run_list)?;
             runs.truncate(s.runs as usize);
             Ok((runs, s.records))
@@ -125,6 +130,9 @@ pub(super) fn compact(gpu: &Gpu, segments: &mut Vec<Segment>, slots: u64, slice_
     let mut merge = Merge::new(slots as usize, &runs, slice_edges);
     drop(runs);
     for (i, seg) in segments.iter_mut().enumerate() {
+        if empty(seg) {
+            continue;
+        }
         if seg.records > 0 {
             let mut edges: Vec<[u32; 4]> = gpu.download_as(&seg.sorted_edges)?;
             edges.truncate(seg.records as usize);

@@ -596,9 +596,10 @@ impl PipeCaster {
                 // Does the graph take this batch too? Its segment, and the
                 // films and block sums of the graph's resolve, must fit
                 // beside the table and the batch buffers; and, those freed
-                // for a fallback, beside the staging of its sums' readback.
-                // What a graph of `kept` bytes needs past the budget for a
-                // next segment of `paths` paths beside batch buffers for `buffers`.
+                // for a fallback, beside the staging of its sums' readback:
+                // `over_for` is what a graph of `kept` bytes needs past the
+                // budget for a next segment of `paths` paths beside batch
+                // buffers for `buffers`.
                 let over_for = |kept: u64, paths: u64, buffers: u64| {
                     let scratch = resolve_scratch(most_paths.max(paths), most_edges.max(record_slots(paths)));
                     let next = worst_segment(paths, joints.slots) + scratch;
@@ -610,45 +611,51 @@ impl PipeCaster {
                     (budget.fixed + kept + next + table + with_batch).saturating_sub(budget.memory)
                 };
                 let over = |kept: u64| over_for(kept, paths as u64, batch_paths);
-                // Merging the graph's runs across its segments leaves about
-                // one a joint (compact.rs): done where that makes room, and
-                // frees a sixteenth of the graph at least (each merge reads
-                // the whole graph back).
-                let runs: u64 = segments.iter().map(|s| s.runs as u64).sum();
-                let edges: u64 = segments.iter().map(|s| s.records as u64).sum();
-                let slice = most_edges.max(SWEEP_BLOCK as u64);
-                let mut frees = segment_bytes(0, 0, runs.saturating_sub(ps.joints + edges.div_ceil(slice)));
-                if over(kept) > 0 && frees >= over(kept).max(kept / 16) {
-                    kept = merge_runs(gpu, &mut segments, joints.slots, slice as u32, &mut ps)?;
-                    frees = 0;
-                }
-                // Smaller batches, down to a 64th of the first: the largest
-                // halving with which the graph goes on (the rest of the
-                // render then takes more, smaller segments), where the rest's
-                // edges, at the graph's edges per path so far, would fit
-                // beside the graph with its runs merged (else many small
-                // batches would only put the fallback off).
-                let rest = total_paths - next;
-                let rest_edges = (graph_edges as f64 / graph_paths.max(1) as f64 * rest as f64) as u64;
-                let merged = kept - frees.min(kept);
-                let may_finish = over_for(merged + segment_bytes(rest, rest_edges, 0), least_batch, least_batch) == 0;
-                let mut smaller = used(batch_paths / 2);
-                while smaller >= least_batch && over_for(kept, smaller, smaller) > 0 {
-                    smaller = used(smaller / 2);
-                }
-                if over(kept) > 0 && may_finish && smaller >= least_batch {
-                    drop(batch.take());
-                    batch_paths = smaller;
-                    batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots, short)?);
-                    ps.batch_shrinks += 1;
-                    continue;
-                }
-                // Batches as small as they go: merged runs, however few, are
-                // the last resort before the fallback (the estimate of what
-                // a merge frees errs low, so this is not repeated for nothing).
-                if over(kept) > 0 && may_finish && frees >= over(kept) {
-                    kept = merge_runs(gpu, &mut segments, joints.slots, slice as u32, &mut ps)?;
-                    continue;
+                if over(kept) > 0 {
+                    // Merging the graph's runs across its segments leaves
+                    // about one a joint (compact.rs): done where that makes
+                    // room, and frees a sixteenth of the graph at least (each
+                    // merge reads the whole graph back).
+                    let runs: u64 = segments.iter().map(|s| s.runs as u64).sum();
+                    let edges: u64 = segments.iter().map(|s| s.records as u64).sum();
+                    let slice = most_edges.max(SWEEP_BLOCK as u64);
+                    let mut frees = segment_bytes(0, 0, runs.saturating_sub(ps.joints + edges.div_ceil(slice)));
+                    if frees >= over(kept).max(kept / 16) {
+                        kept = merge_runs(gpu, &mut segments, joints.slots, slice as u32, &mut ps)?;
+                        frees = 0;
+                    }
+                    // Smaller batches, down to a 64th of the first: the
+                    // largest halving with which the graph goes on (the rest
+                    // of the render then takes more, smaller segments), where
+                    // the rest's edges, at the graph's edges per path so far,
+                    // would fit beside the graph with its runs merged (else
+                    // many small batches would only put the fallback off).
+                    let rest = total_paths - next;
+                    let rest_edges = (graph_edges as f64 / graph_paths.max(1) as f64 * rest as f64) as u64;
+                    let merged = kept - frees.min(kept);
+                    let may_finish =
+                        over_for(merged + segment_bytes(rest, rest_edges, 0), least_batch, least_batch) == 0;
+                    if over(kept) > 0 && may_finish {
+                        let mut smaller = used(batch_paths / 2);
+                        while smaller >= least_batch && over_for(kept, smaller, smaller) > 0 {
+                            smaller = used(smaller / 2);
+                        }
+                        if smaller >= least_batch {
+                            drop(batch.take());
+                            batch_paths = smaller;
+                            batch = Some(BatchBuffers::new(gpu, batch_paths, vertex_slots, short)?);
+                            ps.batch_shrinks += 1;
+                            continue;
+                        }
+                        // Batches as small as they go: merged runs, however
+                        // few, are the last resort before the fallback (the
+                        // estimate of what a merge frees errs low, so this is
+                        // not repeated for nothing).
+                        if frees >= over(kept) {
+                            kept = merge_runs(gpu, &mut segments, joints.slots, slice as u32, &mut ps)?;
+                            continue;
+                        }
+                    }
                 }
                 if over(kept) > 0 {
                     // The batches from here on add to every level's sums:

@@ -5,7 +5,8 @@ Each scene is one self-contained .gltf (its buffer embedded as a data URI),
 so the default scene can live inside the binary. Run from the repository
 root: python3 scripts/make_scenes.py
 Also writes the benchmark suite, scenes/suite/01-*.gltf to 12-*.gltf.
-(`--dense-sphere OUT.gltf` writes the 2-million-triangle measurement scene.)
+(`--dense-sphere OUT.gltf [TRIANGLES]` writes the 2-million-triangle
+measurement scene, or one of about TRIANGLES.)
 """
 import base64
 import json
@@ -279,13 +280,15 @@ def mirror_glass(path):
     g.write(path)
 
 
-def dense_sphere(path):
-    """The Cornell room around a sphere of 2,002,012 triangles: the
-    2-million-triangle measurement of docs/performance.md (64 MB, not
-    committed)."""
+def dense_sphere(path, triangles=None):
+    """The Cornell room around a sphere of about `triangles` triangles
+    (2,002,012 by default: the 2-million-triangle measurement of
+    docs/performance.md, 64 MB; not committed). The scene-size curve of
+    docs/performance.md takes 10k to 10M."""
     g = Gltf()
     white = cornell_room(g)
-    g.mesh("dense sphere", *sphere([0.0, -0.45, 0.0], 0.5, rings=1001, segments=1001), white)
+    n = 1001 if triangles is None else max(3, round(math.sqrt(triangles / 2)))
+    g.mesh("dense sphere", *sphere([0.0, -0.45, 0.0], 0.5, rings=n, segments=n), white)
     g.write(path)
 
 
@@ -693,8 +696,8 @@ def write_manifest(path):
 if __name__ == "__main__":
     import sys
 
-    if len(sys.argv) == 3 and sys.argv[1] == "--dense-sphere":
-        dense_sphere(sys.argv[2])
+    if len(sys.argv) in (3, 4) and sys.argv[1] == "--dense-sphere":
+        dense_sphere(sys.argv[2], *(int(a) for a in sys.argv[3:]))
     else:
         root = Path(__file__).resolve().parent.parent / "scenes"
         cornell_box(root / "cornell-box.gltf")

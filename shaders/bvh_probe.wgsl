@@ -16,4 +16,5 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let r = probe_rays[i];
     let h = trace(r.org.xyz, r.dir.xyz, r.dir.w, false, &loop_iterations);
     probe_hits[i] = vec4<u32>(bitcast<u32>(h.t), h.tri, bitcast<u32>(h.u), bitcast<u32>(h.v));
+    flush_bvh_stats();
 }

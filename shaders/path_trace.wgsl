@@ -78,4 +78,5 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         w |= FLAG_LOOP_LIMIT;
     }
     film[t.index] = vec4<u32>(bitcast<vec3<u32>>(l), w);
+    flush_bvh_stats();
 }

@@ -242,4 +242,5 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     }
     film[i] = vec4<u32>(bitcast<vec3<u32>>(l), w);
     bias_film[i] = vec4<u32>(bitcast<vec3<u32>>(difference), 0u);
+    flush_bvh_stats();
 }

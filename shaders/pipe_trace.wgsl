@@ -220,6 +220,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         w |= FLAG_LOOP_LIMIT;
     }
     flush_probe_length();
+    flush_bvh_stats();
     pixel_records[2u * index] = vec4<u32>(bitcast<vec3<u32>>(e0), j1);
     pixel_records[2u * index + 1u] = vec4<u32>(bitcast<vec3<u32>>(t0), w);
     path_film[index] = vec4<u32>(bitcast<vec3<u32>>(l_path), w & ~FLAG_NONFINITE);

@@ -151,10 +151,12 @@ pub fn render(job: &RenderJob) -> Result<String> {
         None => None,
     };
     let gpu = Gpu::new(&GpuOptions { device: job.device.clone(), validation: validation_requested(), staged: false })?;
-    let gpu_scene = GpuScene::upload(&gpu, &scene)?;
+    let mut gpu_scene = GpuScene::upload(&gpu, &scene)?;
+    // --stats renders with the kernels' traversal-counting specialisation.
+    gpu_scene.features.traversal_stats = job.stats;
     if !job.quiet {
         eprintln!(
-            "pipecast: {} triangles, BVH of {} nodes (depth {}) built in {:.3} s; device {}",
+            "pipecast: {} triangles, 8-wide BVH of {} nodes (depth {}) built in {:.3} s; device {}",
             gpu_scene.triangles, gpu_scene.bvh_nodes, gpu_scene.bvh_depth, gpu_scene.bvh_seconds, gpu.info.name
         );
     }
@@ -275,6 +277,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
     metadata.extend(stats.passes.0.iter().map(|(pass, s)| (format!("gpu_seconds_{pass}"), format!("{s:.6}"))));
     metadata.extend(stats.estimate.iter().flat_map(|e| e.pairs()));
     metadata.extend(stats.method.pairs(&stats));
+    metadata.extend(stats.traversal.iter().flat_map(|t| t.pairs()));
     metadata.extend(auto_pairs);
     if let (Some(e), Some(path)) = (&errors, &job.reference) {
         metadata.push(("reference".into(), path.display().to_string()));
@@ -328,7 +331,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
         let emitters = gpu_scene.emitter_count;
         let passes: Vec<String> = stats.passes.0.iter().map(|(p, s)| format!("{p} {s:.3} s")).collect();
         summary += &format!(
-            "\npipecast: statistics\n  scene: {} triangles ({emitters} emissive), BVH of {} nodes, depth {}, built in {:.3} s\n  kernels: {} for mirror {}, glass {}, specular layer {}, GGX {}, emitters {}, punctual lights {}, environment {}, textures {}; compiled in {:.3} s (lavapipe compiles further at the first dispatch)\n  submissions: {}, dispatches: {}\n  rays: {} ({:.2} per sample: path segments and shadow rays)\n  GPU time: {:.3} s of {:.3} s ({})\n  non-finite samples dropped: {}\n  peak device memory: {:.1} MiB\n  {}:",
+            "\npipecast: statistics\n  scene: {} triangles ({emitters} emissive), 8-wide BVH of {} nodes, depth {}, built in {:.3} s\n  kernels: {} for mirror {}, glass {}, specular layer {}, GGX {}, emitters {}, punctual lights {}, environment {}, textures {}; compiled in {:.3} s (lavapipe compiles further at the first dispatch)\n  submissions: {}, dispatches: {}\n  rays: {} ({:.2} per sample: path segments and shadow rays)\n  GPU time: {:.3} s of {:.3} s ({})\n  non-finite samples dropped: {}\n  peak device memory: {:.1} MiB\n  {}:",
             gpu_scene.triangles,
             gpu_scene.bvh_nodes,
             gpu_scene.bvh_depth,
@@ -356,6 +359,12 @@ pub fn render(job: &RenderJob) -> Result<String> {
         );
         for (k, v) in stats.method.pairs(&stats) {
             summary += &format!("\n    {k}: {v}");
+        }
+        if let Some(t) = &stats.traversal {
+            summary += "\n  traversal (node visits and triangle tests per ray):";
+            for (kind, (rays, nodes, tris)) in crate::render::traversal::RAY_KINDS.iter().zip(t.per_ray()) {
+                summary += &format!("\n    {kind}: {rays} rays, {nodes:.2} nodes, {tris:.2} triangles");
+            }
         }
     }
     Ok(summary)

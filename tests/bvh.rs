@@ -1,11 +1,14 @@
-//! The GPU's BVH traversal agrees hit for hit with a brute-force CPU
-//! intersector, on random and degenerate triangles.
+//! The GPU's traversal of the wide BVH agrees hit for hit with a
+//! brute-force CPU intersector, on random and degenerate triangles, for
+//! 8-, 4- and 2-wide nodes (the last deep enough that the traversal stack
+//! outgrows its registers); its statistics count what is known by hand.
 
 mod common;
 use common::*;
 use glam::Vec3;
-use pipecast::render::gpu_scene::GpuScene;
-use pipecast::render::probe::{closest_hits, ProbeHit, ProbeRay};
+use pipecast::render::gpu_scene::{GpuScene, Layout, Split};
+use pipecast::render::probe::{closest_hits, counted_closest_hits, ProbeHit, ProbeRay};
+use pipecast::scene::wide_bvh::BVH_STACK_REGS;
 use pipecast::scene::{Material, Scene, Triangle};
 
 /// A small deterministic generator (SplitMix64), so the test needs no crate.
@@ -111,13 +114,10 @@ fn rays(rng: &mut Rng) -> Vec<ProbeRay> {
     out
 }
 
-#[test]
-fn gpu_traversal_matches_brute_force() {
-    let mut rng = Rng(7);
-    let tris = triangles(&mut rng);
-    let rays = rays(&mut rng);
-    let scene = Scene {
-        triangles: tris.clone(),
+/// A scene of `tris` under one diffuse material.
+fn soup_scene(tris: Vec<Triangle>) -> Scene {
+    Scene {
+        triangles: tris,
         materials: vec![Material::diffuse("m", Vec3::ONE)],
         camera: camera(Vec3::Z, Vec3::ZERO, 40.0),
         lights: vec![],
@@ -126,33 +126,93 @@ fn gpu_traversal_matches_brute_force() {
         uvs: vec![],
         tangents: vec![],
         warnings: vec![],
-    };
+    }
+}
+
+fn layout(gpu: &pipecast::gpu::Gpu, bvh_width: usize) -> Layout {
+    Layout { binding_limit: gpu.info.max_storage_buffer_range, bvh_width }
+}
+
+#[test]
+fn gpu_traversal_matches_brute_force() {
+    let mut rng = Rng(7);
+    let tris = triangles(&mut rng);
+    let rays = rays(&mut rng);
+    let scene = soup_scene(tris.clone());
+    let cpu: Vec<Option<ProbeHit>> = rays.iter().map(|r| brute_force(&tris, r)).collect();
+    let total_hits = cpu.iter().filter(|h| h.is_some()).count();
+    assert!(total_hits > 5000, "the test must exercise hits ({total_hits})");
     let gpu = gpu();
-    let gs = GpuScene::upload(&gpu, &scene).unwrap();
-    let hits = closest_hits(&gpu, &gs, &rays).unwrap();
-    let (mut same, mut ties, mut edges, mut total_hits) = (0, 0, 0, 0);
-    for (r, gpu_hit) in rays.iter().zip(&hits) {
-        let cpu_hit = brute_force(&tris, r);
-        total_hits += cpu_hit.is_some() as usize;
-        match (gpu_hit, &cpu_hit) {
-            (None, None) => same += 1,
-            (Some(g), Some(c)) if g.triangle == c.triangle => {
-                assert!((g.t - c.t).abs() <= 1e-5 * c.t.max(1.0), "{r:?}: t {} vs {}", g.t, c.t);
-                same += 1;
-            }
-            (Some(g), Some(c)) if (g.t - c.t).abs() <= 1e-5 * c.t.max(1.0) => ties += 1,
-            (g, c) => {
-                let near_edge = |h: &Option<ProbeHit>| h.as_ref().is_some_and(|h| edge_margin(h) < 1e-4);
-                assert!(near_edge(g) || near_edge(c), "{r:?}: GPU {g:?} vs CPU {c:?}");
-                edges += 1;
+    for width in [8, 4, 2] {
+        let gs = GpuScene::upload_with(&gpu, &scene, &layout(&gpu, width)).unwrap();
+        if width == 2 {
+            assert!(gs.bvh_depth > BVH_STACK_REGS as usize + 1, "depth {}: the stack must spill", gs.bvh_depth);
+        }
+        let hits = closest_hits(&gpu, &gs, &rays).unwrap();
+        let (mut same, mut ties, mut edges) = (0, 0, 0);
+        for ((r, gpu_hit), cpu_hit) in rays.iter().zip(&hits).zip(&cpu) {
+            match (gpu_hit, cpu_hit) {
+                (None, None) => same += 1,
+                (Some(g), Some(c)) if g.triangle == c.triangle => {
+                    assert!((g.t - c.t).abs() <= 1e-5 * c.t.max(1.0), "{r:?}: t {} vs {}", g.t, c.t);
+                    same += 1;
+                }
+                (Some(g), Some(c)) if (g.t - c.t).abs() <= 1e-5 * c.t.max(1.0) => ties += 1,
+                (g, c) => {
+                    let near_edge = |h: &Option<ProbeHit>| h.as_ref().is_some_and(|h| edge_margin(h) < 1e-4);
+                    assert!(near_edge(g) || near_edge(c), "width {width}, {r:?}: GPU {g:?} vs CPU {c:?}");
+                    edges += 1;
+                }
             }
         }
+        assert!(edges <= rays.len() / 1000, "width {width}: {edges} disagreements on edges");
+        eprintln!(
+            "width {width} ({} nodes, depth {}): {same} identical, {ties} ties, {edges} edge cases, {total_hits} hits",
+            gs.bvh_nodes, gs.bvh_depth
+        );
     }
+    assert_clean(&gpu);
+}
+
+#[test]
+fn traversal_statistics_count_what_is_known_by_hand() {
+    // One triangle: the root alone, with one leaf. Every ray visits the
+    // root (the traversal tests its children's boxes, never its own box);
+    // only a ray that enters the leaf's box tests the triangle.
+    let tri = Triangle {
+        p: [Vec3::new(-1.0, -1.0, 0.0), Vec3::new(1.0, -1.0, 0.0), Vec3::new(0.0, 1.0, 0.0)],
+        n: [Vec3::Z; 3],
+        material: 0,
+    };
+    let gpu = gpu();
+    let mut gs = GpuScene::upload(&gpu, &soup_scene(vec![tri])).unwrap();
+    assert_eq!((gs.bvh_nodes, gs.bvh_depth), (1, 1));
+    gs.features.traversal_stats = true;
+    let ray = |o: Vec3, d: Vec3| ProbeRay { origin: o, dir: d, t_max: f32::MAX };
+    let by_hand = [
+        ray(Vec3::new(0.0, 0.0, 2.0), -Vec3::Z), // hits
+        ray(Vec3::new(5.0, 0.0, 2.0), -Vec3::Z), // misses the leaf's box
+        ray(Vec3::new(0.0, 0.0, 2.0), Vec3::Z),  // points away from it
+        ray(Vec3::new(0.9, 0.9, 2.0), -Vec3::Z), // in the box, beside the triangle
+    ];
+    let (hits, stats) = counted_closest_hits(&gpu, &gs, &by_hand).unwrap();
+    assert!(hits[0].is_some() && hits[1..].iter().all(|h| h.is_none()), "{hits:?}");
+    assert_eq!(stats.rays, [4, 0, 0], "probe rays count as camera rays");
+    assert_eq!(stats.nodes, [4, 0, 0], "one visit a ray: the root");
+    assert_eq!(stats.tris, [2, 0, 0], "the two rays that enter the leaf's box");
+    // Counting changes no hit, on a scene of many levels.
+    let mut rng = Rng(3);
+    let tris = triangles(&mut rng);
+    let rays = rays(&mut rng);
+    let mut gs = GpuScene::upload_with(&gpu, &soup_scene(tris), &layout(&gpu, 4)).unwrap();
+    let plain = closest_hits(&gpu, &gs, &rays).unwrap();
+    gs.features.traversal_stats = true;
+    let (counted, stats) = counted_closest_hits(&gpu, &gs, &rays).unwrap();
+    assert_eq!(plain, counted);
+    assert_eq!(stats.rays[0], rays.len() as u64);
+    assert!(stats.nodes[0] >= rays.len() as u64 && stats.tris[0] > 0, "{stats:?}");
     drop(gs);
     assert_clean(&gpu);
-    assert!(total_hits > 5000, "the test must exercise hits ({total_hits})");
-    assert!(edges <= rays.len() / 1000, "{edges} disagreements on edges");
-    eprintln!("{same} identical, {ties} ties, {edges} edge cases, {total_hits} hits");
 }
 
 #[test]
@@ -162,17 +222,7 @@ fn single_triangle_and_empty_misses() {
         n: [Vec3::Z; 3],
         material: 0,
     };
-    let scene = Scene {
-        triangles: vec![tri],
-        materials: vec![Material::diffuse("m", Vec3::ONE)],
-        camera: camera(Vec3::Z, Vec3::ZERO, 40.0),
-        lights: vec![],
-        environment: None,
-        textures: vec![],
-        uvs: vec![],
-        tangents: vec![],
-        warnings: vec![],
-    };
+    let scene = soup_scene(vec![tri]);
     let gpu = gpu();
     let gs = GpuScene::upload(&gpu, &scene).unwrap();
     let rays = [
@@ -189,22 +239,37 @@ fn single_triangle_and_empty_misses() {
 }
 
 #[test]
-fn arrays_split_over_two_bindings_give_the_same_image() {
-    // A 1 KiB binding limit forces the vertex, shading and node arrays of
-    // the Cornell box into two bindings each.
+fn arrays_split_over_several_bindings_give_the_same_image_and_hits() {
+    // Small binding limits force the Cornell box's vertex and shading arrays
+    // (1728 bytes each) into two and four bindings.
     let scene = pipecast::app::load_scene(None, None).unwrap();
     let s = settings(16, 4, 6);
     let gpu = gpu();
     let whole = GpuScene::upload(&gpu, &scene).unwrap();
-    let split = GpuScene::upload_with_binding_limit(&gpu, &scene, 1024).unwrap();
-    assert!(whole.features.splits.iter().all(|s| s.is_none()));
-    assert!(split.features.splits.iter().all(|s| s.is_some()), "{:?}", split.features.splits);
+    assert!(whole.features.splits.iter().all(|s| *s == Split::WHOLE));
     let render = |gs: &GpuScene| {
         pipecast::render::render(&gpu, gs, &scene.camera, &s, &pipecast::render::Method::Path, |_| {}).unwrap().0
     };
-    assert_eq!(render(&whole).pixels, render(&split).pixels);
-    // More than two bindings' worth is a clear error.
-    let err = GpuScene::upload_with_binding_limit(&gpu, &scene, 256).err().expect("too small a limit");
+    let image = render(&whole);
+    for (limit, parts) in [(1024, 2), (512, 4)] {
+        let split = GpuScene::upload_with(&gpu, &scene, &Layout { binding_limit: limit, bvh_width: 8 }).unwrap();
+        let f = split.features.splits;
+        assert_eq!([f[0].parts, f[1].parts, f[2].parts], [parts, parts, 1], "{f:?}");
+        assert!(render(&split).pixels == image.pixels, "{parts} parts");
+    }
+    // And the nodes over two, with the others over four (random triangles).
+    let mut rng = Rng(5);
+    let soup = soup_scene(triangles(&mut rng));
+    let rays = rays(&mut rng);
+    let whole = GpuScene::upload(&gpu, &soup).unwrap();
+    let limit = (whole.bvh_nodes as u64 * 80).div_ceil(2).max(soup.triangles.len() as u64 * 48 / 4 + 16);
+    let split = GpuScene::upload_with(&gpu, &soup, &Layout { binding_limit: limit, bvh_width: 8 }).unwrap();
+    let f = split.features.splits;
+    assert_eq!([f[0].parts, f[1].parts, f[2].parts], [4, 4, 2], "{f:?} at {limit} bytes");
+    assert_eq!(closest_hits(&gpu, &whole, &rays).unwrap(), closest_hits(&gpu, &split, &rays).unwrap());
+    // More than the bindings pipecast gives an array is a clear error.
+    let layout = Layout { binding_limit: 256, bvh_width: 8 };
+    let err = GpuScene::upload_with(&gpu, &scene, &layout).err().expect("too small a limit");
     assert!(err.to_string().contains("maxStorageBufferRange"), "{err}");
     drop((whole, split));
     assert_clean(&gpu);

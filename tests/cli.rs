@@ -320,6 +320,11 @@ fn default_render_writes_exr_with_metadata_and_png() {
         "dispatch: 256 pixels x 2 samples",
         "rays:",
         "peak device memory",
+        // The statistics kernel's counts: one camera ray a sample.
+        "traversal (node visits and triangle tests per ray):",
+        "camera: 512 rays,",
+        "bounce: ",
+        "shadow: ",
     ] {
         assert!(r.stderr.contains(line), "--stats lacks '{line}': {}", r.stderr);
     }
@@ -340,6 +345,9 @@ fn default_render_writes_exr_with_metadata_and_png() {
         "pipecast:spp_limit",
         "pipecast:estimated_rel_mse",
         "pipecast:estimated_l2_rgb_variance",
+        "pipecast:bvh_camera_rays",
+        "pipecast:bvh_bounce_nodes_per_ray",
+        "pipecast:bvh_shadow_tests_per_ray",
     ] {
         assert!(text.contains(key), "EXR metadata lacks {key}");
     }

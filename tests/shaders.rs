@@ -4,7 +4,7 @@
 //! render time); every shared struct has the same size, alignment and member
 //! offsets in every kernel as in Rust; kernels are bound by name.
 
-use pipecast::render::gpu_scene::SceneFeatures;
+use pipecast::render::gpu_scene::{SceneFeatures, Split};
 use pipecast::render::kernels::{prelude, shared_structs, KernelSource};
 use pipecast::wgsl::check_layout;
 
@@ -16,7 +16,17 @@ fn variants() -> Vec<SceneFeatures> {
             mirror: bits & 1 != 0,
             glass: bits & 2 != 0,
             emitters: bits & 4 != 0,
-            splits: if bits & 8 != 0 { [Some(12), Some(15), Some(1 << 20)] } else { [None; 3] },
+            splits: if bits & 8 != 0 {
+                [
+                    Split { parts: 4, starts: [12, 24, 36] },
+                    Split { parts: 3, starts: [15, 30, 0] },
+                    Split { parts: 2, starts: [1 << 20, 0, 0] },
+                ]
+            } else {
+                [Split::WHOLE; 3]
+            },
+            // The statistics specialisation with the split arrays.
+            traversal_stats: bits & 8 != 0,
             coat: bits & 16 != 0,
             microfacets: bits & 32 != 0,
             lights: bits & 64 != 0,
@@ -75,24 +85,26 @@ fn every_shared_struct_has_the_rust_layout_in_every_kernel() {
 
 #[test]
 fn a_layout_mismatch_names_the_member() {
-    // The Rust twin of this declaration has `miss` at 12; with a vec3 in
-    // its place the WGSL pushes it to 16.
-    let layout = shared_structs().into_iter().find(|l| l.name == "BvhNode").unwrap();
-    let wrong = "struct BvhNode { lo: vec3<f32>, miss: vec3<u32>, hi: vec3<f32>, leaf: u32 }";
-    let module = naga::front::wgsl::parse_str(wrong).unwrap();
+    // The Rust twin of this declaration has `scale_interior` at 12; with a
+    // vec3 in its place the WGSL pushes it to 16.
+    let layout = shared_structs().into_iter().find(|l| l.name == "WideNode").unwrap();
+    let rest = "child_base: u32, tri_base: u32, leaves: vec2<u32>, lo_x: vec2<u32>, lo_y: vec2<u32>, \
+                lo_z: vec2<u32>, hi_x: vec2<u32>, hi_y: vec2<u32>, hi_z: vec2<u32>";
+    let wrong = format!("struct WideNode {{ origin: vec3<f32>, scale_interior: vec3<u32>, {rest} }}");
+    let module = naga::front::wgsl::parse_str(&wrong).unwrap();
     let e = check_layout(&module, &layout).unwrap_err().to_string();
-    assert!(e.contains("BvhNode") && e.contains("miss"), "{e}");
+    assert!(e.contains("WideNode") && e.contains("scale_interior"), "{e}");
     // And a member renamed on one side only.
-    let renamed = "struct BvhNode { lo: vec3<f32>, next: u32, hi: vec3<f32>, leaf: u32 }";
-    let module = naga::front::wgsl::parse_str(renamed).unwrap();
+    let renamed = format!("struct WideNode {{ origin: vec3<f32>, interior: u32, {rest} }}");
+    let module = naga::front::wgsl::parse_str(&renamed).unwrap();
     let e = check_layout(&module, &layout).unwrap_err().to_string();
-    assert!(e.contains("next") && e.contains("miss"), "{e}");
+    assert!(e.contains("interior") && e.contains("scale_interior"), "{e}");
 }
 
 #[test]
 fn the_prelude_declares_every_shared_constant_once() {
     let p = prelude();
-    for name in ["WORKGROUP_SIZE", "RAYS_MASK", "STATUS_TABLE_FULL", "SWEEP_BLOCK", "BVH_LEAF_SHIFT", "NO_SLOT"] {
+    for name in ["WORKGROUP_SIZE", "RAYS_MASK", "STATUS_TABLE_FULL", "SWEEP_BLOCK", "BVH_STACK", "NO_SLOT"] {
         assert_eq!(p.matches(&format!("const {name}:")).count(), 1, "{name}");
     }
     // No kernel file or library piece declares one of its own.

@@ -2,33 +2,43 @@
 // order, their shading data, BVH nodes, materials, the emitter table, the
 // punctual lights, the environment and the textures
 // (src/render/gpu_scene.rs binds them by these names; `Material`, `Emitter`,
-// `Light` and `BvhNode` come from the prelude).
+// `Light` and `WideNode` come from the prelude).
 
 // Arrays that can outgrow one binding (maxStorageBufferRange: 128 MiB on
-// lavapipe) come in two halves; SPLIT_* says whether the second is in use and
-// *_SPLIT is the index of its first element. A scene that fits one binding
-// is specialised with SPLIT_* = false, which folds the test away.
-override SPLIT_VERTS: bool = false;
-override VERTS_SPLIT: u32 = 0u;
-override SPLIT_SHADING: bool = false;
-override SHADING_SPLIT: u32 = 0u;
-override SPLIT_NODES: bool = false;
-override NODES_SPLIT: u32 = 0u;
+// lavapipe) come in up to four parts (the nodes in up to two): *_PARTS says
+// how many are in use and *_AT_k is the index of part k's first element. A
+// scene that fits one binding is specialised with *_PARTS = 1, which folds
+// the tests away (lavapipe runs both sides of a branch, so each part in use
+// costs a load).
+override VERTS_PARTS: u32 = 1u;
+override VERTS_AT_1: u32 = 0u;
+override VERTS_AT_2: u32 = 0u;
+override VERTS_AT_3: u32 = 0u;
+override SHADING_PARTS: u32 = 1u;
+override SHADING_AT_1: u32 = 0u;
+override SHADING_AT_2: u32 = 0u;
+override SHADING_AT_3: u32 = 0u;
+override NODES_PARTS: u32 = 1u;
+override NODES_AT_1: u32 = 0u;
 
 // Per triangle, three entries: p0, e1 = p1 - p0, e2 = p2 - p0 (xyz); w of
 // the first holds its flags (bits): TRI_ALPHA where its material may let
 // rays through.
-@group(0) @binding(0) var<storage, read> tri_verts_a: array<vec4<f32>>;
-@group(0) @binding(1) var<storage, read> tri_verts_b: array<vec4<f32>>;
+@group(0) @binding(0) var<storage, read> tri_verts_0: array<vec4<f32>>;
+@group(0) @binding(1) var<storage, read> tri_verts_1: array<vec4<f32>>;
+@group(0) @binding(32) var<storage, read> tri_verts_2: array<vec4<f32>>;
+@group(0) @binding(33) var<storage, read> tri_verts_3: array<vec4<f32>>;
 // Per triangle, three entries: the vertex normals (xyz); w of the first
 // holds the material index (bits), w of the second the emitter sampling
 // density per unit area (p(select) / area, 0 when not in the emitter table).
-@group(0) @binding(2) var<storage, read> tri_shading_a: array<vec4<f32>>;
-@group(0) @binding(3) var<storage, read> tri_shading_b: array<vec4<f32>>;
-// Two entries per node: a `BvhNode` (src/scene/bvh.rs) read as two vec4s
-// by `bvh_node` in lib/bvh.wgsl.
-@group(0) @binding(4) var<storage, read> bvh_nodes_a: array<vec4<f32>>;
-@group(0) @binding(5) var<storage, read> bvh_nodes_b: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> tri_shading_0: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read> tri_shading_1: array<vec4<f32>>;
+@group(0) @binding(34) var<storage, read> tri_shading_2: array<vec4<f32>>;
+@group(0) @binding(35) var<storage, read> tri_shading_3: array<vec4<f32>>;
+// Five entries per node: a `WideNode` (src/scene/wide_bvh.rs) read as five
+// vec4s by `wide_node` in lib/bvh.wgsl.
+@group(0) @binding(4) var<storage, read> bvh_nodes_0: array<vec4<f32>>;
+@group(0) @binding(5) var<storage, read> bvh_nodes_1: array<vec4<f32>>;
 @group(0) @binding(6) var<storage, read> materials: array<Material>;
 // Emissive triangles and punctual lights, chosen by power (an entry whose
 // `tri` has LIGHT_EMITTER set is light `tri & ~LIGHT_EMITTER`).
@@ -51,22 +61,34 @@ override NODES_SPLIT: u32 = 0u;
 @group(0) @binding(15) var<storage, read> tri_tangents: array<vec4<f32>>;
 
 fn tri_vert(i: u32) -> vec4<f32> {
-    if SPLIT_VERTS && i >= VERTS_SPLIT {
-        return tri_verts_b[i - VERTS_SPLIT];
+    if VERTS_PARTS > 3u && i >= VERTS_AT_3 {
+        return tri_verts_3[i - VERTS_AT_3];
     }
-    return tri_verts_a[i];
+    if VERTS_PARTS > 2u && i >= VERTS_AT_2 {
+        return tri_verts_2[i - VERTS_AT_2];
+    }
+    if VERTS_PARTS > 1u && i >= VERTS_AT_1 {
+        return tri_verts_1[i - VERTS_AT_1];
+    }
+    return tri_verts_0[i];
 }
 
 fn tri_shading(i: u32) -> vec4<f32> {
-    if SPLIT_SHADING && i >= SHADING_SPLIT {
-        return tri_shading_b[i - SHADING_SPLIT];
+    if SHADING_PARTS > 3u && i >= SHADING_AT_3 {
+        return tri_shading_3[i - SHADING_AT_3];
     }
-    return tri_shading_a[i];
+    if SHADING_PARTS > 2u && i >= SHADING_AT_2 {
+        return tri_shading_2[i - SHADING_AT_2];
+    }
+    if SHADING_PARTS > 1u && i >= SHADING_AT_1 {
+        return tri_shading_1[i - SHADING_AT_1];
+    }
+    return tri_shading_0[i];
 }
 
 fn bvh_word(i: u32) -> vec4<f32> {
-    if SPLIT_NODES && i >= NODES_SPLIT {
-        return bvh_nodes_b[i - NODES_SPLIT];
+    if NODES_PARTS > 1u && i >= NODES_AT_1 {
+        return bvh_nodes_1[i - NODES_AT_1];
     }
-    return bvh_nodes_a[i];
+    return bvh_nodes_0[i];
 }

@@ -250,6 +250,7 @@ fn sample_direct(sp: SurfacePoint, m: Material, lobe: u32, dir: vec3<f32>, rng: 
 // estimate came out at 0.77 of the spread over 32 seeds).
 // Fixed point in u32, so the sequence keeps its 24 bits at any sample count.
 fn camera_ray(pixel: u32, sample: u32) -> vec3<f32> {
+    bounce_ray = false;
     let px = pixel % params.width;
     let py = pixel / params.width;
     let h = pcg_hash(pixel ^ pcg_hash(params.seed ^ 0x9e3779b9u ^ ((sample & 1u) * 0x6a09e667u)));

@@ -9,14 +9,45 @@ use super::contract::{
 };
 use crate::gpu::{Buffer, Gpu, Kernel};
 use crate::scene::bvh::Bvh;
+use crate::scene::wide_bvh::{WideBvh, BVH_STACK, BVH_WIDTH};
 use crate::scene::{AlphaMode, Environment, LightKind, Scene};
 use anyhow::{bail, Result};
 use glam::Vec3;
 use std::time::Instant;
 
-/// The names in lib/scene.wgsl of the halves of `GpuScene::arrays`.
-const ARRAY_BINDINGS: [[&str; 2]; 3] =
-    [["tri_verts_a", "tri_verts_b"], ["tri_shading_a", "tri_shading_b"], ["bvh_nodes_a", "bvh_nodes_b"]];
+/// The names in lib/scene.wgsl of the parts of `GpuScene::arrays`, and of
+/// their overrides (the parts in use, then where each part after the first
+/// starts).
+const ARRAY_BINDINGS: [(&[&str], &[&str]); 3] = [
+    (
+        &["tri_verts_0", "tri_verts_1", "tri_verts_2", "tri_verts_3"],
+        &["VERTS_PARTS", "VERTS_AT_1", "VERTS_AT_2", "VERTS_AT_3"],
+    ),
+    (
+        &["tri_shading_0", "tri_shading_1", "tri_shading_2", "tri_shading_3"],
+        &["SHADING_PARTS", "SHADING_AT_1", "SHADING_AT_2", "SHADING_AT_3"],
+    ),
+    (&["bvh_nodes_0", "bvh_nodes_1"], &["NODES_PARTS", "NODES_AT_1"]),
+];
+
+/// How an array is laid over its bindings: the parts in use, and the index
+/// (in vec4 entries) at which each part after the first starts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Split {
+    pub parts: u32,
+    pub starts: [u32; 3],
+}
+
+impl Split {
+    /// An array in one binding.
+    pub const WHOLE: Split = Split { parts: 1, starts: [0; 3] };
+}
+
+impl Default for Split {
+    fn default() -> Split {
+        Split::WHOLE
+    }
+}
 
 /// What a kernel can be specialised to (its `override` constants).
 #[derive(Clone, Copy, Debug, Default)]
@@ -38,9 +69,12 @@ pub struct SceneFeatures {
     pub textures: bool,
     pub normal_maps: bool,
     pub alpha: bool,
-    /// Where the vertex, shading and node arrays continue in their second
-    /// binding (in vec4 entries), for arrays larger than one binding.
-    pub splits: [Option<u32>; 3],
+    /// The kernels count node visits and triangle tests (their statistics
+    /// specialisation: `--stats`; `RenderStats::traversal`).
+    pub traversal_stats: bool,
+    /// How the vertex, shading and node arrays lie over their bindings
+    /// (more than one for arrays larger than one binding).
+    pub splits: [Split; 3],
 }
 
 impl SceneFeatures {
@@ -63,14 +97,13 @@ impl SceneFeatures {
         o
     }
 
-    /// The overrides of shaders/lib/scene.wgsl alone: which arrays are split.
+    /// The overrides of shaders/lib/scene.wgsl and lib/bvh.wgsl alone:
+    /// which arrays are split, and whether traversal is counted.
     pub fn layout_overrides(&self) -> Vec<(&'static str, f64)> {
-        let names =
-            [("SPLIT_VERTS", "VERTS_SPLIT"), ("SPLIT_SHADING", "SHADING_SPLIT"), ("SPLIT_NODES", "NODES_SPLIT")];
-        let mut o = Vec::new();
-        for ((flag, at), split) in names.iter().zip(self.splits) {
-            o.push((*flag, if split.is_some() { 1.0 } else { 0.0 }));
-            o.push((*at, split.unwrap_or(0) as f64));
+        let mut o = vec![("BVH_STATS", if self.traversal_stats { 1.0 } else { 0.0 })];
+        for ((_, names), split) in ARRAY_BINDINGS.iter().zip(self.splits) {
+            o.push((names[0], split.parts as f64));
+            o.extend(names[1..].iter().zip(split.starts).map(|(n, at)| (*n, at as f64)));
         }
         o
     }
@@ -213,28 +246,40 @@ pub fn gpu_material(m: &crate::scene::Material) -> Material {
     }
 }
 
-/// An array of vec4 entries in one buffer, or two when it is larger than
-/// `limit` bytes (one binding): the buffers, and the index where the second
-/// starts. An array in one buffer is bound as both halves, its second
-/// never read (the kernels are specialised with its SPLIT_* off).
-fn split_upload(gpu: &Gpu, data: &[[f32; 4]], limit: u64, what: &str) -> Result<(Vec<Buffer>, Option<u32>)> {
-    let per_binding = (limit / 16) as usize;
-    if data.len() <= per_binding {
-        return Ok((vec![gpu.buffer_with(data, what)?], None));
-    }
-    if data.len() > 2 * per_binding {
+/// An array of vec4 entries in one buffer, or in up to `bindings` when it
+/// is larger than `limit` bytes (one binding): the buffers, and how the
+/// array lies over them. The bindings of parts not in use are bound to the
+/// first buffer and never read (the kernels are specialised with *_PARTS).
+fn split_upload(gpu: &Gpu, data: &[[f32; 4]], limit: u64, bindings: usize, what: &str) -> Result<(Vec<Buffer>, Split)> {
+    let per_binding = (limit / 16).max(1) as usize;
+    let parts = data.len().div_ceil(per_binding).max(1);
+    if parts > bindings {
         bail!(
-            "{what} need {} bytes, more than two bindings of this device's maxStorageBufferRange ({limit} bytes) hold",
+            "{what} need {} bytes, more than the {bindings} bindings of this device's maxStorageBufferRange ({limit} bytes) that pipecast gives them hold",
             data.len() * 16
         );
     }
-    let (a, b) = data.split_at(per_binding);
-    Ok((vec![gpu.buffer_with(a, what)?, gpu.buffer_with(b, what)?], Some(per_binding as u32)))
+    let buffers = data.chunks(per_binding).map(|c| gpu.buffer_with(c, what)).collect::<Result<Vec<_>>>()?;
+    let buffers = if buffers.is_empty() { vec![gpu.buffer_with(data, what)?] } else { buffers };
+    let mut split = Split { parts: parts as u32, starts: [0; 3] };
+    for k in 1..parts {
+        split.starts[k - 1] = (k * per_binding) as u32;
+    }
+    Ok((buffers, split))
+}
+
+/// How a scene's arrays and hierarchy are laid out on the device.
+#[derive(Clone, Copy, Debug)]
+pub struct Layout {
+    /// The most bytes one binding holds: arrays larger than this are split.
+    pub binding_limit: u64,
+    /// Children per BVH node (2 to `BVH_WIDTH`).
+    pub bvh_width: usize,
 }
 
 pub struct GpuScene {
     /// The split arrays of shaders/lib/scene.wgsl, in `ARRAY_BINDINGS`
-    /// order (vertices, shading, nodes), in one buffer or two each.
+    /// order (vertices, shading, nodes), in one buffer or more each.
     arrays: [Vec<Buffer>; 3],
     materials: Buffer,
     emitters: Buffer,
@@ -246,6 +291,8 @@ pub struct GpuScene {
     tex_texels: Buffer,
     tex_info: Buffer,
     material_textures: Buffer,
+    /// The traversal statistics' counters (`bvh_stats` in lib/bvh.wgsl).
+    pub bvh_stats: Buffer,
     pub features: SceneFeatures,
     pub emitter_count: u32,
     /// Scene-relative part of the ray offset (see `offset_origin`).
@@ -276,31 +323,40 @@ impl GpuScene {
             ("tex_texels", &self.tex_texels),
             ("tex_info", &self.tex_info),
             ("material_textures", &self.material_textures),
+            ("bvh_stats", &self.bvh_stats),
         ]);
-        for (names, halves) in ARRAY_BINDINGS.iter().zip(&self.arrays) {
-            all.extend([(names[0], &halves[0]), (names[1], halves.last().expect("one buffer at least"))]);
+        for ((names, _), parts) in ARRAY_BINDINGS.iter().zip(&self.arrays) {
+            all.extend(names.iter().enumerate().map(|(k, n)| (*n, parts.get(k).unwrap_or(&parts[0]))));
         }
         all.retain(|(name, _)| kernel.has_binding(name));
         all
     }
 
     pub fn upload(gpu: &Gpu, scene: &Scene) -> Result<GpuScene> {
-        Self::upload_with_binding_limit(gpu, scene, gpu.info.max_storage_buffer_range)
+        let layout = Layout { binding_limit: gpu.info.max_storage_buffer_range, bvh_width: BVH_WIDTH as usize };
+        Self::upload_with(gpu, scene, &layout)
     }
 
-    /// As `upload`, splitting arrays larger than `limit` bytes over two
-    /// bindings (tests force a small limit to exercise the split).
-    pub fn upload_with_binding_limit(gpu: &Gpu, scene: &Scene, limit: u64) -> Result<GpuScene> {
+    /// As `upload`, with the arrays and the hierarchy laid out as `layout`
+    /// says (tests force small bindings and narrow nodes).
+    pub fn upload_with(gpu: &Gpu, scene: &Scene, layout: &Layout) -> Result<GpuScene> {
+        let limit = layout.binding_limit;
         let start = Instant::now();
-        let bvh = Bvh::build(&scene.triangles);
+        let binary = Bvh::build(&scene.triangles);
+        let bvh = WideBvh::collapse(&binary, layout.bvh_width);
         let bvh_seconds = start.elapsed().as_secs_f64();
+        if bvh.depth > BVH_STACK as usize + 1 {
+            bail!("the scene's BVH is {} levels deep; the traversal's stack holds {BVH_STACK}", bvh.depth);
+        }
         let (lo, hi) = scene.bounds();
         let extent = (hi - lo).max_element().max(lo.abs().max(hi.abs()).max_element() * 1e-3);
         let mut verts: Vec<[f32; 4]> = Vec::with_capacity(3 * bvh.order.len());
         let mut shading: Vec<[f32; 4]> = Vec::with_capacity(3 * bvh.order.len());
         let mut emitters: Vec<Emitter> = Vec::new();
         let mut powers: Vec<f64> = Vec::new();
+        let mut slot_of = vec![0u32; bvh.order.len()];
         for (slot, &t) in bvh.order.iter().enumerate() {
+            slot_of[t as usize] = slot as u32;
             let tri = &scene.triangles[t as usize];
             let m = &scene.materials[tri.material as usize];
             let [p0, p1, p2] = tri.p;
@@ -312,11 +368,18 @@ impl GpuScene {
             for (k, n) in tri.n.iter().enumerate() {
                 shading.push([n.x, n.y, n.z, w[k]]);
             }
+        }
+        // The emitter table in the binary hierarchy's order (the order it
+        // had before the wide one: the same sums, so the same samples).
+        for &t in &binary.order {
+            let tri = &scene.triangles[t as usize];
+            let m = &scene.materials[tri.material as usize];
+            let slot = slot_of[t as usize];
             if m.is_emitter() {
                 let sides = if m.double_sided { 2.0 } else { 1.0 };
                 let lum = m.emission.dot(Vec3::new(0.2126, 0.7152, 0.0722)) as f64;
                 powers.push(tri.area() as f64 * lum * sides);
-                emitters.push(Emitter { tri: slot as u32, cdf: 0.0 });
+                emitters.push(Emitter { tri: slot, cdf: 0.0 });
             }
         }
         // Punctual lights after the triangles, by flux / pi as the
@@ -391,9 +454,10 @@ impl GpuScene {
             scene.triangles.iter().any(|t| f(&scene.materials[t.material as usize]))
         };
         let nodes: &[[f32; 4]] = bytemuck::cast_slice(&bvh.nodes);
-        let (verts, verts_split) = split_upload(gpu, &verts, limit, "the triangle vertices")?;
-        let (shading, shading_split) = split_upload(gpu, &shading, limit, "the triangle shading data")?;
-        let (nodes, nodes_split) = split_upload(gpu, nodes, limit, "the BVH nodes")?;
+        let parts = |k: usize| ARRAY_BINDINGS[k].0.len();
+        let (verts, verts_split) = split_upload(gpu, &verts, limit, parts(0), "the triangle vertices")?;
+        let (shading, shading_split) = split_upload(gpu, &shading, limit, parts(1), "the triangle shading data")?;
+        let (nodes, nodes_split) = split_upload(gpu, nodes, limit, parts(2), "the BVH nodes")?;
         let features = SceneFeatures {
             mirror: used(|m| m.w_metal > 0.0 && m.roughness == 0.0),
             glass: used(|m| m.w_glass > 0.0),
@@ -406,6 +470,7 @@ impl GpuScene {
             normal_maps: !tri_uvs.is_empty() && !tri_tangents.is_empty() && used(|m| m.normal_texture.is_some()),
             alpha: used(|m| m.has_alpha()),
             splits: [verts_split, shading_split, nodes_split],
+            traversal_stats: false,
         };
         let emitter_count = emitters.len() as u32;
         if emitters.is_empty() {
@@ -423,6 +488,7 @@ impl GpuScene {
             tex_texels: binding(gpu, &tex_texels, "the textures")?,
             tex_info: binding(gpu, &tex_info, "the texture sizes")?,
             material_textures: gpu.buffer_with(&material_textures, "the materials' textures")?,
+            bvh_stats: super::traversal::TraversalStats::buffer(gpu)?,
             features,
             emitter_count,
             scene_eps: extent * 1e-6,

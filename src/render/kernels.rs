@@ -1,13 +1,13 @@
 //! Every compute kernel pipecast ships, and how its WGSL module is put
 //! together: the prelude generated from the Rust contract (`contract.rs`
-//! and `scene::bvh`: structs and constants), the shared library pieces the
+//! and `scene::wide_bvh`: structs and constants), the shared library pieces the
 //! kernel names, then its own file. Each kernel file holds one or more
 //! named entry points, each compiled to a pipeline of its own.
 
 use super::contract;
 use crate::gpu::shader::{self, Spirv};
 use crate::gpu::{Gpu, Kernel};
-use crate::scene::bvh;
+use crate::scene::wide_bvh;
 use crate::wgsl::StructLayout;
 use anyhow::Result;
 
@@ -40,15 +40,15 @@ pub fn shared_structs() -> Vec<StructLayout> {
         StructLayout::of::<contract::SortParams>(),
         StructLayout::of::<contract::SweepParams>(),
         StructLayout::of::<contract::HashParams>(),
-        StructLayout::of::<bvh::BvhNode>(),
+        StructLayout::of::<wide_bvh::WideNode>(),
     ]
 }
 
 /// The WGSL every kernel starts with.
 pub fn prelude() -> String {
-    let mut s = String::from("// ---- prelude, generated from src/render/contract.rs and src/scene/bvh.rs\n");
+    let mut s = String::from("// ---- prelude, generated from src/render/contract.rs and src/scene/wide_bvh.rs\n");
     s += &contract::constants();
-    s += &bvh::constants();
+    s += &wide_bvh::constants();
     for layout in shared_structs() {
         s += &layout.declaration;
     }

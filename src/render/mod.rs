@@ -13,6 +13,7 @@ pub mod path;
 pub mod pipe;
 pub mod probe;
 pub mod stop;
+pub mod traversal;
 
 use crate::gpu::{Gpu, PassTimes};
 use crate::image::Image;
@@ -111,6 +112,9 @@ impl<'a> Renderer<'a> {
     ) -> Result<(Image, RenderStats)> {
         settings.validate()?;
         let (gpu, scene) = (self.gpu, self.scene);
+        if scene.features.traversal_stats {
+            gpu.zero(&scene.bvh_stats)?;
+        }
         let (submissions, dispatches) = (gpu.submissions(), gpu.dispatches());
         let (image, mut stats) = match &self.kernels {
             Kernels::Path(t) => t.render(gpu, scene, camera, settings, progress)?,
@@ -119,6 +123,9 @@ impl<'a> Renderer<'a> {
         stats.submissions = gpu.submissions() - submissions;
         stats.dispatches = gpu.dispatches() - dispatches;
         stats.gpu_seconds = stats.passes.total();
+        if scene.features.traversal_stats {
+            stats.traversal = Some(traversal::TraversalStats::read(gpu, &scene.bvh_stats)?);
+        }
         Ok((image, stats))
     }
 }
@@ -282,6 +289,9 @@ pub struct RenderStats {
     pub estimate: Option<ErrorEstimate>,
     /// The method's own figures.
     pub method: MethodStats,
+    /// Node visits and triangle tests per ray kind, where the scene's
+    /// kernels count them (`SceneFeatures::traversal_stats`).
+    pub traversal: Option<traversal::TraversalStats>,
 }
 
 impl RenderStats {

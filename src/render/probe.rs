@@ -7,6 +7,7 @@
 use super::contract::{BsdfQuery, Params, RayQuery, BOUNCE_OK, NO_HIT};
 use super::gpu_scene::{gpu_material, GpuScene};
 use super::kernels::KernelSource;
+use super::traversal::TraversalStats;
 use crate::gpu::Gpu;
 use crate::scene::Material;
 use anyhow::Result;
@@ -31,6 +32,17 @@ pub struct ProbeHit {
 
 /// Closest hits of `rays`; None where a ray hits nothing before its t_max.
 pub fn closest_hits(gpu: &Gpu, scene: &GpuScene, rays: &[ProbeRay]) -> Result<Vec<Option<ProbeHit>>> {
+    Ok(counted_closest_hits(gpu, scene, rays)?.0)
+}
+
+/// As `closest_hits`, with the traversal's counts (each probe ray is a
+/// camera ray) where `scene.features.traversal_stats` is on.
+pub fn counted_closest_hits(
+    gpu: &Gpu,
+    scene: &GpuScene,
+    rays: &[ProbeRay],
+) -> Result<(Vec<Option<ProbeHit>>, TraversalStats)> {
+    gpu.zero(&scene.bvh_stats)?;
     let kernel = gpu.kernel(&KernelSource::BvhProbe.compile("main", &scene.features.layout_overrides())?)?;
     let queries: Vec<RayQuery> =
         rays.iter().map(|r| RayQuery { org: r.origin.extend(0.0).into(), dir: r.dir.extend(r.t_max).into() }).collect();
@@ -40,7 +52,7 @@ pub fn closest_hits(gpu: &Gpu, scene: &GpuScene, rays: &[ProbeRay]) -> Result<Ve
     bindings.extend([("probe_rays", &ray_buf), ("probe_hits", &hit_buf)]);
     gpu.dispatch(&kernel, &bindings, &(), rays.len() as u32)?;
     let hits: Vec<[u32; 4]> = gpu.download_as(&hit_buf)?;
-    Ok(hits
+    let hits = hits
         .iter()
         .take(rays.len())
         .map(|h| {
@@ -51,7 +63,8 @@ pub fn closest_hits(gpu: &Gpu, scene: &GpuScene, rays: &[ProbeRay]) -> Result<Ve
                 v: f32::from_bits(h[3]),
             })
         })
-        .collect())
+        .collect();
+    Ok((hits, TraversalStats::read(gpu, &scene.bvh_stats)?))
 }
 
 /// A BSDF query at a surface whose normal is +z: the unit direction

@@ -1,12 +1,10 @@
 //! Binned SAH bounding volume hierarchy, built on the CPU and flattened in
-//! depth-first order with "miss" links for the stackless traversal of
-//! `shaders/lib/bvh.wgsl`: a node's first child is the next node, and its
-//! miss link is where traversal goes when its box is missed or its leaf is
-//! done (the next subtree in depth-first order). No traversal stack means no
-//! depth limit on the GPU and uniform control flow on SIMD CPUs (lavapipe).
+//! depth-first order: a node's first child is the next node, and its "miss"
+//! link is the next subtree in depth-first order (so the first child's miss
+//! link is its sibling). `super::wide_bvh` collapses it into the wide nodes
+//! the GPU traverses.
 
 use super::Triangle;
-use crate::{gpu_constants, gpu_struct};
 use glam::Vec3;
 
 const BINS: usize = 16;
@@ -19,26 +17,22 @@ const SAH_DEPTH: usize = 64;
 /// Largest triangle index a leaf can address (28 bits).
 pub const MAX_TRIANGLES: usize = 1 << (32 - BVH_LEAF_SHIFT);
 
-gpu_constants! {
-    constants;
-    /// The miss link that ends traversal.
-    pub const BVH_END: u32 = u32::MAX;
-    /// A leaf word is `first_triangle << BVH_LEAF_SHIFT | count`.
-    pub const BVH_LEAF_SHIFT: u32 = 4;
-    pub const BVH_LEAF_COUNT_MASK: u32 = (1 << BVH_LEAF_SHIFT) - 1;
-}
+/// The miss link past the last subtree.
+pub const BVH_END: u32 = u32::MAX;
+/// A leaf word is `first_triangle << BVH_LEAF_SHIFT | count`.
+pub const BVH_LEAF_SHIFT: u32 = 4;
+pub const BVH_LEAF_COUNT_MASK: u32 = (1 << BVH_LEAF_SHIFT) - 1;
 
-gpu_struct! {
-    /// One node as the GPU reads it (32 bytes; `bvh_node` in lib/bvh.wgsl).
-    #[repr(C, align(16))]
-    pub struct BvhNode {
-        pub lo: [f32; 3],
-        /// The node to visit next when this one is missed or done; `BVH_END` at the last.
-        pub miss: u32,
-        pub hi: [f32; 3],
-        /// 0 for an interior node; else `first_triangle << BVH_LEAF_SHIFT | count`.
-        pub leaf: u32,
-    }
+/// One node (32 bytes).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct BvhNode {
+    pub lo: [f32; 3],
+    /// The next subtree in depth-first order; `BVH_END` past the last.
+    pub miss: u32,
+    pub hi: [f32; 3],
+    /// 0 for an interior node; else `first_triangle << BVH_LEAF_SHIFT | count`.
+    pub leaf: u32,
 }
 
 impl BvhNode {

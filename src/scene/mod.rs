@@ -7,6 +7,7 @@ pub mod load;
 pub mod procedural;
 mod tangents;
 pub mod texture;
+pub mod wide_bvh;
 
 use crate::image::Image;
 use glam::Vec3;

@@ -273,12 +273,11 @@ fn traverse(org: vec3<f32>, dir: vec3<f32>, t_min: f32, skip: u32, t_max: f32, a
 
 // The traversal stack: the newest BVH_STACK_REGS groups in registers
 // (newest in .x), older ones in a private array, oldest first, which only
-// trees deeper than BVH_STACK_REGS + 1 levels reach. llvmpipe runs both
-// sides of a branch under a lane mask, but skips a loop that no lane
-// enters; so the array is reached through loops run at most once, and
-// costs nothing where no lane's stack outgrows its registers (its
-// accesses cost about four times the traversal when run on every step).
-
+// trees deeper than BVH_STACK_REGS + 1 levels fill. The array is at module
+// scope: WGSL zeroes a function's local at every call, which for this one
+// cost four times the traversal on lavapipe (docs/lavapipe.md). Eight
+// registers measured no faster than four on the 2-million-triangle scene,
+// whose tree is 11 levels deep (docs/performance.md).
 struct Stack {
     // Each group's child_base, and its masks.
     base: vec4<u32>,
@@ -289,12 +288,8 @@ struct Stack {
 var<private> bvh_spill: array<vec2<u32>, BVH_STACK - BVH_STACK_REGS>;
 
 fn push(s: ptr<function, Stack>, g: vec2<u32>) {
-    loop {
-        if (*s).size < BVH_STACK_REGS {
-            break;
-        }
+    if (*s).size >= BVH_STACK_REGS {
         bvh_spill[(*s).size - BVH_STACK_REGS] = vec2<u32>((*s).base.w, (*s).masks.w);
-        break;
     }
     (*s).base = vec4<u32>(g.x, (*s).base.xyz);
     (*s).masks = vec4<u32>(g.y, (*s).masks.xyz);
@@ -305,12 +300,8 @@ fn pop(s: ptr<function, Stack>) -> vec2<u32> {
     let g = vec2<u32>((*s).base.x, (*s).masks.x);
     (*s).size -= 1u;
     var oldest = vec2<u32>(0u);
-    loop {
-        if (*s).size < BVH_STACK_REGS {
-            break;
-        }
+    if (*s).size >= BVH_STACK_REGS {
         oldest = bvh_spill[(*s).size - BVH_STACK_REGS];
-        break;
     }
     (*s).base = vec4<u32>((*s).base.yzw, oldest.x);
     (*s).masks = vec4<u32>((*s).masks.yzw, oldest.y);

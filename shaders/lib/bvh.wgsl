@@ -275,7 +275,7 @@ fn traverse(org: vec3<f32>, dir: vec3<f32>, t_min: f32, skip: u32, t_max: f32, a
 // (newest in .x), older ones in a private array, oldest first, which only
 // trees deeper than BVH_STACK_REGS + 1 levels fill. The array is at module
 // scope: WGSL zeroes a function's local at every call, which for this one
-// cost four times the traversal on lavapipe (docs/lavapipe.md). Eight
+// made the path tracer 3.5 times slower on lavapipe (docs/lavapipe.md). Eight
 // registers measured no faster than four on the 2-million-triangle scene,
 // whose tree is 11 levels deep (docs/performance.md).
 struct Stack {

@@ -98,6 +98,19 @@ fn quad_hits(n: WideNode, half: u32, d: vec3<f32>, pad: vec3<f32>, step: vec3<f3
     return near <= far;
 }
 
+// Of children 4 * half to 4 * half + 3, the interior ones entered (bits at
+// slot ^ flip) and their leaves' triangles (bits from the node's tri_base).
+fn half_hits(n: WideNode, half: u32, interior: u32, flip: u32, d: vec3<f32>, pad: vec3<f32>, step: vec3<f32>, inv_dir: vec3<f32>, t_min: f32, t_max: f32) -> vec2<u32> {
+    let hit = quad_hits(n, half, d, pad, step, inv_dir, t_min, t_max);
+    let slot = vec4<u32>(0u, 1u, 2u, 3u) + vec4<u32>(4u * half);
+    let inner = ((vec4<u32>(interior) >> slot) & vec4<u32>(1u)) != vec4<u32>(0u);
+    let node_bits = select(vec4<u32>(0u), vec4<u32>(1u) << (slot ^ vec4<u32>(flip)), hit & inner);
+    let leaf = bytes(n.leaves[half]);
+    let leaf_bits = ((vec4<u32>(1u) << (leaf >> vec4<u32>(5u))) - vec4<u32>(1u)) << (leaf & vec4<u32>(31u));
+    let tri_bits = select(vec4<u32>(0u), leaf_bits, hit);
+    return vec2<u32>(node_bits.x | node_bits.y | node_bits.z | node_bits.w, tri_bits.x | tri_bits.y | tri_bits.z | tri_bits.w);
+}
+
 // What of a node's children the ray enters: its interior children (one
 // bit each, at slot ^ flip, so that the highest bit is the nearest) and
 // the triangles of its leaves (one bit each, from the node's tri_base).
@@ -120,19 +133,12 @@ fn child_hits(i: u32, org: vec3<f32>, inv_dir: vec3<f32>, flip: u32, t_min: f32,
     let interior = bits >> 24u;
     let d = n.origin - org;
     let pad = (abs(d) + 256.0 * step) * (1.0 / 4194304.0);
-    var nodes = 0u;
-    var tris = 0u;
-    for (var half = 0u; half < 2u; half++) {
-        let hit = quad_hits(n, half, d, pad, step, inv_dir, t_min, t_max);
-        let slot = vec4<u32>(0u, 1u, 2u, 3u) + vec4<u32>(4u * half);
-        let inner = ((vec4<u32>(interior) >> slot) & vec4<u32>(1u)) != vec4<u32>(0u);
-        let node_bits = select(vec4<u32>(0u), vec4<u32>(1u) << (slot ^ vec4<u32>(flip)), hit & inner);
-        let leaf = bytes(n.leaves[half]);
-        let leaf_bits = ((vec4<u32>(1u) << (leaf >> vec4<u32>(5u))) - vec4<u32>(1u)) << (leaf & vec4<u32>(31u));
-        let tri_bits = select(vec4<u32>(0u), leaf_bits, hit);
-        nodes |= node_bits.x | node_bits.y | node_bits.z | node_bits.w;
-        tris |= tri_bits.x | tri_bits.y | tri_bits.z | tri_bits.w;
-    }
+    // The halves in turn, without a loop: each loop's back-edges count
+    // towards llvmpipe's 65535 a invocation (docs/lavapipe.md).
+    let a = half_hits(n, 0u, interior, flip, d, pad, step, inv_dir, t_min, t_max);
+    let b = half_hits(n, 1u, interior, flip, d, pad, step, inv_dir, t_min, t_max);
+    let nodes = a.x | b.x;
+    let tris = a.y | b.y;
     return ChildHits(vec2<u32>(n.child_base, interior | nodes << 8u), n.tri_base, tris);
 }
 
@@ -188,6 +194,7 @@ fn trace_cut_outs(org: vec3<f32>, dir: vec3<f32>, t_max: f32, any_hit: bool, ite
     var skip = NO_HIT;
     var h: Hit;
     for (var n = 0u; n < ALPHA_PASSES; n++) {
+        *iterations += 1u;
         h = traverse(org, dir, t_min, skip, t_max, false, iterations);
         if h.tri == NO_HIT || (bitcast<u32>(tri_vert(3u * h.tri).w) & TRI_ALPHA) == 0u {
             break;
@@ -224,7 +231,10 @@ fn traverse(org: vec3<f32>, dir: vec3<f32>, t_min: f32, skip: u32, t_max: f32, a
     var tri_base = 0u;
     var tris = 0u;
     var stack: Stack;
+    // Every loop's back-edges are counted in `iterations` (llvmpipe's
+    // limit counts them all).
     loop {
+        *iterations += 1u;
         while tris == 0u {
             if (group.y >> 8u) == 0u {
                 if stack.size == 0u {

@@ -255,7 +255,7 @@ fn split_upload(gpu: &Gpu, data: &[[f32; 4]], limit: u64, bindings: usize, what:
     let parts = data.len().div_ceil(per_binding).max(1);
     if parts > bindings {
         bail!(
-            "{what} need {} bytes, more than the {bindings} bindings of this device's maxStorageBufferRange ({limit} bytes) that pipecast gives them hold",
+            "{what} need {} bytes, more than {bindings} bindings of this device's maxStorageBufferRange ({limit} bytes) hold",
             data.len() * 16
         );
     }

@@ -129,6 +129,15 @@ fn soup_scene(tris: Vec<Triangle>) -> Scene {
     }
 }
 
+/// One triangle in the plane z = 0, across (-1, -1) to (1, 1).
+fn one_triangle() -> Scene {
+    soup_scene(vec![Triangle {
+        p: [Vec3::new(-1.0, -1.0, 0.0), Vec3::new(1.0, -1.0, 0.0), Vec3::new(0.0, 1.0, 0.0)],
+        n: [Vec3::Z; 3],
+        material: 0,
+    }])
+}
+
 fn layout(gpu: &pipecast::gpu::Gpu, bvh_width: usize) -> Layout {
     Layout { binding_limit: gpu.info.max_storage_buffer_range, bvh_width }
 }
@@ -179,13 +188,8 @@ fn traversal_statistics_count_what_is_known_by_hand() {
     // One triangle: the root alone, with one leaf. Every ray visits the
     // root (the traversal tests its children's boxes, never its own box);
     // only a ray that enters the leaf's box tests the triangle.
-    let tri = Triangle {
-        p: [Vec3::new(-1.0, -1.0, 0.0), Vec3::new(1.0, -1.0, 0.0), Vec3::new(0.0, 1.0, 0.0)],
-        n: [Vec3::Z; 3],
-        material: 0,
-    };
     let gpu = gpu();
-    let mut gs = GpuScene::upload(&gpu, &soup_scene(vec![tri])).unwrap();
+    let mut gs = GpuScene::upload(&gpu, &one_triangle()).unwrap();
     assert_eq!((gs.bvh_nodes, gs.bvh_depth), (1, 1));
     gs.features.traversal_stats = true;
     let ray = |o: Vec3, d: Vec3| ProbeRay { origin: o, dir: d, t_max: f32::MAX };
@@ -217,12 +221,7 @@ fn traversal_statistics_count_what_is_known_by_hand() {
 
 #[test]
 fn single_triangle_and_empty_misses() {
-    let tri = Triangle {
-        p: [Vec3::new(-1.0, -1.0, 0.0), Vec3::new(1.0, -1.0, 0.0), Vec3::new(0.0, 1.0, 0.0)],
-        n: [Vec3::Z; 3],
-        material: 0,
-    };
-    let scene = soup_scene(vec![tri]);
+    let scene = one_triangle();
     let gpu = gpu();
     let gs = GpuScene::upload(&gpu, &scene).unwrap();
     let rays = [

@@ -103,6 +103,55 @@ fn check_output(path: &Path, ext: &str, flag: &str) -> Result<()> {
 
 /// Renders `job`, writes its files, and returns the summary line.
 pub fn render(job: &RenderJob) -> Result<String> {
+    let png = check_outputs(job)?;
+    let mut scene = load_scene(job.scene.as_deref(), job.camera)?;
+    if let Some(path) = &job.env {
+        scene.environment = Some(load_environment(path, job)?);
+    }
+    for w in &scene.warnings {
+        eprintln!("pipecast: warning: {w}");
+    }
+    let settings = settings_for(job, &scene)?;
+    let reference = read_reference(job, &settings)?;
+    let gpu = Gpu::new(&GpuOptions { device: job.device.clone(), validation: validation_requested(), staged: false })?;
+    let mut gpu_scene = GpuScene::upload(&gpu, &scene)?;
+    // --stats renders with the kernels' traversal-counting specialisation.
+    gpu_scene.features.traversal_stats = job.stats;
+    if !job.quiet {
+        eprintln!(
+            "pipecast: {} triangles, 8-wide BVH of {} nodes (depth {}) built in {:.3} s; device {}",
+            gpu_scene.triangles, gpu_scene.bvh_nodes, gpu_scene.bvh_depth, gpu_scene.bvh_seconds, gpu.info.name
+        );
+    }
+    let mut shown = Shown::new(job, settings.spp);
+    let context = Context { gpu: &gpu, gpu_scene: &gpu_scene, scene: &scene, settings: &settings };
+    let rendered = run_method(job, &context, |p| shown.report(p))?;
+    shown.finish()?;
+    let (image, stats) = (&rendered.image, &rendered.stats);
+    if gpu.validation_errors() > 0 {
+        bail!("Vulkan validation reported {} error(s); no output written", gpu.validation_errors());
+    }
+    warn_after(job, stats);
+    let errors = reference.as_ref().map(|r| Errors::between(image, r)).transpose()?;
+    write_exr(&job.exr, image, &metadata(job, &settings, &rendered, &gpu, errors.as_ref()))?;
+    let mut outputs = job.exr.display().to_string();
+    if let Some(p) = &png {
+        write_png(p, image, job.exposure)?;
+        outputs += &format!(", {}", p.display());
+    }
+    let mut summary = summary(&settings, &rendered, &outputs);
+    if let Some(e) = errors {
+        summary += &format!("\n{}", format_errors(&e));
+    }
+    if job.stats {
+        summary += &statistics(&settings, &rendered, &gpu_scene);
+    }
+    Ok(summary)
+}
+
+/// Checks the output files' names and folders and the preview's
+/// exposure; returns the PNG's path (None with --no-png).
+fn check_outputs(job: &RenderJob) -> Result<Option<PathBuf>> {
     check_output(&job.exr, "exr", "-o")?;
     let png = if job.no_png { None } else { Some(job.png.clone().unwrap_or_else(|| job.exr.with_extension("png"))) };
     if let Some(p) = &png {
@@ -114,14 +163,12 @@ pub fn render(job: &RenderJob) -> Result<String> {
     if !job.exposure.is_finite() {
         bail!("--exposure must be a finite number of stops");
     }
-    let mut scene = load_scene(job.scene.as_deref(), job.camera)?;
-    if let Some(path) = &job.env {
-        scene.environment = Some(load_environment(path, job)?);
-    }
-    for w in &scene.warnings {
-        eprintln!("pipecast: warning: {w}");
-    }
-    let (width, height) = RenderSettings::resolve_size(&scene, job.width, job.height);
+    Ok(png)
+}
+
+/// The render's settings, checked (for `--method auto` too).
+fn settings_for(job: &RenderJob, scene: &Scene) -> Result<RenderSettings> {
+    let (width, height) = RenderSettings::resolve_size(scene, job.width, job.height);
     let settings = RenderSettings {
         width,
         height,
@@ -140,98 +187,140 @@ pub fn render(job: &RenderJob) -> Result<String> {
     if let JobMethod::Auto = job.method {
         auto::validate(&settings)?;
     }
-    let reference = match &job.reference {
-        Some(path) => {
-            let r = read_exr(path)?;
-            if (r.width, r.height) != (width, height) {
-                bail!("--reference {}: it is {}x{}, the render {width}x{height}", path.display(), r.width, r.height);
-            }
-            Some(r)
-        }
-        None => None,
+    Ok(settings)
+}
+
+/// The `--reference` image, of the render's size.
+fn read_reference(job: &RenderJob, settings: &RenderSettings) -> Result<Option<Image>> {
+    let Some(path) = &job.reference else {
+        return Ok(None);
     };
-    let gpu = Gpu::new(&GpuOptions { device: job.device.clone(), validation: validation_requested(), staged: false })?;
-    let mut gpu_scene = GpuScene::upload(&gpu, &scene)?;
-    // --stats renders with the kernels' traversal-counting specialisation.
-    gpu_scene.features.traversal_stats = job.stats;
-    if !job.quiet {
-        eprintln!(
-            "pipecast: {} triangles, 8-wide BVH of {} nodes (depth {}) built in {:.3} s; device {}",
-            gpu_scene.triangles, gpu_scene.bvh_nodes, gpu_scene.bvh_depth, gpu_scene.bvh_seconds, gpu.info.name
-        );
+    let r = read_exr(path)?;
+    let (width, height) = (settings.width, settings.height);
+    if (r.width, r.height) != (width, height) {
+        bail!("--reference {}: it is {}x{}, the render {width}x{height}", path.display(), r.width, r.height);
     }
-    let bar =
-        if job.quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(settings.spp as u64) };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} spp  {msg}  ETA {eta}").expect("static template"),
-    );
-    let t0 = std::time::Instant::now();
-    // The progress image is rewritten at most once a second (each write
-    // goes to a temporary name first, so a viewer never reads half a file).
-    let mut written = None::<std::time::Instant>;
-    let mut progress_error = None;
-    let report = |p: &crate::render::Progress| {
-        bar.set_position(p.spp as u64);
+    Ok(Some(r))
+}
+
+/// What a render shows as it goes: the progress bar and the progress image.
+struct Shown<'a> {
+    job: &'a RenderJob,
+    bar: indicatif::ProgressBar,
+    start: std::time::Instant,
+    /// When the progress image was last written (at most once a second;
+    /// each write goes to a temporary name first, so a viewer never reads
+    /// half a file), and the first error writing it.
+    written: Option<std::time::Instant>,
+    error: Option<anyhow::Error>,
+}
+
+impl<'a> Shown<'a> {
+    fn new(job: &'a RenderJob, spp: u32) -> Shown<'a> {
+        let bar = if job.quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(spp as u64) };
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} spp  {msg}  ETA {eta}")
+                .expect("static template"),
+        );
+        Shown { job, bar, start: std::time::Instant::now(), written: None, error: None }
+    }
+
+    fn report(&mut self, p: &crate::render::Progress) {
+        self.bar.set_position(p.spp as u64);
         // Pipe casting's one graph counts its rays as it resolves, at the end.
         if p.rays > 0 {
-            bar.set_message(format!("{:.1} Mrays/s", p.rays as f64 / t0.elapsed().as_secs_f64().max(1e-9) / 1e6));
+            let rate = p.rays as f64 / self.start.elapsed().as_secs_f64().max(1e-9) / 1e6;
+            self.bar.set_message(format!("{rate:.1} Mrays/s"));
         }
-        if let Some(path) = &job.progress_image {
-            if progress_error.is_none() && written.is_none_or(|w| w.elapsed().as_secs_f64() >= 1.0) {
-                if let Some(image) = (p.image)() {
-                    let spp = [("spp".to_string(), p.spp.to_string())];
-                    let result = if is_png(path) {
-                        write_png(path, &image, job.exposure)
-                    } else {
-                        write_exr(path, &image, &spp)
-                    };
-                    written = Some(std::time::Instant::now());
-                    progress_error = result.err();
-                }
+        let Some(path) = &self.job.progress_image else {
+            return;
+        };
+        if self.error.is_none() && self.written.is_none_or(|w| w.elapsed().as_secs_f64() >= 1.0) {
+            if let Some(image) = (p.image)() {
+                let spp = [("spp".to_string(), p.spp.to_string())];
+                let result = if is_png(path) {
+                    write_png(path, &image, self.job.exposure)
+                } else {
+                    write_exr(path, &image, &spp)
+                };
+                self.written = Some(std::time::Instant::now());
+                self.error = result.err();
             }
         }
-    };
-    let (method, auto_pairs, image, stats) = match &job.method {
-        JobMethod::Fixed(method) => {
-            let (image, stats) = crate::render::render(&gpu, &gpu_scene, &scene.camera, &settings, method, report)?;
-            (method.clone(), Vec::new(), image, stats)
-        }
-        JobMethod::Auto => {
-            // Both methods' kernels, compiled and warmed up before the
-            // pilots (which, as a render's --time, count from the first
-            // sample; --stats reports the compile time apart).
-            let start = std::time::Instant::now();
-            let (tracer, mut caster) = auto::renderers(&gpu, &gpu_scene, &scene.camera, &settings)?;
-            let compile_seconds = start.elapsed().as_secs_f64();
-            if !job.quiet {
-                eprintln!("pipecast: --method auto: piloting path tracing and pipe casting");
-            }
-            let choice = auto::pilot(&tracer, &mut caster, &scene.camera, &settings)?;
-            if !job.quiet {
-                eprintln!("{}", choice.describe(&settings));
-            }
-            let outcome = auto::render(&tracer, &mut caster, &scene.camera, &choice, report)?;
-            if let (Some(a), false) = (&outcome.abandoned, job.quiet) {
-                eprintln!("pipecast: --method auto: abandoned {} for the path tracer", a.describe());
-            }
-            let mut pairs = choice.pairs();
-            pairs.push(("auto_abandoned".into(), outcome.abandoned.as_ref().map_or("none".into(), |a| a.describe())));
-            // The render's time is the pilots', the race's and the rest's;
-            // the compile time is reported apart, as for a one-off render.
-            let race = outcome.race_seconds();
-            let mut stats = outcome.stats;
-            stats.seconds += choice.pilot_seconds + race + compile_seconds;
-            stats.compile_seconds = compile_seconds;
-            (outcome.method, pairs, outcome.image, stats)
-        }
-    };
-    bar.finish_and_clear();
-    if let Some(e) = progress_error {
-        bail!("--progress-image: {e:#}");
     }
-    if gpu.validation_errors() > 0 {
-        bail!("Vulkan validation reported {} error(s); no output written", gpu.validation_errors());
+
+    fn finish(self) -> Result<()> {
+        self.bar.finish_and_clear();
+        match self.error {
+            Some(e) => bail!("--progress-image: {e:#}"),
+            None => Ok(()),
+        }
     }
+}
+
+/// A finished render: the method that made it (`--method auto`'s choice),
+/// the choice's own figures, the image and the render's figures.
+struct Rendered {
+    method: Method,
+    auto_pairs: Vec<(String, String)>,
+    image: Image,
+    stats: crate::render::RenderStats,
+}
+
+/// What a render runs on: the device, the scene there and on the host,
+/// and the settings.
+#[derive(Clone, Copy)]
+struct Context<'a> {
+    gpu: &'a Gpu,
+    gpu_scene: &'a GpuScene,
+    scene: &'a Scene,
+    settings: &'a RenderSettings,
+}
+
+/// Renders with the job's method, or pilots both and renders with the one
+/// `--method auto` chooses.
+fn run_method(job: &RenderJob, c: &Context, report: impl FnMut(&crate::render::Progress)) -> Result<Rendered> {
+    let Context { gpu, gpu_scene, scene, settings } = *c;
+    let method = match &job.method {
+        JobMethod::Fixed(method) => method,
+        JobMethod::Auto => return run_auto(job, c, report),
+    };
+    let (image, stats) = crate::render::render(gpu, gpu_scene, &scene.camera, settings, method, report)?;
+    Ok(Rendered { method: method.clone(), auto_pairs: Vec::new(), image, stats })
+}
+
+fn run_auto(job: &RenderJob, c: &Context, report: impl FnMut(&crate::render::Progress)) -> Result<Rendered> {
+    let Context { gpu, gpu_scene, scene, settings } = *c;
+    // Both methods' kernels, compiled and warmed up before the pilots
+    // (which, as a render's --time, count from the first sample; --stats
+    // reports the compile time apart).
+    let start = std::time::Instant::now();
+    let (tracer, mut caster) = auto::renderers(gpu, gpu_scene, &scene.camera, settings)?;
+    let compile_seconds = start.elapsed().as_secs_f64();
+    if !job.quiet {
+        eprintln!("pipecast: --method auto: piloting path tracing and pipe casting");
+    }
+    let choice = auto::pilot(&tracer, &mut caster, &scene.camera, settings)?;
+    if !job.quiet {
+        eprintln!("{}", choice.describe(settings));
+    }
+    let outcome = auto::render(&tracer, &mut caster, &scene.camera, &choice, report)?;
+    if let (Some(a), false) = (&outcome.abandoned, job.quiet) {
+        eprintln!("pipecast: --method auto: abandoned {} for the path tracer", a.describe());
+    }
+    let mut auto_pairs = choice.pairs();
+    auto_pairs.push(("auto_abandoned".into(), outcome.abandoned.as_ref().map_or("none".into(), |a| a.describe())));
+    // The render's time is the pilots', the race's and the rest's; the
+    // compile time is reported apart, as for a one-off render.
+    let race = outcome.race_seconds();
+    let mut stats = outcome.stats;
+    stats.seconds += choice.pilot_seconds + race + compile_seconds;
+    stats.compile_seconds = compile_seconds;
+    Ok(Rendered { method: outcome.method, auto_pairs, image: outcome.image, stats })
+}
+
+/// The warnings and notes a finished render gives.
+fn warn_after(job: &RenderJob, stats: &crate::render::RenderStats) {
     if stats.nonfinite > 0 {
         eprintln!("pipecast: warning: {} non-finite sample(s) were dropped", stats.nonfinite);
     }
@@ -244,11 +333,22 @@ pub fn render(job: &RenderJob) -> Result<String> {
             eprintln!("pipecast: note: pipe casting swept {} of {all} batches one by one (not in one graph of all samples): {why}", all - whole);
         }
     }
-    let errors = reference.as_ref().map(|r| Errors::between(&image, r)).transpose()?;
+}
+
+/// The EXR's metadata: the settings, the figures, the error estimate and
+/// the errors against `--reference`.
+fn metadata(
+    job: &RenderJob,
+    settings: &RenderSettings,
+    rendered: &Rendered,
+    gpu: &Gpu,
+    errors: Option<&Errors>,
+) -> Vec<(String, String)> {
+    let stats = &rendered.stats;
     let scene_name =
         job.scene.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| crate::DEFAULT_SCENE_NAME.into());
     let mut metadata = vec![
-        ("method".to_string(), method.name().to_string()),
+        ("method".to_string(), rendered.method.name().to_string()),
         ("scene".into(), scene_name),
         ("spp".into(), stats.spp.to_string()),
         ("spp_limit".into(), settings.spp.to_string()),
@@ -276,24 +376,24 @@ pub fn render(job: &RenderJob) -> Result<String> {
     ];
     metadata.extend(stats.passes.0.iter().map(|(pass, s)| (format!("gpu_seconds_{pass}"), format!("{s:.6}"))));
     metadata.extend(stats.estimate.iter().flat_map(|e| e.pairs()));
-    metadata.extend(stats.method.pairs(&stats));
+    metadata.extend(stats.method.pairs(stats));
     metadata.extend(stats.traversal.iter().flat_map(|t| t.pairs()));
-    metadata.extend(auto_pairs);
-    if let (Some(e), Some(path)) = (&errors, &job.reference) {
+    metadata.extend(rendered.auto_pairs.iter().cloned());
+    if let (Some(e), Some(path)) = (errors, &job.reference) {
         metadata.push(("reference".into(), path.display().to_string()));
         metadata.extend(e.named().iter().map(|(k, v)| (format!("error_{k}"), format!("{v:.6e}"))));
     }
-    write_exr(&job.exr, &image, &metadata)?;
-    let mut outputs = job.exr.display().to_string();
-    if let Some(p) = &png {
-        write_png(p, &image, job.exposure)?;
-        outputs += &format!(", {}", p.display());
-    }
+    metadata
+}
+
+/// The closing lines: time, rate, outputs, why it stopped, its error estimate.
+fn summary(settings: &RenderSettings, rendered: &Rendered, outputs: &str) -> String {
+    let (method, stats) = (&rendered.method, &rendered.stats);
     let mut summary = format!(
         "pipecast: {} {}x{}, {} spp, depth {} in {:.2} s ({:.4} s/spp, {:.1} Mrays/s, GPU {:.2} s, {:.1} MiB device memory) -> {}",
         method.name(),
-        width,
-        height,
+        settings.width,
+        settings.height,
         stats.spp,
         settings.depth,
         stats.seconds,
@@ -323,51 +423,53 @@ pub fn render(job: &RenderJob) -> Result<String> {
         summary +=
             &format!("\npipecast: estimated error: rel_mse {:.6e} ({parts}), l2_rgb {:.6e}", e.rel_mse(), e.l2_rgb());
     }
-    if let Some(e) = errors {
-        summary += &format!("\n{}", format_errors(&e));
+    summary
+}
+
+/// `--stats`: the scene, the kernels, the submissions, rays, GPU time and
+/// memory, the method's own figures and the traversal's counts.
+fn statistics(settings: &RenderSettings, rendered: &Rendered, gpu_scene: &GpuScene) -> String {
+    let (method, stats) = (&rendered.method, &rendered.stats);
+    let f = gpu_scene.features;
+    let emitters = gpu_scene.emitter_count;
+    let passes: Vec<String> = stats.passes.0.iter().map(|(p, s)| format!("{p} {s:.3} s")).collect();
+    let mut out = format!(
+        "\npipecast: statistics\n  scene: {} triangles ({emitters} emissive), 8-wide BVH of {} nodes, depth {}, built in {:.3} s\n  kernels: {} for mirror {}, glass {}, specular layer {}, GGX {}, emitters {}, punctual lights {}, environment {}, textures {}; compiled in {:.3} s (lavapipe compiles further at the first dispatch)\n  submissions: {}, dispatches: {}\n  rays: {} ({:.2} per sample: path segments and shadow rays)\n  GPU time: {:.3} s of {:.3} s ({})\n  non-finite samples dropped: {}\n  peak device memory: {:.1} MiB\n  {}:",
+        gpu_scene.triangles,
+        gpu_scene.bvh_nodes,
+        gpu_scene.bvh_depth,
+        gpu_scene.bvh_seconds,
+        method.kernel_files(),
+        f.mirror,
+        f.glass,
+        f.coat,
+        f.microfacets,
+        f.emitters,
+        f.lights,
+        f.environment,
+        f.textures,
+        stats.compile_seconds,
+        stats.submissions,
+        stats.dispatches,
+        stats.rays,
+        stats.rays as f64 / (settings.width as f64 * settings.height as f64 * stats.spp.max(1) as f64),
+        stats.gpu_seconds,
+        stats.seconds,
+        passes.join(", "),
+        stats.nonfinite,
+        stats.peak_memory as f64 / (1 << 20) as f64,
+        method.title(),
+    );
+    for (k, v) in stats.method.pairs(stats) {
+        out += &format!("\n    {k}: {v}");
     }
-    if job.stats {
-        let f = gpu_scene.features;
-        let emitters = gpu_scene.emitter_count;
-        let passes: Vec<String> = stats.passes.0.iter().map(|(p, s)| format!("{p} {s:.3} s")).collect();
-        summary += &format!(
-            "\npipecast: statistics\n  scene: {} triangles ({emitters} emissive), 8-wide BVH of {} nodes, depth {}, built in {:.3} s\n  kernels: {} for mirror {}, glass {}, specular layer {}, GGX {}, emitters {}, punctual lights {}, environment {}, textures {}; compiled in {:.3} s (lavapipe compiles further at the first dispatch)\n  submissions: {}, dispatches: {}\n  rays: {} ({:.2} per sample: path segments and shadow rays)\n  GPU time: {:.3} s of {:.3} s ({})\n  non-finite samples dropped: {}\n  peak device memory: {:.1} MiB\n  {}:",
-            gpu_scene.triangles,
-            gpu_scene.bvh_nodes,
-            gpu_scene.bvh_depth,
-            gpu_scene.bvh_seconds,
-            method.kernel_files(),
-            f.mirror,
-            f.glass,
-            f.coat,
-            f.microfacets,
-            f.emitters,
-            f.lights,
-            f.environment,
-            f.textures,
-            stats.compile_seconds,
-            stats.submissions,
-            stats.dispatches,
-            stats.rays,
-            stats.rays as f64 / (width as f64 * height as f64 * stats.spp.max(1) as f64),
-            stats.gpu_seconds,
-            stats.seconds,
-            passes.join(", "),
-            stats.nonfinite,
-            stats.peak_memory as f64 / (1 << 20) as f64,
-            method.title(),
-        );
-        for (k, v) in stats.method.pairs(&stats) {
-            summary += &format!("\n    {k}: {v}");
-        }
-        if let Some(t) = &stats.traversal {
-            summary += "\n  traversal (node visits and triangle tests per ray):";
-            for (kind, (rays, nodes, tris)) in crate::render::traversal::RAY_KINDS.iter().zip(t.per_ray()) {
-                summary += &format!("\n    {kind}: {rays} rays, {nodes:.2} nodes, {tris:.2} triangles");
-            }
+    if let Some(t) = &stats.traversal {
+        out += "\n  traversal (node visits and triangle tests per ray):";
+        for (kind, (rays, nodes, tris)) in crate::render::traversal::RAY_KINDS.iter().zip(t.per_ray()) {
+            out += &format!("\n    {kind}: {rays} rays, {nodes:.2} nodes, {tris:.2} triangles");
         }
     }
-    Ok(summary)
+    out
 }
 
 fn format_errors(e: &Errors) -> String {

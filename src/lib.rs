@@ -4,10 +4,12 @@
 //! (the only code that speaks Vulkan: devices, buffers, kernels reflected by
 //! naga, recorded submissions), `scene` (glTF loading, materials, camera,
 //! BVH), `render` (the algorithms behind one `Renderer`), `image` (EXR, PNG,
-//! error metrics), `bench` (the benchmark harness) and `app` (the commands).
+//! error metrics), `bench` (the benchmark harness), `app` (the commands) and
+//! `cli` (their flags).
 
 pub mod app;
 pub mod bench;
+pub mod cli;
 pub mod gpu;
 pub mod image;
 pub mod render;

@@ -154,13 +154,15 @@ fn bench_flags_are_checked() {
         (&["--scenes", "17"], "scenes 1 to 16"),
         (&["--repeats", "0"], "--repeats"),
         (&["--grid-sweep", "4097"], "--grid-sweep 4097"),
-        (&["--pipe-grid", "64", "--pipe-cell-pixels", "2"], "--pipe-grid adaptive"),
-        (&["--pipe-grid", "adaptive", "--pipe-cell-growth", "32"], "--pipe-cell-growth 32"),
+        (&["--grid", "64", "--cell-pixels", "2"], "--grid adaptive"),
+        (&["--grid", "adaptive", "--cell-growth", "32"], "--cell-growth 32"),
+        (&["--grid", "vertex"], "--grid vertex shares nothing"),
         (&["--suite", "no-such-suite.json"], "no-such-suite.json"),
-        (&["--pipe-camera-samples", "0"], "--pipe-camera-samples 0"),
-        (&["--pipe-camera-samples", "65"], "1 to 64"),
-        (&["--pipe-gather", "maybe"], "--pipe-gather"),
-        (&["--pipe-short-segments", "100"], "--pipe-short-segments 100"),
+        (&["--camera-samples", "0"], "--camera-samples 0"),
+        (&["--camera-samples", "65"], "1 to 64"),
+        (&["--jitter", "maybe"], "--jitter"),
+        (&["--short-segments", "100"], "--short-segments 100"),
+        (&["--memory", "1M"], "--memory"),
     ] {
         let out = Command::new(env!("CARGO_BIN_EXE_pipecast"))
             .current_dir(env!("CARGO_MANIFEST_DIR"))

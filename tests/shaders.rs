@@ -51,7 +51,9 @@ fn every_kernel_and_variant_compiles() {
             vec![vec![]]
         };
         let parsed = kernel.parse().unwrap_or_else(|e| panic!("{e}"));
-        for entry in kernel.entries() {
+        let entries = pipecast::gpu::shader::entry_points(&parsed.0);
+        assert!(!entries.is_empty(), "{}: no entry point", kernel.file());
+        for entry in &entries {
             for overrides in &sets {
                 let spirv = pipecast::gpu::shader::compile(kernel.file(), &parsed, entry, overrides)
                     .unwrap_or_else(|e| panic!("{}::{entry}: {e}", kernel.file()));

@@ -16,8 +16,6 @@ override HAS_LIGHTS: bool = true;
 // `Params` comes from the prelude (src/render/contract.rs).
 var<immediate> params: Params;
 
-const LOOP_GUARD: u32 = 60000u;
-
 var<private> rays_traced: u32;
 // Loop iterations this invocation ran (BVH steps and path segments).
 var<private> loop_iterations: u32;

@@ -45,19 +45,8 @@ pub struct BenchConfig {
     pub scene_files: Vec<(usize, PathBuf)>,
     pub device: Option<String>,
     pub quiet: bool,
-    /// Pipe casting's grid on the ladder and in the sweep, whether its
-    /// cells are jittered, its camera samples per path and whether it
-    /// gathers.
-    pub pipe_grid: Grid,
-    pub pipe_jitter: bool,
-    pub pipe_camera_samples: Option<u32>,
-    /// The adaptive grid's first-vertex cell size (None: auto) and growth.
-    pub pipe_cell_pixels: Option<f32>,
-    pub pipe_cell_growth: f32,
-    /// Pipe casting's final gather.
-    pub pipe_gather: bool,
-    /// Pipe casting's short segments (cell sides; 0: off).
-    pub pipe_short_segments: f32,
+    /// Pipe casting's settings on the ladder (the sweep changes the grid).
+    pub pipe: PipeSettings,
     /// The command line, recorded in the outputs.
     pub command: String,
 }
@@ -82,13 +71,7 @@ impl BenchConfig {
             scene_files: Vec::new(),
             device: None,
             quiet: false,
-            pipe_grid: PipeSettings::default().grid,
-            pipe_jitter: PipeSettings::default().jitter,
-            pipe_camera_samples: PipeSettings::default().camera_samples,
-            pipe_cell_pixels: PipeSettings::default().cell_pixels,
-            pipe_cell_growth: PipeSettings::default().cell_growth,
-            pipe_gather: PipeSettings::default().gather,
-            pipe_short_segments: PipeSettings::default().short_segments,
+            pipe: PipeSettings::default(),
             command: String::new(),
         }
     }
@@ -108,19 +91,15 @@ impl BenchConfig {
         }
     }
 
-    /// Pipe casting's settings on the ladder (`grid` = `pipe_grid`) or at
-    /// one grid of the sweep.
+    /// Pipe casting's settings on the ladder (`grid` = `pipe.grid`) or at
+    /// one grid of the sweep (where the adaptive grid's cell settings drop).
     pub fn pipe_settings(&self, grid: Grid) -> PipeSettings {
         let adaptive = grid == Grid::Adaptive;
         PipeSettings {
             grid,
-            jitter: self.pipe_jitter,
-            camera_samples: self.pipe_camera_samples,
-            gather: self.pipe_gather,
-            cell_pixels: if adaptive { self.pipe_cell_pixels } else { None },
-            cell_growth: if adaptive { self.pipe_cell_growth } else { 1.0 },
-            short_segments: self.pipe_short_segments,
-            ..PipeSettings::default()
+            cell_pixels: if adaptive { self.pipe.cell_pixels } else { None },
+            cell_growth: if adaptive { self.pipe.cell_growth } else { 1.0 },
+            ..self.pipe.clone()
         }
     }
 
@@ -147,12 +126,10 @@ impl BenchConfig {
         if let Some(g) = self.grid_sweep.iter().find(|&&g| g == 0 || g > MAX_GRID) {
             bail!("--grid-sweep {g}: grids run from 1 to {MAX_GRID} cells per axis");
         }
-        if self.pipe_grid != Grid::Adaptive && (self.pipe_cell_pixels.is_some() || self.pipe_cell_growth != 1.0) {
-            bail!("--pipe-cell-pixels and --pipe-cell-growth size the adaptive grid's cells: add --pipe-grid adaptive");
+        if self.pipe.grid == Grid::PerVertex {
+            bail!("--grid vertex shares nothing: it is the path tracer, timed twice");
         }
-        // Pipe casting's own checks, with its flags named as the bench
-        // spells them (`render --flag` is `bench --pipe-flag`).
-        self.pipe_settings(self.pipe_grid).validate_as("--pipe-")?;
+        self.pipe.validate()?;
         Ok(())
     }
 }
@@ -373,6 +350,8 @@ fn fingerprint(parts: &[&[u8]]) -> u64 {
 /// Seed of the reference renders, apart from the ladder's seeds 1, 2, ...
 const REFERENCE_SEED: u32 = 0x5eed_0000;
 
+/// One suite scene's measurements: the reference, the ladder of both
+/// methods, `--method auto` at a target, and the grid sweep at fixed time.
 fn run_scene(
     gpu: &Gpu,
     config: &BenchConfig,
@@ -383,6 +362,50 @@ fn run_scene(
 ) -> Result<SceneRun> {
     let name = file.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
     bar.set_message(format!("{number} {name}"));
+    let (scene, env_bytes) = load_suite_scene(entry, file)?;
+    let gpu_scene = GpuScene::upload(gpu, &scene)?;
+    let tracer = Renderer::new(gpu, &gpu_scene, Method::Path)?;
+    let mut caster = Renderer::new(gpu, &gpu_scene, Method::Pipe(config.pipe_settings(config.pipe.grid)))?;
+    let command = reference_command(config, entry, file);
+    let made = |spp| tracer.render(&scene.camera, &settings(config, entry.depth, spp, REFERENCE_SEED), |_| {});
+    let (reference_path, reference) =
+        reference_image(config, (number, &name, entry, file), (&command, &env_bytes), bar, made, gpu)?;
+    bar.inc(1);
+    bar.set_message(format!("{number} {name}"));
+    let scene_bench = SceneBench { config, number, entry, camera: &scene.camera, reference: &reference };
+    // Warm up both pipelines (lavapipe compiles further at a kernel's first
+    // dispatch), so that no timed point pays for it.
+    scene_bench.render(&tracer, 1, 0)?;
+    scene_bench.render(&caster, 1, 0)?;
+    let mut points = scene_bench.ladder(&tracer, &caster, bar)?;
+    let auto = if config.auto_spp > 0 {
+        bar.set_message(format!("{number} {name}: --method auto"));
+        let run = scene_bench.auto(&tracer, &mut caster, &points)?;
+        bar.inc(3);
+        bar.set_message(format!("{number} {name}"));
+        Some(run)
+    } else {
+        None
+    };
+    let sweep_seconds = scene_bench.grid_sweep(&tracer, &mut caster, &mut points, bar)?;
+    Ok(SceneRun {
+        number,
+        name,
+        file: file.to_path_buf(),
+        thesis: entry.thesis.clone(),
+        depth: entry.depth,
+        exposure: entry.exposure,
+        triangles: gpu_scene.triangles,
+        reference: reference_path,
+        reference_command: command,
+        points,
+        sweep_seconds,
+        auto,
+    })
+}
+
+/// A suite scene and the bytes of its environment (empty without one).
+fn load_suite_scene(entry: &SuiteScene, file: &Path) -> Result<(Scene, Vec<u8>)> {
     let mut scene: Scene = load::load_file(file, None)?;
     let mut env_bytes = Vec::new();
     if let Some(env) = &entry.env {
@@ -391,16 +414,11 @@ fn run_scene(
             Some(crate::scene::Environment { image, rotation: entry.env_rotate.to_radians(), strength: 1.0 });
         env_bytes = std::fs::read(env).with_context(|| format!("cannot read {}", env.display()))?;
     }
-    let gpu_scene = GpuScene::upload(gpu, &scene)?;
-    let pipe_method = |grid: Grid| Method::Pipe(config.pipe_settings(grid));
-    let tracer = Renderer::new(gpu, &gpu_scene, Method::Path)?;
-    let mut caster = Renderer::new(gpu, &gpu_scene, pipe_method(config.pipe_grid))?;
-    let render = |r: &Renderer, spp: u32, seed: u32| -> Result<(Image, RenderStats)> {
-        r.render(&scene.camera, &settings(config, entry.depth, spp, seed), |_| {})
-    };
-    // The reference: the user's, or a converged path-traced image, reused
-    // while the scene file and the settings that made it are unchanged.
-    let bytes = std::fs::read(file).with_context(|| format!("cannot read {}", file.display()))?;
+    Ok((scene, env_bytes))
+}
+
+/// The command that renders a scene's path-traced reference.
+fn reference_command(config: &BenchConfig, entry: &SuiteScene, file: &Path) -> String {
     let mut command = format!(
         "pipecast render {} --width {} --height {} --spp {} --depth {} --seed {} --method path",
         file.display(),
@@ -413,56 +431,86 @@ fn run_scene(
     if let Some(env) = &entry.env {
         command += &format!(" --env {} --env-rotate {}", env.display(), entry.env_rotate);
     }
-    let (reference_path, reference) = match config.reference_files.iter().find(|(k, _)| *k == number) {
-        Some((_, exr)) => {
-            let r = read_exr(exr)?;
-            if (r.width, r.height) != (config.width, config.height) {
-                bail!(
-                    "--reference-file {}: it is {}x{}, the bench renders {}x{}",
-                    exr.display(),
-                    r.width,
-                    r.height,
-                    config.width,
-                    config.height
-                );
-            }
-            (exr.clone(), r)
+    command
+}
+
+/// The scene's reference: the user's (`--reference-file`), or a converged
+/// path-traced image (`made`), reused from `config.references` while the
+/// scene file and the settings that made it are unchanged.
+fn reference_image(
+    config: &BenchConfig,
+    (number, name, entry, file): (usize, &str, &SuiteScene, &Path),
+    (command, env_bytes): (&str, &[u8]),
+    bar: &indicatif::ProgressBar,
+    made: impl Fn(u32) -> Result<(Image, RenderStats)>,
+    gpu: &Gpu,
+) -> Result<(PathBuf, Image)> {
+    if let Some((_, exr)) = config.reference_files.iter().find(|(k, _)| *k == number) {
+        let r = read_exr(exr)?;
+        if (r.width, r.height) != (config.width, config.height) {
+            bail!(
+                "--reference-file {}: it is {}x{}, the bench renders {}x{}",
+                exr.display(),
+                r.width,
+                r.height,
+                config.width,
+                config.height
+            );
         }
-        None => {
-            // The environment's bytes only where there is one, so that the
-            // other scenes' cached references keep their names.
-            let mut parts: Vec<&[u8]> = vec![&bytes, command.as_bytes(), env!("CARGO_PKG_VERSION").as_bytes()];
-            if entry.env.is_some() {
-                parts.insert(1, &env_bytes);
-            }
-            let key = fingerprint(&parts);
-            let path = config.references.join(format!("{name}-{:016x}.exr", key));
-            match read_exr(&path) {
-                Ok(r) => (path, r),
-                Err(_) => {
-                    std::fs::create_dir_all(&config.references)
-                        .with_context(|| format!("cannot create {}", config.references.display()))?;
-                    bar.set_message(format!("{number} {name}: reference, {} spp", config.reference_spp));
-                    let (image, stats) = render(&tracer, config.reference_spp, REFERENCE_SEED)?;
-                    let meta = vec![
-                        ("command".to_string(), command.clone()),
-                        ("render_seconds".into(), format!("{:.3}", stats.seconds)),
-                        ("device".into(), gpu.info.name.clone()),
-                    ];
-                    write_exr(&path, &image, &meta)?;
-                    std::fs::write(path.with_extension("txt"), format!("{command}\n"))?;
-                    (path, image)
-                }
-            }
-        }
-    };
-    bar.inc(1);
-    bar.set_message(format!("{number} {name}"));
-    let measure = |method: &'static str, spp, repeat, sweep, out: (Image, RenderStats)| {
+        return Ok((exr.clone(), r));
+    }
+    // The environment's bytes only where there is one, so that the other
+    // scenes' cached references keep their names.
+    let bytes = std::fs::read(file).with_context(|| format!("cannot read {}", file.display()))?;
+    let mut parts: Vec<&[u8]> = vec![&bytes, command.as_bytes(), env!("CARGO_PKG_VERSION").as_bytes()];
+    if entry.env.is_some() {
+        parts.insert(1, env_bytes);
+    }
+    let key = fingerprint(&parts);
+    let path = config.references.join(format!("{name}-{:016x}.exr", key));
+    if let Ok(r) = read_exr(&path) {
+        return Ok((path, r));
+    }
+    std::fs::create_dir_all(&config.references)
+        .with_context(|| format!("cannot create {}", config.references.display()))?;
+    bar.set_message(format!("{number} {name}: reference, {} spp", config.reference_spp));
+    let (image, stats) = made(config.reference_spp)?;
+    let meta = vec![
+        ("command".to_string(), command.to_string()),
+        ("render_seconds".into(), format!("{:.3}", stats.seconds)),
+        ("device".into(), gpu.info.name.clone()),
+    ];
+    write_exr(&path, &image, &meta)?;
+    std::fs::write(path.with_extension("txt"), format!("{command}\n"))?;
+    Ok((path, image))
+}
+
+/// What every measurement of one scene shares.
+struct SceneBench<'a> {
+    config: &'a BenchConfig,
+    number: usize,
+    entry: &'a SuiteScene,
+    camera: &'a crate::scene::Camera,
+    reference: &'a Image,
+}
+
+impl SceneBench<'_> {
+    fn render(&self, r: &Renderer, spp: u32, seed: u32) -> Result<(Image, RenderStats)> {
+        r.render(self.camera, &settings(self.config, self.entry.depth, spp, seed), |_| {})
+    }
+
+    /// A render's point: its times, rays, memory and errors.
+    fn measure(
+        &self,
+        method: &'static str,
+        (spp, repeat): (u32, u32),
+        sweep: bool,
+        out: (Image, RenderStats),
+    ) -> Result<Point> {
         let (image, stats) = out;
         let (grid, batches) = (stats.pipe().map(|p| p.grid), stats.pipe().map(|p| p.batches));
-        Ok::<Point, anyhow::Error>(Point {
-            scene: number,
+        Ok(Point {
+            scene: self.number,
             method,
             grid,
             spp,
@@ -478,27 +526,31 @@ fn run_scene(
             rays: stats.rays,
             peak_memory: stats.peak_memory,
             batches,
-            errors: Metrics::measure(&image, &reference, entry.exposure)?,
+            errors: Metrics::measure(&image, self.reference, self.entry.exposure)?,
             estimated_rel_mse: stats.estimate.map(|e| e.rel_mse()),
             estimated_rel_mse_bias: stats.estimate.map(|e| e.rel_mse_bias),
         })
-    };
-    // Warm up both pipelines (lavapipe compiles further at a kernel's first
-    // dispatch), so that no timed point pays for it.
-    render(&tracer, 1, 0)?;
-    render(&caster, 1, 0)?;
-    let mut points = Vec::new();
-    for &spp in &config.ladder {
-        for repeat in 0..config.repeats {
-            let seed = repeat + 1;
-            points.push(measure("path", spp, repeat, false, render(&tracer, spp, seed)?)?);
-            bar.inc(1);
-            points.push(measure("pipe", spp, repeat, false, render(&caster, spp, seed)?)?);
-            bar.inc(1);
-        }
     }
-    let auto = if config.auto_spp > 0 {
-        bar.set_message(format!("{number} {name}: --method auto"));
+
+    /// Both methods at every spp of the ladder, each repeated with seeds 1, 2, ...
+    fn ladder(&self, tracer: &Renderer, caster: &Renderer, bar: &indicatif::ProgressBar) -> Result<Vec<Point>> {
+        let mut points = Vec::new();
+        for &spp in &self.config.ladder {
+            for repeat in 0..self.config.repeats {
+                let seed = repeat + 1;
+                points.push(self.measure("path", (spp, repeat), false, self.render(tracer, spp, seed)?)?);
+                bar.inc(1);
+                points.push(self.measure("pipe", (spp, repeat), false, self.render(caster, spp, seed)?)?);
+                bar.inc(1);
+            }
+        }
+        Ok(points)
+    }
+
+    /// `--method auto` at path tracing's measured relative MSE at
+    /// `auto_spp`, against both fixed methods given the same target.
+    fn auto<'r>(&self, tracer: &Renderer<'r>, caster: &mut Renderer<'r>, points: &[Point]) -> Result<AutoRun> {
+        let config = self.config;
         let at: Vec<f64> = points
             .iter()
             .filter(|p| p.method == "path" && p.spp == config.auto_spp)
@@ -507,15 +559,15 @@ fn run_scene(
         let target = at.iter().sum::<f64>() / at.len() as f64;
         // Room above the ladder's top, where the target may lie.
         let spp_limit = 2 * config.ladder.iter().copied().max().unwrap_or(0).max(auto::MIN_SPP);
-        let s = RenderSettings { target_error: Some(target), ..settings(config, entry.depth, spp_limit, 1) };
-        let choice = auto::pilot(&tracer, &mut caster, &scene.camera, &s)?;
-        let outcome = auto::render(&tracer, &mut caster, &scene.camera, &choice, |_| {})?;
+        let s = RenderSettings { target_error: Some(target), ..settings(config, self.entry.depth, spp_limit, 1) };
+        let choice = auto::pilot(tracer, caster, self.camera, &s)?;
+        let outcome = auto::render(tracer, caster, self.camera, &choice, |_| {})?;
         let (image, stats) = (&outcome.image, &outcome.stats);
-        caster.set_method(pipe_method(config.pipe_grid))?;
+        caster.set_method(Method::Pipe(config.pipe_settings(config.pipe.grid)))?;
         let mut fixed = Vec::new();
-        for (method, renderer) in [("path", &tracer), ("pipe", &caster)] {
-            let (image, stats) = renderer.render(&scene.camera, &s, |_| {})?;
-            let rel_mse = Errors::between(&image, &reference)?.rel_mse;
+        for (method, renderer) in [("path", tracer), ("pipe", &*caster)] {
+            let (image, stats) = renderer.render(self.camera, &s, |_| {})?;
+            let rel_mse = Errors::between(&image, self.reference)?.rel_mse;
             fixed.push(FixedRun {
                 method,
                 seconds: stats.seconds,
@@ -524,9 +576,7 @@ fn run_scene(
                 rel_mse,
             });
         }
-        bar.inc(3);
-        bar.set_message(format!("{number} {name}"));
-        Some(AutoRun {
+        Ok(AutoRun {
             target,
             target_spp: config.auto_spp,
             spp_limit,
@@ -537,23 +587,29 @@ fn run_scene(
             seconds: choice.pilot_seconds + outcome.race_seconds() + stats.seconds,
             spp: stats.spp,
             stopped_by: stats.stopped.name(),
-            errors: Metrics::measure(image, &reference, entry.exposure)?,
+            errors: Metrics::measure(image, self.reference, self.entry.exposure)?,
             estimated_rel_mse: stats.estimate.map(|e| e.rel_mse()),
             fixed,
         })
-    } else {
-        None
-    };
-    // The grid sweep at fixed time: each grid up the ladder until it has
-    // used path tracing's time for sweep_spp (one seed).
-    let mut sweep_seconds = None;
-    if !config.grid_sweep.is_empty() {
-        let budget = render(&tracer, config.sweep_spp, 1)?.1.seconds;
-        sweep_seconds = Some(budget);
-        for &grid in &config.grid_sweep {
-            caster.set_method(pipe_method(Grid::Cells(grid)))?;
-            for &spp in &config.ladder {
-                let point = measure("pipe", spp, 0, true, render(&caster, spp, 1)?)?;
+    }
+
+    /// The grid sweep at fixed time: each grid up the ladder until it has
+    /// used path tracing's time for sweep_spp (one seed); returns that time.
+    fn grid_sweep<'r>(
+        &self,
+        tracer: &Renderer<'r>,
+        caster: &mut Renderer<'r>,
+        points: &mut Vec<Point>,
+        bar: &indicatif::ProgressBar,
+    ) -> Result<Option<f64>> {
+        if self.config.grid_sweep.is_empty() {
+            return Ok(None);
+        }
+        let budget = self.render(tracer, self.config.sweep_spp, 1)?.1.seconds;
+        for &grid in &self.config.grid_sweep {
+            caster.set_method(Method::Pipe(self.config.pipe_settings(Grid::Cells(grid))))?;
+            for &spp in &self.config.ladder {
+                let point = self.measure("pipe", (spp, 0), true, self.render(caster, spp, 1)?)?;
                 bar.inc(1);
                 let done = point.seconds >= budget;
                 points.push(point);
@@ -562,19 +618,6 @@ fn run_scene(
                 }
             }
         }
+        Ok(Some(budget))
     }
-    Ok(SceneRun {
-        number,
-        name,
-        file: file.to_path_buf(),
-        thesis: entry.thesis.clone(),
-        depth: entry.depth,
-        exposure: entry.exposure,
-        triangles: gpu_scene.triangles,
-        reference: reference_path,
-        reference_command: command,
-        points,
-        sweep_seconds,
-        auto,
-    })
 }

@@ -475,21 +475,22 @@ fn summary(
     );
     let _ = writeln!(
         s,
-        "- pipe casting on the ladder at grid {}, joint normals on, jittered cells {}, {} camera sample(s) per path, final gather {}, short segments {}; grid sweep {:?} at the time path tracing takes for {} spp\n",
-        match config.pipe_grid {
+        "- pipe casting on the ladder at grid {}, joint normals {}, jittered cells {}, {} camera sample(s) per path, final gather {}, short segments {}; grid sweep {:?} at the time path tracing takes for {} spp\n",
+        match config.pipe.grid {
             crate::render::pipe::Grid::Cells(g) => g.to_string(),
             crate::render::pipe::Grid::Adaptive => format!(
                 "adaptive (first-vertex cells of {} pixels, growth {} per vertex)",
-                config.pipe_cell_pixels.map_or("auto".to_string(), |p| p.to_string()),
-                config.pipe_cell_growth
+                config.pipe.cell_pixels.map_or("auto".to_string(), |p| p.to_string()),
+                config.pipe.cell_growth
             ),
             _ => "auto (from the image size, spp and depth)".into(),
         },
-        if config.pipe_jitter { "on" } else { "off" },
-        config.pipe_camera_samples.map_or("auto (2 x the light depth, at most 16)".to_string(), |k| k.to_string()),
-        if config.pipe_gather { "on" } else { "off" },
-        if config.pipe_short_segments > 0.0 {
-            format!("within {} cell sides", config.pipe_short_segments)
+        if config.pipe.joint_normals { "on" } else { "off" },
+        if config.pipe.jitter { "on" } else { "off" },
+        config.pipe.camera_samples.map_or("auto (2 x the light depth, at most 16)".to_string(), |k| k.to_string()),
+        if config.pipe.gather { "on" } else { "off" },
+        if config.pipe.short_segments > 0.0 {
+            format!("within {} cell sides", config.pipe.short_segments)
         } else {
             "off".to_string()
         },

@@ -40,6 +40,11 @@ fn validator() -> naga::valid::Validator {
     naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::IMMEDIATES)
 }
 
+/// The module's compute entry points, in declaration order.
+pub fn entry_points(module: &naga::Module) -> Vec<String> {
+    module.entry_points.iter().filter(|e| e.stage == naga::ShaderStage::Compute).map(|e| e.name.clone()).collect()
+}
+
 /// Compiles the compute entry point `entry` of a parsed module with
 /// `overrides` (name, value) to validated SPIR-V, and reflects it.
 pub fn compile(

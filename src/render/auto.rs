@@ -51,7 +51,7 @@ pub const BIAS_SIGNIFICANCE: f64 = 2.0;
 /// before it may be abandoned. Pipe casting's bias falls with its samples
 /// at first (sparse joints are biased: on suite scene 2's ladder its
 /// squared-bias estimate was 1.2e-3 to 1.8e-3 at 2 to 8 spp and 6e-5 to
-/// 3.1e-4 from 16 spp on, bench/results/lavapipe-llvmpipe-auto/), and a
+/// 3.1e-4 from 16 spp on: the `--method auto` run of docs/results.md), and a
 /// development build that judged the race from the start gave scene 2 up
 /// at 8 spp on a target (5.9e-4) that the race, with the grace, reaches at
 /// 42 spp: 6.5 s with the pilots, against 9.9 s for the path tracer given
@@ -63,8 +63,8 @@ pub const RACE_GRACE: f64 = 0.25;
 /// (and, with `--time` alone, its forecast error) against the path
 /// tracer's. The variance-only forecast leaves out the bias pipe casting
 /// shows as its joints fill, and its per-step graph passes: on the suite
-/// at 128x128 (`bench/results/lavapipe-llvmpipe-auto-before-margin/` and
-/// `-auto/`), the chosen pipe candidate's render took 1.14 to 3.42 times
+/// at 128x128 (the `--method auto` runs at commits 534f7e4 and 6ea941f,
+/// docs/results.md), the chosen pipe candidate's render took 1.14 to 3.42 times
 /// its forecast, median 1.86.
 /// Chosen on the suite; the held-out run at 256x256 is its check.
 pub const PIPE_MARGIN: f64 = 2.0;

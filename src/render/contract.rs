@@ -239,6 +239,15 @@ gpu_constants! {
     /// Invocations per workgroup of every kernel.
     pub const WORKGROUP_SIZE: u32 = 64;
 
+    /// llvmpipe ends every loop of an invocation, silently, after this many
+    /// back-edges in all (docs/lavapipe.md). The tracing kernels flag an
+    /// invocation that passes LOOP_GUARD of them (the host then fails the
+    /// render); a sweep's fold adds at most FOLD_WINDOW blocks of a run per
+    /// dispatch, so its loop stays far below the limit.
+    pub const LOOP_LIMIT: u32 = 65535;
+    pub const LOOP_GUARD: u32 = 60000;
+    pub const FOLD_WINDOW: u32 = 8192;
+
     /// A film entry's `w` word: rays traced (low 24 bits) and flags.
     pub const RAYS_MASK: u32 = 0x00ff_ffff;
     /// In a pixel record's flags: x_1 has a record of its own (for --gather).
@@ -346,3 +355,5 @@ gpu_constants! {
     /// A sorted edge's destination (joint slot + 1, 0 for none) below the flags.
     pub const DEST_MASK: u32 = 0x1fff_ffff;
 }
+
+const _: () = assert!(FOLD_WINDOW < LOOP_GUARD && LOOP_GUARD < LOOP_LIMIT);

@@ -4,7 +4,7 @@
 //! whatever the batch size, and its mean stays exact to float rounding at
 //! any sample count.
 
-use super::contract::{Params, FLAG_LOOP_LIMIT, FLAG_NONFINITE, RAYS_MASK};
+use super::contract::{Params, FLAG_LOOP_LIMIT, FLAG_NONFINITE, LOOP_LIMIT, RAYS_MASK};
 use super::gpu_scene::GpuScene;
 use super::{RenderSettings, RenderStats};
 use crate::image::Image;
@@ -85,7 +85,7 @@ impl Accumulator {
         }
         if near_loop_limit > 0 {
             bail!(
-                "{near_loop_limit} path(s) came near the device's shader loop limit (llvmpipe silently ends loops after 65535 iterations); lower --depth (or pipe casting's --camera-samples) or enable --rr"
+                "{near_loop_limit} path(s) came near the device's shader loop limit (llvmpipe silently ends loops after {LOOP_LIMIT} iterations); lower --depth (or pipe casting's --camera-samples) or enable --rr"
             );
         }
         Ok(())

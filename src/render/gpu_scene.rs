@@ -350,90 +350,10 @@ impl GpuScene {
         }
         let (lo, hi) = scene.bounds();
         let extent = (hi - lo).max_element().max(lo.abs().max(hi.abs()).max_element() * 1e-3);
-        let mut verts: Vec<[f32; 4]> = Vec::with_capacity(3 * bvh.order.len());
-        let mut shading: Vec<[f32; 4]> = Vec::with_capacity(3 * bvh.order.len());
-        let mut emitters: Vec<Emitter> = Vec::new();
-        let mut powers: Vec<f64> = Vec::new();
-        let mut slot_of = vec![0u32; bvh.order.len()];
-        for (slot, &t) in bvh.order.iter().enumerate() {
-            slot_of[t as usize] = slot as u32;
-            let tri = &scene.triangles[t as usize];
-            let m = &scene.materials[tri.material as usize];
-            let [p0, p1, p2] = tri.p;
-            let flags = f32::from_bits(if m.has_alpha() { TRI_ALPHA } else { 0 });
-            for (p, w) in [(p0, flags), (p1 - p0, 0.0), (p2 - p0, 0.0)] {
-                verts.push([p.x, p.y, p.z, w]);
-            }
-            let w = [f32::from_bits(tri.material), 0.0, 0.0];
-            for (k, n) in tri.n.iter().enumerate() {
-                shading.push([n.x, n.y, n.z, w[k]]);
-            }
-        }
-        // The emitter table in the binary hierarchy's order (the order it
-        // had before the wide one: the same sums, so the same samples).
-        for &t in &binary.order {
-            let tri = &scene.triangles[t as usize];
-            let m = &scene.materials[tri.material as usize];
-            let slot = slot_of[t as usize];
-            if m.is_emitter() {
-                let sides = if m.double_sided { 2.0 } else { 1.0 };
-                let lum = m.emission.dot(Vec3::new(0.2126, 0.7152, 0.0722)) as f64;
-                powers.push(tri.area() as f64 * lum * sides);
-                emitters.push(Emitter { tri: slot, cdf: 0.0 });
-            }
-        }
-        // Punctual lights after the triangles, by flux / pi as the
-        // triangles' entries (area x luminance x sides) are.
-        let radius = 0.5 * (hi - lo).length() as f64;
-        let mut lights: Vec<Light> = Vec::new();
-        for l in &scene.lights {
-            let lum = l.intensity.dot(Vec3::new(0.2126, 0.7152, 0.0722)) as f64;
-            let (kind, power, cone) = match l.kind {
-                LightKind::Point => (LIGHT_POINT, 4.0 * lum, [0.0; 2]),
-                LightKind::Spot { inner, outer } => {
-                    let scale = 1.0 / (inner.cos() - outer.cos()).max(1e-3);
-                    let solid = 2.0 * (1.0 - (0.5 * (inner + outer) as f64).cos());
-                    (LIGHT_SPOT, solid * lum, [scale, -outer.cos() * scale])
-                }
-                LightKind::Directional => (LIGHT_DIRECTIONAL, radius * radius * lum, [0.0; 2]),
-            };
-            if power > 0.0 {
-                powers.push(power);
-                emitters.push(Emitter { tri: LIGHT_EMITTER | lights.len() as u32, cdf: 0.0 });
-                lights.push(Light {
-                    position: l.position.extend(f32::from_bits(kind)).into(),
-                    direction: l.direction.extend(0.0).into(),
-                    intensity: l.intensity.extend(0.0).into(),
-                    cone: [cone[0], cone[1], 0.0, 0.0],
-                });
-            }
-        }
-        // The environment last, by the flux it sends into the scene's
-        // bounding sphere over pi: 4 pi r^2 times its mean luminance.
+        let (verts, mut shading) = triangle_arrays(scene, &bvh);
         let env = scene.environment.as_ref().map(EnvironmentTables::new);
-        if let Some(env) = env.as_ref().filter(|e| e.mean_luminance > 0.0) {
-            powers.push(4.0 * std::f64::consts::PI * radius * radius * env.mean_luminance);
-            emitters.push(Emitter { tri: ENV_EMITTER, cdf: 0.0 });
-        }
-        let mut env_select = 0.0;
-        let total: f64 = powers.iter().sum();
-        let mut acc = 0.0;
-        for (e, p) in emitters.iter_mut().zip(&powers) {
-            acc += p;
-            e.cdf = (acc / total) as f32;
-            if e.tri == ENV_EMITTER {
-                env_select = (p / total) as f32;
-            } else if e.tri & LIGHT_EMITTER != 0 {
-                lights[(e.tri & !LIGHT_EMITTER) as usize].direction[3] = (p / total) as f32;
-            } else {
-                let area = scene.triangles[bvh.order[e.tri as usize] as usize].area() as f64;
-                shading[3 * e.tri as usize + 1][3] = (p / total / area) as f32;
-            }
-        }
+        let (mut emitters, lights, env_select) = emitter_table(scene, &binary, &bvh, env.as_ref(), &mut shading);
         let (env_texels, env_cdf) = env.as_ref().map(|t| t.buffers(env_select)).unwrap_or_default();
-        if let Some(last) = emitters.last_mut() {
-            last.cdf = 1.0;
-        }
         let materials: Vec<Material> = scene.materials.iter().map(gpu_material).collect();
         let material_textures: Vec<MaterialTextures> = scene.materials.iter().map(gpu_material_textures).collect();
         let (tex_texels, tex_info) = texture_buffers(scene);
@@ -506,4 +426,111 @@ impl GpuScene {
                 .sum(),
         })
     }
+}
+
+/// Per triangle in GPU order, its vertices (p0, e1, e2, the flags in the
+/// first w) and its shading data (the vertex normals, the material in the
+/// first w; the emitter sampling density, set by `emitter_table`, in the
+/// second).
+fn triangle_arrays(scene: &Scene, bvh: &WideBvh) -> (Vec<[f32; 4]>, Vec<[f32; 4]>) {
+    let mut verts: Vec<[f32; 4]> = Vec::with_capacity(3 * bvh.order.len());
+    let mut shading: Vec<[f32; 4]> = Vec::with_capacity(3 * bvh.order.len());
+    for &t in &bvh.order {
+        let tri = &scene.triangles[t as usize];
+        let m = &scene.materials[tri.material as usize];
+        let [p0, p1, p2] = tri.p;
+        let flags = f32::from_bits(if m.has_alpha() { TRI_ALPHA } else { 0 });
+        for (p, w) in [(p0, flags), (p1 - p0, 0.0), (p2 - p0, 0.0)] {
+            verts.push([p.x, p.y, p.z, w]);
+        }
+        let w = [f32::from_bits(tri.material), 0.0, 0.0];
+        for (k, n) in tri.n.iter().enumerate() {
+            shading.push([n.x, n.y, n.z, w[k]]);
+        }
+    }
+    (verts, shading)
+}
+
+/// The emitter table (emissive triangles, punctual lights and the
+/// environment, each chosen by its power, with its cumulative probability),
+/// the lights, and the environment's selection probability; each emissive
+/// triangle's sampling density goes into its shading data.
+fn emitter_table(
+    scene: &Scene,
+    binary: &Bvh,
+    bvh: &WideBvh,
+    env: Option<&EnvironmentTables>,
+    shading: &mut [[f32; 4]],
+) -> (Vec<Emitter>, Vec<Light>, f32) {
+    let mut emitters: Vec<Emitter> = Vec::new();
+    let mut powers: Vec<f64> = Vec::new();
+    let mut slot_of = vec![0u32; bvh.order.len()];
+    for (slot, &t) in bvh.order.iter().enumerate() {
+        slot_of[t as usize] = slot as u32;
+    }
+    let (lo, hi) = scene.bounds();
+    // The emitter table in the binary hierarchy's order (the order it
+    // had before the wide one: the same sums, so the same samples).
+    for &t in &binary.order {
+        let tri = &scene.triangles[t as usize];
+        let m = &scene.materials[tri.material as usize];
+        let slot = slot_of[t as usize];
+        if m.is_emitter() {
+            let sides = if m.double_sided { 2.0 } else { 1.0 };
+            let lum = m.emission.dot(Vec3::new(0.2126, 0.7152, 0.0722)) as f64;
+            powers.push(tri.area() as f64 * lum * sides);
+            emitters.push(Emitter { tri: slot, cdf: 0.0 });
+        }
+    }
+    // Punctual lights after the triangles, by flux / pi as the
+    // triangles' entries (area x luminance x sides) are.
+    let radius = 0.5 * (hi - lo).length() as f64;
+    let mut lights: Vec<Light> = Vec::new();
+    for l in &scene.lights {
+        let lum = l.intensity.dot(Vec3::new(0.2126, 0.7152, 0.0722)) as f64;
+        let (kind, power, cone) = match l.kind {
+            LightKind::Point => (LIGHT_POINT, 4.0 * lum, [0.0; 2]),
+            LightKind::Spot { inner, outer } => {
+                let scale = 1.0 / (inner.cos() - outer.cos()).max(1e-3);
+                let solid = 2.0 * (1.0 - (0.5 * (inner + outer) as f64).cos());
+                (LIGHT_SPOT, solid * lum, [scale, -outer.cos() * scale])
+            }
+            LightKind::Directional => (LIGHT_DIRECTIONAL, radius * radius * lum, [0.0; 2]),
+        };
+        if power > 0.0 {
+            powers.push(power);
+            emitters.push(Emitter { tri: LIGHT_EMITTER | lights.len() as u32, cdf: 0.0 });
+            lights.push(Light {
+                position: l.position.extend(f32::from_bits(kind)).into(),
+                direction: l.direction.extend(0.0).into(),
+                intensity: l.intensity.extend(0.0).into(),
+                cone: [cone[0], cone[1], 0.0, 0.0],
+            });
+        }
+    }
+    // The environment last, by the flux it sends into the scene's
+    // bounding sphere over pi: 4 pi r^2 times its mean luminance.
+    if let Some(env) = env.filter(|e| e.mean_luminance > 0.0) {
+        powers.push(4.0 * std::f64::consts::PI * radius * radius * env.mean_luminance);
+        emitters.push(Emitter { tri: ENV_EMITTER, cdf: 0.0 });
+    }
+    let mut env_select = 0.0;
+    let total: f64 = powers.iter().sum();
+    let mut acc = 0.0;
+    for (e, p) in emitters.iter_mut().zip(&powers) {
+        acc += p;
+        e.cdf = (acc / total) as f32;
+        if e.tri == ENV_EMITTER {
+            env_select = (p / total) as f32;
+        } else if e.tri & LIGHT_EMITTER != 0 {
+            lights[(e.tri & !LIGHT_EMITTER) as usize].direction[3] = (p / total) as f32;
+        } else {
+            let area = scene.triangles[bvh.order[e.tri as usize] as usize].area() as f64;
+            shading[3 * e.tri as usize + 1][3] = (p / total / area) as f32;
+        }
+    }
+    if let Some(last) = emitters.last_mut() {
+        last.cdf = 1.0;
+    }
+    (emitters, lights, env_select)
 }

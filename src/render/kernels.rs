@@ -106,33 +106,6 @@ impl KernelSource {
         }
     }
 
-    /// The file's entry points.
-    pub fn entries(self) -> &'static [&'static str] {
-        match self {
-            KernelSource::PathTrace
-            | KernelSource::BvhProbe
-            | KernelSource::BsdfProbe
-            | KernelSource::PipeTrace
-            | KernelSource::PipeResolve => &["main"],
-            KernelSource::RadixSort => {
-                &["count", "scan_reduce", "scan_top", "scan_apply", "scatter", "mark_runs", "list_runs"]
-            }
-            KernelSource::PipeSweep => &[
-                "terms_first",
-                "terms",
-                "fold_first",
-                "fold",
-                "finish_first",
-                "finish",
-                "count_edges",
-                "keep_edges",
-                "keep_spans",
-                "fold_kept",
-            ],
-            KernelSource::PipeHash => &["insert", "move_vec4", "move_scalar", "remap_edges", "remap_runs"],
-        }
-    }
-
     /// True for kernels that read the scene and take `SceneFeatures` overrides.
     pub fn traces(self) -> bool {
         matches!(self, KernelSource::PathTrace | KernelSource::PipeTrace | KernelSource::PipeResolve)
@@ -189,9 +162,27 @@ impl KernelSource {
         shader::compile(self.file(), &self.parse()?, entry, overrides)
     }
 
-    /// A pipeline for each entry point, in `entries()` order.
-    pub fn kernels(self, gpu: &Gpu, overrides: &[(&str, f64)]) -> Result<Vec<Kernel>> {
-        let parsed = self.parse()?;
-        self.entries().iter().map(|e| gpu.kernel(&shader::compile(self.file(), &parsed, e, overrides)?)).collect()
+    /// The file parsed once, for pipelines of its entry points taken by name.
+    pub fn kernels<'g>(self, gpu: &'g Gpu, overrides: &[(&str, f64)]) -> Result<KernelSet<'g>> {
+        let overrides = overrides.iter().map(|(k, v)| (k.to_string(), *v)).collect();
+        Ok(KernelSet { source: self, gpu, parsed: self.parse()?, overrides })
+    }
+}
+
+/// A kernel file, parsed and validated once, whose entry points are
+/// compiled to pipelines as they are asked for by name.
+pub struct KernelSet<'g> {
+    source: KernelSource,
+    gpu: &'g Gpu,
+    parsed: (naga::Module, naga::valid::ModuleInfo),
+    overrides: Vec<(String, f64)>,
+}
+
+impl KernelSet<'_> {
+    /// The pipeline of entry point `entry` (an error names the file and
+    /// the entry point it lacks).
+    pub fn take(&self, entry: &str) -> Result<Kernel> {
+        let overrides: Vec<(&str, f64)> = self.overrides.iter().map(|(k, v)| (k.as_str(), *v)).collect();
+        self.gpu.kernel(&shader::compile(self.source.file(), &self.parsed, entry, &overrides)?)
     }
 }

@@ -1,11 +1,10 @@
-//! A batch's buffers and the memory budget: how many paths a batch holds
-//! beside a joint table of a given size. The bytes per path and per record
-//! come from the same table that allocates the buffers.
+//! A batch's buffers: the bytes per path and per record (which the memory
+//! budget, `memory.rs`, sizes batches by) come from the same table that
+//! allocates them.
 
-use super::MIN_BATCH_PATHS;
 use crate::gpu::{Buffer, Gpu};
 use crate::render::contract::{GraphParams, RADIX_DIGITS, SORT_CHUNK, STATUS_WORDS, SWEEP_BLOCK};
-use anyhow::{bail, Result};
+use anyhow::Result;
 
 /// What an array of a batch is sized by.
 #[derive(Clone, Copy, PartialEq, Eq)]
@@ -154,64 +153,10 @@ impl BatchBuffers {
     }
 }
 
-/// How the memory budget splits between the joints and a batch of paths.
-pub(super) struct Budget {
-    pub memory: u64,
-    /// The scene's buffers.
-    pub fixed: u64,
-    /// Bytes per joint slot: fewer while the joints sum one level at a time.
-    pub per_slot: std::cell::Cell<u64>,
-    pub per_path: u64,
-    /// Most paths a batch's arrays fit in one binding each.
-    pub paths_cap: u64,
-    pub table_limit: u64,
-}
-
-impl Budget {
-    /// Paths per batch beside a table of `slots` slots and `kept` bytes
-    /// of the graph's segments.
-    pub fn batch_paths(&self, slots: u64, kept: u64) -> Result<u64> {
-        if slots > self.table_limit {
-            bail!(
-                "a joint table of {slots} slots is more than one binding of this device holds ({})",
-                self.table_limit
-            );
-        }
-        let taken = self.fixed + self.per_slot.get() * slots + kept;
-        let paths = self.memory.saturating_sub(taken) / self.per_path;
-        if paths < MIN_BATCH_PATHS {
-            bail!(
-                "--memory {} MiB is too small: the scene, a table of {slots} joint slots and the graph take {} MiB; lower --grid or raise --memory",
-                self.memory >> 20,
-                taken >> 20
-            );
-        }
-        Ok(paths.min(self.paths_cap))
-    }
-
-    /// The table size after `slots` for `joints` joints: doubled until under
-    /// the load limit, within one binding and (old and new side by side
-    /// while rehashing, beside `kept` bytes of the graph's segments) within
-    /// the budget.
-    pub fn grown(&self, slots: u64, joints: u64, kept: u64) -> Result<u64> {
-        let mut next = slots * 2;
-        while joints as f64 > super::MAX_LOAD * next as f64 {
-            next *= 2;
-        }
-        if next > self.table_limit {
-            bail!(
-                "pipe casting needs more than {} joint slots (one binding of this device) for {joints}+ joints; lower --grid",
-                self.table_limit
-            );
-        }
-        let need = self.fixed + self.per_slot.get() * (slots + next) + kept;
-        if need + MIN_BATCH_PATHS * self.per_path > self.memory {
-            bail!(
-                "pipe casting needs {} MiB for {joints}+ joints, more than --memory {} MiB; lower --grid or raise --memory",
-                need >> 20,
-                self.memory >> 20
-            );
-        }
-        Ok(next)
-    }
+/// Where the sweeps of levels d >= 1 write their blocks' sums: one entry
+/// per sorted position of the largest segment swept.
+#[derive(Clone, Copy)]
+pub(super) struct BlockSums<'a> {
+    pub run_sums: &'a Buffer,
+    pub run_unknown: &'a Buffer,
 }

@@ -13,10 +13,8 @@
 //! each level below, and then every segment resolved: no batch sees joint
 //! values the others do not.
 
-use super::batch::BatchBuffers;
+use super::batch::{BatchBuffers, BlockSums};
 use super::compact::{Merge, Merged, Slice};
-use super::joints::Joints;
-use super::passes::BlockSums;
 use crate::gpu::{Buffer, Gpu};
 use crate::render::contract::{Params, SWEEP_BLOCK};
 use anyhow::Result;
@@ -188,10 +186,10 @@ pub(super) enum Own<'a> {
     Retraced { dropped: &'a Buffer },
 }
 
-/// The batch's own arrays (its runs in the joints') as a segment.
+/// The batch's own arrays (its runs in the joints', `run_list`) as a segment.
 pub(super) fn batch_view<'a>(
     b: &'a BatchBuffers,
-    joints: &'a Joints,
+    run_list: &'a Buffer,
     params: &'a Params,
     paths: u32,
     counts: (u32, u32, u32),
@@ -208,7 +206,7 @@ pub(super) fn batch_view<'a>(
         own: Own::Records { pixel_records: &b.pixel_records, path_film: &b.path_film },
         sorted_edges: &b.sorted_edges,
         chunk_spans: &b.chunk_spans,
-        run_list: &joints.runs,
+        run_list,
     }
 }
 

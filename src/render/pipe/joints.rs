@@ -7,7 +7,7 @@
 //! one add to each level's. The table grows by rehashing into a larger one.
 
 use super::graph::Segment;
-use super::passes::Kernels;
+use super::kernels::Kernels;
 use super::MAX_PROBE;
 use crate::gpu::{Buffer, Gpu};
 use crate::render::contract::{

@@ -4,90 +4,16 @@
 //! order) in the next; the sweeps of the levels above over a graph's
 //! segments, and the resolve of each segment.
 
-use super::batch::BatchBuffers;
+use super::batch::{BatchBuffers, BlockSums};
 use super::graph::{Films, Own, Segment, SegmentView};
 use super::joints::Joints;
-use crate::gpu::{Buffer, Gpu, Kernel, Recording};
+use super::kernels::Kernels;
+use crate::gpu::{Buffer, Recording};
 use crate::render::contract::{
-    GraphParams, Params, SortParams, SweepParams, RADIX_BITS, RADIX_DIGITS, SORT_CHUNK, SWEEP_BLOCK,
+    GraphParams, Params, SortParams, SweepParams, FOLD_WINDOW, RADIX_BITS, RADIX_DIGITS, SORT_CHUNK, SWEEP_BLOCK,
 };
 use crate::render::gpu_scene::GpuScene;
-use crate::render::kernels::KernelSource;
-use anyhow::{anyhow, Result};
-
-/// Blocks of one joint's run that one `fold` invocation adds per dispatch,
-/// which bounds its loop far below llvmpipe's 65535 iterations.
-const FOLD_WINDOW: u32 = 8192;
-
-/// Every entry point pipe casting runs, compiled for one scene.
-pub struct Kernels {
-    pub trace: Kernel,
-    pub count: Kernel,
-    pub scan_reduce: Kernel,
-    pub scan_top: Kernel,
-    pub scan_apply: Kernel,
-    pub scatter: Kernel,
-    pub mark_runs: Kernel,
-    pub list_runs: Kernel,
-    pub terms_first: Kernel,
-    pub terms: Kernel,
-    pub fold_first: Kernel,
-    pub fold: Kernel,
-    pub finish_first: Kernel,
-    pub finish: Kernel,
-    pub count_edges: Kernel,
-    pub keep_edges: Kernel,
-    pub keep_spans: Kernel,
-    pub fold_kept: Kernel,
-    pub resolve: Kernel,
-    pub insert: Kernel,
-    pub move_vec4: Kernel,
-    pub move_scalar: Kernel,
-    pub remap_edges: Kernel,
-    pub remap_runs: Kernel,
-}
-
-fn take<const N: usize>(source: KernelSource, gpu: &Gpu) -> Result<[Kernel; N]> {
-    source.kernels(gpu, &[])?.try_into().map_err(|_| anyhow!("{}: unexpected entry points", source.file()))
-}
-
-impl Kernels {
-    pub fn new(gpu: &Gpu, scene: &GpuScene) -> Result<Kernels> {
-        let trace = gpu.kernel(&KernelSource::PipeTrace.compile("main", &scene.features.overrides())?)?;
-        let [count, scan_reduce, scan_top, scan_apply, scatter, mark_runs, list_runs] =
-            take(KernelSource::RadixSort, gpu)?;
-        let [terms_first, terms, fold_first, fold, finish_first, finish, count_edges, keep_edges, keep_spans, fold_kept] =
-            take(KernelSource::PipeSweep, gpu)?;
-        let resolve = gpu.kernel(&KernelSource::PipeResolve.compile("main", &scene.features.overrides())?)?;
-        let [insert, move_vec4, move_scalar, remap_edges, remap_runs] = take(KernelSource::PipeHash, gpu)?;
-        Ok(Kernels {
-            trace,
-            count,
-            scan_reduce,
-            scan_top,
-            scan_apply,
-            scatter,
-            mark_runs,
-            list_runs,
-            terms_first,
-            terms,
-            fold_first,
-            fold,
-            finish_first,
-            finish,
-            count_edges,
-            keep_edges,
-            keep_spans,
-            fold_kept,
-            resolve,
-            insert,
-            move_vec4,
-            move_scalar,
-            remap_edges,
-            remap_runs,
-        })
-    }
-}
+use anyhow::Result;
 
 /// What the trace of one batch needs beyond its buffers.
 pub(super) struct TraceJob<'a> {
@@ -275,14 +201,6 @@ pub(super) fn record_keep(
     r.dispatch(&k.keep_spans, &spans, &p, p.count)?;
     r.copy(&b.dropped, &kept.dropped, seg.paths.div_ceil(32) as u64 * 4);
     Ok(())
-}
-
-/// Where the sweeps of levels d >= 1 write their blocks' sums: one entry
-/// per sorted position of the largest segment swept.
-#[derive(Clone, Copy)]
-pub(super) struct BlockSums<'a> {
-    pub run_sums: &'a Buffer,
-    pub run_unknown: &'a Buffer,
 }
 
 /// What one sweep of every level covers: the graph's `segments`, where

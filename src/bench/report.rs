@@ -534,7 +534,7 @@ fn summary(
     let total: usize = analyses.iter().map(|a| a.bounded.len()).sum();
     let _ = writeln!(
         s,
-        "\nSuite: mean ratio {}, median {} over the bracketed points (thesis: 52% mean, 34% to 77%; the project's target: at most 25% mean, no scene above 50%); {dropped} of {total} path-tracing points are not bracketed and appear below as bounds.\n",
+        "\nSuite: mean ratio {}, median {} over the bracketed points (thesis: 52% mean, 34% to 77%; the project's target: at most 15% mean, no scene above 50%, by both metrics); {dropped} of {total} path-tracing points are not bracketed and appear below as bounds.\n",
         percent(results.suite_mean_ratio),
         percent(results.suite_median_ratio)
     );

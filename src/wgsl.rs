@@ -1,6 +1,7 @@
 //! The Rust–WGSL contract: Rust types and constants that the kernels see
 //! with the same layout and value. Each is defined once, in Rust, with
-//! `gpu_struct!` or `gpu_constants!`; `render::kernels` prepends their WGSL
+//! `gpu_struct!` or `gpu_constants!` (and the specialisation constants with
+//! `gpu_overrides!`); `render::kernels` prepends their WGSL
 //! declarations to every kernel, so the shaders hold no copy of them, and
 //! `tests/shaders.rs` checks every struct's size, alignment and member
 //! offsets against naga's layout of the declaration it was given.
@@ -123,9 +124,39 @@ impl WgslLiteral for f32 {
     }
 }
 
+impl WgslLiteral for bool {
+    const WGSL: &'static str = "bool";
+    fn literal(self) -> String {
+        self.to_string()
+    }
+}
+
 /// The WGSL declaration of one constant.
 pub fn const_declaration<T: WgslLiteral>(name: &str, value: T) -> String {
     format!("const {name}: {} = {};\n", T::WGSL, value.literal())
+}
+
+/// The WGSL declaration of one specialisation constant and its default.
+pub fn override_declaration<T: WgslLiteral>(name: &str, default: T) -> String {
+    format!("override {name}: {} = {};\n", T::WGSL, default.literal())
+}
+
+/// Declares the kernels' specialisation constants (WGSL `override`s), each
+/// once: a `pub const NAME: &str` naming it for the host (which passes
+/// its value at compile time), and a function `$list() -> String` with the
+/// WGSL declarations and their defaults, which the prelude holds.
+#[macro_export]
+macro_rules! gpu_overrides {
+    ($list:ident; $( $(#[$meta:meta])* override $name:ident : $ty:ty = $value:expr; )*) => {
+        $( $(#[$meta])* pub const $name: &str = stringify!($name); )*
+
+        /// The WGSL declarations of this module's specialisation constants.
+        pub fn $list() -> String {
+            let mut s = String::new();
+            $( s.push_str(&$crate::wgsl::override_declaration::<$ty>(stringify!($name), $value)); )*
+            s
+        }
+    };
 }
 
 /// Declares `pub const`s that the kernels share, and a function

@@ -2,10 +2,9 @@
 // hit and any hit.
 
 // Traversal statistics, in a specialisation of each tracing kernel of its
-// own (`--stats`): per ray kind (RAY_CAMERA, RAY_BOUNCE, RAY_SHADOW) the
+// own (`--stats`, the BVH_STATS override): per ray kind (RAY_CAMERA, RAY_BOUNCE, RAY_SHADOW) the
 // rays, node visits and triangle tests, as 64-bit sums (low word, then high)
 // that each invocation adds to at its end (flush_bvh_stats).
-override BVH_STATS: bool = false;
 @group(0) @binding(31) var<storage, read_write> bvh_stats: array<atomic<u32>, BVH_STATS_WORDS>;
 // This invocation's counts so far, one component a kind; and this ray's.
 var<private> stats_rays: vec3<u32>;

@@ -13,8 +13,6 @@
 // rotation, the environment's selection probability in the emitter table;
 // then each row's inclusive CDF, then the rows'.
 
-override HAS_ENV: bool = true;
-
 const ENV_HEADER: u32 = 4u;
 
 fn env_size() -> vec2<u32> {

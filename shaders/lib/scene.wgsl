@@ -9,17 +9,8 @@
 // how many are in use and *_AT_k is the index of part k's first element. A
 // scene that fits one binding is specialised with *_PARTS = 1, which folds
 // the tests away (lavapipe runs both sides of a branch, so each part in use
-// costs a load).
-override VERTS_PARTS: u32 = 1u;
-override VERTS_AT_1: u32 = 0u;
-override VERTS_AT_2: u32 = 0u;
-override VERTS_AT_3: u32 = 0u;
-override SHADING_PARTS: u32 = 1u;
-override SHADING_AT_1: u32 = 0u;
-override SHADING_AT_2: u32 = 0u;
-override SHADING_AT_3: u32 = 0u;
-override NODES_PARTS: u32 = 1u;
-override NODES_AT_1: u32 = 0u;
+// costs a load). The overrides are declared in the prelude, from
+// src/render/gpu_scene.rs.
 
 // Per triangle, three entries: p0, e1 = p1 - p0, e2 = p2 - p0 (xyz); w of
 // the first holds its flags (bits): TRI_ALPHA where its material may let

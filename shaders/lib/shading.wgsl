@@ -1,17 +1,9 @@
 // Shading shared by the path tracer and pipe casting's tracing pass: the
 // camera, surface points, next-event estimation and BSDF lobe sampling, so
 // that both algorithms trace the same paths for the same seed. The
-// estimator that combines them is documented in path_trace.wgsl.
-
-override HAS_MIRROR: bool = true;
-override HAS_GLASS: bool = true;
-// Some dielectric has a specular layer (docs/materials.md).
-override HAS_COAT: bool = true;
-// Some metal or specular layer is rough (GGX, lib/microfacet.wgsl).
-override HAS_GGX: bool = true;
-override HAS_EMITTERS: bool = true;
-// Some emitter-table entry is a punctual light.
-override HAS_LIGHTS: bool = true;
+// estimator that combines them is documented in path_trace.wgsl. The HAS_*
+// overrides that specialise it to a scene's materials and emitters are
+// declared in the prelude, from src/render/gpu_scene.rs.
 
 // `Params` comes from the prelude (src/render/contract.rs).
 var<immediate> params: Params;

@@ -8,13 +8,6 @@
 // magnification filter says so; wrap modes per axis. No mip-mapping: many
 // samples a pixel average what a footprint would.
 
-override HAS_TEXTURES: bool = true;
-// Some material has a normal map (lib/shading.wgsl's normal_mapped).
-override HAS_NORMAL_MAPS: bool = true;
-// Some material lets rays through (alpha MASK or BLEND: cut_out). Off by
-// default, for the kernels that trace without shading (bvh_probe.wgsl).
-override HAS_ALPHA: bool = false;
-
 fn srgb_decode(c: vec3<f32>) -> vec3<f32> {
     return select(pow((c + 0.055) / 1.055, vec3<f32>(2.4)), c / 12.92, c <= vec3<f32>(0.04045));
 }

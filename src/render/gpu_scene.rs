@@ -15,19 +15,55 @@ use anyhow::{bail, Result};
 use glam::Vec3;
 use std::time::Instant;
 
-/// The names in lib/scene.wgsl of the parts of `GpuScene::arrays`, and of
-/// their overrides (the parts in use, then where each part after the first
-/// starts).
+// The kernels' specialisation constants (the prelude declares them, with
+// these defaults; `SceneFeatures::overrides` gives their values).
+crate::gpu_overrides! {
+    overrides;
+    /// Some metal is smooth (a perfect mirror), some material is glass,
+    /// some dielectric has a specular layer (docs/materials.md), some metal
+    /// or specular layer is rough (GGX, lib/microfacet.wgsl).
+    override HAS_MIRROR: bool = true;
+    override HAS_GLASS: bool = true;
+    override HAS_COAT: bool = true;
+    override HAS_GGX: bool = true;
+    /// The emitter table has entries; some are punctual lights; an
+    /// environment image lights the scene.
+    override HAS_EMITTERS: bool = true;
+    override HAS_LIGHTS: bool = true;
+    override HAS_ENV: bool = true;
+    /// Some material has a texture; some a normal map (lib/shading.wgsl's
+    /// normal_mapped); some lets rays through (alpha MASK or BLEND:
+    /// cut_out; off by default, for the kernels that trace without
+    /// shading, bvh_probe.wgsl).
+    override HAS_TEXTURES: bool = true;
+    override HAS_NORMAL_MAPS: bool = true;
+    override HAS_ALPHA: bool = false;
+    /// The traversal counts node visits and triangle tests (lib/bvh.wgsl).
+    override BVH_STATS: bool = false;
+    /// The arrays that may outgrow one binding (lib/scene.wgsl): the parts
+    /// in use and the index of part k's first element.
+    override VERTS_PARTS: u32 = 1;
+    override VERTS_AT_1: u32 = 0;
+    override VERTS_AT_2: u32 = 0;
+    override VERTS_AT_3: u32 = 0;
+    override SHADING_PARTS: u32 = 1;
+    override SHADING_AT_1: u32 = 0;
+    override SHADING_AT_2: u32 = 0;
+    override SHADING_AT_3: u32 = 0;
+    override NODES_PARTS: u32 = 1;
+    override NODES_AT_1: u32 = 0;
+}
+
+/// The arrays of shaders/lib/scene.wgsl that may span several bindings:
+/// each part's binding name, and its overrides (the parts in use, then
+/// where parts 1, 2, ... start).
 const ARRAY_BINDINGS: [(&[&str], &[&str]); 3] = [
-    (
-        &["tri_verts_0", "tri_verts_1", "tri_verts_2", "tri_verts_3"],
-        &["VERTS_PARTS", "VERTS_AT_1", "VERTS_AT_2", "VERTS_AT_3"],
-    ),
+    (&["tri_verts_0", "tri_verts_1", "tri_verts_2", "tri_verts_3"], &[VERTS_PARTS, VERTS_AT_1, VERTS_AT_2, VERTS_AT_3]),
     (
         &["tri_shading_0", "tri_shading_1", "tri_shading_2", "tri_shading_3"],
-        &["SHADING_PARTS", "SHADING_AT_1", "SHADING_AT_2", "SHADING_AT_3"],
+        &[SHADING_PARTS, SHADING_AT_1, SHADING_AT_2, SHADING_AT_3],
     ),
-    (&["bvh_nodes_0", "bvh_nodes_1"], &["NODES_PARTS", "NODES_AT_1"]),
+    (&["bvh_nodes_0", "bvh_nodes_1"], &[NODES_PARTS, NODES_AT_1]),
 ];
 
 /// How an array is laid over its bindings: the parts in use, and the index
@@ -82,16 +118,16 @@ impl SceneFeatures {
     pub fn overrides(&self) -> Vec<(&'static str, f64)> {
         let b = |v: bool| if v { 1.0 } else { 0.0 };
         let mut o = vec![
-            ("HAS_MIRROR", b(self.mirror)),
-            ("HAS_GLASS", b(self.glass)),
-            ("HAS_COAT", b(self.coat)),
-            ("HAS_GGX", b(self.microfacets)),
-            ("HAS_EMITTERS", b(self.emitters)),
-            ("HAS_LIGHTS", b(self.lights)),
-            ("HAS_ENV", b(self.environment)),
-            ("HAS_TEXTURES", b(self.textures)),
-            ("HAS_NORMAL_MAPS", b(self.normal_maps)),
-            ("HAS_ALPHA", b(self.alpha)),
+            (HAS_MIRROR, b(self.mirror)),
+            (HAS_GLASS, b(self.glass)),
+            (HAS_COAT, b(self.coat)),
+            (HAS_GGX, b(self.microfacets)),
+            (HAS_EMITTERS, b(self.emitters)),
+            (HAS_LIGHTS, b(self.lights)),
+            (HAS_ENV, b(self.environment)),
+            (HAS_TEXTURES, b(self.textures)),
+            (HAS_NORMAL_MAPS, b(self.normal_maps)),
+            (HAS_ALPHA, b(self.alpha)),
         ];
         o.extend(self.layout_overrides());
         o
@@ -100,7 +136,7 @@ impl SceneFeatures {
     /// The overrides of shaders/lib/scene.wgsl and lib/bvh.wgsl alone:
     /// which arrays are split, and whether traversal is counted.
     pub fn layout_overrides(&self) -> Vec<(&'static str, f64)> {
-        let mut o = vec![("BVH_STATS", if self.traversal_stats { 1.0 } else { 0.0 })];
+        let mut o = vec![(BVH_STATS, if self.traversal_stats { 1.0 } else { 0.0 })];
         for ((_, names), split) in ARRAY_BINDINGS.iter().zip(self.splits) {
             o.push((names[0], split.parts as f64));
             o.extend(names[1..].iter().zip(split.starts).map(|(n, at)| (*n, at as f64)));

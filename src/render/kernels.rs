@@ -46,9 +46,12 @@ pub fn shared_structs() -> Vec<StructLayout> {
 
 /// The WGSL every kernel starts with.
 pub fn prelude() -> String {
-    let mut s = String::from("// ---- prelude, generated from src/render/contract.rs and src/scene/wide_bvh.rs\n");
+    let mut s = String::from(
+        "// ---- prelude, generated from src/render/contract.rs, src/scene/wide_bvh.rs and src/render/gpu_scene.rs\n",
+    );
     s += &contract::constants();
     s += &wide_bvh::constants();
+    s += &super::gpu_scene::overrides();
     for layout in shared_structs() {
         s += &layout.declaration;
     }

@@ -138,40 +138,39 @@ impl PipeSettings {
     /// Checks each setting's range and the combinations that mean
     /// nothing, naming them as `render` and `bench` spell their flags.
     pub fn validate(&self) -> Result<()> {
-        let flags = "--";
         if let Grid::Cells(g) = self.grid {
             if g == 0 || g > MAX_GRID {
-                bail!("{flags}grid {g} is out of range: 1 to {MAX_GRID} cells per axis");
+                bail!("--grid {g} is out of range: 1 to {MAX_GRID} cells per axis");
             }
         }
         if let Some(c) = self.cell_pixels {
             if !(c.is_finite() && (1.0 / 64.0..=4096.0).contains(&c)) {
-                bail!("{flags}cell-pixels {c} is out of range: 1/64 to 4096 pixels");
+                bail!("--cell-pixels {c} is out of range: 1/64 to 4096 pixels");
             }
         }
         if !(self.cell_growth.is_finite() && (1.0..=16.0).contains(&self.cell_growth)) {
-            bail!("{flags}cell-growth {} is out of range: 1 to 16", self.cell_growth);
+            bail!("--cell-growth {} is out of range: 1 to 16", self.cell_growth);
         }
         if self.grid != Grid::Adaptive && (self.cell_pixels.is_some() || self.cell_growth != 1.0) {
-            bail!("{flags}cell-pixels and {flags}cell-growth size the adaptive grid's cells: add {flags}grid adaptive");
+            bail!("--cell-pixels and --cell-growth size the adaptive grid's cells: add --grid adaptive");
         }
         if let Some(k) = self.camera_samples {
             if k == 0 || k > MAX_CAMERA_SAMPLES {
-                bail!("{flags}camera-samples {k} is out of range: 1 to {MAX_CAMERA_SAMPLES}");
+                bail!("--camera-samples {k} is out of range: 1 to {MAX_CAMERA_SAMPLES}");
             }
             if k > 1 && self.grid == Grid::PerVertex {
-                bail!("{flags}camera-samples {k} needs shared joints: with {flags}grid vertex no other camera sample has a joint to read");
+                bail!("--camera-samples {k} needs shared joints: with --grid vertex no other camera sample has a joint to read");
             }
         }
         let s = self.short_segments;
         if !(s.is_finite() && (0.0..=MAX_SHORT_SEGMENTS).contains(&s)) {
-            bail!("{flags}short-segments {s} is out of range: 0 (off) to {MAX_SHORT_SEGMENTS} cell sides");
+            bail!("--short-segments {s} is out of range: 0 (off) to {MAX_SHORT_SEGMENTS} cell sides");
         }
         if s > 0.0 && self.grid == Grid::PerVertex {
-            bail!("{flags}short-segments needs shared joints: with {flags}grid vertex every edge already takes its value from the path");
+            bail!("--short-segments needs shared joints: with --grid vertex every edge already takes its value from the path");
         }
         if self.memory < 16 << 20 {
-            bail!("{flags}memory {} is too small: pipe casting needs at least 16 MiB", self.memory);
+            bail!("--memory {} is too small: pipe casting needs at least 16 MiB", self.memory);
         }
         Ok(())
     }

@@ -24,20 +24,7 @@ fn main() -> anyhow::Result<()> {
     for (name, file) in [("cornell-box", None), ("mirror-glass", Some(root.join("scenes/mirror-glass.gltf")))] {
         let scene = load_scene(file.as_deref(), None)?;
         let gs = GpuScene::upload(&gpu, &scene)?;
-        let settings = RenderSettings {
-            width: 256,
-            height: 256,
-            spp,
-            depth: 8,
-            seed: 0,
-            background: glam::Vec3::ZERO,
-            russian_roulette: None,
-            batch: None,
-            time: None,
-            target_error: None,
-            min_spp: 0,
-            abort: None,
-        };
+        let settings = RenderSettings { width: 256, height: 256, spp, depth: 8, ..RenderSettings::default() };
         let pipe =
             |grid, camera_samples| Method::Pipe(PipeSettings { grid, camera_samples, ..PipeSettings::default() });
         let methods = [

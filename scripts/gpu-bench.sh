@@ -65,7 +65,7 @@ for n in ${CURVE:-10000 100000 1000000 2000000 5000000 10000000}; do
   python3 scripts/make_scenes.py --dense-sphere "$scenes/sphere.gltf" "$n"
   echo "# the Cornell room with a sphere of about $n triangles"
   render "$scenes/sphere.gltf" --width "${CURVE_SIZE:-$size}" --height "${CURVE_SIZE:-$size}" \
-    --spp "${CURVE_SPP:-16}" --depth 8 2>&1 || echo "failed: $n triangles"
+    --spp "${CURVE_SPP:-16}" --depth 8 --memory "${CURVE_MEMORY:-8G}" 2>&1 || echo "failed: $n triangles"
 done | tee "$out/scene-size.log"
 
 "$bin" bench --quick "${dev[@]}" -o "$out/bench" --references "$scenes/references" | tee "$out/bench.log"

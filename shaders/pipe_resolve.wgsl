@@ -26,10 +26,10 @@
 // the bias film holds the own sample's estimate alone then.
 
 // Per path, two entries: (E_0 bits, j(x_1)) and (T_0 bits, rays | flags).
-@group(0) @binding(16) var<storage, read> pixel_records: array<vec4<u32>>;
+@group(0) @binding(16) var<storage, read> pixel_records: array<PixelRecord>;
 // Per vertex record, two entries: (D bits, destination joint) and (T bits,
 // SHORT_EDGE | SHORT_TARGET flags).
-@group(0) @binding(17) var<storage, read> vertex_records: array<vec4<u32>>;
+@group(0) @binding(17) var<storage, read> vertex_records: array<VertexRecord>;
 // The joint values the pixels read (w: paths represented, 0 = no estimate).
 @group(0) @binding(18) var<storage, read> values_prev: array<vec4<f32>>;
 @group(0) @binding(19) var<storage, read_write> table: array<atomic<u32>>;
@@ -125,36 +125,34 @@ fn reads_joints() -> bool {
     return params.max_depth >= 2u + graph.gather;
 }
 
-// The path's own camera sample's estimate from its pixel record (a: E_0
-// bits and j(x_1); b: T_0 bits and the flags) and the paths it represents.
-fn own_estimate(i: u32, a: vec4<u32>, b: vec4<u32>) -> vec4<f32> {
-    var l = bitcast<vec3<f32>>(a.xyz);
-    let t0 = bitcast<vec3<f32>>(b.xyz);
+// The path's own camera sample's estimate from its pixel record and the
+// paths it represents.
+fn own_estimate(i: u32, p: PixelRecord) -> vec4<f32> {
+    var l = p.e0;
     var paths = 1.0;
     if graph.gather != 0u {
         // The first vertex's own record, then joints from x_2 on.
-        if (b.w & FLAG_FIRST_RECORD) != 0u {
+        if (p.flags & FLAG_FIRST_RECORD) != 0u {
             let record = i * graph.vertex_slots;
-            let v = vertex_records[2u * record];
-            let e = vertex_records[2u * record + 1u];
-            var below = bitcast<vec3<f32>>(v.xyz);
-            if reads_joints() && v.w != NO_JOINT {
+            let v = vertex_records[record];
+            var below = v.d;
+            if reads_joints() && v.joint != NO_JOINT {
                 // A short first edge reads the path's next record (V), as
                 // the sweeps do.
                 var next: vec4<f32>;
-                if (e.w & SHORT_EDGE) != 0u {
+                if (v.flags & SHORT_EDGE) != 0u {
                     next = record_values_prev[record + 1u];
                 } else {
-                    next = values_prev[v.w];
+                    next = values_prev[v.joint];
                 }
-                below += bitcast<vec3<f32>>(e.xyz) * next.xyz;
+                below += v.t * next.xyz;
                 paths += next.w;
             }
-            l += t0 * below;
+            l += p.t0 * below;
         }
-    } else if a.w != NO_JOINT {
-        let v = values_prev[a.w];
-        l += t0 * v.xyz;
+    } else if p.joint != NO_JOINT {
+        let v = values_prev[p.joint];
+        l += p.t0 * v.xyz;
         paths = max(v.w, 1.0);
     }
     return vec4<f32>(l, paths);
@@ -174,9 +172,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     var own = vec4<f32>(0.0);
     var flags = 0u;
     if retraced == 0u {
-        let b = pixel_records[2u * i + 1u];
-        own = own_estimate(i, pixel_records[2u * i], b);
-        flags = b.w;
+        let p = pixel_records[i];
+        own = own_estimate(i, p);
+        flags = p.flags;
     }
     var l = own.xyz;
     // The pixel's further camera samples, numbered after every path's and
@@ -200,13 +198,12 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
             // E_0, j(x_1) and T_0 as the trace found them; the trace's rays
             // are counted by the host, its dropped paths marked in
             // `dropped` (and flagged here, as their pixel records are).
-            var a = vec4<u32>(bitcast<vec3<u32>>(collected), j);
-            flags = 0u;
+            var p = PixelRecord(collected, j, chain, 0u);
             if ((dropped[i / 32u] >> (i % 32u)) & 1u) != 0u {
-                a = vec4<u32>(0u, 0u, 0u, NO_JOINT);
-                flags = FLAG_NONFINITE;
+                p = PixelRecord(vec3<f32>(0.0), NO_JOINT, chain, FLAG_NONFINITE);
             }
-            own = own_estimate(i, a, vec4<u32>(bitcast<vec3<u32>>(chain), flags));
+            flags = p.flags;
+            own = own_estimate(i, p);
             l = own.xyz;
             continue;
         }

@@ -42,7 +42,7 @@ var<immediate> sweep: SweepParams;
 // Record indices in sorted order, and their joints.
 @group(0) @binding(1) var<storage, read> record_order: array<u32>;
 @group(0) @binding(2) var<storage, read> sorted_joints: array<u32>;
-@group(0) @binding(3) var<storage, read> vertex_records: array<vec4<u32>>;
+@group(0) @binding(3) var<storage, read> vertex_records: array<VertexRecord>;
 // Per joint: (sum of D, N_j as u32 bits), over every batch so far.
 @group(0) @binding(4) var<storage, read_write> joint_d: array<vec4<f32>>;
 // Per joint: S_d, the sum of T L_(d-1)(dest) over every batch so far, and
@@ -117,14 +117,12 @@ fn terms_first(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workg
             }
             let block_ends = last_of_joint || k + 1u == block_start + SWEEP_BLOCK;
             let record = record_order[k];
-            let v = vertex_records[2u * record];
-            let e = vertex_records[2u * record + 1u];
-            let d = bitcast<vec3<f32>>(v.xyz);
-            sum += vec4<f32>(d, 0.0);
-            let dest = (v.w + 1u) | select(0u, BLOCK_END, block_ends) | (e.w & (SHORT_EDGE | SHORT_TARGET));
-            sorted_edges[k] = vec4<u32>(e.xyz, dest);
-            if (e.w & SHORT_TARGET) != 0u {
-                record_values[record] = vec4<f32>(d, 1.0);
+            let v = vertex_records[record];
+            sum += vec4<f32>(v.d, 0.0);
+            let dest = (v.joint + 1u) | select(0u, BLOCK_END, block_ends) | (v.flags & (SHORT_EDGE | SHORT_TARGET));
+            sorted_edges[k] = vec4<u32>(bitcast<vec3<u32>>(v.t), dest);
+            if (v.flags & SHORT_TARGET) != 0u {
+                record_values[record] = vec4<f32>(v.d, 1.0);
             }
             k += 1u;
             if block_ends {
@@ -184,7 +182,7 @@ fn terms(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
             unknown += 1u;
         }
         if (e.w & SHORT_TARGET) != 0u {
-            let d = bitcast<vec3<f32>>(vertex_records[2u * record].xyz);
+            let d = vertex_records[record].d;
             record_values[record] = select(vec4<f32>(0.0), vec4<f32>(d + term.xyz, 1.0 + term.w), known);
         }
         if (e.w & BLOCK_END) != 0u {

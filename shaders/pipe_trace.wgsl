@@ -28,10 +28,10 @@
 // record instead of its joint (pipe_sweep.wgsl).
 
 // Per path, two entries: (E_0 bits, j(x_1)) and (T_0 bits, rays | flags).
-@group(0) @binding(16) var<storage, read_write> pixel_records: array<vec4<u32>>;
+@group(0) @binding(16) var<storage, read_write> pixel_records: array<PixelRecord>;
 // Per vertex record, two entries: (D bits, destination joint) and (T bits,
 // SHORT_EDGE | SHORT_TARGET flags).
-@group(0) @binding(17) var<storage, read_write> vertex_records: array<vec4<u32>>;
+@group(0) @binding(17) var<storage, read_write> vertex_records: array<VertexRecord>;
 // Per vertex record: its joint (the sort key); graph.invalid_key when unused.
 @group(0) @binding(18) var<storage, read_write> record_joints: array<u32>;
 // Two words per slot (lib/hash.wgsl).
@@ -136,10 +136,8 @@ fn walk_diffuse(sp: SurfacePoint, m: Material, albedo: vec3<f32>, dir: vec3<f32>
         l_path += beta * acc;
         edges += 1u;
         short_edges += u32(short);
-        let r = 2u * (first_record + vertices - 1u);
         let flags = select(0u, SHORT_EDGE, short) | select(0u, SHORT_TARGET, short_target);
-        vertex_records[r] = vec4<u32>(bitcast<vec3<u32>>(acc), j);
-        vertex_records[r + 1u] = vec4<u32>(bitcast<vec3<u32>>(t), flags);
+        vertex_records[first_record + vertices - 1u] = VertexRecord(acc, j, t, flags);
     }
     beta = select(t, beta * t, vertices > 0u);
     open = false;
@@ -186,9 +184,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
             l_path = acc;
         } else {
             l_path += beta * acc;
-            let r = 2u * (first_record + vertices - 1u);
-            vertex_records[r] = vec4<u32>(bitcast<vec3<u32>>(acc), NO_JOINT);
-            vertex_records[r + 1u] = vec4<u32>(0u, 0u, 0u, select(0u, SHORT_TARGET, short_target));
+            let flags = select(0u, SHORT_TARGET, short_target);
+            vertex_records[first_record + vertices - 1u] = VertexRecord(acc, NO_JOINT, vec3<f32>(0.0), flags);
         }
     }
     // Non-finite paths are counted and dropped whole: none of their records
@@ -221,7 +218,6 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     }
     flush_probe_length();
     flush_bvh_stats();
-    pixel_records[2u * index] = vec4<u32>(bitcast<vec3<u32>>(e0), j1);
-    pixel_records[2u * index + 1u] = vec4<u32>(bitcast<vec3<u32>>(t0), w);
+    pixel_records[index] = PixelRecord(e0, j1, t0, w);
     path_film[index] = vec4<u32>(bitcast<vec3<u32>>(l_path), w & ~FLAG_NONFINITE);
 }

@@ -5,6 +5,7 @@ use crate::gpu::{Gpu, GpuOptions};
 use crate::image::{read_exr, write_exr, write_png, Errors, Image};
 use crate::render::gpu_scene::GpuScene;
 use crate::render::{auto, Method, RenderSettings};
+use crate::scene::budget::LoadBudget;
 use crate::scene::{load, Environment, Scene};
 use anyhow::{bail, Result};
 use glam::Vec3;
@@ -54,6 +55,9 @@ pub struct RenderJob {
     pub reference: Option<PathBuf>,
     /// An EXR or PNG rewritten with the image so far as the render goes.
     pub progress_image: Option<PathBuf>,
+    /// The device memory the render stays within, and the scene's share
+    /// of it (`--memory`, `--max-triangles`).
+    pub budget: LoadBudget,
 }
 
 /// `PIPECAST_VALIDATION=1` turns on the Khronos validation layer.
@@ -61,11 +65,26 @@ pub fn validation_requested() -> bool {
     std::env::var("PIPECAST_VALIDATION").is_ok_and(|v| !v.is_empty() && v != "0")
 }
 
+/// The scene file at `path` (the built-in Cornell box for None) within the
+/// default load budget.
 pub fn load_scene(path: Option<&Path>, camera: Option<usize>) -> Result<Scene> {
+    load_scene_within(path, camera, &LoadBudget::default())
+}
+
+/// The scene file at `path` within `budget`.
+pub fn load_scene_within(path: Option<&Path>, camera: Option<usize>, budget: &LoadBudget) -> Result<Scene> {
     match path {
-        Some(p) => load::load_file(p, camera),
-        None => load::load_slice(crate::DEFAULT_SCENE, crate::DEFAULT_SCENE_NAME, None, camera),
+        Some(p) => load::load_file_within(p, camera, budget),
+        None => load::load_slice_within(crate::DEFAULT_SCENE, crate::DEFAULT_SCENE_NAME, None, camera, budget),
     }
+}
+
+/// Reads an environment image whose decoded texels and sampling tables
+/// (20 bytes a texel on the device) fit `budget`.
+pub fn read_environment(path: &Path, budget: &LoadBudget) -> Result<crate::image::Image> {
+    let what = format!("{}: the environment", path.display());
+    let mut check = |w: u32, h: u32| budget.check_image(&what, w as u64, h as u64, w as u64 * h as u64 * 20, 0);
+    crate::image::read_environment(path, &mut check)
 }
 
 /// The `--env` image with its rotation and strength, checked against the
@@ -80,7 +99,7 @@ fn load_environment(path: &Path, job: &RenderJob) -> Result<Environment> {
     if !job.env_rotate.is_finite() {
         bail!("--env-rotate {} must be finite", job.env_rotate);
     }
-    let image = crate::image::read_environment(path)?;
+    let image = read_environment(path, &job.budget)?;
     Ok(Environment { image, rotation: job.env_rotate.to_radians(), strength: job.env_strength })
 }
 
@@ -104,7 +123,7 @@ fn check_output(path: &Path, ext: &str, flag: &str) -> Result<()> {
 /// Renders `job`, writes its files, and returns the summary line.
 pub fn render(job: &RenderJob) -> Result<String> {
     let png = check_outputs(job)?;
-    let mut scene = load_scene(job.scene.as_deref(), job.camera)?;
+    let mut scene = load_scene_within(job.scene.as_deref(), job.camera, &job.budget)?;
     if let Some(path) = &job.env {
         scene.environment = Some(load_environment(path, job)?);
     }
@@ -180,8 +199,8 @@ fn settings_for(job: &RenderJob, scene: &Scene) -> Result<RenderSettings> {
         batch: job.batch,
         time: job.time,
         target_error: job.target_error,
-        min_spp: 0,
-        abort: None,
+        memory: job.budget.bytes,
+        ..RenderSettings::default()
     };
     settings.validate()?;
     if let JobMethod::Auto = job.method {
@@ -373,6 +392,7 @@ fn metadata(
         ("peak_device_bytes".into(), stats.peak_memory.to_string()),
         ("device".into(), format!("{} ({})", gpu.info.name, gpu.info.driver)),
         ("version".into(), env!("CARGO_PKG_VERSION").into()),
+        ("build".into(), crate::build::describe()),
     ];
     metadata.extend(stats.passes.0.iter().map(|(pass, s)| (format!("gpu_seconds_{pass}"), format!("{s:.6}"))));
     metadata.extend(stats.estimate.iter().flat_map(|e| e.pairs()));

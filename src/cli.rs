@@ -4,8 +4,12 @@
 
 use crate::app::{self, JobMethod, RenderJob};
 use crate::bench::BenchConfig;
-use crate::render::pipe::{Grid, PipeSettings};
-use crate::render::Method;
+use crate::render::contract::MAX_GRID;
+use crate::render::pipe::{
+    Grid, PipeSettings, MAX_CAMERA_SAMPLES, MAX_CELL_PIXELS, MAX_SHORT_SEGMENTS, MIN_CELL_PIXELS,
+};
+use crate::render::{Method, DEFAULT_MEMORY, MAX_DEPTH, MAX_SIDE, MIN_MEMORY};
+use crate::scene::budget::{LoadBudget, OverBudget};
 use clap::{Parser, Subcommand};
 use glam::Vec3;
 use std::path::PathBuf;
@@ -42,16 +46,16 @@ struct RenderArgs {
     /// A .gltf or .glb scene file.
     scene: Option<PathBuf>,
     /// Samples per pixel.
-    #[arg(long, default_value_t = 64)]
+    #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u32).range(1..))]
     spp: u32,
     /// Light depth: the most rays in a path, camera ray included (1 = emitters only, 2 = direct light).
-    #[arg(long, default_value_t = 8)]
+    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u32).range(1..=MAX_DEPTH as i64))]
     depth: u32,
     /// Image width (default: 512, or from --height and the camera's aspect).
-    #[arg(long)]
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=MAX_SIDE as i64))]
     width: Option<u32>,
     /// Image height (default: from the width and the camera's aspect).
-    #[arg(long)]
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=MAX_SIDE as i64))]
     height: Option<u32>,
     /// Random seed; the same seed gives the same image.
     #[arg(long, default_value_t = 0)]
@@ -76,24 +80,24 @@ struct RenderArgs {
     #[arg(long)]
     camera: Option<usize>,
     /// Russian roulette from this segment on (off by default).
-    #[arg(long, value_name = "SEGMENT")]
+    #[arg(long, value_name = "SEGMENT", value_parser = clap::value_parser!(u32).range(1..))]
     rr: Option<u32>,
     /// Samples per pixel in one GPU dispatch (default: chosen from the image size)
     ///
     /// The path tracer's image does not depend on it, nor (to 1e-6 relative) pipe casting's in one
     /// graph.
-    #[arg(long)]
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     batch: Option<u32>,
     /// Stop when the next samples would not fit in this many seconds of rendering
     ///
     /// Counted from the render's start, after loading and compiling; --spp stays the most taken.
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, value_name = "SECONDS", allow_hyphen_values = true, value_parser = positive)]
     time: Option<f64>,
     /// Stop when the render's own estimate of its relative MSE is at most this
     ///
     /// The estimate is the one every render prints (docs/error-estimate.md); --spp stays the most
     /// taken.
-    #[arg(long, value_name = "RELMSE")]
+    #[arg(long, value_name = "RELMSE", allow_hyphen_values = true, value_parser = positive)]
     target_error: Option<f64>,
     /// Rewrite this EXR or PNG with the image so far, at most once a second
     #[arg(long, value_name = "FILE")]
@@ -135,6 +139,8 @@ struct RenderArgs {
     method: MethodArg,
     #[command(flatten)]
     pipe: PipeArgs,
+    #[command(flatten)]
+    memory: MemoryArgs,
 }
 
 #[derive(clap::Args)]
@@ -174,7 +180,11 @@ struct BenchArgs {
     /// Output folder [default: bench/runs/<date>-<time>].
     #[arg(short = 'o', long = "output")]
     output: Option<PathBuf>,
-    /// Where path-traced references are kept and reused.
+    /// Where path-traced references are kept and reused
+    ///
+    /// Each is named by its scene and a hash of the scene file, the environment, the command that
+    /// renders it and the renderer's sources, so a change to any renders it again; a new reference
+    /// removes the scene's older ones.
     #[arg(long, default_value = "bench/references")]
     references: PathBuf,
     /// Use this EXR as scene N's reference: N=FILE (repeatable).
@@ -185,6 +195,8 @@ struct BenchArgs {
     scene_file: Vec<(usize, PathBuf)>,
     #[command(flatten)]
     pipe: PipeArgs,
+    #[command(flatten)]
+    memory: MemoryArgs,
     /// The whole pipeline on tiny images with a short ladder (seconds, not hours).
     #[arg(long)]
     quick: bool,
@@ -203,9 +215,9 @@ struct PipeArgs {
     /// Joint cells per axis (1 to 4096), `auto`, `adaptive` or `vertex` [default: adaptive]
     ///
     /// N cells per axis of the scene's bounding cube (256 is the thesis's grid); `auto` picks N from
-    /// The render's size, samples and depth; `adaptive` sizes each vertex's cell by its footprint
-    /// In the image (--cell-pixels, --cell-growth); `vertex` gives every path vertex a joint of its
-    /// Own, which shares nothing and renders the path tracer's image (docs/pipe-casting.md).
+    /// the render's size, samples and depth; `adaptive` sizes each vertex's cell by its footprint
+    /// in the image (--cell-pixels, --cell-growth); `vertex` gives every path vertex a joint of its
+    /// own, which shares nothing and renders the path tracer's image (docs/pipe-casting.md).
     #[arg(long, value_name = "N|auto|adaptive|vertex", value_parser = parse_grid)]
     grid: Option<Grid>,
     /// Adaptive grid: the pixels a cell spans at the first vertex, or `auto` [default: auto]
@@ -216,7 +228,7 @@ struct PipeArgs {
     /// Adaptive grid: the factor cells grow by at each later diffuse vertex [default: 1]
     ///
     /// 1 to 16.
-    #[arg(long, value_name = "F")]
+    #[arg(long, value_name = "F", value_parser = number_in(1.0f32, 16.0, ""))]
     cell_growth: Option<f32>,
     /// Split joints by the normal's dominant axis and sign [default: on]
     ///
@@ -231,37 +243,57 @@ struct PipeArgs {
     /// Jitter each vertex by up to half a cell before it picks its cell [default: off]
     ///
     /// The offset is a hash of its path, its index and the seed, so a cell's blocky bias becomes
-    /// Noise.
+    /// noise.
     #[arg(long, value_name = "on|off", value_parser = parse_on_off)]
     jitter: Option<bool>,
     /// Camera samples per traced path (1 to 64), or `auto` [default: auto]
     ///
     /// The path's own and K - 1 more, each resolved from the joint its ray reaches, so edges are
-    /// Antialiased over K x spp camera rays for K - 1 rays a path; `auto` is 2 x the light depth, at
-    /// Most 16 (1 with --grid vertex).
+    /// antialiased over K x spp camera rays for K - 1 rays a path; `auto` is 2 x the light depth, at
+    /// most 16 (1 with --grid vertex).
     #[arg(long, value_name = "K|auto", value_parser = parse_camera_samples)]
     camera_samples: Option<CameraSamples>,
     /// Edges shorter than S cell sides read the path, not the joint (0 to 64) [default: 0]
     ///
     /// Such an edge takes its value from the next vertex's own record instead of the joint it
-    /// Reaches (for corners and contact shadows); 0 turns it off.
-    #[arg(long, value_name = "S")]
+    /// reaches (for corners and contact shadows); 0 turns it off.
+    #[arg(long, value_name = "S", allow_hyphen_values = true, value_parser = number_in(0.0f32, MAX_SHORT_SEGMENTS, " cell sides"))]
     short_segments: Option<f32>,
-    /// Device memory to stay within, in bytes (suffixes K, M, G) [default: 1G]
-    ///
-    /// The scene included, at most 7/8 of the device's memory heap. A graph near it merges each
-    /// Joint's runs across batches and takes smaller last batches; one that outgrows it goes on in
-    /// Batches, with a note.
-    #[arg(long, value_name = "BYTES", value_parser = parse_bytes)]
-    memory: Option<u64>,
     /// One graph of all samples (`whole`) or one per batch (`batches`) [default: whole]
     ///
     /// `whole` traces every batch into one graph, swept and resolved once, so the image does not
-    /// Depend on the batching; `batches` sweeps and resolves each batch against the joints so far
+    /// depend on the batching; `batches` sweeps and resolves each batch against the joints so far
     /// (less memory; early batches see noisier joints). A graph that outgrows --memory, and renders
-    /// Stopped by --time or --target-error or with --gather or --short-segments, go in batches.
+    /// stopped by --time or --target-error or with --gather or --short-segments, go in batches.
     #[arg(long, value_name = "whole|batches", value_parser = parse_graph)]
     graph: Option<bool>,
+}
+
+#[derive(clap::Args)]
+#[command(next_help_heading = "Memory")]
+struct MemoryArgs {
+    /// Device memory to stay within, in bytes (suffixes K, M, G) [default: 1G]
+    ///
+    /// The scene included, at most 7/8 of the device's memory heap. A scene file that instances more
+    /// triangles, nodes or image texels than it holds is refused before they are allocated (at
+    /// 112 bytes a triangle, 160 textured, 208 normal-mapped). Pipe casting's graph near it merges
+    /// each joint's runs across batches and takes smaller last batches; one that outgrows it goes on
+    /// in batches, with a note.
+    #[arg(long, value_name = "BYTES", value_parser = parse_memory)]
+    memory: Option<u64>,
+    /// Most triangles a scene may instance [default: what --memory holds]
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    max_triangles: Option<u64>,
+}
+
+impl MemoryArgs {
+    fn memory(&self) -> u64 {
+        self.memory.unwrap_or(DEFAULT_MEMORY)
+    }
+
+    fn budget(&self) -> LoadBudget {
+        LoadBudget { bytes: self.memory(), max_triangles: self.max_triangles }
+    }
 }
 
 impl PipeArgs {
@@ -276,7 +308,6 @@ impl PipeArgs {
             ("--cell-growth", self.cell_growth.is_some()),
             ("--camera-samples", self.camera_samples.is_some()),
             ("--short-segments", self.short_segments.is_some()),
-            ("--memory", self.memory.is_some()),
             ("--graph", self.graph.is_some()),
         ]
         .iter()
@@ -297,7 +328,6 @@ impl PipeArgs {
             camera_samples: self.camera_samples.map_or(d.camera_samples, |k| k.0),
             short_segments: self.short_segments.unwrap_or(d.short_segments),
             whole_graph: self.graph.unwrap_or(d.whole_graph),
-            memory: self.memory.unwrap_or(d.memory),
             initial_slots: None,
         }
     }
@@ -354,6 +384,7 @@ fn bench(a: BenchArgs) -> anyhow::Result<()> {
     c.device = a.device;
     c.quiet = a.quiet;
     c.pipe = a.pipe.settings();
+    c.budget = a.memory.budget();
     c.command = std::iter::once("pipecast".to_string()).chain(std::env::args().skip(1)).collect::<Vec<_>>().join(" ");
     let summary = crate::bench::run(&c)?;
     if !c.quiet {
@@ -380,8 +411,8 @@ fn parse_grid(s: &str) -> Result<Grid, String> {
         return Ok(Grid::Adaptive);
     }
     match s.parse::<u32>() {
-        Ok(n) if n > 0 => Ok(Grid::Cells(n)),
-        _ => Err(format!("'{s}': expected a number of cells per axis (at least 1), `auto`, `adaptive` or `vertex`")),
+        Ok(n) if (1..=MAX_GRID).contains(&n) => Ok(Grid::Cells(n)),
+        _ => Err(format!("expected 1 to {MAX_GRID} cells per axis, `auto`, `adaptive` or `vertex`")),
     }
 }
 
@@ -393,9 +424,10 @@ fn parse_camera_samples(s: &str) -> Result<CameraSamples, String> {
     if s == "auto" {
         return Ok(CameraSamples(None));
     }
-    s.parse::<u32>()
-        .map(|k| CameraSamples(Some(k)))
-        .map_err(|_| format!("'{s}': expected a number of camera samples or `auto`"))
+    match s.parse::<u32>() {
+        Ok(k) if (1..=MAX_CAMERA_SAMPLES).contains(&k) => Ok(CameraSamples(Some(k))),
+        _ => Err(format!("expected 1 to {MAX_CAMERA_SAMPLES} camera samples or `auto`")),
+    }
 }
 
 /// `--cell-pixels`: a number of pixels, or None for `auto`.
@@ -406,9 +438,9 @@ fn parse_cell_pixels(s: &str) -> Result<CellPixels, String> {
     if s == "auto" {
         return Ok(CellPixels(None));
     }
-    match s.parse::<f32>() {
-        Ok(p) if p.is_finite() && p > 0.0 => Ok(CellPixels(Some(p))),
-        _ => Err(format!("'{s}': expected a positive number of pixels or `auto`")),
+    match number_in(MIN_CELL_PIXELS, MAX_CELL_PIXELS, " pixels")(s) {
+        Ok(p) => Ok(CellPixels(Some(p))),
+        Err(e) => Err(format!("{e} or `auto`")),
     }
 }
 
@@ -442,6 +474,32 @@ fn parse_bytes(s: &str) -> Result<u64, String> {
         .ok_or_else(|| format!("'{s}': expected a number of bytes, optionally with K, M or G"))
 }
 
+fn parse_memory(s: &str) -> Result<u64, String> {
+    match parse_bytes(s)? {
+        m if m < MIN_MEMORY => Err(format!("a render needs at least {} MiB", MIN_MEMORY >> 20)),
+        m => Ok(m),
+    }
+}
+
+/// A parser of a number from `lo` to `hi` (clap's own ranges are for
+/// integers); NaN is out of every range.
+fn number_in<T>(lo: T, hi: T, unit: &'static str) -> impl Fn(&str) -> Result<T, String> + Clone + Send + Sync
+where
+    T: std::str::FromStr + PartialOrd + std::fmt::Display + Copy + Send + Sync,
+{
+    move |s: &str| match s.trim().parse::<T>() {
+        Ok(v) if lo <= v && v <= hi => Ok(v),
+        _ => Err(format!("expected {lo} to {hi}{unit}")),
+    }
+}
+
+fn positive(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err("expected a positive number".to_string()),
+    }
+}
+
 fn parse_rgb(s: &str) -> Result<Vec3, String> {
     let v: Vec<f32> =
         s.split(',').map(|x| x.trim().parse::<f32>()).collect::<Result<_, _>>().map_err(|e| format!("'{s}': {e}"))?;
@@ -466,7 +524,9 @@ pub fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("pipecast: error: {}", format!("{e:#}").replace('\n', " "));
+            let hint =
+                if e.downcast_ref::<OverBudget>().is_some() { " (--memory and --max-triangles set it)" } else { "" };
+            eprintln!("pipecast: error: {}{hint}", format!("{e:#}").replace('\n', " "));
             ExitCode::FAILURE
         }
     }
@@ -488,6 +548,9 @@ fn render(a: RenderArgs) -> anyhow::Result<()> {
         (MethodArg::Pipe, _) => JobMethod::Fixed(Method::Pipe(a.pipe.settings())),
         (MethodArg::Path, None) => JobMethod::Fixed(Method::Path),
         (MethodArg::Path, Some(flag)) => anyhow::bail!("{flag} applies to pipe casting only: add --method pipe"),
+        (MethodArg::Auto, _) if a.time.is_none() && a.target_error.is_none() => anyhow::bail!(
+            "--method auto needs --time or --target-error: it chooses the method that reaches the error first or is most accurate in the time"
+        ),
         (MethodArg::Auto, None) => JobMethod::Auto,
         (MethodArg::Auto, Some(flag)) => anyhow::bail!(
             "{flag} applies to pipe casting only, whose settings --method auto chooses: use --method pipe to set them"
@@ -528,6 +591,7 @@ fn render(a: RenderArgs) -> anyhow::Result<()> {
         reference: a.reference,
         stats: a.stats,
         progress_image: a.progress_image,
+        budget: a.memory.budget(),
     };
     let summary = app::render(&job)?;
     if !job.quiet {
@@ -621,6 +685,40 @@ mod tests {
         assert_eq!(parse_numbered("3=x.exr"), Ok((3, PathBuf::from("x.exr"))));
     }
 
+    /// The flags' own range checks accept exactly what the settings do:
+    /// each bound is accepted (and passes `validate`), and the value past
+    /// it is refused by clap, naming the flag.
+    #[test]
+    fn flag_ranges_are_the_settings_ranges() {
+        let parse =
+            |extra: &[&str]| Cli::try_parse_from(["pipecast", "render", "--method", "pipe"].iter().chain(extra));
+        for (flag, inside, outside) in [
+            ("--grid", ["1", "4096"], ["0", "4097"]),
+            ("--cell-pixels", ["0.015625", "4096"], ["0.015", "4097"]),
+            ("--cell-growth", ["1", "16"], ["0.99", "16.5"]),
+            ("--camera-samples", ["1", "64"], ["0", "65"]),
+            ("--short-segments", ["0", "64"], ["-0.1", "64.5"]),
+            ("--memory", ["16M", "64G"], ["15M", "nan"]),
+            ("--spp", ["1", "4096"], ["0", "-1"]),
+            ("--depth", ["1", "1024"], ["0", "1025"]),
+            ("--time", ["1e-3", "1e9"], ["0", "inf"]),
+        ] {
+            for v in inside {
+                let grid = if flag.starts_with("--cell") { "adaptive" } else { "auto" };
+                let extra = if flag == "--grid" { vec![flag, v] } else { vec![flag, v, "--grid", grid] };
+                let Some(Command::Render(a)) = parse(&extra).unwrap_or_else(|e| panic!("{flag} {v}: {e}")).command
+                else {
+                    unreachable!()
+                };
+                assert!(a.pipe.settings().validate().is_ok(), "{flag} {v}");
+            }
+            for v in outside {
+                let e = parse(&[&format!("{flag}={v}")]).err().unwrap_or_else(|| panic!("{flag} {v} was accepted"));
+                assert!(e.to_string().contains(&format!("'{v}' for '{flag}")), "{flag} {v}: {e}");
+            }
+        }
+    }
+
     /// A pipe-casting flag without `--method pipe` is an error that names it.
     #[test]
     fn pipe_flags_need_pipe_casting() {
@@ -634,8 +732,9 @@ mod tests {
         assert_eq!(args(&["--grid", "8"]).pipe.given(), Some("--grid"));
         assert_eq!(args(&["--gather"]).pipe.given(), Some("--gather"));
         assert_eq!(args(&[]).pipe.given(), None);
-        let s = args(&["--method", "pipe", "--grid", "8", "--memory", "64M"]).pipe.settings();
-        assert_eq!((s.grid, s.memory, s.joint_normals), (Grid::Cells(8), 64 << 20, true));
+        let a = args(&["--method", "pipe", "--grid", "8", "--memory", "64M"]);
+        assert_eq!((a.pipe.settings().grid, a.pipe.settings().joint_normals), (Grid::Cells(8), true));
+        assert_eq!(a.memory.budget(), LoadBudget { bytes: 64 << 20, max_triangles: None });
     }
 
     /// docs/cli.md is the help as it is now.

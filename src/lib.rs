@@ -19,3 +19,25 @@ pub mod wgsl;
 /// The bundled default scene, so `pipecast render` works from any directory.
 pub const DEFAULT_SCENE: &[u8] = include_bytes!("../scenes/cornell-box.gltf");
 pub const DEFAULT_SCENE_NAME: &str = "cornell-box.gltf (built in)";
+
+/// What built this binary, as `build.rs` found it.
+pub mod build {
+    /// The commit ("unknown" outside a git checkout).
+    pub const COMMIT: &str = env!("PIPECAST_COMMIT");
+    /// "true" where the renderer's sources differed from the commit.
+    pub const DIRTY: &str = env!("PIPECAST_DIRTY");
+    /// A hash of the renderer's sources (Rust, kernels, lock file).
+    pub const SOURCE_HASH: &str = env!("PIPECAST_SOURCE_HASH");
+    /// The cargo profile ("release", "debug").
+    pub const PROFILE: &str = env!("PIPECAST_PROFILE");
+
+    /// One line of the above.
+    pub fn describe() -> String {
+        let dirty = match DIRTY {
+            "true" => " with uncommitted changes",
+            "false" => "",
+            _ => " (whether changed unknown)",
+        };
+        format!("commit {COMMIT}{dirty}, sources {SOURCE_HASH}, {PROFILE} profile")
+    }
+}

@@ -1,7 +1,8 @@
 //! The Rust–WGSL contract: Rust types and constants that the kernels see
 //! with the same layout and value. Each is defined once, in Rust, with
-//! `gpu_struct!` or `gpu_constants!` (and the specialisation constants with
-//! `gpu_overrides!`); `render::kernels` prepends their WGSL
+//! `gpu_structs!` or `gpu_constants!` (and the specialisation constants with
+//! `gpu_overrides!`), which also list what they define; `render::kernels`
+//! prepends their WGSL
 //! declarations to every kernel, so the shaders hold no copy of them, and
 //! `tests/shaders.rs` checks every struct's size, alignment and member
 //! offsets against naga's layout of the declaration it was given.
@@ -42,7 +43,7 @@ pub struct Member {
     pub size: usize,
 }
 
-/// A `#[repr(C)]` struct with a WGSL twin (declare it with `gpu_struct!`).
+/// A `#[repr(C)]` struct with a WGSL twin (declare it with `gpu_structs!`).
 pub trait GpuStruct: bytemuck::Pod {
     const NAME: &'static str;
     fn members() -> Vec<Member>;
@@ -76,29 +77,42 @@ impl StructLayout {
     }
 }
 
-/// Declares a `#[repr(C)]`, `Pod` struct and its WGSL twin. Structs with a
-/// vec4 member take `#[repr(C, align(16))]` through the attributes, so that
-/// Rust's alignment is WGSL's.
+/// Declares `#[repr(C)]`, `Pod` structs and their WGSL twins, and a
+/// function `$list() -> Vec<StructLayout>` with their layouts in
+/// declaration order (which `render::kernels` declares in the prelude and
+/// the layout test checks): a struct defined here cannot be left out of
+/// either. Structs with a vec4 member take `#[repr(C, align(16))]` through
+/// the attributes, so that Rust's alignment is WGSL's.
 #[macro_export]
-macro_rules! gpu_struct {
+macro_rules! gpu_structs {
     (
-        $(#[$meta:meta])*
-        $vis:vis struct $name:ident { $( $(#[$fmeta:meta])* $fvis:vis $field:ident : $ty:ty ),* $(,)? }
+        $list:ident;
+        $(
+            $(#[$meta:meta])*
+            $vis:vis struct $name:ident { $( $(#[$fmeta:meta])* $fvis:vis $field:ident : $ty:ty ),* $(,)? }
+        )*
     ) => {
-        $(#[$meta])*
-        #[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
-        $vis struct $name { $( $(#[$fmeta])* $fvis $field: $ty ),* }
+        $(
+            $(#[$meta])*
+            #[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
+            $vis struct $name { $( $(#[$fmeta])* $fvis $field: $ty ),* }
 
-        impl $crate::wgsl::GpuStruct for $name {
-            const NAME: &'static str = stringify!($name);
-            fn members() -> Vec<$crate::wgsl::Member> {
-                vec![$($crate::wgsl::Member {
-                    name: stringify!($field),
-                    wgsl: <$ty as $crate::wgsl::WgslType>::WGSL,
-                    offset: std::mem::offset_of!($name, $field),
-                    size: std::mem::size_of::<$ty>(),
-                }),*]
+            impl $crate::wgsl::GpuStruct for $name {
+                const NAME: &'static str = stringify!($name);
+                fn members() -> Vec<$crate::wgsl::Member> {
+                    vec![$($crate::wgsl::Member {
+                        name: stringify!($field),
+                        wgsl: <$ty as $crate::wgsl::WgslType>::WGSL,
+                        offset: std::mem::offset_of!($name, $field),
+                        size: std::mem::size_of::<$ty>(),
+                    }),*]
+                }
             }
+        )*
+
+        /// The layouts of this module's shared structs, in declaration order.
+        pub fn $list() -> Vec<$crate::wgsl::StructLayout> {
+            vec![$($crate::wgsl::StructLayout::of::<$name>()),*]
         }
     };
 }

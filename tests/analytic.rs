@@ -127,11 +127,8 @@ fn furnace_stays_exact_at_2_pow_20_spp() {
     let exact = furnace_value(1.0, 0.5, 2);
     let (img, _) = render(&furnace(1.0, 0.5), &s);
     check_uniform(&img, exact, 1e-3, 2e-3, "path tracing, 2^20 spp");
-    let p = pipecast::render::pipe::PipeSettings {
-        grid: pipecast::render::pipe::Grid::Cells(1),
-        memory: 64 << 20,
-        ..Default::default()
-    };
+    let p = pipecast::render::pipe::PipeSettings { grid: pipecast::render::pipe::Grid::Cells(1), ..Default::default() };
+    let s = pipecast::render::RenderSettings { memory: 64 << 20, ..s };
     let (img, stats) = render_pipe(&furnace(1.0, 0.5), &s, &p);
     check_uniform(&img, exact, 1e-3, 2e-3, "pipe casting, 2^20 spp");
     assert!(stats.pipe().unwrap().batches > 1);

@@ -154,14 +154,14 @@ fn bench_flags_are_checked() {
         (&["--scenes", "17"], "scenes 1 to 16"),
         (&["--repeats", "0"], "--repeats"),
         (&["--grid-sweep", "4097"], "--grid-sweep 4097"),
-        (&["--grid", "64", "--cell-pixels", "2"], "--grid adaptive"),
-        (&["--grid", "adaptive", "--cell-growth", "32"], "--cell-growth 32"),
+        (&["--grid", "64", "--cell-pixels", "2"], "need grid adaptive"),
+        (&["--grid", "adaptive", "--cell-growth", "32"], "'32' for '--cell-growth"),
         (&["--grid", "vertex"], "--grid vertex shares nothing"),
         (&["--suite", "no-such-suite.json"], "no-such-suite.json"),
-        (&["--camera-samples", "0"], "--camera-samples 0"),
+        (&["--camera-samples", "0"], "'0' for '--camera-samples"),
         (&["--camera-samples", "65"], "1 to 64"),
         (&["--jitter", "maybe"], "--jitter"),
-        (&["--short-segments", "100"], "--short-segments 100"),
+        (&["--short-segments", "100"], "'100' for '--short-segments"),
         (&["--memory", "1M"], "--memory"),
     ] {
         let out = Command::new(env!("CARGO_BIN_EXE_pipecast"))

@@ -21,7 +21,7 @@ fn hdr_files_decode_exactly() {
     // Values RGBE holds exactly (8-bit mantissas), flat.
     let values = [[0.0, 0.0, 0.0], [0.5, 0.25, 0.125], [1.0, 3.0, 2.5], [1000.0, 8.0, 0.0], [1e-3, 5e-4, 0.0]];
     let img = Image { width: 5, height: 1, pixels: values.to_vec() };
-    let back = decode(&encode_flat(&img), "flat.hdr").unwrap();
+    let back = decode(&encode_flat(&img), "flat.hdr", &mut |_, _| Ok(())).unwrap();
     assert_eq!((back.width, back.height), (5, 1));
     for (a, b) in values.iter().zip(&back.pixels) {
         for c in 0..3 {
@@ -36,7 +36,7 @@ fn hdr_files_decode_exactly() {
     rle.extend_from_slice(&[8, 0, 16, 32, 48, 64, 80, 96, 112]); // green: literals
     rle.extend_from_slice(&[132, 128, 4, 1, 2, 3, 4]); // blue: a run of 4, then literals
     rle.extend_from_slice(&[136, 129]); // exponents
-    let img = decode(&rle, "rle.hdr").unwrap();
+    let img = decode(&rle, "rle.hdr", &mut |_, _| Ok(())).unwrap();
     let expect_g = [0.0, 16.0, 32.0, 48.0, 64.0, 80.0, 96.0, 112.0];
     let expect_b = [128.0, 128.0, 128.0, 128.0, 1.0, 2.0, 3.0, 4.0];
     for (x, p) in img.pixels.iter().enumerate() {
@@ -50,9 +50,21 @@ fn hdr_files_decode_exactly() {
         (&rle[..rle.len() - 3], "ends early"),
         (&b"#?RADIANCE\nFORMAT=32-bit_rle_xyze\n\n-Y 1 +X 1\n\0\0\0\0"[..], "format"),
     ] {
-        let e = decode(bytes, "bad.hdr").unwrap_err().to_string();
+        let e = decode(bytes, "bad.hdr", &mut |_, _| Ok(())).unwrap_err().to_string();
         assert!(e.starts_with("bad.hdr: ") && e.contains(needle), "{e}");
     }
+    // A header of 32768 x 32768 texels (4 GiB decoded) over a few bytes is
+    // refused before the texels are allocated, and the size check sees a
+    // header that its data could fill before anything is decoded.
+    let huge = b"#?RADIANCE\n\n-Y 32768 +X 32768\n\x02\x02\x80\x00";
+    let e = decode(huge, "huge.hdr", &mut |_, _| panic!("checked")).unwrap_err().to_string();
+    assert!(e.contains("ends early"), "{e}");
+    let mut seen = None;
+    let e = decode(&rle, "rle.hdr", &mut |w, h| {
+        seen = Some((w, h));
+        anyhow::bail!("over the budget")
+    });
+    assert_eq!((seen, e.unwrap_err().to_string()), (Some((8, 1)), "over the budget".to_string()));
 }
 
 /// A 6 x 6 Lambertian square facing +y, seen from 3 above with a 60

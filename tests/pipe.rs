@@ -5,6 +5,7 @@ mod common;
 
 use common::*;
 use pipecast::render::pipe::{Grid, PipeSettings};
+use pipecast::render::RenderSettings;
 
 /// Largest relative difference between two images' pixels (with a floor).
 fn max_rel_diff(a: &pipecast::image::Image, b: &pipecast::image::Image) -> f64 {
@@ -573,12 +574,16 @@ fn a_graph_larger_than_the_budget_goes_on_in_batches() {
     let p = PipeSettings::default();
     let (whole, stats) = render_pipe(&scene, &s, &p);
     assert_eq!(stats.pipe().unwrap().graph_batches, 1);
-    let tight = PipeSettings { memory: 16 << 20, ..p };
-    let (img, stats) = render_pipe(&scene, &s, &tight);
+    let tight = RenderSettings { memory: 16 << 20, ..s.clone() };
+    let (img, stats) = render_pipe(&scene, &tight, &p);
     let ps = stats.pipe().unwrap();
     eprintln!("16 MiB: {} of {} batches in the graph; {:?}", ps.graph_batches, ps.batches, ps.batches_because);
     assert!(ps.graph_batches >= 1 && ps.graph_batches < ps.batches, "{} of {}", ps.graph_batches, ps.batches);
-    assert!(ps.batches_because.as_deref().is_some_and(|w| w.contains("--memory 16 MiB")), "{:?}", ps.batches_because);
+    assert!(
+        ps.batches_because.as_deref().is_some_and(|w| w.contains("memory budget of 16 MiB")),
+        "{:?}",
+        ps.batches_because
+    );
     assert!(stats.peak_memory <= 16 << 20, "peak {} bytes", stats.peak_memory);
     let (ma, mi) = (whole.mean(), img.mean());
     for ch in 0..3 {
@@ -587,8 +592,8 @@ fn a_graph_larger_than_the_budget_goes_on_in_batches() {
     // The batches after the graph add to every level's sums of the graph,
     // read back as it was swept: they lag less than batches swept one by
     // one from the start (a level's sums lost or swapped would lag more).
-    let batches = PipeSettings { whole_graph: false, ..tight };
-    let (one_by_one, _) = render_pipe(&scene, &s, &batches);
+    let batches = PipeSettings { whole_graph: false, ..p };
+    let (one_by_one, _) = render_pipe(&scene, &tight, &batches);
     let lag = |img: &pipecast::image::Image| pipecast::image::Errors::between(img, &whole).unwrap().rel_mse;
     let (fallback, from_start) = (lag(&img), lag(&one_by_one));
     eprintln!("against one graph: relative MSE {fallback:e} after the fallback, {from_start:e} in batches");
@@ -610,8 +615,8 @@ fn a_graph_whose_runs_are_merged_keeps_every_batch_and_the_image() {
     let p = PipeSettings { grid: Grid::Cells(32), ..PipeSettings::default() };
     let (one, stats) = render_pipe(&scene, &s, &p);
     assert_eq!(stats.pipe().unwrap().batches, 1);
-    let tight = PipeSettings { memory: 17 << 20, ..p };
-    let (img, stats) = render_pipe(&scene, &s, &tight);
+    let tight = RenderSettings { memory: 17 << 20, ..s.clone() };
+    let (img, stats) = render_pipe(&scene, &tight, &p);
     let ps = stats.pipe().unwrap();
     eprintln!(
         "17 MiB: {} of {} batches in the graph, {} merges, {} smaller batches, runs {} of {}",
@@ -629,8 +634,8 @@ fn a_graph_whose_runs_are_merged_keeps_every_batch_and_the_image() {
     use pipecast::gpu::{Gpu, GpuOptions};
     let gpu = Gpu::new(&GpuOptions { validation: true, staged: true, ..GpuOptions::default() }).unwrap();
     let gs = pipecast::render::gpu_scene::GpuScene::upload(&gpu, &scene).unwrap();
-    let method = pipecast::render::Method::Pipe(tight.clone());
-    let (staged, stats) = pipecast::render::render(&gpu, &gs, &scene.camera, &s, &method, |_| {}).unwrap();
+    let method = pipecast::render::Method::Pipe(p.clone());
+    let (staged, stats) = pipecast::render::render(&gpu, &gs, &scene.camera, &tight, &method, |_| {}).unwrap();
     drop(gs);
     assert_clean(&gpu);
     let ps = stats.pipe().unwrap();

@@ -177,8 +177,11 @@ fn material_grid_under_the_sky_matches_mitsuba() {
     // at 1024 spp; 2.3% at 4096 in a development run: noise, falling as it
     // should).
     let mut scene = material_grid();
-    let image =
-        pipecast::image::read_environment(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/sky.hdr")).unwrap();
+    let image = pipecast::app::read_environment(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/sky.hdr"),
+        &pipecast::scene::budget::LoadBudget::default(),
+    )
+    .unwrap();
     scene.environment = Some(pipecast::scene::Environment { image, rotation: 30f32.to_radians(), strength: 1.0 });
     material_grid_against(&scene, "material-grid-sky-mitsuba-64.exr", 16, |name| {
         if name.ends_with("r0.0") {

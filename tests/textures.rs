@@ -245,7 +245,7 @@ fn jpeg_images_decode() {
     // right half (30, 160, 220), written at quality 95 by Mitsuba 3's
     // Bitmap (JPEG is lossy: within 4 levels away from the edge).
     let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/two-tone.jpg")).unwrap();
-    let (w, h, texels) = pipecast::scene::texture::decode(&bytes).unwrap();
+    let (w, h, texels) = pipecast::scene::texture::decode(&bytes, &mut |_, _| Ok(())).unwrap();
     assert_eq!((w, h), (16, 8));
     for y in 0..8 {
         for x in [0usize, 1, 2, 3, 4, 5, 11, 12, 13, 14, 15] {
@@ -285,7 +285,7 @@ fn png_colour_types_and_depths_decode_to_rgba8() {
             let mut w = enc.write_header().unwrap();
             w.write_image_data(data).unwrap();
         }
-        decode(&bytes).unwrap()
+        decode(&bytes, &mut |_, _| Ok(())).unwrap()
     };
     // 16-bit grey: the high byte of each sample.
     let (_, _, t) = encode(png::ColorType::Grayscale, png::BitDepth::Sixteen, &[0x12, 0x34, 0xab, 0xcd], None);
@@ -303,7 +303,7 @@ fn png_colour_types_and_depths_decode_to_rgba8() {
         enc.set_color(png::ColorType::Rgb);
         enc.write_header().unwrap().write_image_data(&vec![0u8; 3 * 16385]).unwrap();
     }
-    let e = decode(&wide).unwrap_err().to_string();
+    let e = decode(&wide, &mut |_, _| Ok(())).unwrap_err().to_string();
     assert!(e.contains("16384"), "{e}");
 }
 

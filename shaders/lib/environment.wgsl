@@ -9,23 +9,21 @@
 // a positive rotation turns it about +y by the right-hand rule (-z
 // towards -x). Lookups take the nearest texel, the piecewise-constant function the
 // sampling density follows exactly.
-// env_cdf starts with a header of four words: width and height (bits),
-// rotation, the environment's selection probability in the emitter table;
-// then each row's inclusive CDF, then the rows'.
-
-const ENV_HEADER: u32 = 4u;
+// env_table holds its size, rotation and selection probability in the
+// emitter table (EnvironmentHeader), then each row's inclusive CDF, then
+// the rows'.
 
 fn env_size() -> vec2<u32> {
-    return vec2<u32>(bitcast<u32>(env_cdf[0]), bitcast<u32>(env_cdf[1]));
+    return vec2<u32>(env_table.header.width, env_table.header.height);
 }
 
 fn env_rotation() -> f32 {
-    return env_cdf[2];
+    return env_table.header.rotation;
 }
 
 // The environment's probability of being chosen for a next-event sample.
 fn env_select() -> f32 {
-    return env_cdf[3];
+    return env_table.header.select;
 }
 
 // The texel a direction falls in.
@@ -45,10 +43,10 @@ fn env_radiance(d: vec3<f32>) -> vec3<f32> {
 // The probability of texel t: its row's share times its share of the row.
 fn env_texel_probability(t: vec2<u32>) -> f32 {
     let size = env_size();
-    let rows = ENV_HEADER + size.x * size.y;
-    let row = env_cdf[rows + t.y] - select(0.0, env_cdf[rows + t.y - 1u], t.y > 0u);
-    let i = ENV_HEADER + t.y * size.x + t.x;
-    return row * (env_cdf[i] - select(0.0, env_cdf[i - 1u], t.x > 0u));
+    let rows = size.x * size.y;
+    let row = env_table.cdf[rows + t.y] - select(0.0, env_table.cdf[rows + t.y - 1u], t.y > 0u);
+    let i = t.y * size.x + t.x;
+    return row * (env_table.cdf[i] - select(0.0, env_table.cdf[i - 1u], t.x > 0u));
 }
 
 // The solid-angle density of env_sample's directions at d: a texel's
@@ -69,7 +67,7 @@ fn env_search(lo: u32, n: u32, u: f32) -> u32 {
     var b = lo + n - 1u;
     while a < b {
         let mid = (a + b) / 2u;
-        if env_cdf[mid] <= u {
+        if env_table.cdf[mid] <= u {
             a = mid + 1u;
         } else {
             b = mid;
@@ -83,15 +81,15 @@ fn env_search(lo: u32, n: u32, u: f32) -> u32 {
 // random number). Returns the direction and its density.
 fn env_sample(u1: f32, u2: f32) -> vec4<f32> {
     let size = env_size();
-    let rows = ENV_HEADER + size.x * size.y;
+    let rows = size.x * size.y;
     let y = env_search(rows, size.y, u2) - rows;
-    let y_lo = select(0.0, env_cdf[rows + y - 1u], y > 0u);
-    let fy = clamp((u2 - y_lo) / max(env_cdf[rows + y] - y_lo, 1e-30), 0.0, 0.999999);
-    let row = ENV_HEADER + y * size.x;
+    let y_lo = select(0.0, env_table.cdf[rows + y - 1u], y > 0u);
+    let fy = clamp((u2 - y_lo) / max(env_table.cdf[rows + y] - y_lo, 1e-30), 0.0, 0.999999);
+    let row = y * size.x;
     let x = env_search(row, size.x, u1) - row;
     let i = row + x;
-    let x_lo = select(0.0, env_cdf[i - 1u], x > 0u);
-    let fx = clamp((u1 - x_lo) / max(env_cdf[i] - x_lo, 1e-30), 0.0, 0.999999);
+    let x_lo = select(0.0, env_table.cdf[i - 1u], x > 0u);
+    let fx = clamp((u1 - x_lo) / max(env_table.cdf[i] - x_lo, 1e-30), 0.0, 0.999999);
     let uv = (vec2<f32>(f32(x), f32(y)) + vec2<f32>(fx, fy)) / vec2<f32>(size);
     let theta = PI * uv.y;
     let phi = 2.0 * PI * uv.x - env_rotation();

@@ -38,7 +38,11 @@
 // The environment (lib/environment.wgsl): its texels, rows top to bottom.
 @group(0) @binding(9) var<storage, read> env_texels: array<vec4<f32>>;
 // Its header (size, rotation, selection probability) and sampling tables.
-@group(0) @binding(10) var<storage, read> env_cdf: array<f32>;
+struct EnvironmentTable {
+    header: EnvironmentHeader,
+    cdf: array<f32>,
+}
+@group(0) @binding(10) var<storage, read> env_table: EnvironmentTable;
 // Textures (lib/textures.wgsl): per triangle three entries, its corners'
 // (u0, v0, u1, v1) of TEXCOORD_0 and _1; every texel, RGBA8; per texture
 // (first texel, width, height, wrap and filter flags); per material its

@@ -12,6 +12,7 @@ use crate::render::contract::MAX_GRID;
 use crate::render::gpu_scene::GpuScene;
 use crate::render::pipe::{Grid, PipeSettings};
 use crate::render::{auto, Method, RenderSettings, RenderStats, Renderer};
+use crate::scene::budget::LoadBudget;
 use crate::scene::{load, Scene};
 use anyhow::{anyhow, bail, Context as _, Result};
 use glam::Vec3;
@@ -47,6 +48,8 @@ pub struct BenchConfig {
     pub quiet: bool,
     /// Pipe casting's settings on the ladder (the sweep changes the grid).
     pub pipe: PipeSettings,
+    /// The device memory each render stays within, and the scenes' share.
+    pub budget: LoadBudget,
     /// The command line, recorded in the outputs.
     pub command: String,
 }
@@ -72,6 +75,7 @@ impl BenchConfig {
             device: None,
             quiet: false,
             pipe: PipeSettings::default(),
+            budget: LoadBudget::default(),
             command: String::new(),
         }
     }
@@ -330,8 +334,8 @@ fn settings(config: &BenchConfig, depth: u32, spp: u32, seed: u32) -> RenderSett
         batch: None,
         time: None,
         target_error: None,
-        min_spp: 0,
-        abort: None,
+        memory: config.budget.bytes,
+        ..RenderSettings::default()
     }
 }
 
@@ -362,7 +366,7 @@ fn run_scene(
 ) -> Result<SceneRun> {
     let name = file.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
     bar.set_message(format!("{number} {name}"));
-    let (scene, env_bytes) = load_suite_scene(entry, file)?;
+    let (scene, env_bytes) = load_suite_scene(entry, file, &config.budget)?;
     let gpu_scene = GpuScene::upload(gpu, &scene)?;
     let tracer = Renderer::new(gpu, &gpu_scene, Method::Path)?;
     let mut caster = Renderer::new(gpu, &gpu_scene, Method::Pipe(config.pipe_settings(config.pipe.grid)))?;
@@ -405,11 +409,11 @@ fn run_scene(
 }
 
 /// A suite scene and the bytes of its environment (empty without one).
-fn load_suite_scene(entry: &SuiteScene, file: &Path) -> Result<(Scene, Vec<u8>)> {
-    let mut scene: Scene = load::load_file(file, None)?;
+fn load_suite_scene(entry: &SuiteScene, file: &Path, budget: &LoadBudget) -> Result<(Scene, Vec<u8>)> {
+    let mut scene: Scene = load::load_file_within(file, None, budget)?;
     let mut env_bytes = Vec::new();
     if let Some(env) = &entry.env {
-        let image = crate::image::read_environment(env)?;
+        let image = crate::app::read_environment(env, budget)?;
         scene.environment =
             Some(crate::scene::Environment { image, rotation: entry.env_rotate.to_radians(), strength: 1.0 });
         env_bytes = std::fs::read(env).with_context(|| format!("cannot read {}", env.display()))?;
@@ -462,11 +466,14 @@ fn reference_image(
     // The environment's bytes only where there is one, so that the other
     // scenes' cached references keep their names.
     let bytes = std::fs::read(file).with_context(|| format!("cannot read {}", file.display()))?;
-    let mut parts: Vec<&[u8]> = vec![&bytes, command.as_bytes(), env!("CARGO_PKG_VERSION").as_bytes()];
+    let mut parts: Vec<&[u8]> = vec![&bytes, command.as_bytes(), crate::build::SOURCE_HASH.as_bytes()];
     if entry.env.is_some() {
         parts.insert(1, env_bytes);
     }
     let key = fingerprint(&parts);
+    // Named by the scene's number as well: two suite entries may share a file.
+    let prefix = format!("{number:02}-");
+    let name = if name.starts_with(&prefix) { name.to_string() } else { format!("{prefix}{name}") };
     let path = config.references.join(format!("{name}-{:016x}.exr", key));
     if let Ok(r) = read_exr(&path) {
         return Ok((path, r));
@@ -482,7 +489,25 @@ fn reference_image(
     ];
     write_exr(&path, &image, &meta)?;
     std::fs::write(path.with_extension("txt"), format!("{command}\n"))?;
+    remove_stale_references(&config.references, &name, &path);
     Ok((path, image))
+}
+
+/// Removes the scene's references that older sources or settings made:
+/// `NAME-KEY.exr` (and its `.txt`) for every KEY but `kept`'s.
+fn remove_stale_references(dir: &Path, name: &str, kept: &Path) {
+    let stale = |p: &Path| {
+        let file = p.file_name().and_then(|f| f.to_str()).unwrap_or("");
+        let key = file.strip_prefix(name).and_then(|r| r.strip_prefix('-')).and_then(|r| r.strip_suffix(".exr"));
+        key.is_some_and(|k| k.len() == 16 && k.bytes().all(|b| b.is_ascii_hexdigit())) && p != kept
+    };
+    for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+        let p = entry.path();
+        if stale(&p) {
+            let _ = std::fs::remove_file(p.with_extension("txt"));
+            let _ = std::fs::remove_file(&p);
+        }
+    }
 }
 
 /// What every measurement of one scene shares.
@@ -619,5 +644,33 @@ impl SceneBench<'_> {
             }
         }
         Ok(Some(budget))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_new_reference_removes_the_scene_s_stale_ones() {
+        let dir = std::env::temp_dir().join(format!("pipecast-stale-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let files = [
+            "01-cornell-00000000000000aa.exr",
+            "01-cornell-00000000000000aa.txt",
+            "01-cornell-00000000000000bb.exr",
+            "01-cornell-00000000000000bb.txt",
+            "01-cornell-box-00000000000000cc.exr",
+            "02-room-00000000000000dd.exr",
+        ];
+        for f in files {
+            std::fs::write(dir.join(f), b"").unwrap();
+        }
+        remove_stale_references(&dir, "01-cornell", &dir.join("01-cornell-00000000000000bb.exr"));
+        let mut left: Vec<String> =
+            std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        left.sort();
+        assert_eq!(left, &files[2..]);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -152,6 +152,11 @@ pub fn analyse(run: &SceneRun) -> SceneAnalysis {
 #[derive(Serialize)]
 struct Results<'a> {
     command: &'a str,
+    /// What built the binary (`src/build.rs`).
+    commit: &'a str,
+    dirty: &'a str,
+    profile: &'a str,
+    source_hash: &'a str,
     device: &'a str,
     width: u32,
     height: u32,
@@ -181,6 +186,10 @@ pub fn write(config: &BenchConfig, device: &str, runs: &[SceneRun]) -> Result<()
     let rel_mse_ratios: Vec<f64> = analyses.iter().filter_map(|a| a.rel_mse_ratio).collect();
     let results = Results {
         command: &config.command,
+        commit: crate::build::COMMIT,
+        dirty: crate::build::DIRTY,
+        profile: crate::build::PROFILE,
+        source_hash: crate::build::SOURCE_HASH,
         device,
         width: config.width,
         height: config.height,
@@ -467,6 +476,7 @@ fn summary(
 ) -> String {
     let mut s = String::from("# pipecast bench: pipe casting against path tracing\n\n");
     let _ = writeln!(s, "- command: `{}`", config.command);
+    let _ = writeln!(s, "- build: {}", crate::build::describe());
     let _ = writeln!(s, "- device: {device}");
     let _ = writeln!(
         s,

@@ -9,8 +9,9 @@ use anyhow::{bail, Result};
 /// a malformed header from asking for an absurd allocation).
 const MAX_SIDE: usize = 1 << 15;
 
-/// Decodes an `.hdr` file's bytes; `name` names it in errors.
-pub fn decode(bytes: &[u8], name: &str) -> Result<Image> {
+/// Decodes an `.hdr` file's bytes; `name` names it in errors. `check`
+/// sees the header's size before the texels are allocated.
+pub fn decode(bytes: &[u8], name: &str, check: &mut dyn FnMut(u32, u32) -> Result<()>) -> Result<Image> {
     let mut pos = 0;
     let line = |pos: &mut usize| -> Option<&[u8]> {
         let start = *pos;
@@ -41,16 +42,20 @@ pub fn decode(bytes: &[u8], name: &str) -> Result<Image> {
         },
         _ => bail!("{name}: HDR orientation '{resolution}' is not supported (only -Y H +X W)"),
     };
-    let mut rgbe = vec![[0u8; 4]; width * height];
     let data = &bytes[pos.min(bytes.len())..];
+    // The fewest bytes a row can take: a run-length row of this width is
+    // a 4-byte marker and, per channel, at least 2 bytes per 127 pixels.
+    let rle_width = (8..=0x7fff).contains(&width);
+    let least_row = if rle_width { 4 + 8 * width.div_ceil(127) } else { 4 * width };
+    if data.len() < least_row * height {
+        bail!("{name}: the HDR pixel data ends early ({} bytes for {width}x{height})", data.len());
+    }
+    check(width as u32, height as u32)?;
+    let mut rgbe = vec![[0u8; 4]; width * height];
     let mut at = 0;
     let truncated = || anyhow::anyhow!("{name}: the HDR pixel data ends early");
     for row in rgbe.chunks_exact_mut(width) {
-        let rle = (8..=0x7fff).contains(&width)
-            && data.len() >= at + 4
-            && data[at] == 2
-            && data[at + 1] == 2
-            && data[at + 2] & 0x80 == 0;
+        let rle = rle_width && data.len() >= at + 4 && data[at] == 2 && data[at + 1] == 2 && data[at + 2] & 0x80 == 0;
         if !rle {
             for px in row.iter_mut() {
                 let p = data.get(at..at + 4).ok_or_else(truncated)?;

@@ -81,15 +81,22 @@ pub fn read_exr(path: &Path) -> Result<Image> {
 
 /// Reads a linear RGB image for an environment: OpenEXR (`.exr`) or
 /// Radiance HDR (`.hdr`), by the file's extension; every texel finite and
-/// non-negative.
-pub fn read_environment(path: &Path) -> Result<Image> {
+/// non-negative. `check` sees the size its header gives before the texels
+/// are allocated.
+pub fn read_environment(path: &Path, check: &mut dyn FnMut(u32, u32) -> Result<()>) -> Result<Image> {
     let name = path.display();
     let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
     let image = match ext.as_deref() {
-        Some("exr") => read_exr(path)?,
+        Some("exr") => {
+            let meta = exr::meta::MetaData::read_from_file(path, false)
+                .map_err(|e| anyhow!("{name}: cannot read EXR: {e}"))?;
+            let size = meta.headers.first().map(|h| h.layer_size).ok_or_else(|| anyhow!("{name}: EXR has no layer"))?;
+            check(size.width() as u32, size.height() as u32)?;
+            read_exr(path)?
+        }
         Some("hdr") => {
             let bytes = std::fs::read(path).map_err(|e| anyhow!("{name}: cannot read the file: {e}"))?;
-            hdr::decode(&bytes, &name.to_string())?
+            hdr::decode(&bytes, &name.to_string(), check)?
         }
         _ => bail!("{name}: an environment is an equirectangular .exr or .hdr image"),
     };

@@ -239,10 +239,10 @@ pub struct Choice {
 pub fn validate(settings: &RenderSettings) -> Result<()> {
     settings.validate()?;
     if settings.time.is_none() && settings.target_error.is_none() {
-        bail!("--method auto needs --time or --target-error: it chooses the method that reaches the error first or is most accurate in the time");
+        bail!("the automatic method needs a time or a target_error: it chooses the method that reaches the error first or is most accurate in the time");
     }
     if settings.spp < MIN_SPP {
-        bail!("--method auto needs --spp of at least {MIN_SPP} (it is the most samples the render may take; the pilots take {PILOT_SPP} or more)");
+        bail!("the automatic method needs spp of at least {MIN_SPP} (it is the most samples the render may take; the pilots take {PILOT_SPP} or more)");
     }
     Ok(())
 }
@@ -304,7 +304,11 @@ pub fn pilot<'a>(
         let (image, mut stats) =
             renderer.render(camera, &pilot_settings, |p| steps.push((p.spp, start.elapsed().as_secs_f64())))?;
         let (Some(estimate), Some(timing)) = (stats.estimate, Timing::from_steps(&steps)) else {
-            bail!("--method auto: the {} pilot took {} spp, too few for an error estimate", candidate.label, stats.spp);
+            bail!(
+                "the automatic method's {} pilot took {} spp, too few for an error estimate",
+                candidate.label,
+                stats.spp
+            );
         };
         let variance_only = ErrorEstimate { rel_mse_bias: 0.0, ..estimate };
         let forecast = predict(&variance_only, timing, settings.spp, settings.time, settings.target_error);
@@ -477,10 +481,10 @@ impl Choice {
         let goal = match (settings.target_error, settings.time) {
             (Some(e), _) => format!("reach rel_mse {e:.2e}"),
             (None, Some(t)) => format!("least rel_mse in {t} s"),
-            (None, None) => unreachable!("validate requires --time or --target-error"),
+            (None, None) => unreachable!("validate requires a time or a target_error"),
         };
         let mut out = format!(
-            "pipecast: --method auto: pilots of {} candidates in {:.2} s, to {goal} within {} spp:",
+            "pipecast: method auto: pilots of {} candidates in {:.2} s, to {goal} within {} spp:",
             self.pilots.len(),
             self.pilot_seconds,
             settings.spp
@@ -507,9 +511,9 @@ impl Choice {
         }
         let label = &self.pilots[self.chosen].candidate.label;
         out + &match self.finished {
-            Some(_) => format!("\npipecast: --method auto: the {label} pilot met the target; its image is the render"),
+            Some(_) => format!("\npipecast: method auto: the {label} pilot met the target; its image is the render"),
             None => {
-                format!("\npipecast: --method auto chose {label} (pipe casting's forecasts counted at {PIPE_MARGIN}x)")
+                format!("\npipecast: method auto chose {label} (pipe casting's forecasts counted at {PIPE_MARGIN}x)")
             }
         }
     }
@@ -602,20 +606,7 @@ mod tests {
 
     #[test]
     fn pipe_candidates_size_their_cells_for_the_samples_forecast() {
-        let s = RenderSettings {
-            width: 128,
-            height: 128,
-            spp: 256,
-            depth: 8,
-            seed: 0,
-            background: glam::Vec3::ZERO,
-            russian_roulette: None,
-            batch: None,
-            time: Some(10.0),
-            target_error: None,
-            min_spp: 0,
-            abort: None,
-        };
+        let s = RenderSettings { width: 128, height: 128, spp: 256, time: Some(10.0), ..RenderSettings::default() };
         for spp in [1, 16, 256] {
             let c = Candidate::pipe_for(&s, spp);
             assert_eq!(c.cell_pixels(), Some(auto_cell_pixels(128 * 128, spp)));
@@ -624,8 +615,8 @@ mod tests {
         assert_eq!(Candidate::path().cell_pixels(), None);
         assert!(validate(&s).is_ok());
         let untimed = RenderSettings { time: None, ..s.clone() };
-        assert!(validate(&untimed).unwrap_err().to_string().contains("needs --time or --target-error"));
+        assert!(validate(&untimed).unwrap_err().to_string().contains("needs a time or a target_error"));
         let few = RenderSettings { spp: MIN_SPP - 1, ..s };
-        assert!(validate(&few).unwrap_err().to_string().contains("--spp of at least"));
+        assert!(validate(&few).unwrap_err().to_string().contains("spp of at least"));
     }
 }

@@ -5,9 +5,10 @@
 //! layouts against naga's.
 
 use crate::gpu_constants;
-use crate::gpu_struct;
+use crate::gpu_structs;
 
-gpu_struct! {
+gpu_structs! {
+    structs;
     /// Immediate block of the tracing kernels (`params` in lib/shading.wgsl).
     #[repr(C, align(16))]
     pub struct Params {
@@ -34,9 +35,7 @@ gpu_struct! {
         pub scene_eps: f32,
         pub pad: u32,
     }
-}
 
-gpu_struct! {
     /// A material as the kernels read it (`materials` in lib/scene.wgsl).
     #[repr(C, align(16))]
     pub struct Material {
@@ -51,9 +50,7 @@ gpu_struct! {
         /// specularColorFactor, scaling F0).
         pub specular: [f32; 4],
     }
-}
 
-gpu_struct! {
     /// One entry of the emitter table (`emitters` in lib/scene.wgsl).
     #[repr(C)]
     pub struct Emitter {
@@ -62,9 +59,7 @@ gpu_struct! {
         /// Inclusive cumulative selection probability.
         pub cdf: f32,
     }
-}
 
-gpu_struct! {
     /// A material's textures as the kernels read them (`material_textures`
     /// in lib/scene.wgsl), one per material: for the base colour, the
     /// metallic-roughness, the emissive and the normal texture, two entries
@@ -87,9 +82,7 @@ gpu_struct! {
         /// colour factor's alpha.
         pub alpha: [f32; 4],
     }
-}
 
-gpu_struct! {
     /// A punctual light as the kernels read it (`lights` in lib/scene.wgsl).
     #[repr(C, align(16))]
     pub struct Light {
@@ -103,9 +96,7 @@ gpu_struct! {
         /// clamp(cos(angle) scale + offset, 0, 1)^2.
         pub cone: [f32; 4],
     }
-}
 
-gpu_struct! {
     /// A query of bsdf_probe.wgsl: a material (`Material`'s fields), the
     /// direction towards the viewer and a direction to evaluate, in a frame
     /// whose normal is +z.
@@ -120,9 +111,7 @@ gpu_struct! {
         /// xyz: the direction to evaluate; w: the lobe to evaluate (bits).
         pub l: [f32; 4],
     }
-}
 
-gpu_struct! {
     /// A closest-hit query of bvh_probe.wgsl.
     #[repr(C, align(16))]
     pub struct RayQuery {
@@ -130,9 +119,7 @@ gpu_struct! {
         /// xyz: direction; w: t_max.
         pub dir: [f32; 4],
     }
-}
 
-gpu_struct! {
     /// Pipe casting's graph parameters (`graph` in pipe_trace.wgsl).
     #[repr(C, align(16))]
     pub struct GraphParams {
@@ -182,9 +169,7 @@ gpu_struct! {
         pub own_retraced: u32,
         pub pad: u32,
     }
-}
 
-gpu_struct! {
     /// Immediate block of radix_sort.wgsl.
     #[repr(C)]
     pub struct SortParams {
@@ -201,9 +186,7 @@ gpu_struct! {
         /// Keys at or above this (unused record slots) belong to no joint.
         pub invalid_key: u32,
     }
-}
 
-gpu_struct! {
     /// Immediate block of pipe_sweep.wgsl.
     #[repr(C)]
     pub struct SweepParams {
@@ -222,15 +205,55 @@ gpu_struct! {
         /// Records in this batch that belong to a joint (they sort first).
         pub records: u32,
     }
-}
 
-gpu_struct! {
     /// Immediate block of pipe_hash.wgsl.
     #[repr(C)]
     pub struct HashParams {
         pub count: u32,
         pub mask: u32,
         pub max_probe: u32,
+    }
+
+    /// Pipe casting's record of a diffuse vertex x_k, k >= 1
+    /// (`vertex_records` in pipe_trace.wgsl; docs/pipe-casting.md's names).
+    #[repr(C, align(16))]
+    pub struct VertexRecord {
+        /// D_k: what x_k collects per unit albedo.
+        pub d: [f32; 3],
+        /// j(x_k), the joint the record belongs to (NO_JOINT: none, the
+        /// path's open vertex at its end).
+        pub joint: u32,
+        /// T_k = S_k a_(k+1), the edge's throughput (0 without an edge).
+        pub t: [f32; 3],
+        /// SHORT_EDGE and SHORT_TARGET.
+        pub flags: u32,
+    }
+
+    /// Pipe casting's record of a path's camera sample (`pixel_records` in
+    /// pipe_trace.wgsl).
+    #[repr(C, align(16))]
+    pub struct PixelRecord {
+        /// E_0: what the camera's chain reaches before a diffuse vertex.
+        pub e0: [f32; 3],
+        /// j(x_1), the joint the pixel reads (NO_JOINT: none).
+        pub joint: u32,
+        /// T_0 = S_0 a_1.
+        pub t0: [f32; 3],
+        /// Rays traced (RAYS_MASK) and the FLAG_* bits.
+        pub flags: u32,
+    }
+
+    /// The head of the environment's sampling table (`env` in
+    /// lib/scene.wgsl), before its CDFs: each row's inclusive CDF, then
+    /// the rows'.
+    #[repr(C)]
+    pub struct EnvironmentHeader {
+        pub width: u32,
+        pub height: u32,
+        /// Radians about +y (`--env-rotate`).
+        pub rotation: f32,
+        /// The environment's selection probability in the emitter table.
+        pub select: f32,
     }
 }
 

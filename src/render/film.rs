@@ -85,7 +85,7 @@ impl Accumulator {
         }
         if near_loop_limit > 0 {
             bail!(
-                "{near_loop_limit} path(s) came near the device's shader loop limit (llvmpipe silently ends loops after {LOOP_LIMIT} iterations); lower --depth (or pipe casting's --camera-samples) or enable --rr"
+                "{near_loop_limit} path(s) came near the device's shader loop limit (llvmpipe silently ends loops after {LOOP_LIMIT} iterations); lower the depth (or pipe casting's camera samples) or enable Russian roulette"
             );
         }
         Ok(())

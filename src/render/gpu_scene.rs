@@ -3,12 +3,12 @@
 //! their shading data, nodes, materials, emitters.
 
 use super::contract::{
-    Emitter, Light, Material, MaterialTextures, ALPHA_BLEND, ALPHA_MASK, ALPHA_MIN, ALPHA_OPAQUE, ENV_EMITTER,
-    LIGHT_DIRECTIONAL, LIGHT_EMITTER, LIGHT_POINT, LIGHT_SPOT, NO_TEXTURE, TEX_NEAREST, TEX_WRAP_CLAMP,
+    Emitter, EnvironmentHeader, Light, Material, MaterialTextures, ALPHA_BLEND, ALPHA_MASK, ALPHA_MIN, ALPHA_OPAQUE,
+    ENV_EMITTER, LIGHT_DIRECTIONAL, LIGHT_EMITTER, LIGHT_POINT, LIGHT_SPOT, NO_TEXTURE, TEX_NEAREST, TEX_WRAP_CLAMP,
     TEX_WRAP_MIRROR, TEX_WRAP_REPEAT, TRI_ALPHA,
 };
 use crate::gpu::{Buffer, Gpu, Kernel};
-use crate::scene::bvh::Bvh;
+use crate::scene::bvh::{Bvh, MAX_TRIANGLES};
 use crate::scene::wide_bvh::{WideBvh, BVH_STACK, BVH_WIDTH};
 use crate::scene::{AlphaMode, Environment, LightKind, Scene};
 use anyhow::{bail, Result};
@@ -203,14 +203,14 @@ impl<'a> EnvironmentTables<'a> {
         EnvironmentTables { env, conditional, marginal, mean_luminance }
     }
 
-    /// `env_texels` (the texels times the strength) and `env_cdf` (a
-    /// header: width and height bits, rotation, the environment's
-    /// selection probability; then the rows' CDFs, then the marginal).
+    /// `env_texels` (the texels times the strength) and `env_table` (its
+    /// `EnvironmentHeader`, then the rows' CDFs, then the marginal).
     fn buffers(&self, select: f32) -> (Vec<[f32; 4]>, Vec<f32>) {
         let img = &self.env.image;
         let s = self.env.strength;
         let texels = img.pixels.iter().map(|p| [p[0] * s, p[1] * s, p[2] * s, 0.0]).collect();
-        let mut cdf = vec![f32::from_bits(img.width), f32::from_bits(img.height), self.env.rotation, select];
+        let header = EnvironmentHeader { width: img.width, height: img.height, rotation: self.env.rotation, select };
+        let mut cdf = bytemuck::cast::<EnvironmentHeader, [f32; 4]>(header).to_vec();
         cdf.extend_from_slice(&self.conditional);
         cdf.extend_from_slice(&self.marginal);
         (texels, cdf)
@@ -321,7 +321,7 @@ pub struct GpuScene {
     emitters: Buffer,
     lights: Buffer,
     env_texels: Buffer,
-    env_cdf: Buffer,
+    env_table: Buffer,
     tri_uvs: Buffer,
     tri_tangents: Buffer,
     tex_texels: Buffer,
@@ -352,7 +352,7 @@ impl GpuScene {
     pub fn bindings(&self, kernel: &Kernel) -> Vec<(&'static str, &Buffer)> {
         let mut all: Vec<(&'static str, &Buffer)> =
             vec![("materials", &self.materials), ("emitters", &self.emitters), ("lights", &self.lights)];
-        all.extend([("env_texels", &self.env_texels), ("env_cdf", &self.env_cdf)]);
+        all.extend([("env_texels", &self.env_texels), ("env_table", &self.env_table)]);
         all.extend([
             ("tri_uvs", &self.tri_uvs),
             ("tri_tangents", &self.tri_tangents),
@@ -377,6 +377,9 @@ impl GpuScene {
     /// says (tests force small bindings and narrow nodes).
     pub fn upload_with(gpu: &Gpu, scene: &Scene, layout: &Layout) -> Result<GpuScene> {
         let limit = layout.binding_limit;
+        if scene.triangles.len() > MAX_TRIANGLES {
+            bail!("the scene has {} triangles; the BVH indexes at most {MAX_TRIANGLES}", scene.triangles.len());
+        }
         let start = Instant::now();
         let binary = Bvh::build(&scene.triangles);
         let bvh = WideBvh::collapse(&binary, layout.bvh_width);
@@ -389,7 +392,10 @@ impl GpuScene {
         let (verts, mut shading) = triangle_arrays(scene, &bvh);
         let env = scene.environment.as_ref().map(EnvironmentTables::new);
         let (mut emitters, lights, env_select) = emitter_table(scene, &binary, &bvh, env.as_ref(), &mut shading);
-        let (env_texels, env_cdf) = env.as_ref().map(|t| t.buffers(env_select)).unwrap_or_default();
+        // Without an environment the kernels never read its table, but its
+        // binding holds at least the header and one entry.
+        let (env_texels, env_table) =
+            env.as_ref().map(|t| t.buffers(env_select)).unwrap_or_else(|| (vec![], vec![0.0; 5]));
         let materials: Vec<Material> = scene.materials.iter().map(gpu_material).collect();
         let material_textures: Vec<MaterialTextures> = scene.materials.iter().map(gpu_material_textures).collect();
         let (tex_texels, tex_info) = texture_buffers(scene);
@@ -437,8 +443,8 @@ impl GpuScene {
             materials: gpu.buffer_with(&materials, "the materials")?,
             emitters: gpu.buffer_with(&emitters, "the emitter table")?,
             lights: binding(gpu, &lights, "the punctual lights")?,
-            env_texels: binding(gpu, &env_texels, "the environment image (--env)")?,
-            env_cdf: binding(gpu, &env_cdf, "the environment's sampling tables")?,
+            env_texels: binding(gpu, &env_texels, "the environment image")?,
+            env_table: binding(gpu, &env_table, "the environment's sampling tables")?,
             tri_uvs: binding(gpu, &tri_uvs, "the texture coordinates")?,
             tri_tangents: binding(gpu, &tri_tangents, "the tangents")?,
             tex_texels: binding(gpu, &tex_texels, "the textures")?,

@@ -28,20 +28,9 @@ const JOINTS: (&str, &str) = ("lib/joints.wgsl", include_str!("../../shaders/lib
 
 /// The structs that Rust and WGSL share, as Rust lays them out.
 pub fn shared_structs() -> Vec<StructLayout> {
-    vec![
-        StructLayout::of::<contract::Params>(),
-        StructLayout::of::<contract::Material>(),
-        StructLayout::of::<contract::Emitter>(),
-        StructLayout::of::<contract::Light>(),
-        StructLayout::of::<contract::MaterialTextures>(),
-        StructLayout::of::<contract::RayQuery>(),
-        StructLayout::of::<contract::BsdfQuery>(),
-        StructLayout::of::<contract::GraphParams>(),
-        StructLayout::of::<contract::SortParams>(),
-        StructLayout::of::<contract::SweepParams>(),
-        StructLayout::of::<contract::HashParams>(),
-        StructLayout::of::<wide_bvh::WideNode>(),
-    ]
+    let mut all = contract::structs();
+    all.extend(wide_bvh::structs());
+    all
 }
 
 /// The WGSL every kernel starts with.

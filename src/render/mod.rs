@@ -189,6 +189,30 @@ pub struct RenderSettings {
     /// the error estimate: true abandons the render (`--method auto`'s
     /// race of pipe casting against the path tracer's forecast).
     pub abort: Option<Abort>,
+    /// Device memory the render stays within, the scene included (pipe
+    /// casting sizes its graph and batches by it; the loader's budget).
+    pub memory: u64,
+}
+
+impl Default for RenderSettings {
+    /// `pipecast render`'s defaults.
+    fn default() -> RenderSettings {
+        RenderSettings {
+            width: 512,
+            height: 512,
+            spp: 64,
+            depth: 8,
+            seed: 0,
+            background: Vec3::ZERO,
+            russian_roulette: None,
+            batch: None,
+            time: None,
+            target_error: None,
+            min_spp: 0,
+            abort: None,
+            memory: DEFAULT_MEMORY,
+        }
+    }
 }
 
 /// `RenderSettings::abort`'s test: (samples done, seconds spent, the
@@ -213,14 +237,17 @@ pub const MAX_SIDE: u32 = 65536;
 pub const MAX_PIXELS: u64 = 1 << 28;
 /// Largest light depth accepted.
 pub const MAX_DEPTH: u32 = 1024;
+/// The smallest device-memory budget accepted.
+pub const MIN_MEMORY: u64 = 16 << 20;
+pub use crate::scene::budget::DEFAULT_MEMORY;
 
 impl RenderSettings {
     pub fn validate(&self) -> Result<()> {
         if self.spp == 0 {
-            bail!("--spp must be at least 1");
+            bail!("spp must be at least 1");
         }
         if self.depth == 0 || self.depth > MAX_DEPTH {
-            bail!("--depth must be between 1 and {MAX_DEPTH} (light depth: segments per path, camera ray included)");
+            bail!("depth must be between 1 and {MAX_DEPTH} (light depth: segments per path, camera ray included)");
         }
         if self.width == 0 || self.height == 0 || self.width > MAX_SIDE || self.height > MAX_SIDE {
             bail!("image size {}x{} is out of range (1 to {MAX_SIDE} per side)", self.width, self.height);
@@ -234,19 +261,22 @@ impl RenderSettings {
             );
         }
         if !(self.background.is_finite() && self.background.min_element() >= 0.0) {
-            bail!("--background must be three finite non-negative numbers");
+            bail!("background must be three finite non-negative numbers");
         }
         if self.russian_roulette == Some(0) {
-            bail!("--rr must be at least 1 (the first segment at which paths may end)");
+            bail!("russian_roulette must be at least 1 (the first segment at which paths may end)");
         }
         if self.batch == Some(0) {
-            bail!("--batch must be at least 1");
+            bail!("batch must be at least 1");
         }
         if let Some(t) = self.time.filter(|t| !(t.is_finite() && *t > 0.0)) {
-            bail!("--time {t} must be a positive number of seconds");
+            bail!("time {t} must be a positive number of seconds");
         }
         if let Some(e) = self.target_error.filter(|e| !(e.is_finite() && *e > 0.0)) {
-            bail!("--target-error {e} must be a positive relative MSE");
+            bail!("target_error {e} must be a positive relative MSE");
+        }
+        if self.memory < MIN_MEMORY {
+            bail!("memory {} is too small: a render needs at least {} MiB", self.memory, MIN_MEMORY >> 20);
         }
         Ok(())
     }

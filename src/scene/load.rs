@@ -6,8 +6,11 @@
 //!
 //! Accessors are read by this module, not by the gltf crate's readers, so
 //! that every offset, stride and index is checked against the buffer it
-//! points into: a malformed file is an error naming the file, never a panic,
-//! and no allocation is larger than the file's own data justifies.
+//! points into: a malformed file is an error naming the file, never a panic.
+//! What the node graph instances, the procedural meshes and the decoded
+//! images are counted against the load budget (`budget.rs`) before any of
+//! them is allocated, so no allocation is larger than the file's own data
+//! or the budget justifies.
 //!
 //! Material mapping (the README carries the same table; docs/materials.md
 //! the BRDF):
@@ -23,6 +26,7 @@
 //!   roughness; F0 from the IOR) of weight `KHR_materials_specular`'s
 //!   `specularFactor` (1 by default, 0 leaves pure Lambert).
 
+use super::budget::{self, LoadBudget};
 use super::texture::{self, Texture, TextureRef, Wrap};
 use super::{AlphaMode, Camera, Light, LightKind, Material, Scene, Triangle};
 use anyhow::{anyhow, bail, Result};
@@ -41,20 +45,34 @@ const MODELLED: &[&str] = &[
     "KHR_texture_transform",
 ];
 
-/// Deepest node hierarchy accepted; deeper is taken as a malformed file.
-const MAX_NODE_DEPTH: usize = 256;
-
-/// Loads a scene file. `camera` picks the N-th camera (in scene traversal
-/// order) instead of the first.
+/// Loads a scene file within the default budget. `camera` picks the N-th
+/// camera (in scene traversal order) instead of the first.
 pub fn load_file(path: &Path, camera: Option<usize>) -> Result<Scene> {
+    load_file_within(path, camera, &LoadBudget::default())
+}
+
+/// Loads a scene file within `budget`.
+pub fn load_file_within(path: &Path, camera: Option<usize>, budget: &LoadBudget) -> Result<Scene> {
     let name = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|e| anyhow!("{name}: cannot read the file: {e}"))?;
     let base = path.parent().map(|p| if p.as_os_str().is_empty() { Path::new(".") } else { p });
-    load_slice(&bytes, &name, base, camera)
+    load_slice_within(&bytes, &name, base, camera, budget)
 }
 
-/// Loads a scene from memory; external buffers resolve against `base`.
+/// Loads a scene from memory within the default budget; external buffers
+/// resolve against `base`.
 pub fn load_slice(bytes: &[u8], name: &str, base: Option<&Path>, camera: Option<usize>) -> Result<Scene> {
+    load_slice_within(bytes, name, base, camera, &LoadBudget::default())
+}
+
+/// Loads a scene from memory within `budget`.
+pub fn load_slice_within(
+    bytes: &[u8],
+    name: &str,
+    base: Option<&Path>,
+    camera: Option<usize>,
+    budget: &LoadBudget,
+) -> Result<Scene> {
     let gltf = gltf::Gltf::from_slice_without_validation(bytes)
         .map_err(|e| anyhow!("{name}: not a valid glTF 2.0 file: {e}"))?;
     validate(&gltf.document, name)?;
@@ -69,6 +87,8 @@ pub fn load_slice(bytes: &[u8], name: &str, base: Option<&Path>, camera: Option<
         cameras: Vec::new(),
         lights: Vec::new(),
         base,
+        budget: *budget,
+        refused: None,
         textures: Vec::new(),
         texture_slots: Default::default(),
         textured: false,
@@ -77,6 +97,9 @@ pub fn load_slice(bytes: &[u8], name: &str, base: Option<&Path>, camera: Option<
     };
     loader.check_extensions();
     let materials = loader.materials();
+    if let Some(e) = loader.refused.take() {
+        return Err(e);
+    }
     loader.textured = materials.iter().any(Material::has_textures);
     loader.normal_maps = materials.iter().map(|m| m.normal_texture.map(|t| t.texcoord)).collect();
     let default_material = materials.len() as u32;
@@ -85,23 +108,20 @@ pub fn load_slice(bytes: &[u8], name: &str, base: Option<&Path>, camera: Option<
         Some(s) => s.nodes().collect(),
         None => doc.nodes().collect(),
     };
-    let mut path = Vec::new();
+    let procedural = match scene.as_ref().and_then(|s| s.extras().as_ref()) {
+        Some(extras) => loader.procedural_meshes(extras.get())?,
+        None => Vec::new(),
+    };
+    loader.check_budget(&roots, &procedural)?;
     for node in roots {
-        loader.visit(node, DMat4::IDENTITY, &mut path, default_material)?;
+        loader.visit(node, DMat4::IDENTITY, default_material)?;
     }
-    if let Some(extras) = scene.as_ref().and_then(|s| s.extras().as_ref()) {
-        loader.procedural(extras.get(), default_material)?;
-    }
+    loader.procedural(procedural, default_material)?;
     let mut materials = materials;
     materials.push(Material::diffuse("(default)", Vec3::splat(0.8)));
     let center = loader.center();
-    let (triangles, uvs, tangents) = loader.rebase(center);
-    for (cam, origin) in &mut loader.cameras {
-        cam.origin = (*origin - center).as_vec3();
-    }
-    let cameras: Vec<Camera> = loader.cameras.iter().map(|c| c.0).collect();
-    let lights: Vec<Light> =
-        loader.lights.iter().map(|(l, position)| Light { position: (*position - center).as_vec3(), ..*l }).collect();
+    let (triangles, uvs, tangents) = loader.rebase(center)?;
+    let (cameras, lights) = loader.rebase_cameras_and_lights(center);
     let mut scene = Scene {
         triangles,
         materials,
@@ -227,6 +247,12 @@ fn validate(doc: &gltf::Document, name: &str) -> Result<()> {
     }
 }
 
+/// The little-endian f32 at byte `o` (`accessor_bytes` has checked that
+/// the accessor's elements lie within `b`).
+fn f32_at(b: &[u8], o: usize) -> f32 {
+    f32::from_le_bytes([b[o], b[o + 1], b[o + 2], b[o + 3]])
+}
+
 /// A triangle as loaded: world-space corners in f64, unit vertex normals,
 /// material, the corners' (TEXCOORD_0, TEXCOORD_1) when the scene is
 /// textured, and their tangents (`Scene::tangents`) when it is normal-mapped.
@@ -256,6 +282,10 @@ struct Loader<'a> {
     lights: Vec<(Light, DVec3)>,
     /// Where external images resolve.
     base: Option<&'a Path>,
+    budget: LoadBudget,
+    /// The first image that passed the budget (materials are read before
+    /// the file is refused).
+    refused: Option<anyhow::Error>,
     /// Decoded textures, and the slot of each glTF texture decoded so far
     /// (None: it could not be, and was warned about).
     textures: Vec<Texture>,
@@ -279,15 +309,43 @@ struct ProceduralMesh {
 }
 
 impl<'a> Loader<'a> {
-    /// Adds the meshes listed under `pipecast_procedural` in the scene's
-    /// extras (JSON text); other extras are ignored.
-    fn procedural(&mut self, extras: &str, default_material: u32) -> Result<()> {
+    /// The meshes listed under `pipecast_procedural` in the scene's extras
+    /// (JSON text); other extras are ignored.
+    fn procedural_meshes(&self, extras: &str) -> Result<Vec<ProceduralMesh>> {
         let name = self.name;
         let value: serde_json::Value =
             serde_json::from_str(extras).map_err(|e| anyhow!("{name}: the scene's extras are not JSON: {e}"))?;
-        let Some(list) = value.get("pipecast_procedural") else { return Ok(()) };
-        let meshes: Vec<ProceduralMesh> =
-            serde_json::from_value(list.clone()).map_err(|e| anyhow!("{name}: extras.pipecast_procedural: {e}"))?;
+        let Some(list) = value.get("pipecast_procedural") else { return Ok(Vec::new()) };
+        serde_json::from_value(list.clone()).map_err(|e| anyhow!("{name}: extras.pipecast_procedural: {e}"))
+    }
+
+    /// Refuses a file whose node graph and procedural meshes instance more
+    /// than the budget allows, counted before any of them is built.
+    fn check_budget(&mut self, roots: &[gltf::Node<'a>], procedural: &[ProceduralMesh]) -> Result<()> {
+        let mut counts = budget::count(self.name, roots.iter().cloned())?;
+        for m in procedural {
+            counts.triangles = counts.triangles.saturating_add(super::procedural::torus_knot_triangles(m.triangles));
+        }
+        let normal_mapped = self.normal_maps.iter().any(Option::is_some);
+        self.budget.check(self.name, &counts, self.textured, normal_mapped)?;
+        for mesh in self.doc.meshes() {
+            for (p, prim) in mesh.primitives().enumerate() {
+                let corners = prim.indices().or_else(|| prim.get(&gltf::Semantic::Positions)).map_or(0, |a| a.count());
+                if prim.mode() == gltf::mesh::Mode::Triangles && corners % 3 != 0 {
+                    self.warnings.insert(format!(
+                        "mesh {}: primitive {p} has {corners} corners, not a multiple of 3: the last {} are ignored",
+                        mesh.name().map(|n| format!("'{n}'")).unwrap_or_else(|| mesh.index().to_string()),
+                        corners % 3
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Adds the procedural meshes.
+    fn procedural(&mut self, meshes: Vec<ProceduralMesh>, default_material: u32) -> Result<()> {
+        let name = self.name;
         for m in meshes {
             if m.mesh != "torus-knot" {
                 bail!(
@@ -333,13 +391,20 @@ impl<'a> Loader<'a> {
     /// The triangles in f32, relative to `center`, with their UV sets and
     /// tangents where the scene needs them; those whose area vanishes in
     /// single precision are dropped with a warning.
-    fn rebase(&mut self, center: DVec3) -> (Vec<Triangle>, Vec<PerCorner>, Vec<PerCorner>) {
+    fn rebase(&mut self, center: DVec3) -> Result<(Vec<Triangle>, Vec<PerCorner>, Vec<PerCorner>)> {
         let mut out = Vec::with_capacity(self.triangles.len());
         let (mut uvs, mut tangents) = (Vec::new(), Vec::new());
         let normal_mapped = self.normal_maps.iter().any(Option::is_some);
         let mut collapsed = 0usize;
         for t in &self.triangles {
             let p = t.p.map(|q| (q - center).as_vec3());
+            if !p.iter().all(|q| q.is_finite()) {
+                bail!(
+                    "{}: the scene spans more than single precision holds ({:?} from its centre)",
+                    self.name,
+                    t.p[0] - center
+                );
+            }
             if (p[1] - p[0]).cross(p[2] - p[0]).length_squared() > 0.0 {
                 out.push(Triangle { p, n: t.n, material: t.material });
                 if self.textured {
@@ -355,7 +420,31 @@ impl<'a> Loader<'a> {
         if collapsed > 0 {
             self.warnings.insert(format!("{collapsed} triangle(s) have zero area in single precision and are skipped"));
         }
-        (out, uvs, tangents)
+        Ok((out, uvs, tangents))
+    }
+
+    /// The cameras and lights relative to `center` in single precision;
+    /// one that lies beyond it is skipped with a warning.
+    fn rebase_cameras_and_lights(&mut self, center: DVec3) -> (Vec<Camera>, Vec<Light>) {
+        let mut cameras = Vec::new();
+        for (cam, origin) in &self.cameras {
+            let origin = (*origin - center).as_vec3();
+            if origin.is_finite() {
+                cameras.push(Camera { origin, ..*cam });
+            } else {
+                self.warnings.insert("a camera lies beyond single precision from the scene and is skipped".into());
+            }
+        }
+        let mut lights = Vec::new();
+        for (light, position) in &self.lights {
+            let position = (*position - center).as_vec3();
+            if position.is_finite() {
+                lights.push(Light { position, ..*light });
+            } else {
+                self.warnings.insert("a light lies beyond single precision from the scene and is skipped".into());
+            }
+        }
+        (cameras, lights)
     }
 
     fn check_extensions(&mut self) {
@@ -446,7 +535,13 @@ impl<'a> Loader<'a> {
         slot_index.map(|texture| TextureRef { texture, texcoord, transform })
     }
 
-    /// A glTF texture's image decoded, with its sampler; None after a warning.
+    /// Bytes of the textures decoded so far.
+    fn texture_bytes(&self) -> u64 {
+        self.textures.iter().map(|t| t.texels.len() as u64 * 4).sum()
+    }
+
+    /// A glTF texture's image decoded, with its sampler; None after a
+    /// warning, or where it passes the budget (`refused` then says so).
     fn decode_texture(&mut self, t: &gltf::texture::Texture) -> Option<Texture> {
         let image = t.source();
         let label = match (image.name(), &image.source()) {
@@ -465,7 +560,19 @@ impl<'a> Loader<'a> {
             }
             gltf::image::Source::Uri { uri, .. } => read_uri(uri, self.base, "the image"),
         };
-        match bytes.and_then(|b| texture::decode(&b)) {
+        let what = format!("{}: texture {} ({label})", self.name, t.index());
+        let (budget, used) = (self.budget, self.texture_bytes());
+        let mut over = None;
+        let mut check = |w: u32, h: u32| {
+            let result = budget.check_image(&what, w as u64, h as u64, w as u64 * h as u64 * 4, used);
+            result.map_err(|e| over.insert(e).to_string()).map_err(|e| anyhow!(e))
+        };
+        let decoded = bytes.and_then(|b| texture::decode(&b, &mut check));
+        if let Some(e) = over {
+            self.refused.get_or_insert(e);
+            return None;
+        }
+        match decoded {
             Ok((width, height, texels)) => {
                 let sampler = t.sampler();
                 let wrap = |m: gltf::texture::WrappingMode| match m {
@@ -619,20 +726,9 @@ impl<'a> Loader<'a> {
         out
     }
 
-    fn visit(
-        &mut self,
-        node: gltf::Node<'a>,
-        parent: DMat4,
-        path: &mut Vec<usize>,
-        default_material: u32,
-    ) -> Result<()> {
-        if path.contains(&node.index()) || path.len() >= MAX_NODE_DEPTH {
-            bail!(
-                "{}: the node hierarchy is cyclic or deeper than {MAX_NODE_DEPTH} (node {})",
-                self.name,
-                node.index()
-            );
-        }
+    /// Adds a node and its subtree (`check_budget` has walked the graph:
+    /// it is acyclic, at most MAX_NODE_DEPTH deep, within the budget).
+    fn visit(&mut self, node: gltf::Node<'a>, parent: DMat4, default_material: u32) -> Result<()> {
         let local = DMat4::from_cols_array_2d(&node.transform().matrix().map(|c| c.map(f64::from)));
         let world = parent * local;
         if !world.is_finite() {
@@ -664,11 +760,9 @@ impl<'a> Loader<'a> {
         if let Some(mesh) = node.mesh() {
             self.mesh(&mesh, world, default_material)?;
         }
-        path.push(node.index());
         for child in node.children() {
-            self.visit(child, world, path, default_material)?;
+            self.visit(child, world, default_material)?;
         }
-        path.pop();
         Ok(())
     }
 
@@ -858,7 +952,7 @@ impl<'a> Loader<'a> {
         Ok((0..count)
             .map(|i| {
                 let o = i * stride;
-                std::array::from_fn(|k| f32::from_le_bytes(data[o + 4 * k..o + 4 * k + 4].try_into().expect("4 bytes")))
+                std::array::from_fn(|k| f32_at(data, o + 4 * k))
             })
             .collect())
     }
@@ -871,7 +965,7 @@ impl<'a> Loader<'a> {
         }
         let (data, stride, _, count) = self.accessor_bytes(acc, what)?;
         let read: fn(&[u8], usize) -> f32 = match (acc.data_type(), acc.normalized()) {
-            (DataType::F32, _) => |b, k| f32::from_le_bytes(b[4 * k..4 * k + 4].try_into().expect("4 bytes")),
+            (DataType::F32, _) => |b, k| f32_at(b, 4 * k),
             (DataType::U8, true) => |b, k| b[k] as f32 / 255.0,
             (DataType::U16, true) => |b, k| u16::from_le_bytes([b[2 * k], b[2 * k + 1]]) as f32 / 65535.0,
             (t, n) => bail!("{}: {what}: component type {t:?} (normalized {n}) is not allowed", self.name),

@@ -2,6 +2,7 @@
 //! normals and a material each, the materials, a camera, and the punctual
 //! lights.
 
+pub mod budget;
 pub mod bvh;
 pub mod load;
 pub mod procedural;

@@ -15,6 +15,19 @@ use std::f64::consts::TAU;
 /// Most triangles one procedural mesh may have.
 pub const MAX_TRIANGLES: u64 = 1 << 24;
 
+/// Sides of the knot's tube.
+const SIDES: usize = 200;
+
+/// Rings of the knot's tube for about `triangles` triangles.
+fn rings(triangles: u64) -> u64 {
+    (triangles / (2 * SIDES as u64)).max(3)
+}
+
+/// The triangles `torus_knot` makes when asked for `triangles`.
+pub fn torus_knot_triangles(triangles: u64) -> u64 {
+    rings(triangles) * 2 * SIDES as u64
+}
+
 /// A (2, 3) torus knot tube with a ripple of bumps along and around it (the
 /// "scales" that make a dragon's surface busy), `radius` its outer size, of
 /// about `triangles` triangles (rounded to whole rings of 200 sides).
@@ -26,8 +39,7 @@ pub fn torus_knot(center: DVec3, radius: f64, triangles: u64) -> Result<Vec<([DV
     if !(radius.is_finite() && radius > 0.0 && center.is_finite()) {
         bail!("a procedural mesh needs a finite positive radius and a finite centre");
     }
-    const SIDES: usize = 200;
-    let rings = ((triangles as usize) / (2 * SIDES)).max(3);
+    let rings = rings(triangles) as usize;
     // The knot's centre line on a torus of major radius 2 and minor radius 1
     // (outer size 3 before the tube), scaled to `radius`.
     let curve = |t: f64| {

@@ -49,12 +49,17 @@ impl TextureRef {
     }
 }
 
-/// Decodes a PNG or JPEG (by its first bytes) to RGBA8.
-pub fn decode(bytes: &[u8]) -> Result<(u32, u32, Vec<[u8; 4]>)> {
+/// Checks an image's size (width, height) from its header, before its
+/// texels are allocated.
+pub type SizeCheck<'c> = &'c mut dyn FnMut(u32, u32) -> Result<()>;
+
+/// Decodes a PNG or JPEG (by its first bytes) to RGBA8, once `check` has
+/// accepted the size its header gives.
+pub fn decode(bytes: &[u8], check: SizeCheck) -> Result<(u32, u32, Vec<[u8; 4]>)> {
     let (w, h, texels) = if bytes.starts_with(b"\x89PNG\r\n\x1a\n") {
-        decode_png(bytes)?
+        decode_png(bytes, check)?
     } else if bytes.starts_with(&[0xff, 0xd8]) {
-        decode_jpeg(bytes)?
+        decode_jpeg(bytes, check)?
     } else {
         bail!("not a PNG or JPEG image");
     };
@@ -64,7 +69,7 @@ pub fn decode(bytes: &[u8]) -> Result<(u32, u32, Vec<[u8; 4]>)> {
     Ok((w, h, texels))
 }
 
-fn decode_png(bytes: &[u8]) -> Result<(u32, u32, Vec<[u8; 4]>)> {
+fn decode_png(bytes: &[u8], check: SizeCheck) -> Result<(u32, u32, Vec<[u8; 4]>)> {
     let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
     // Palettes expanded, 16-bit samples cut to 8, every colour type to its channels.
     decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
@@ -73,6 +78,7 @@ fn decode_png(bytes: &[u8]) -> Result<(u32, u32, Vec<[u8; 4]>)> {
     if w == 0 || h == 0 || w > MAX_SIDE || h > MAX_SIDE {
         bail!("PNG of {w}x{h} pixels is not 1 to {MAX_SIDE} a side");
     }
+    check(w, h)?;
     let size = reader.output_buffer_size().ok_or_else(|| anyhow!("PNG: its size overflows"))?;
     let mut buf = vec![0u8; size];
     let frame = reader.next_frame(&mut buf).map_err(|e| anyhow!("PNG: {e}"))?;
@@ -93,7 +99,7 @@ fn decode_png(bytes: &[u8]) -> Result<(u32, u32, Vec<[u8; 4]>)> {
     Ok((w, h, texels))
 }
 
-fn decode_jpeg(bytes: &[u8]) -> Result<(u32, u32, Vec<[u8; 4]>)> {
+fn decode_jpeg(bytes: &[u8], check: SizeCheck) -> Result<(u32, u32, Vec<[u8; 4]>)> {
     use zune_jpeg::zune_core::colorspace::ColorSpace;
     use zune_jpeg::zune_core::options::DecoderOptions;
     let options = DecoderOptions::default().jpeg_set_out_colorspace(ColorSpace::RGBA);
@@ -104,6 +110,7 @@ fn decode_jpeg(bytes: &[u8]) -> Result<(u32, u32, Vec<[u8; 4]>)> {
     if w == 0 || h == 0 || w > MAX_SIDE || h > MAX_SIDE {
         bail!("JPEG of {w}x{h} pixels is not 1 to {MAX_SIDE} a side");
     }
+    check(w, h)?;
     let data = decoder.decode().map_err(|e| anyhow!("JPEG: {e:?}"))?;
     if data.len() != (w * h * 4) as usize {
         bail!("JPEG: {} bytes decoded for {w}x{h}", data.len());

@@ -20,7 +20,7 @@
 //! direction is positive along axis k.
 
 use super::bvh::{Bvh, BvhNode, MAX_LEAF};
-use crate::{gpu_constants, gpu_struct};
+use crate::{gpu_constants, gpu_structs};
 use glam::Vec3;
 use std::collections::VecDeque;
 
@@ -44,7 +44,8 @@ gpu_constants! {
     pub const BVH_STATS_WORDS: u32 = 18;
 }
 
-gpu_struct! {
+gpu_structs! {
+    structs;
     /// One node as the GPU reads it (80 bytes; `wide_node` in lib/bvh.wgsl).
     #[repr(C, align(16))]
     pub struct WideNode {

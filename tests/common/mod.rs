@@ -22,20 +22,7 @@ pub fn assert_clean(gpu: &Gpu) {
 }
 
 pub fn settings(size: u32, spp: u32, depth: u32) -> RenderSettings {
-    RenderSettings {
-        width: size,
-        height: size,
-        spp,
-        depth,
-        seed: 1,
-        background: Vec3::ZERO,
-        russian_roulette: None,
-        batch: None,
-        time: None,
-        target_error: None,
-        min_spp: 0,
-        abort: None,
-    }
+    RenderSettings { width: size, height: size, spp, depth, seed: 1, ..RenderSettings::default() }
 }
 
 /// Path-traces `scene` on a fresh validated device.

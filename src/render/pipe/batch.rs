@@ -3,7 +3,9 @@
 //! allocates them.
 
 use crate::gpu::{Buffer, Gpu};
-use crate::render::contract::{GraphParams, RADIX_DIGITS, SORT_CHUNK, STATUS_WORDS, SWEEP_BLOCK};
+use crate::render::contract::{
+    GraphParams, PixelRecord, VertexRecord, RADIX_DIGITS, SORT_CHUNK, STATUS_WORDS, SWEEP_BLOCK,
+};
 use anyhow::Result;
 
 /// What an array of a batch is sized by.
@@ -23,13 +25,13 @@ enum Per {
 /// (array, what sizes it, bytes each, copies, read back by the host).
 type Array = (&'static str, Per, u64, usize, bool);
 
-const PIXEL_RECORDS: Array = ("the pixel records", Per::Path, 32, 1, false);
+const PIXEL_RECORDS: Array = ("the pixel records", Per::Path, size_of::<PixelRecord>() as u64, 1, false);
 const FILM: Array = ("the film", Per::Path, 16, 1, true);
 const PATH_FILM: Array = ("the path tracer's estimates", Per::Path, 16, 1, false);
 const BIAS_FILM: Array = ("the bias estimate's film", Per::Path, 16, 1, true);
 const REPRESENTED: Array = ("the path counts", Per::Path, 4, 1, true);
 const DROPPED: Array = ("the dropped paths' bits", Per::PathBits, 4, 1, false);
-const VERTEX_RECORDS: Array = ("the vertex records", Per::Record, 32, 1, false);
+const VERTEX_RECORDS: Array = ("the vertex records", Per::Record, size_of::<VertexRecord>() as u64, 1, false);
 const RECORD_JOINTS: Array = ("the records' joints", Per::Record, 4, 2, false);
 const RECORD_ORDER: Array = ("the sorted records", Per::Record, 4, 2, false);
 const HIST: Array = ("the sort histograms", Per::SortChunk, RADIX_DIGITS as u64 * 4, 1, false);

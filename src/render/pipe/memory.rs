@@ -49,7 +49,7 @@ impl Budget {
         let paths = self.memory.saturating_sub(taken) / self.per_path;
         if paths < MIN_BATCH_PATHS {
             bail!(
-                "--memory {} MiB is too small: the scene, a table of {slots} joint slots and the graph take {} MiB; lower --grid or raise --memory",
+                "the memory budget of {} MiB is too small: the scene, a table of {slots} joint slots and the graph take {} MiB; lower the grid or raise the budget",
                 self.memory >> 20,
                 taken >> 20
             );
@@ -68,14 +68,14 @@ impl Budget {
         }
         if next > self.table_limit {
             bail!(
-                "pipe casting needs more than {} joint slots (one binding of this device) for {joints}+ joints; lower --grid",
+                "pipe casting needs more than {} joint slots (one binding of this device) for {joints}+ joints; lower the grid",
                 self.table_limit
             );
         }
         let need = self.fixed + self.per_slot.get() * (slots + next) + kept;
         if need + MIN_BATCH_PATHS * self.per_path > self.memory {
             bail!(
-                "pipe casting needs {} MiB for {joints}+ joints, more than --memory {} MiB; lower --grid or raise --memory",
+                "pipe casting needs {} MiB for {joints}+ joints, more than its memory budget of {} MiB; lower the grid or raise the budget",
                 need >> 20,
                 self.memory >> 20
             );

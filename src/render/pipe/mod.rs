@@ -33,7 +33,10 @@ mod settings;
 mod stats;
 
 pub use joints::{cell_key, insert_keys, pack_cell_keys, tagged_key, Insertion, Key};
-pub use settings::{auto_camera_samples, auto_cell_pixels, auto_grid, Grid, PipeSettings};
+pub use settings::{
+    auto_camera_samples, auto_cell_pixels, auto_grid, Grid, PipeSettings, MAX_CAMERA_SAMPLES, MAX_CELL_PIXELS,
+    MAX_SHORT_SEGMENTS, MIN_CELL_PIXELS,
+};
 pub use stats::PipeStats;
 
 use super::contract::{GraphParams, STATUS_NONFINITE_JOINTS};

@@ -93,7 +93,7 @@ impl<'a> Run<'a> {
         let per_vertex = pipe.grid == Grid::PerVertex;
         let short = pipe.short_segments > 0.0;
         if per_vertex && total_paths > u32::MAX as u64 {
-            bail!("--grid vertex numbers every path with 32 bits: lower --spp or the image size");
+            bail!("grid vertex numbers every path with 32 bits: lower spp or the image size");
         }
         let (graph, cell_pixels, extent) = graph_params(scene, camera, settings, pipe);
         // Within one binding, and within DEST_MASK (a sorted edge's
@@ -111,7 +111,7 @@ impl<'a> Run<'a> {
         // Within the budget, and within the device's memory where it is smaller.
         let heap = gpu.info.device_local_heap;
         let budget = Budget {
-            memory: if heap > 0 { pipe.memory.min(heap - heap / 8) } else { pipe.memory },
+            memory: if heap > 0 { settings.memory.min(heap - heap / 8) } else { settings.memory },
             vertex_slots: vertex_slots as u64,
             total_paths,
             sums_staged: false,
@@ -127,6 +127,7 @@ impl<'a> Run<'a> {
             cell_pixels,
             camera_samples: graph.camera_samples,
             batches_because: (pipe.whole_graph && !whole).then(|| why.map(String::from)).flatten(),
+            memory_budget: budget.memory,
             ..PipeStats::default()
         };
         let step_paths = if stepped { (2 * pixels).min(total_paths) } else { total_paths };
@@ -309,7 +310,7 @@ impl<'a> Run<'a> {
         self.bias_sum.subtract(&self.traced_sum);
         (self.ps.paths, self.ps.nonfinite_joints) = (g.paths, g.nonfinite);
         self.ps.batches_because = Some(format!(
-            "the graph of {} batches ({} MiB) and the next would pass --memory {} MiB",
+            "the graph of {} batches ({} MiB) and the next would pass the memory budget of {} MiB",
             graph_batches,
             self.size.kept >> 20,
             self.budget.memory >> 20
@@ -588,9 +589,9 @@ fn first_slots(
 /// measured at commit 07d4aeb; docs/performance.md).
 fn batches_because(pipe: &PipeSettings, stepped: bool) -> Option<&'static str> {
     if pipe.gather || pipe.short_segments > 0.0 {
-        Some("--gather and --short-segments read per-record arrays the graph does not keep")
+        Some("the final gather and short segments read per-record arrays the graph does not keep")
     } else if stepped {
-        Some("--time and --target-error weigh each step's image as the step ends")
+        Some("a time or target_error weighs each step's image as the step ends")
     } else {
         None
     }

@@ -65,8 +65,9 @@ pub fn auto_camera_samples(depth: u32) -> u32 {
 pub const MAX_CAMERA_SAMPLES: u32 = 64;
 /// Longest short segment, in cell sides (`--short-segments`).
 pub const MAX_SHORT_SEGMENTS: f32 = 64.0;
-/// Default device-memory budget.
-pub const DEFAULT_MEMORY: u64 = 1 << 30;
+/// The adaptive grid's cell sizes accepted, in pixels at the first vertex.
+pub const MIN_CELL_PIXELS: f32 = 1.0 / 64.0;
+pub const MAX_CELL_PIXELS: f32 = 4096.0;
 
 #[derive(Clone, Debug)]
 pub struct PipeSettings {
@@ -92,8 +93,6 @@ pub struct PipeSettings {
     /// Trace every batch into one graph, swept and resolved once (`false`:
     /// sweep and resolve each batch on its own, `--graph batches`).
     pub whole_graph: bool,
-    /// Device memory the render may use, scene included.
-    pub memory: u64,
     /// Table slots to start from (rounded up to a power of two); None sizes
     /// the table from the scene's surface.
     pub initial_slots: Option<u32>,
@@ -111,7 +110,6 @@ impl Default for PipeSettings {
             camera_samples: None,
             short_segments: 0.0,
             whole_graph: true,
-            memory: DEFAULT_MEMORY,
             initial_slots: None,
         }
     }
@@ -136,41 +134,41 @@ impl PipeSettings {
     }
 
     /// Checks each setting's range and the combinations that mean
-    /// nothing, naming them as `render` and `bench` spell their flags.
+    /// nothing, naming the settings as this struct does (the command
+    /// line checks the ranges of its flags itself).
     pub fn validate(&self) -> Result<()> {
         if let Grid::Cells(g) = self.grid {
             if g == 0 || g > MAX_GRID {
-                bail!("--grid {g} is out of range: 1 to {MAX_GRID} cells per axis");
+                bail!("grid {g} is out of range: 1 to {MAX_GRID} cells per axis");
             }
         }
         if let Some(c) = self.cell_pixels {
-            if !(c.is_finite() && (1.0 / 64.0..=4096.0).contains(&c)) {
-                bail!("--cell-pixels {c} is out of range: 1/64 to 4096 pixels");
+            if !(MIN_CELL_PIXELS..=MAX_CELL_PIXELS).contains(&c) {
+                bail!("cell_pixels {c} is out of range: {MIN_CELL_PIXELS} to {MAX_CELL_PIXELS} pixels");
             }
         }
-        if !(self.cell_growth.is_finite() && (1.0..=16.0).contains(&self.cell_growth)) {
-            bail!("--cell-growth {} is out of range: 1 to 16", self.cell_growth);
+        if !(1.0..=16.0).contains(&self.cell_growth) {
+            bail!("cell_growth {} is out of range: 1 to 16", self.cell_growth);
         }
         if self.grid != Grid::Adaptive && (self.cell_pixels.is_some() || self.cell_growth != 1.0) {
-            bail!("--cell-pixels and --cell-growth size the adaptive grid's cells: add --grid adaptive");
+            bail!("cell_pixels and cell_growth size the adaptive grid's cells: they need grid adaptive");
         }
         if let Some(k) = self.camera_samples {
             if k == 0 || k > MAX_CAMERA_SAMPLES {
-                bail!("--camera-samples {k} is out of range: 1 to {MAX_CAMERA_SAMPLES}");
+                bail!("camera_samples {k} is out of range: 1 to {MAX_CAMERA_SAMPLES}");
             }
             if k > 1 && self.grid == Grid::PerVertex {
-                bail!("--camera-samples {k} needs shared joints: with --grid vertex no other camera sample has a joint to read");
+                bail!("camera_samples {k} needs shared joints: with grid vertex no other camera sample has a joint to read");
             }
         }
         let s = self.short_segments;
-        if !(s.is_finite() && (0.0..=MAX_SHORT_SEGMENTS).contains(&s)) {
-            bail!("--short-segments {s} is out of range: 0 (off) to {MAX_SHORT_SEGMENTS} cell sides");
+        if !(0.0..=MAX_SHORT_SEGMENTS).contains(&s) {
+            bail!("short_segments {s} is out of range: 0 (off) to {MAX_SHORT_SEGMENTS} cell sides");
         }
         if s > 0.0 && self.grid == Grid::PerVertex {
-            bail!("--short-segments needs shared joints: with --grid vertex every edge already takes its value from the path");
-        }
-        if self.memory < 16 << 20 {
-            bail!("--memory {} is too small: pipe casting needs at least 16 MiB", self.memory);
+            bail!(
+                "short_segments needs shared joints: with grid vertex every edge already takes its value from the path"
+            );
         }
         Ok(())
     }
@@ -219,15 +217,14 @@ mod tests {
         let ok = PipeSettings::default();
         assert!(ok.validate().is_ok());
         for (bad, needle) in [
-            (PipeSettings { grid: Grid::Cells(0), ..ok.clone() }, "--grid 0"),
+            (PipeSettings { grid: Grid::Cells(0), ..ok.clone() }, "grid 0"),
             (PipeSettings { grid: Grid::Cells(MAX_GRID + 1), ..ok.clone() }, "1 to 4096"),
-            (PipeSettings { cell_pixels: Some(0.0), ..ok.clone() }, "--cell-pixels 0"),
-            (PipeSettings { cell_growth: 17.0, ..ok.clone() }, "--cell-growth 17"),
-            (PipeSettings { grid: Grid::Auto, cell_pixels: Some(2.0), ..ok.clone() }, "add --grid adaptive"),
+            (PipeSettings { cell_pixels: Some(0.0), ..ok.clone() }, "cell_pixels 0"),
+            (PipeSettings { cell_growth: 17.0, ..ok.clone() }, "cell_growth 17"),
+            (PipeSettings { grid: Grid::Auto, cell_pixels: Some(2.0), ..ok.clone() }, "need grid adaptive"),
             (PipeSettings { camera_samples: Some(65), ..ok.clone() }, "1 to 64"),
             (PipeSettings { grid: Grid::PerVertex, camera_samples: Some(2), ..ok.clone() }, "needs shared joints"),
-            (PipeSettings { short_segments: f32::NAN, ..ok.clone() }, "--short-segments"),
-            (PipeSettings { memory: 1 << 20, ..ok.clone() }, "at least 16 MiB"),
+            (PipeSettings { short_segments: f32::NAN, ..ok.clone() }, "short_segments NaN"),
         ] {
             let e = bad.validate().unwrap_err().to_string();
             assert!(e.contains(needle), "{e}");

@@ -35,6 +35,9 @@ pub struct PipeStats {
     pub graph_batches: u32,
     pub graph_bytes: u64,
     pub batches_because: Option<String>,
+    /// The device memory it stayed within (the render's, or 7/8 of the
+    /// device's where that is less).
+    pub memory_budget: u64,
     /// Joint runs folded per level (one per joint of each segment).
     pub runs: u64,
     /// Joint values that overflowed to a non-finite number (dropped, counted).
@@ -89,7 +92,7 @@ impl PipeStats {
             ("cell_pixels", if p.grid == Grid::Adaptive { format!("{:.3}", self.cell_pixels) } else { "-".into() }),
             ("cell_growth", if p.grid == Grid::Adaptive { p.cell_growth.to_string() } else { "-".into() }),
             ("short_segments", if p.short_segments > 0.0 { p.short_segments.to_string() } else { "off".into() }),
-            ("memory_budget_bytes", p.memory.to_string()),
+            ("memory_budget_bytes", self.memory_budget.to_string()),
             ("joints", self.joints.to_string()),
             ("records", self.records.to_string()),
             ("edges", self.edges.to_string()),

@@ -37,6 +37,18 @@ Usage (from the repository root):
         tests/data/punctual-point-mitsuba-64.exr --size 64 --spp 65536 --depth 8 \
         --variant llvm_ad_rgb --skip-spots
 
+The benchmark suite's references (tests/data/suite, which `pipecast bench`
+measures against by default) were made with
+
+    python3 scripts/mitsuba_reference.py --suite scenes/suite/suite.json \
+        tests/data/suite --size 128 --spp 16384
+
+which renders each scene the script translates at its light depth (the
+command for each is written beside its image) and names the others with
+the reason: scene 14 (punctual-lights.gltf), whose spot light's smooth
+cone has no Mitsuba equivalent. The dense mesh of scene 9 is pipecast's
+procedural torus knot, generated here by the same formulas.
+
 The committed references were made with exactly these commands (the first
 two with the scalar_rgb variant, which needs no LLVM; the `gltf` BSDF is
 a Python plugin, which the llvm_ad_rgb variant runs vectorised: Dr.Jit
@@ -300,11 +312,172 @@ class Textures:
         return self.bitmap(info, self.texels(info)[:, :, 3:4])
 
 
+def torus_knot(center, radius, triangles, ply):
+    """Writes pipecast's procedural torus knot (src/scene/procedural.rs,
+    the same formulas) as a PLY of shared grid vertices with its smooth
+    normals: the suite's dense mesh, which its glTF file only names."""
+    import numpy as np
+    sides = 200
+    rings = max(triangles // (2 * sides), 3)
+
+    def curve(t):
+        r = 2.0 + np.cos(3.0 * t)
+        return np.stack([r * np.cos(2.0 * t), np.sin(3.0 * t), r * np.sin(2.0 * t)], axis=-1)
+
+    i, j = np.meshgrid(np.arange(rings), np.arange(sides), indexing="ij")
+    t = 2.0 * math.pi * i / rings
+    a = 2.0 * math.pi * j / sides
+    c = curve(t)
+    tangent = curve(t + 1e-4) - curve(t - 1e-4)
+    tangent /= np.linalg.norm(tangent, axis=-1, keepdims=True)
+    core = np.stack([np.cos(2.0 * t), np.zeros_like(t), np.sin(2.0 * t)], axis=-1) * 2.0
+    n1 = np.cross(tangent, c - core)
+    n1 /= np.linalg.norm(n1, axis=-1, keepdims=True)
+    n2 = np.cross(tangent, n1)
+    bump = (1.0 + 0.12 * np.sin(60.0 * t) * np.sin(9.0 * a))[..., None]
+    tube = (n1 * np.cos(a)[..., None] + n2 * np.sin(a)[..., None]) * 0.32 * bump
+    grid = np.asarray(center) + (c + tube) * (radius / 3.4)
+    # Each grid point's normal: the cross product of its central differences.
+    du = np.roll(grid, -1, axis=0) - np.roll(grid, 1, axis=0)
+    dv = np.roll(grid, -1, axis=1) - np.roll(grid, 1, axis=1)
+    normal = np.cross(du, dv)
+    length = np.linalg.norm(normal, axis=-1, keepdims=True)
+    normal = np.where(length > 0, normal / np.where(length > 0, length, 1.0), 0.0)
+    at = lambda i, j: (i % rings) * sides + j % sides
+    faces = []
+    for i in range(rings):
+        for j in range(sides):
+            q = [at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1)]
+            faces += [(q[0], q[1], q[2]), (q[0], q[2], q[3])]
+    with open(ply, "w") as f:
+        f.write("ply\nformat ascii 1.0\nelement vertex %d\n" % (rings * sides))
+        f.write("".join(f"property float {k}\n" for k in ["x", "y", "z", "nx", "ny", "nz"]))
+        f.write("element face %d\nproperty list uchar int vertex_indices\nend_header\n" % len(faces))
+        for p, n in zip(grid.reshape(-1, 3), normal.reshape(-1, 3)):
+            f.write("%.9g %.9g %.9g %.9g %.9g %.9g\n" % (*p, *n))
+        f.write("".join("3 %d %d %d\n" % face for face in faces))
+
+
+def shape_for(doc, mat, ply, nor, textures, scene):
+    """A Mitsuba shape of the PLY mesh `ply` with glTF material `mat`
+    translated (`nor`: whether the mesh has vertex normals)."""
+    pbr = mat["pbrMetallicRoughness"]
+    color = pbr["baseColorFactor"][:3]
+    ext = mat.get("extensions", {})
+    transmission = ext.get("KHR_materials_transmission", {}).get("transmissionFactor", 0.0)
+    metallic = pbr.get("metallicFactor", 1.0)
+    roughness = pbr.get("roughnessFactor", 1.0)
+    specular = ext.get("KHR_materials_specular", {}).get("specularFactor", 1.0)
+    ior = ext.get("KHR_materials_ior", {}).get("ior", 1.5)
+    textured = "baseColorTexture" in pbr or "metallicRoughnessTexture" in pbr
+    if textured and not (transmission == 0.0 and (roughness > 0.0 or specular == 0.0)):
+        raise SystemExit(f"material {mat.get('name')}: textures are translated on rough or Lambertian materials")
+    if textured and specular == 0.0 and metallic == 0.0 and "metallicRoughnessTexture" not in pbr:
+        bsdf = {"type": "twosided", "bsdf": {
+            "type": "diffuse", "reflectance": textures.colour(pbr["baseColorTexture"], color)}}
+    elif textured:
+        plugin = {"type": "gltf", "r": color[0], "g": color[1], "b": color[2], "metallic": float(metallic),
+                  "roughness": float(roughness), "specular": float(specular), "ior": float(ior)}
+        if "baseColorTexture" in pbr:
+            plugin["base_color_tex"] = textures.colour(pbr["baseColorTexture"])
+        if "metallicRoughnessTexture" in pbr:
+            plugin["mr_tex"] = textures.data(pbr["metallicRoughnessTexture"])
+        bsdf = {"type": "twosided", "bsdf": plugin}
+    elif metallic == 1.0 and roughness == 0.0:
+        # Opaque surfaces reflect from both sides in pipecast (a mirror
+        # whose normal faces away, as suite scene 1's does, still shows).
+        bsdf = {"type": "twosided", "bsdf": {"type": "conductor", "material": "none",
+                                             "specular_reflectance": {"type": "rgb", "value": color}}}
+    elif transmission == 1.0 and roughness == 0.0:
+        bsdf = {"type": "dielectric", "int_ior": ior,
+                "ext_ior": 1.0, "specular_transmittance": {"type": "rgb", "value": color}}
+    elif metallic == 0.0 and transmission == 0.0 and specular == 0.0:
+        bsdf = {"type": "twosided", "bsdf": {"type": "diffuse",
+                                            "reflectance": {"type": "rgb", "value": color}}}
+    elif transmission == 0.0:
+        bsdf = {"type": "twosided", "bsdf": {
+            "type": "gltf", "r": color[0], "g": color[1], "b": color[2], "metallic": float(metallic),
+            "roughness": float(roughness), "specular": float(specular), "ior": float(ior)}}
+    else:
+        raise SystemExit(f"material {mat.get('name')}: lobe mixtures are not translated")
+    if "normalTexture" in mat:
+        # Mitsuba's frame: x along dp/du, y along n x dp/du: glTF's
+        # MikkTSpace frame where the bitangent sign is +1 (the
+        # bundled scenes' maps).
+        if mat["normalTexture"].get("scale", 1.0) != 1.0:
+            raise SystemExit(f"material {mat.get('name')}: a normal map scale is not translated")
+        # Mitsuba's own artefact controls (since 3.7.1: flipping a
+        # bent normal that faces away, and a terminator-shadowing
+        # term) are off: the plain model, as pipecast renders it.
+        bsdf["bsdf"] = {"type": "normalmap", "normalmap": textures.data(mat["normalTexture"]),
+                        "flip_invalid_normals": False, "use_shadowing_function": False,
+                        "bsdf": bsdf["bsdf"]}
+    if mat.get("alphaMode") == "MASK":
+        # A cut-out: glTF's alpha test, for 0/1 alpha texels exactly
+        # Mitsuba's opacity (volpath passes shadow rays through it).
+        if "baseColorTexture" not in pbr:
+            raise SystemExit(f"material {mat.get('name')}: MASK without a texture is not translated")
+        bsdf = {"type": "mask", "opacity": textures.alpha(pbr["baseColorTexture"]), "bsdf": bsdf}
+        scene["integrator"]["type"] = "volpath"
+    shape = {"type": "ply", "filename": str(ply), "face_normals": nor is None, "bsdf": bsdf}
+    emissive = mat.get("emissiveFactor", [0, 0, 0])
+    strength = ext.get("KHR_materials_emissive_strength", {}).get("emissiveStrength", 1.0)
+    if max(emissive) > 0 and "emissiveTexture" in mat:
+        shape["emitter"] = {"type": "area", "radiance": textures.colour(
+            mat["emissiveTexture"], [c * strength for c in emissive])}
+    elif max(emissive) > 0:
+        shape["emitter"] = {"type": "area", "radiance": {"type": "rgb",
+                                                         "value": [c * strength for c in emissive]}}
+    return shape
+
+
+def suite(argv):
+    """`--suite MANIFEST OUT [--size N] [--spp N]`: every scene of a suite
+    manifest that this script translates, as OUT/NN-NAME-NxN.exr with the
+    command that made it beside it (.txt); the scenes it cannot translate
+    are listed with the reason."""
+    import subprocess
+    import sys
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--suite", required=True)
+    ap.add_argument("out")
+    ap.add_argument("--size", type=int, default=128)
+    ap.add_argument("--spp", type=int, default=16384)
+    ap.add_argument("--only", type=int, nargs="*", help="scene numbers (default: all)")
+    args = ap.parse_args(argv)
+    manifest = Path(args.suite)
+    entries = json.loads(manifest.read_text())["scenes"]
+    Path(args.out).mkdir(parents=True, exist_ok=True)
+    for number, entry in enumerate(entries, 1):
+        if args.only and number not in args.only:
+            continue
+        scene = Path(__import__("os").path.normpath(manifest.parent / entry["file"]))
+        stem = scene.stem if scene.stem.startswith(f"{number:02}-") else f"{number:02}-{scene.stem}"
+        out = Path(args.out) / f"{stem}-{args.size}x{args.size}.exr"
+        command = ["python3", "scripts/mitsuba_reference.py", str(scene), str(out), "--size", str(args.size),
+                   "--width", str(args.size), "--spp", str(args.spp), "--depth", str(entry["depth"]),
+                   "--variant", "llvm_ad_rgb"]
+        if entry.get("env"):
+            env = __import__("os").path.normpath(manifest.parent / entry["env"])
+            command += ["--env", env, "--env-rotate", str(entry.get("env_rotate", 0.0))]
+        done = subprocess.run(command, capture_output=True, text=True)
+        if done.returncode != 0:
+            reason = (done.stderr.strip().splitlines() or ["?"])[-1]
+            print(f"scene {number} ({scene.name}): not translated: {reason}", file=sys.stderr)
+            continue
+        out.with_suffix(".txt").write_text(" ".join(command) + "\n")
+        print(f"scene {number}: {out}", file=sys.stderr)
+
+
 def main():
+    import sys
+    if "--suite" in sys.argv:
+        return suite(sys.argv[1:])
     ap = argparse.ArgumentParser()
     ap.add_argument("scene")
     ap.add_argument("output")
-    ap.add_argument("--size", type=int, default=64)
+    ap.add_argument("--size", type=int, default=64, help="the image height")
+    ap.add_argument("--width", type=int, help="the image width (default: from the height and the camera's aspect)")
     ap.add_argument("--spp", type=int, default=16384)
     ap.add_argument("--depth", type=int, default=8)
     ap.add_argument("--variant", default="scalar_rgb")
@@ -323,11 +496,23 @@ def main():
     scene = {"type": "scene", "integrator": {"type": "path", "max_depth": args.depth}}
     tmp = Path(tempfile.mkdtemp())
     textures = Textures(doc, tmp)
+    root = doc["scenes"][doc.get("scene", 0)]
+    if any("children" in node for node in doc["nodes"]) or len(root["nodes"]) != len(doc["nodes"]):
+        raise SystemExit("node hierarchies are not supported by this script: every node must be a root")
+    for k, m in enumerate(root.get("extras", {}).get("pipecast_procedural", [])):
+        if m["mesh"] != "torus-knot":
+            raise SystemExit(f"procedural mesh {m['mesh']} is not translated")
+        ply = tmp / f"procedural{k}.ply"
+        torus_knot(m["center"], m["radius"], m["triangles"], ply)
+        if "material" not in m:
+            raise SystemExit("a procedural mesh without a material is not translated")
+        mat = doc["materials"][m["material"]]
+        scene[f"procedural{k}"] = shape_for(doc, mat, ply, True, textures, scene)
     for n, node in enumerate(doc["nodes"]):
         offset, rot, scale = node_transform(node)
         if "camera" in node:
             cam = doc["cameras"][node["camera"]]["perspective"]
-            width = round(args.size * cam.get("aspectRatio", 1.0))
+            width = args.width or round(args.size * cam.get("aspectRatio", 1.0))
             forward = apply(rot, [0.0, 0.0, -1.0])
             scene["sensor"] = {
                 "type": "perspective",
@@ -376,72 +561,7 @@ def main():
             lines += [f"3 {idx[i]} {idx[i + 1]} {idx[i + 2]}" for i in range(0, len(idx), 3)]
             ply.write_text("\n".join(lines) + "\n")
             mat = doc["materials"][prim["material"]]
-            pbr = mat["pbrMetallicRoughness"]
-            color = pbr["baseColorFactor"][:3]
-            ext = mat.get("extensions", {})
-            transmission = ext.get("KHR_materials_transmission", {}).get("transmissionFactor", 0.0)
-            metallic = pbr.get("metallicFactor", 1.0)
-            roughness = pbr.get("roughnessFactor", 1.0)
-            specular = ext.get("KHR_materials_specular", {}).get("specularFactor", 1.0)
-            ior = ext.get("KHR_materials_ior", {}).get("ior", 1.5)
-            textured = "baseColorTexture" in pbr or "metallicRoughnessTexture" in pbr
-            if textured and not (transmission == 0.0 and (roughness > 0.0 or specular == 0.0)):
-                raise SystemExit(f"material {mat.get('name')}: textures are translated on rough or Lambertian materials")
-            if textured and specular == 0.0 and metallic == 0.0 and "metallicRoughnessTexture" not in pbr:
-                bsdf = {"type": "twosided", "bsdf": {
-                    "type": "diffuse", "reflectance": textures.colour(pbr["baseColorTexture"], color)}}
-            elif textured:
-                plugin = {"type": "gltf", "r": color[0], "g": color[1], "b": color[2], "metallic": float(metallic),
-                          "roughness": float(roughness), "specular": float(specular), "ior": float(ior)}
-                if "baseColorTexture" in pbr:
-                    plugin["base_color_tex"] = textures.colour(pbr["baseColorTexture"])
-                if "metallicRoughnessTexture" in pbr:
-                    plugin["mr_tex"] = textures.data(pbr["metallicRoughnessTexture"])
-                bsdf = {"type": "twosided", "bsdf": plugin}
-            elif metallic == 1.0 and roughness == 0.0:
-                bsdf = {"type": "conductor", "material": "none",
-                        "specular_reflectance": {"type": "rgb", "value": color}}
-            elif transmission == 1.0 and roughness == 0.0:
-                bsdf = {"type": "dielectric", "int_ior": ior,
-                        "ext_ior": 1.0, "specular_transmittance": {"type": "rgb", "value": color}}
-            elif metallic == 0.0 and transmission == 0.0 and specular == 0.0:
-                bsdf = {"type": "twosided", "bsdf": {"type": "diffuse",
-                                                    "reflectance": {"type": "rgb", "value": color}}}
-            elif transmission == 0.0:
-                bsdf = {"type": "twosided", "bsdf": {
-                    "type": "gltf", "r": color[0], "g": color[1], "b": color[2], "metallic": float(metallic),
-                    "roughness": float(roughness), "specular": float(specular), "ior": float(ior)}}
-            else:
-                raise SystemExit(f"material {mat.get('name')}: lobe mixtures are not translated")
-            if "normalTexture" in mat:
-                # Mitsuba's frame: x along dp/du, y along n x dp/du: glTF's
-                # MikkTSpace frame where the bitangent sign is +1 (the
-                # bundled scenes' maps).
-                if mat["normalTexture"].get("scale", 1.0) != 1.0:
-                    raise SystemExit(f"material {mat.get('name')}: a normal map scale is not translated")
-                # Mitsuba's own artefact controls (since 3.7.1: flipping a
-                # bent normal that faces away, and a terminator-shadowing
-                # term) are off: the plain model, as pipecast renders it.
-                bsdf["bsdf"] = {"type": "normalmap", "normalmap": textures.data(mat["normalTexture"]),
-                                "flip_invalid_normals": False, "use_shadowing_function": False,
-                                "bsdf": bsdf["bsdf"]}
-            if mat.get("alphaMode") == "MASK":
-                # A cut-out: glTF's alpha test, for 0/1 alpha texels exactly
-                # Mitsuba's opacity (volpath passes shadow rays through it).
-                if "baseColorTexture" not in pbr:
-                    raise SystemExit(f"material {mat.get('name')}: MASK without a texture is not translated")
-                bsdf = {"type": "mask", "opacity": textures.alpha(pbr["baseColorTexture"]), "bsdf": bsdf}
-                scene["integrator"]["type"] = "volpath"
-            shape = {"type": "ply", "filename": str(ply), "face_normals": nor is None, "bsdf": bsdf}
-            emissive = mat.get("emissiveFactor", [0, 0, 0])
-            strength = ext.get("KHR_materials_emissive_strength", {}).get("emissiveStrength", 1.0)
-            if max(emissive) > 0 and "emissiveTexture" in mat:
-                shape["emitter"] = {"type": "area", "radiance": textures.colour(
-                    mat["emissiveTexture"], [c * strength for c in emissive])}
-            elif max(emissive) > 0:
-                shape["emitter"] = {"type": "area", "radiance": {"type": "rgb",
-                                                                 "value": [c * strength for c in emissive]}}
-            scene[f"shape{n}_{p}"] = shape
+            scene[f"shape{n}_{p}"] = shape_for(doc, mat, ply, nor, textures, scene)
     if args.env:
         # Mitsuba's envmap has pipecast's mapping but interpolates bilinearly
         # where pipecast takes the nearest texel: each texel repeated 8 x 8

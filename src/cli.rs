@@ -3,7 +3,7 @@
 //! by `reference` (a unit test keeps the two the same).
 
 use crate::app::{self, JobMethod, RenderJob};
-use crate::bench::BenchConfig;
+use crate::bench::{BenchConfig, ReferenceSource};
 use crate::render::contract::MAX_GRID;
 use crate::render::pipe::{
     Grid, PipeSettings, MAX_CAMERA_SAMPLES, MAX_CELL_PIXELS, MAX_SHORT_SEGMENTS, MIN_CELL_PIXELS,
@@ -57,7 +57,10 @@ struct RenderArgs {
     /// Image height (default: from the width and the camera's aspect).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=MAX_SIDE as i64))]
     height: Option<u32>,
-    /// Random seed; the same seed gives the same image.
+    /// Random seed; the same seed gives the same image
+    ///
+    /// Bit for bit with the same flags, --target-error included; not where --time or --method auto
+    /// decide by the clock how many samples to take or which method to run.
     #[arg(long, default_value_t = 0)]
     seed: u32,
     /// Radiance of rays that leave the scene, as R,G,B.
@@ -190,6 +193,13 @@ struct BenchArgs {
     /// Use this EXR as scene N's reference: N=FILE (repeatable).
     #[arg(long, value_parser = parse_numbered)]
     reference_file: Vec<(usize, PathBuf)>,
+    /// Whose converged images to measure against: `mitsuba` or `path` [default: mitsuba]
+    ///
+    /// Mitsuba 3's are committed in tests/data/suite for the scenes and sizes that
+    /// scripts/mitsuba_reference.py translates; the other scenes, and `path`, take the path
+    /// tracer's.
+    #[arg(long, value_name = "mitsuba|path", value_parser = parse_reference_source)]
+    reference_source: Option<ReferenceSource>,
     /// Render this glTF instead of suite scene N: N=FILE (repeatable)
     #[arg(long, value_parser = parse_numbered)]
     scene_file: Vec<(usize, PathBuf)>,
@@ -380,6 +390,7 @@ fn bench(a: BenchArgs) -> anyhow::Result<()> {
     c.auto_spp = a.auto_spp.unwrap_or(c.auto_spp);
     c.references = a.references;
     c.reference_files = a.reference_file;
+    c.reference_source = a.reference_source.unwrap_or(c.reference_source);
     c.scene_files = a.scene_file;
     c.device = a.device;
     c.quiet = a.quiet;
@@ -449,6 +460,14 @@ fn parse_on_off(s: &str) -> Result<bool, String> {
         "on" => Ok(true),
         "off" => Ok(false),
         _ => Err(format!("'{s}': expected on or off")),
+    }
+}
+
+fn parse_reference_source(s: &str) -> Result<ReferenceSource, String> {
+    match s {
+        "mitsuba" => Ok(ReferenceSource::Mitsuba),
+        "path" => Ok(ReferenceSource::Path),
+        _ => Err(format!("'{s}': expected mitsuba or path")),
     }
 }
 

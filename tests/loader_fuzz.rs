@@ -119,8 +119,11 @@ fn thousands_of_mutations_never_panic() {
         }
     }
     // Many mutations hit only geometry bytes and still load: the loader's
-    // deeper checks ran on those too.
-    assert!(loaded > 1000 && loaded < 28667, "{loaded} of 28667 mutations loaded");
+    // deeper checks ran on those too (measured: 4774 of the 28667, the
+    // mutations being the same every run; a loader that refused far more,
+    // or accepted far more, of them would leave this range).
+    eprintln!("{loaded} of 28667 mutations loaded");
+    assert!((3000..7000).contains(&loaded), "{loaded} of 28667 mutations loaded");
 }
 
 /// The budget the hostile files meet: 64 MiB (about 600,000 triangles).

@@ -91,7 +91,8 @@ fn short_segments_everywhere_with_the_gather_reproduce_the_path_tracer() {
             eprintln!("depth {depth}, {grid:?}: max rel diff {diff:e}, short edges {} of {}", ps.short_edges, ps.edges);
             assert_eq!(pt_stats.rays, pc_stats.rays, "the same paths, ray for ray");
             assert!(ps.short_edges > 0, "depth {depth}, {grid:?}: no short edge");
-            assert!(diff < 1e-5, "depth {depth}, {grid:?}: differs from the path tracer by {diff}");
+            // Measured: at most 4.4e-7 (docs/pipe-casting.md).
+            assert!(diff < 1e-6, "depth {depth}, {grid:?}: differs from the path tracer by {diff}");
             if depth >= 8 && grid == Grid::Cells(1) {
                 let shared = PipeSettings { short_segments: 0.0, ..p };
                 let diff = max_rel_diff(&pt, &render_pipe(&scene, &s, &shared).0);
@@ -506,7 +507,9 @@ fn same_seed_same_image_bit_for_bit_and_batches_agree() {
         assert!((ma[ch] - mc[ch]).abs() < 0.02 * ma[ch], "channel {ch}: {} vs {}", ma[ch], mc[ch]);
     }
     let rel = pipecast::image::Errors::between(&c, &a).unwrap().rel_mse;
-    assert!(rel > 0.0 && rel < 0.05, "batched vs whole relative MSE {rel}");
+    // Measured: 1.8e-3 (docs/pipe-casting.md, "Batches and memory").
+    eprintln!("8 batches of one sample against one graph: relative MSE {rel:e}");
+    assert!(rel > 0.0 && rel < 6e-3, "batched vs whole relative MSE {rel}");
 }
 
 #[test]

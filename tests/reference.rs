@@ -8,24 +8,6 @@ use pipecast::app::load_scene;
 use pipecast::image::{read_exr, Errors, Image};
 use std::path::Path;
 
-/// Mean of each `b` x `b` block, per channel.
-fn blocks(img: &Image, b: u32) -> Vec<[f64; 3]> {
-    let mut out = Vec::new();
-    for by in 0..img.height / b {
-        for bx in 0..img.width / b {
-            let mut m = [0.0f64; 3];
-            for y in by * b..(by + 1) * b {
-                for x in bx * b..(bx + 1) * b {
-                    let p = img.at(x, y);
-                    (0..3).for_each(|c| m[c] += p[c] as f64 / (b * b) as f64);
-                }
-            }
-            out.push(m);
-        }
-    }
-    out
-}
-
 fn reference(name: &str) -> Image {
     read_exr(&Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name)).unwrap()
 }

@@ -1,7 +1,9 @@
 //! The Rust–WGSL contract and the kernels: every entry point compiles and
-//! validates with naga for every combination of its specialisation
-//! constants (a WGSL error fails here with naga's message, never first at
-//! render time); every shared struct has the same size, alignment and member
+//! validates with naga for 512 combinations of its specialisation
+//! constants (each of the nine scene features on and off with the others;
+//! normal maps and alpha cut-outs each on and off, with textures; the split
+//! arrays with the statistics specialisation), so that a WGSL error fails
+//! here with naga's message, never first at render time; every shared struct has the same size, alignment and member
 //! offsets in every kernel as in Rust; kernels are bound by name.
 
 use pipecast::render::gpu_scene::{SceneFeatures, Split};

@@ -1,5 +1,7 @@
-//! `--time`: a render ends within a tenth of its budget. A test binary of
-//! its own, so that no other test shares the machine while it runs.
+//! `--time`: a render ends between 0.7 and 1.1 times its budget (at most a
+//! tenth over it; a slow last sample on a loaded machine may leave up to
+//! 0.3 of it unused). A test binary of its own, so that no other test
+//! shares the machine while it runs.
 
 mod common;
 use common::*;
@@ -9,7 +11,7 @@ use pipecast::render::stop::StopReason;
 use pipecast::render::{Method, RenderSettings, Renderer};
 
 #[test]
-fn a_time_budget_ends_the_render_within_a_tenth_of_it() {
+fn a_time_budget_ends_the_render_near_its_budget() {
     // A ratio of the render's own reported time (kernels compiled before
     // it) to its budget; the machine may be loaded, so the lower bound
     // allows for a slow last sample.

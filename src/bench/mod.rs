@@ -50,6 +50,8 @@ pub struct BenchConfig {
     pub pipe: PipeSettings,
     /// The device memory each render stays within, and the scenes' share.
     pub budget: LoadBudget,
+    /// Whose converged images the errors are measured against.
+    pub reference_source: ReferenceSource,
     /// The command line, recorded in the outputs.
     pub command: String,
 }
@@ -76,6 +78,7 @@ impl BenchConfig {
             quiet: false,
             pipe: PipeSettings::default(),
             budget: LoadBudget::default(),
+            reference_source: ReferenceSource::Mitsuba,
             command: String::new(),
         }
     }
@@ -233,6 +236,10 @@ pub struct SceneRun {
     pub triangles: usize,
     pub reference: PathBuf,
     pub reference_command: String,
+    /// Who made the reference ("mitsuba", "path" or "file") and with how
+    /// many samples per pixel (0: not known).
+    pub reference_source: String,
+    pub reference_spp: u32,
     pub points: Vec<Point>,
     /// The time budget of the grid sweep (path tracing at sweep_spp).
     pub sweep_seconds: Option<f64>,
@@ -372,7 +379,7 @@ fn run_scene(
     let mut caster = Renderer::new(gpu, &gpu_scene, Method::Pipe(config.pipe_settings(config.pipe.grid)))?;
     let command = reference_command(config, entry, file);
     let made = |spp| tracer.render(&scene.camera, &settings(config, entry.depth, spp, REFERENCE_SEED), |_| {});
-    let (reference_path, reference) =
+    let (reference_path, reference, command) =
         reference_image(config, (number, &name, entry, file), (&command, &env_bytes), bar, made, gpu)?;
     bar.inc(1);
     bar.set_message(format!("{number} {name}"));
@@ -400,6 +407,8 @@ fn run_scene(
         depth: entry.depth,
         exposure: entry.exposure,
         triangles: gpu_scene.triangles,
+        reference_source: reference_source(config, &reference_path).into(),
+        reference_spp: command_spp(&command),
         reference: reference_path,
         reference_command: command,
         points,
@@ -409,7 +418,7 @@ fn run_scene(
 }
 
 /// A suite scene and the bytes of its environment (empty without one).
-fn load_suite_scene(entry: &SuiteScene, file: &Path, budget: &LoadBudget) -> Result<(Scene, Vec<u8>)> {
+pub fn load_suite_scene(entry: &SuiteScene, file: &Path, budget: &LoadBudget) -> Result<(Scene, Vec<u8>)> {
     let mut scene: Scene = load::load_file_within(file, None, budget)?;
     let mut env_bytes = Vec::new();
     if let Some(env) = &entry.env {
@@ -438,9 +447,67 @@ fn reference_command(config: &BenchConfig, entry: &SuiteScene, file: &Path) -> S
     command
 }
 
-/// The scene's reference: the user's (`--reference-file`), or a converged
-/// path-traced image (`made`), reused from `config.references` while the
-/// scene file and the settings that made it are unchanged.
+/// Where the committed references another renderer made are kept:
+/// `NN-NAME-WxH.exr`, with the command that made each beside it (`.txt`).
+pub const MITSUBA_REFERENCES: &str = "tests/data/suite";
+
+/// Whose converged images the errors are measured against.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ReferenceSource {
+    /// Mitsuba 3's, where one of the scene at the bench's size is
+    /// committed (`MITSUBA_REFERENCES`); the path tracer's for the rest.
+    Mitsuba,
+    /// The path tracer's, at `reference_spp`.
+    Path,
+}
+
+/// Who made the reference at `path`.
+fn reference_source(config: &BenchConfig, path: &Path) -> &'static str {
+    if path.starts_with(MITSUBA_REFERENCES) {
+        "mitsuba"
+    } else if path.starts_with(&config.references) {
+        "path"
+    } else {
+        "file"
+    }
+}
+
+/// The samples per pixel a reference's command asks for (`--spp N`), 0
+/// where it gives none.
+fn command_spp(command: &str) -> u32 {
+    let words: Vec<&str> = command.split_whitespace().collect();
+    words.windows(2).find(|w| w[0] == "--spp").and_then(|w| w[1].parse().ok()).unwrap_or(0)
+}
+
+/// A suite scene's name with its number (two entries may share a file):
+/// `NN-NAME`, as the suite's own files are named.
+fn numbered(number: usize, name: &str) -> String {
+    let prefix = format!("{number:02}-");
+    if name.starts_with(&prefix) {
+        name.to_string()
+    } else {
+        format!("{prefix}{name}")
+    }
+}
+
+/// The committed Mitsuba reference of scene `number` at the bench's size,
+/// with its command, if there is one.
+fn mitsuba_reference(config: &BenchConfig, number: usize, name: &str) -> Result<Option<(PathBuf, Image, String)>> {
+    let stem = numbered(number, name);
+    let path = Path::new(MITSUBA_REFERENCES).join(format!("{stem}-{}x{}.exr", config.width, config.height));
+    if !path.exists() {
+        return Ok(None);
+    }
+    let command = std::fs::read_to_string(path.with_extension("txt"))
+        .with_context(|| format!("{}: the command that made it is missing", path.display()))?;
+    Ok(Some((path.clone(), read_exr(&path)?, command.trim().to_string())))
+}
+
+/// The scene's reference and the command that made it: the user's
+/// (`--reference-file`), Mitsuba's where committed (`--reference-source
+/// mitsuba`), or a converged path-traced image (`made`), reused from
+/// `config.references` while the scene file, the settings and the
+/// renderer's sources that made it are unchanged.
 fn reference_image(
     config: &BenchConfig,
     (number, name, entry, file): (usize, &str, &SuiteScene, &Path),
@@ -448,7 +515,7 @@ fn reference_image(
     bar: &indicatif::ProgressBar,
     made: impl Fn(u32) -> Result<(Image, RenderStats)>,
     gpu: &Gpu,
-) -> Result<(PathBuf, Image)> {
+) -> Result<(PathBuf, Image, String)> {
     if let Some((_, exr)) = config.reference_files.iter().find(|(k, _)| *k == number) {
         let r = read_exr(exr)?;
         if (r.width, r.height) != (config.width, config.height) {
@@ -461,7 +528,12 @@ fn reference_image(
                 config.height
             );
         }
-        return Ok((exr.clone(), r));
+        return Ok((exr.clone(), r, format!("--reference-file {}", exr.display())));
+    }
+    if config.reference_source == ReferenceSource::Mitsuba {
+        if let Some(found) = mitsuba_reference(config, number, name)? {
+            return Ok(found);
+        }
     }
     // The environment's bytes only where there is one, so that the other
     // scenes' cached references keep their names.
@@ -471,12 +543,10 @@ fn reference_image(
         parts.insert(1, env_bytes);
     }
     let key = fingerprint(&parts);
-    // Named by the scene's number as well: two suite entries may share a file.
-    let prefix = format!("{number:02}-");
-    let name = if name.starts_with(&prefix) { name.to_string() } else { format!("{prefix}{name}") };
+    let name = numbered(number, name);
     let path = config.references.join(format!("{name}-{:016x}.exr", key));
     if let Ok(r) = read_exr(&path) {
-        return Ok((path, r));
+        return Ok((path, r, command.to_string()));
     }
     std::fs::create_dir_all(&config.references)
         .with_context(|| format!("cannot create {}", config.references.display()))?;
@@ -490,7 +560,7 @@ fn reference_image(
     write_exr(&path, &image, &meta)?;
     std::fs::write(path.with_extension("txt"), format!("{command}\n"))?;
     remove_stale_references(&config.references, &name, &path);
-    Ok((path, image))
+    Ok((path, image, command.to_string()))
 }
 
 /// Removes the scene's references that older sources or settings made:
@@ -650,6 +720,22 @@ impl SceneBench<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_committed_mitsuba_references_are_found_by_scene_and_size() {
+        let config = BenchConfig::full(PathBuf::from("unused"));
+        let (path, image, command) = mitsuba_reference(&config, 1, "01-red-room-mirror").unwrap().unwrap();
+        assert_eq!((image.width, image.height), (128, 128));
+        assert_eq!(reference_source(&config, &path), "mitsuba");
+        assert!(command.starts_with("python3 scripts/mitsuba_reference.py scenes/suite/01-red-room-mirror.gltf"));
+        assert_eq!(command_spp(&command), 16384);
+        // Suite entries named by another file, and the scene it cannot translate.
+        assert!(mitsuba_reference(&config, 16, "material-grid").unwrap().is_some());
+        assert!(mitsuba_reference(&config, 14, "punctual-lights").unwrap().is_none());
+        let quick = BenchConfig::quick(PathBuf::from("unused"));
+        assert!(mitsuba_reference(&quick, 1, "01-red-room-mirror").unwrap().is_none());
+        assert_eq!(reference_source(&config, Path::new("bench/references/x.exr")), "path");
+    }
 
     #[test]
     fn a_new_reference_removes_the_scene_s_stale_ones() {

@@ -323,9 +323,9 @@ fn estimate_table(config: &BenchConfig, runs: &[SceneRun]) -> String {
     s += &" --- |".repeat(ladder.len());
     s.push('\n');
     let mut ratios = Vec::new();
-    let n_ref = config.reference_spp as f64;
     for method in ["path", "pipe"] {
         for run in runs {
+            let n_ref = run.reference_spp.max(1) as f64;
             let at = |method: &str, spp: u32| -> Vec<&Point> {
                 run.points.iter().filter(|p| !p.sweep && p.method == method && p.spp == spp).collect()
             };
@@ -478,10 +478,21 @@ fn summary(
     let _ = writeln!(s, "- command: `{}`", config.command);
     let _ = writeln!(s, "- build: {}", crate::build::describe());
     let _ = writeln!(s, "- device: {device}");
+    let by = |source: &str| -> Vec<usize> {
+        runs.iter().filter(|r| r.reference_source == source).map(|r| r.number).collect()
+    };
     let _ = writeln!(
         s,
-        "- images {}x{}, spp ladder {:?}, {} repeat(s) with seeds 1..{}, references path-traced at {} spp",
-        config.width, config.height, config.ladder, config.repeats, config.repeats, config.reference_spp
+        "- images {}x{}, spp ladder {:?}, {} repeat(s) with seeds 1..{}; references: Mitsuba 3's for scenes {:?}, path-traced at {} spp for {:?}, given for {:?}",
+        config.width,
+        config.height,
+        config.ladder,
+        config.repeats,
+        config.repeats,
+        by("mitsuba"),
+        config.reference_spp,
+        by("path"),
+        by("file")
     );
     let _ = writeln!(
         s,

@@ -236,3 +236,21 @@ pub fn worst_relative(a: &Image, b: &Image) -> f32 {
         .map(|(x, y)| (x - y).abs() / (y.abs() + 1e-3))
         .fold(0.0, f32::max)
 }
+
+/// Mean of each `b` x `b` block, per channel.
+pub fn blocks(img: &Image, b: u32) -> Vec<[f64; 3]> {
+    let mut out = Vec::new();
+    for by in 0..img.height / b {
+        for bx in 0..img.width / b {
+            let mut m = [0.0f64; 3];
+            for y in by * b..(by + 1) * b {
+                for x in bx * b..(bx + 1) * b {
+                    let p = img.at(x, y);
+                    (0..3).for_each(|c| m[c] += p[c] as f64 / (b * b) as f64);
+                }
+            }
+            out.push(m);
+        }
+    }
+    out
+}

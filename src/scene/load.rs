@@ -562,14 +562,17 @@ impl<'a> Loader<'a> {
         };
         let what = format!("{}: texture {} ({label})", self.name, t.index());
         let (budget, used) = (self.budget, self.texture_bytes());
-        let mut over = None;
+        let mut over_budget = false;
         let mut check = |w: u32, h: u32| {
             let result = budget.check_image(&what, w as u64, h as u64, w as u64 * h as u64 * 4, used);
-            result.map_err(|e| over.insert(e).to_string()).map_err(|e| anyhow!(e))
+            over_budget = result.is_err();
+            result
         };
         let decoded = bytes.and_then(|b| texture::decode(&b, &mut check));
-        if let Some(e) = over {
-            self.refused.get_or_insert(e);
+        if over_budget {
+            if let Err(e) = decoded {
+                self.refused.get_or_insert(e);
+            }
             return None;
         }
         match decoded {

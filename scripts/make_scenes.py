@@ -4,7 +4,8 @@
 Each scene is one self-contained .gltf (its buffer embedded as a data URI),
 so the default scene can live inside the binary. Run from the repository
 root: python3 scripts/make_scenes.py
-Also writes the benchmark suite, scenes/suite/01-*.gltf to 12-*.gltf.
+Also writes the benchmark suite, scenes/suite/01-*.gltf to 12-*.gltf, and
+the held-out set, scenes/heldout/ (with bench/heldout.json).
 (`--dense-sphere OUT.gltf [TRIANGLES]` writes the 2-million-triangle
 measurement scene, or one of about TRIANGLES.)
 """
@@ -369,14 +370,15 @@ def rgbe(color):
     return bytes([min(255, int(c * scale)) for c in color] + [e + 128])
 
 
-def sky(path, width=256, height=128):
+def sky(path, width=256, height=128, sun=True):
     """scenes/sky.hdr: an equirectangular sky (Mitsuba's mapping, which
     pipecast's --env follows: u = 0 looks along -z, the centre along +z),
     blue above the horizon brightening towards it, a sun of 2.5 degrees
-    radius 35 degrees up towards (-x, +z), warm grey ground below."""
-    sun = [-0.5, math.sin(math.radians(35)), 0.65]
-    norm = math.sqrt(sum(c * c for c in sun))
-    sun = [c / norm for c in sun]
+    radius 35 degrees up towards (-x, +z), warm grey ground below
+    (scenes/heldout/sky-clear.hdr is the same sky without its sun)."""
+    toward = [-0.5, math.sin(math.radians(35)), 0.65]
+    norm = math.sqrt(sum(c * c for c in toward))
+    toward = [c / norm for c in toward]
     out = bytearray(b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y %d +X %d\n" % (height, width))
     for y in range(height):
         theta = math.pi * (y + 0.5) / height
@@ -388,7 +390,7 @@ def sky(path, width=256, height=128):
                 color = [0.25 + 0.55 * t, 0.45 + 0.4 * t, 0.9 + 0.1 * t]
             else:
                 color = [0.22, 0.19, 0.16]
-            if sum(d[k] * sun[k] for k in range(3)) > math.cos(math.radians(2.5)):
+            if sun and sum(d[k] * toward[k] for k in range(3)) > math.cos(math.radians(2.5)):
                 color = [520.0, 480.0, 400.0]
             out += rgbe(color)
     Path(path).write_bytes(bytes(out))
@@ -652,6 +654,244 @@ def s12_slit(path):
     g.write(path)
 
 
+
+# The held-out set (scenes/heldout, bench/heldout.json): four scenes unlike
+# the suite's, which no default was ever tuned on. Each is lit in a way the
+# suite is not: the sun and the sky through a window, an environment alone,
+# a light at the far end of a long corridor, and many small lights.
+
+def turn(yaw_deg, pitch_deg):
+    """The quaternion turning -z by pitch_deg up about x, then yaw_deg to
+    the left about y (no roll)."""
+    y, x = math.radians(yaw_deg) / 2, math.radians(pitch_deg) / 2
+    qy = [0.0, math.sin(y), 0.0, math.cos(y)]
+    qx = [math.sin(x), 0.0, 0.0, math.cos(x)]
+    (ax, ay, az, aw), (bx, by, bz, bw) = qy, qx
+    return [aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz]
+
+
+def aim(g, position, target, yfov_deg):
+    """The camera at `position` looking at `target`, upright."""
+    d = [target[k] - position[k] for k in range(3)]
+    yaw = math.degrees(math.atan2(-d[0], -d[2]))
+    pitch = math.degrees(math.atan2(d[1], math.hypot(d[0], d[2])))
+    g.camera(list(position), yfov_deg)
+    for node in g.doc["nodes"]:
+        if node.get("camera") == 0:
+            node["rotation"] = turn(yaw, pitch)
+
+
+def box_room(g, x0, x1, y0, y1, z0, z1, materials, skip=()):
+    """The six inward-facing walls of an axis-aligned room (`materials`: a
+    dict of floor, ceiling, left, right, back, front to material, each
+    default `materials["walls"]`), leaving out the names in `skip`."""
+    walls = {
+        "floor": quad([x0, y0, z1], [x1, y0, z1], [x1, y0, z0], [x0, y0, z0]),
+        "ceiling": quad([x0, y1, z0], [x1, y1, z0], [x1, y1, z1], [x0, y1, z1]),
+        "back": quad([x0, y0, z0], [x1, y0, z0], [x1, y1, z0], [x0, y1, z0]),
+        "front": quad([x1, y0, z1], [x0, y0, z1], [x0, y1, z1], [x1, y1, z1]),
+        "left": quad([x0, y0, z1], [x0, y0, z0], [x0, y1, z0], [x0, y1, z1]),
+        "right": quad([x1, y0, z0], [x1, y0, z1], [x1, y1, z1], [x1, y1, z0]),
+    }
+    for name, geometry in walls.items():
+        if name not in skip:
+            g.mesh(name, *geometry, materials.get(name, materials["walls"]))
+
+
+def lathe(profile, segments=48):
+    """A surface of revolution about +y of the (radius, height) `profile`,
+    bottom to top, with smooth normals from the profile's tangents."""
+    pos, nor, idx = [], [], []
+    for i, (r, y) in enumerate(profile):
+        a, b = profile[max(i - 1, 0)], profile[min(i + 1, len(profile) - 1)]
+        dr, dy = b[0] - a[0], b[1] - a[1]
+        length = math.hypot(dr, dy)
+        nr, ny = dy / length, -dr / length
+        for j in range(segments + 1):
+            ph = 2 * math.pi * j / segments
+            c, s = math.cos(ph), -math.sin(ph)
+            pos.append([r * c, y, r * s])
+            nor.append([nr * c, ny, nr * s])
+    for i in range(len(profile) - 1):
+        for j in range(segments):
+            a = i * (segments + 1) + j
+            b = a + segments + 1
+            idx += [a, a + 1, b + 1, a, b + 1, b]
+    return pos, nor, idx
+
+
+def faceted(pos, nor, idx):
+    """The triangle list with flat normals (each triangle its own three
+    corners): a light whose shading normals are its geometric ones, which
+    every renderer takes for the side that emits."""
+    out_p, out_n = [], []
+    for t in range(0, len(idx), 3):
+        a, b, c = (pos[i] for i in idx[t:t + 3])
+        e1 = [b[k] - a[k] for k in range(3)]
+        e2 = [c[k] - a[k] for k in range(3)]
+        n = [e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]]
+        length = math.sqrt(sum(x * x for x in n))
+        out_p += [a, b, c]
+        out_n += [[x / length for x in n]] * 3
+    return out_p, out_n, list(range(len(out_p)))
+
+
+def h1_sunlit_room(path):
+    """A room lit by the sun and a clear sky through one window in its
+    left wall: a sharp patch of sunlight on the floor, everything else
+    lit by what it throws about (scenes/heldout/sky-clear.hdr, no sun in
+    it: the sun is a directional light)."""
+    g = Gltf()
+    plaster = g.material("plaster", [0.78, 0.75, 0.7])
+    wood = g.material("floor", [0.42, 0.27, 0.16])
+    box_room(g, -2.0, 2.0, 0.0, 2.8, -4.0, 2.0, {"walls": plaster, "floor": wood}, skip=("left",))
+    # The left wall around a window 2 m wide and 1.4 m high.
+    for name, corners in (
+            ("wall below", ([-2, 0, 2], [-2, 0, -4], [-2, 0.8, -4], [-2, 0.8, 2])),
+            ("wall above", ([-2, 2.2, 2], [-2, 2.2, -4], [-2, 2.8, -4], [-2, 2.8, 2])),
+            ("wall behind", ([-2, 0.8, -2.5], [-2, 0.8, -4], [-2, 2.2, -4], [-2, 2.2, -2.5])),
+            ("wall before", ([-2, 0.8, 2], [-2, 0.8, -0.5], [-2, 2.2, -0.5], [-2, 2.2, 2]))):
+        g.mesh(name, *quad(*corners), plaster)
+    fabric = g.material("sofa", [0.2, 0.3, 0.5])
+    g.mesh("sofa seat", *block(1.4, -2.2, 0.9, 0.45, 2.2, 0.0, y0=0.0), fabric)
+    g.mesh("sofa back", *block(1.8, -2.2, 0.2, 0.9, 2.2, 0.0, y0=0.0), fabric)
+    oak = g.material("table", [0.55, 0.4, 0.25])
+    g.mesh("table top", *block(0.0, -1.8, 1.2, 0.05, 0.8, 10.0, y0=0.7), oak)
+    for dx, dz in ((-0.5, -0.3), (0.5, -0.3), (-0.5, 0.3), (0.5, 0.3)):
+        g.mesh("table leg", *block(dx, -1.8 + dz, 0.05, 0.7, 0.05, 0.0, y0=0.0), oak)
+    ball = g.geometry(*sphere([0, 0, 0], 1.0, 24, 48))
+    glaze = g.material("bowl", [0.8, 0.2, 0.1], roughness=0.3, layer=True)
+    g.place("bowl", ball, glaze, (0.1, 0.87, -1.8), 0.12)
+    # The sun: 35 degrees up, shining in through the window and down onto the floor.
+    g.light("sun", "directional", [1.0, 0.93, 0.8], 7.0, [0.0, 2.0, 0.0], look_rotation([0.78, -0.57, -0.26]))
+    aim(g, [1.6, 1.5, 1.7], [-1.2, 0.9, -2.0], 62.0)
+    g.write(path)
+
+
+def studio(path, width=256, height=128):
+    """scenes/heldout/studio.hdr: a dark studio (Mitsuba's equirectangular
+    mapping, as `sky`): a large warm key softbox high towards (-x, +z),
+    behind a camera looking down -z, a cool fill low towards +x, a strip
+    light overhead, a dim floor."""
+    out = bytearray(b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y %d +X %d\n" % (height, width))
+    for y in range(height):
+        theta = math.pi * (y + 0.5) / height
+        elevation = 90.0 - math.degrees(theta)
+        for x in range(width):
+            azimuth = math.degrees(2 * math.pi * (x + 0.5) / width) - 180.0  # 0 along +z
+            color = [0.05, 0.05, 0.055] if elevation > 0 else [0.03, 0.028, 0.025]
+            if 20.0 < elevation < 55.0 and 25.0 < azimuth < 70.0:
+                color = [9.0, 8.0, 6.5]
+            elif 5.0 < elevation < 30.0 and -110.0 < azimuth < -70.0:
+                color = [1.6, 2.0, 2.6]
+            elif elevation > 75.0 and abs(azimuth) < 100.0 and math.cos(math.radians(azimuth)) > 0.9:
+                color = [4.0, 4.0, 4.0]
+            out += rgbe(color)
+    Path(path).write_bytes(bytes(out))
+
+
+def h2_glossy_still_life(path):
+    """A glossy still life on a table top under scenes/heldout/studio.hdr
+    alone: a green glazed vase, a rough gold sphere, a brushed silver
+    block, a glass sphere and a red clay cup, on a dark grey top."""
+    g = Gltf()
+    top = g.material("table top", [0.12, 0.12, 0.13], roughness=0.5, layer=True)
+    g.mesh("table top", *quad([-3, 0, 3], [3, 0, 3], [3, 0, -3], [-3, 0, -3]), top)
+    vase = lathe([(0.0, 0.0), (0.16, 0.0), (0.21, 0.08), (0.24, 0.22), (0.2, 0.42), (0.1, 0.58), (0.09, 0.68),
+                  (0.13, 0.76)])
+    glaze = g.material("vase", [0.08, 0.45, 0.2], roughness=0.15, layer=True)
+    g.place("vase", g.geometry(*vase), glaze, (-0.35, 0.0, -0.3))
+    ball = g.geometry(*sphere([0, 0, 0], 1.0, 32, 64))
+    gold = g.material("gold", [1.0, 0.78, 0.34], metallic=1.0, roughness=0.35)
+    g.place("gold sphere", ball, gold, (0.3, 0.22, -0.45), 0.22)
+    glass = g.material("glass", [1.0, 1.0, 1.0], transmission=1.0, ior=1.5)
+    g.place("glass sphere", ball, glass, (0.05, 0.12, 0.25), 0.12)
+    silver = g.material("silver", [0.95, 0.93, 0.88], metallic=1.0, roughness=0.12)
+    g.mesh("silver block", *block(0.62, 0.1, 0.28, 0.2, 0.28, 35.0, y0=0.0), silver)
+    cup = lathe([(0.0, 0.0), (0.07, 0.0), (0.09, 0.02), (0.1, 0.14), (0.095, 0.15), (0.085, 0.03), (0.0, 0.03)])
+    clay = g.material("cup", [0.6, 0.2, 0.1])
+    g.place("cup", g.geometry(*cup), clay, (-0.55, 0.0, 0.3))
+    aim(g, [0.3, 1.25, 3.1], [0.05, 0.22, -0.1], 36.0)
+    g.write(path)
+
+
+def h3_corridor(path):
+    """A corridor 18 m long lit only by a bright panel at its far end,
+    with pillars and ceiling beams every 3 m: seen from the other end,
+    most of it is lit by light that has bounced many times."""
+    g = Gltf()
+    plaster = g.material("plaster", [0.75, 0.72, 0.66])
+    tiles = g.material("floor", [0.55, 0.55, 0.52])
+    box_room(g, -1.0, 1.0, 0.0, 2.6, -18.0, 1.0, {"walls": plaster, "floor": tiles})
+    stone = g.material("pillars", [0.45, 0.5, 0.62])
+    for z in (-2.0, -5.0, -8.0, -11.0, -14.0):
+        for x in (-0.86, 0.86):
+            g.mesh("pillar", *block(x, z, 0.28, 2.6, 0.3, 0.0, y0=0.0), stone)
+        g.mesh("beam", *block(0.0, z, 2.0, 0.25, 0.3, 0.0, y0=2.35), stone)
+    door = g.material("door", [0.35, 0.2, 0.1])
+    g.mesh("door", *quad([0.99, 0.0, -6.0], [0.99, 0.0, -7.0], [0.99, 2.0, -7.0], [0.99, 2.0, -6.0]), door)
+    light = g.material("end panel", [0.0, 0.0, 0.0], emission=[1.0, 0.92, 0.8], strength=12.0)
+    g.mesh("end panel", *quad([-0.8, 0.2, -17.98], [0.8, 0.2, -17.98], [0.8, 2.4, -17.98], [-0.8, 2.4, -17.98]), light)
+    aim(g, [0.3, 1.55, 0.5], [0.0, 1.2, -18.0], 50.0)
+    g.write(path)
+
+
+def h4_many_lights(path):
+    """A room lit only by 64 small coloured bulbs hanging at different
+    heights, over boxes and a metal sphere: many lights, each small."""
+    g = Gltf()
+    plaster = g.material("plaster", [0.7, 0.7, 0.7])
+    floor = g.material("floor", [0.3, 0.25, 0.22])
+    box_room(g, -3.0, 3.0, 0.0, 3.0, -4.0, 2.0, {"walls": plaster, "floor": floor})
+    bulb = g.geometry(*faceted(*sphere([0, 0, 0], 1.0, 6, 12)))
+    palette = [[1.0, 0.8, 0.55], [0.75, 0.85, 1.0], [1.0, 0.55, 0.2], [0.3, 0.9, 0.8], [0.95, 0.4, 0.8]]
+    for i in range(8):
+        for j in range(8):
+            k = i * 8 + j
+            x = -2.6 + 5.2 * (i + 0.5 + 0.3 * math.sin(k * 2.1)) / 8
+            z = -3.6 + 4.4 * (j + 0.5 + 0.3 * math.cos(k * 1.7)) / 8
+            y = 1.9 + 0.8 * ((k * 37) % 11) / 10
+            light = g.material(f"bulb {k}", [0.0, 0.0, 0.0], emission=palette[k % 5], strength=12.0)
+            g.place(f"bulb {k}", bulb, light, (x, y, z), 0.04)
+    white = g.material("boxes", [0.8, 0.8, 0.78])
+    g.mesh("box a", *block(-1.2, -2.0, 0.8, 0.8, 0.8, 25.0, y0=0.0), white)
+    g.mesh("box b", *block(1.3, -1.2, 0.6, 1.3, 0.6, -15.0, y0=0.0), white)
+    g.mesh("box c", *block(0.2, -3.0, 1.4, 0.4, 0.7, 5.0, y0=0.0), white)
+    ball = g.geometry(*sphere([0, 0, 0], 1.0, 32, 64))
+    steel = g.material("steel", [0.8, 0.8, 0.82], metallic=1.0, roughness=0.2)
+    g.place("steel sphere", ball, steel, (0.0, 0.45, -1.0), 0.45)
+    aim(g, [0.0, 1.6, 1.8], [0.0, 1.0, -3.0], 62.0)
+    g.write(path)
+
+
+HELDOUT = [
+    (h1_sunlit_room, 8, 0.0, "the sun and a clear sky through a window (a directional light and an environment)",
+     "sky-clear.hdr"),
+    (h2_glossy_still_life, 8, 0.0, "a glossy still life under a studio environment alone", "studio.hdr"),
+    (h3_corridor, 10, 2.0, "a long corridor lit by a panel at its far end", None),
+    (h4_many_lights, 8, 0.0, "a room lit by 64 small coloured bulbs", None),
+]
+
+
+def write_heldout(root):
+    """scenes/heldout: the held-out scenes, their environments and
+    bench/heldout.json, the manifest `pipecast bench --suite` reads."""
+    (root / "heldout").mkdir(exist_ok=True)
+    sky(root / "heldout" / "sky-clear.hdr", sun=False)
+    studio(root / "heldout" / "studio.hdr")
+    scenes = []
+    for number, (make, depth, exposure, what, env) in enumerate(HELDOUT, 1):
+        name = f"{number:02}-" + make.__name__[3:].replace("_", "-") + ".gltf"
+        make(root / "heldout" / name)
+        entry = {"file": f"../scenes/heldout/{name}", "depth": depth, "exposure": exposure, "thesis": what}
+        if env:
+            entry["env"] = f"../scenes/heldout/{env}"
+            entry["env_rotate"] = 0.0
+        scenes.append(entry)
+    manifest = root.parent / "bench" / "heldout.json"
+    manifest.write_text(json.dumps({"scenes": scenes}, indent=1) + "\n")
+
 # Scene 3 is scenes/mirror-glass.gltf itself.
 SUITE = [s01_red_room_mirror, s02_diffuse_spheres, s04_coloured_glass, s05_still_life,
          s06_stacked_spheres, s07_indirect_spheres, s08_boxes, s09_dense_mesh, s10_flipped_mesh,
@@ -711,3 +951,4 @@ if __name__ == "__main__":
         for make in SUITE:
             make(root / "suite" / (make.__name__[1:].replace("_", "-", 1).replace("_", "-") + ".gltf"))
         write_manifest(root / "suite" / "suite.json")
+        write_heldout(root)

@@ -47,7 +47,11 @@ which renders each scene the script translates at its light depth (the
 command for each is written beside its image) and names the others with
 the reason: scene 14 (punctual-lights.gltf), whose spot light's smooth
 cone has no Mitsuba equivalent. The dense mesh of scene 9 is pipecast's
-procedural torus knot, generated here by the same formulas.
+procedural torus knot, generated here by the same formulas. The held-out
+set's (tests/data/heldout) with
+
+    python3 scripts/mitsuba_reference.py --suite bench/heldout.json \
+        tests/data/heldout --size 256 --spp 8192
 
 The committed references were made with exactly these commands (the first
 two with the scalar_rgb variant, which needs no LLVM; the `gltf` BSDF is

@@ -2,12 +2,13 @@
 //! compare two EXRs, list devices.
 
 use crate::gpu::{Gpu, GpuOptions};
-use crate::image::{read_exr, write_exr, write_png, Errors, Image};
+use crate::image::{read_exr, write_exr, write_exr_with, write_png, Errors, Image};
+use crate::piece;
 use crate::render::gpu_scene::GpuScene;
 use crate::render::{auto, Method, RenderSettings};
 use crate::scene::budget::LoadBudget;
 use crate::scene::{load, Environment, Scene};
-use anyhow::{bail, Result};
+use anyhow::{bail, Context as _, Result};
 use glam::Vec3;
 use std::path::{Path, PathBuf};
 
@@ -58,6 +59,10 @@ pub struct RenderJob {
     /// The device memory the render stays within, and the scene's share
     /// of it (`--memory`, `--max-triangles`).
     pub budget: LoadBudget,
+    /// The first sample and the whole render's samples of a piece
+    /// (`--sample-offset`, `--total-spp`).
+    pub sample_offset: u32,
+    pub total_spp: Option<u32>,
 }
 
 /// `PIPECAST_VALIDATION=1` turns on the Khronos validation layer.
@@ -152,7 +157,15 @@ pub fn render(job: &RenderJob) -> Result<String> {
     }
     warn_after(job, stats);
     let errors = reference.as_ref().map(|r| Errors::between(image, r)).transpose()?;
-    write_exr(&job.exr, image, &metadata(job, &settings, &rendered, &gpu, errors.as_ref()))?;
+    let mut metadata = metadata(job, &settings, &rendered, &gpu, errors.as_ref());
+    let mut extra = Vec::new();
+    if let Some(sums) = &stats.sums {
+        let first = settings.sample_offset;
+        let samples = piece::Samples { ranges: vec![(first, first + stats.spp)], total: settings.total_spp() };
+        metadata.extend(piece::metadata(render_key(job, &settings)?, &samples));
+        extra = piece::channels(sums);
+    }
+    write_exr_with(&job.exr, image, &metadata, extra)?;
     let mut outputs = job.exr.display().to_string();
     if let Some(p) = &png {
         write_png(p, image, job.exposure)?;
@@ -166,6 +179,41 @@ pub fn render(job: &RenderJob) -> Result<String> {
         summary += &statistics(&settings, &rendered, &gpu_scene);
     }
     Ok(summary)
+}
+
+/// The fingerprint of the render a piece belongs to: the scene's and the
+/// environment's bytes, the settings that define its samples (size, depth,
+/// seed, camera, background, environment's turn and strength, Russian
+/// roulette, the whole render's samples, the method and its settings) and
+/// the renderer's sources.
+fn render_key(job: &RenderJob, settings: &RenderSettings) -> Result<u64> {
+    let read = |p: &Path| std::fs::read(p).with_context(|| format!("cannot read {}", p.display()));
+    let scene = match &job.scene {
+        Some(p) => read(p)?,
+        None => crate::DEFAULT_SCENE.to_vec(),
+    };
+    let env = job.env.as_deref().map(read).transpose()?.unwrap_or_default();
+    let method = match &job.method {
+        JobMethod::Fixed(m) => format!("{m:?}"),
+        JobMethod::Auto => {
+            bail!("--method auto chooses each render's method by the clock: a piece needs --method path or pipe")
+        }
+    };
+    let defining = format!(
+        "{}x{} depth {} seed {} camera {:?} background {:?} env {} {} rr {:?} total {} {method} sources {}",
+        settings.width,
+        settings.height,
+        settings.depth,
+        settings.seed,
+        job.camera,
+        settings.background,
+        job.env_rotate,
+        job.env_strength,
+        settings.russian_roulette,
+        settings.total_spp(),
+        crate::build::SOURCE_HASH
+    );
+    Ok(crate::fingerprint(&[&scene, &env, defining.as_bytes()]))
 }
 
 /// Checks the output files' names and folders and the preview's
@@ -200,6 +248,8 @@ fn settings_for(job: &RenderJob, scene: &Scene) -> Result<RenderSettings> {
         time: job.time,
         target_error: job.target_error,
         memory: job.budget.bytes,
+        sample_offset: job.sample_offset,
+        total_spp: job.total_spp,
         ..RenderSettings::default()
     };
     settings.validate()?;

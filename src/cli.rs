@@ -1,4 +1,4 @@
-//! The command line: `pipecast render`, `bench`, `compare` and `devices`; with no command
+//! The command line: `pipecast render`, `merge`, `bench`, `compare` and `devices`; with no command
 //! it renders the built-in Cornell box. `docs/cli.md` is its help, generated
 //! by `reference` (a unit test keeps the two the same).
 
@@ -30,6 +30,18 @@ enum Command {
     Devices,
     /// Benchmark pipe casting against path tracing over the scene suite (the thesis's Table 6.1)
     Bench(BenchArgs),
+    /// Add up the pieces of one render (`render --sample-offset`) into one EXR
+    ///
+    /// The pieces must be of one render (the same scene, size, depth, method and settings, seed,
+    /// total samples and build) and hold no sample twice; the merged file says what it is made of,
+    /// its error estimate comes from the merged sums, and it is itself a piece that merges again.
+    Merge {
+        /// The merged EXR.
+        output: PathBuf,
+        /// The pieces' EXRs.
+        #[arg(required = true)]
+        pieces: Vec<PathBuf>,
+    },
     /// Print the error metrics of an EXR against a reference EXR
     ///
     /// The thesis's L1 and L2 sums (grey and RGB), RMSE and relative MSE.
@@ -102,6 +114,22 @@ struct RenderArgs {
     /// taken.
     #[arg(long, value_name = "RELMSE", allow_hyphen_values = true, value_parser = positive)]
     target_error: Option<f64>,
+    /// Render samples S.. of the render --seed defines: a piece for `pipecast merge` [default: 0]
+    ///
+    /// Even. The render takes samples S to S + --spp - 1 of the render of --total-spp samples that
+    /// the other flags define, and its EXR keeps the exact per-pixel sums beside the image (60 bytes
+    /// a pixel for the path tracer, 120 for pipe casting, before compression), so that `pipecast
+    /// merge` adds the pieces up: the path tracer's merged pieces are the single render's image bit
+    /// for bit; pipe casting's pieces are renders of their own, each with its own graph.
+    #[arg(long, value_name = "S", value_parser = even)]
+    sample_offset: Option<u32>,
+    /// The whole render's samples per pixel, of which this render is a piece [default: --sample-offset + --spp]
+    ///
+    /// Give it to every piece, the first included: pipe casting numbers its further camera samples
+    /// after all of the whole render's paths and sizes its cells for the whole render's samples, and
+    /// `pipecast merge` merges only pieces of one total.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..))]
+    total_spp: Option<u32>,
     /// Rewrite this EXR or PNG with the image so far, at most once a second
     #[arg(long, value_name = "FILE")]
     progress_image: Option<PathBuf>,
@@ -195,7 +223,8 @@ struct BenchArgs {
     reference_file: Vec<(usize, PathBuf)>,
     /// Whose converged images to measure against: `mitsuba` or `path` [default: mitsuba]
     ///
-    /// Mitsuba 3's are committed in tests/data/suite for the scenes and sizes that
+    /// Mitsuba 3's are committed in tests/data/NAME for a manifest NAME.json (tests/data/suite
+    /// at 128x128, tests/data/heldout at 256x256), for the scenes and sizes that
     /// scripts/mitsuba_reference.py translates; the other scenes, and `path`, take the path
     /// tracer's.
     #[arg(long, value_name = "mitsuba|path", value_parser = parse_reference_source)]
@@ -463,6 +492,15 @@ fn parse_on_off(s: &str) -> Result<bool, String> {
     }
 }
 
+/// An even sample number (`--sample-offset`).
+fn even(s: &str) -> Result<u32, String> {
+    let n: u32 = s.parse().map_err(|e| format!("{e}"))?;
+    if n % 2 == 1 {
+        return Err(format!("{n} is odd: a piece starts at an even sample, so that its samples pair up into the error estimate's halves as the whole render's do"));
+    }
+    Ok(n)
+}
+
 fn parse_reference_source(s: &str) -> Result<ReferenceSource, String> {
     match s {
         "mitsuba" => Ok(ReferenceSource::Mitsuba),
@@ -537,6 +575,7 @@ pub fn main() -> ExitCode {
         Some(Command::Devices) => app::devices().map(|s| print!("{s}")),
         Some(Command::Compare { image, reference }) => app::compare(&image, &reference).map(|s| print!("{s}")),
         Some(Command::Render(a)) => render(a),
+        Some(Command::Merge { output, pieces }) => crate::piece::merge(&output, &pieces).map(|s| eprintln!("{s}")),
         Some(Command::Bench(a)) => bench(a),
         None => render(RenderArgs::parse_from(["render"])),
     };
@@ -569,6 +608,9 @@ fn render(a: RenderArgs) -> anyhow::Result<()> {
         (MethodArg::Path, Some(flag)) => anyhow::bail!("{flag} applies to pipe casting only: add --method pipe"),
         (MethodArg::Auto, _) if a.time.is_none() && a.target_error.is_none() => anyhow::bail!(
             "--method auto needs --time or --target-error: it chooses the method that reaches the error first or is most accurate in the time"
+        ),
+        (MethodArg::Auto, _) if a.sample_offset.is_some() || a.total_spp.is_some() => anyhow::bail!(
+            "--sample-offset and --total-spp render a piece of one render: --method auto may choose another method for each piece, so give --method path or pipe"
         ),
         (MethodArg::Auto, None) => JobMethod::Auto,
         (MethodArg::Auto, Some(flag)) => anyhow::bail!(
@@ -611,6 +653,8 @@ fn render(a: RenderArgs) -> anyhow::Result<()> {
         stats: a.stats,
         progress_image: a.progress_image,
         budget: a.memory.budget(),
+        sample_offset: a.sample_offset.unwrap_or(0),
+        total_spp: a.total_spp,
     };
     let summary = app::render(&job)?;
     if !job.quiet {
@@ -721,6 +765,8 @@ mod tests {
             ("--spp", ["1", "4096"], ["0", "-1"]),
             ("--depth", ["1", "1024"], ["0", "1025"]),
             ("--time", ["1e-3", "1e9"], ["0", "inf"]),
+            ("--sample-offset", ["0", "4294967294"], ["3", "-2"]),
+            ("--total-spp", ["1", "4294967295"], ["0", "-1"]),
         ] {
             for v in inside {
                 let grid = if flag.starts_with("--cell") { "adaptive" } else { "auto" };

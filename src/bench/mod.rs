@@ -346,18 +346,6 @@ fn settings(config: &BenchConfig, depth: u32, spp: u32, seed: u32) -> RenderSett
     }
 }
 
-/// FNV-1a, to name a reference by what made it.
-fn fingerprint(parts: &[&[u8]]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for part in parts {
-        for &b in *part {
-            h = (h ^ b as u64).wrapping_mul(0x100_0000_01b3);
-        }
-        h = (h ^ 0xff).wrapping_mul(0x100_0000_01b3);
-    }
-    h
-}
-
 /// Seed of the reference renders, apart from the ladder's seeds 1, 2, ...
 const REFERENCE_SEED: u32 = 0x5eed_0000;
 
@@ -448,8 +436,14 @@ fn reference_command(config: &BenchConfig, entry: &SuiteScene, file: &Path) -> S
 }
 
 /// Where the committed references another renderer made are kept:
-/// `NN-NAME-WxH.exr`, with the command that made each beside it (`.txt`).
-pub const MITSUBA_REFERENCES: &str = "tests/data/suite";
+/// `tests/data/MANIFEST/NN-NAME-WxH.exr`, named by the suite manifest's
+/// file stem (`scenes/suite/suite.json`: `tests/data/suite`;
+/// `bench/heldout.json`: `tests/data/heldout`), with the command that made
+/// each beside it (`.txt`).
+pub fn mitsuba_references(suite: &Path) -> PathBuf {
+    let stem = suite.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    Path::new("tests/data").join(stem)
+}
 
 /// Whose converged images the errors are measured against.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -463,7 +457,7 @@ pub enum ReferenceSource {
 
 /// Who made the reference at `path`.
 fn reference_source(config: &BenchConfig, path: &Path) -> &'static str {
-    if path.starts_with(MITSUBA_REFERENCES) {
+    if path.starts_with(mitsuba_references(&config.suite)) {
         "mitsuba"
     } else if path.starts_with(&config.references) {
         "path"
@@ -494,7 +488,7 @@ fn numbered(number: usize, name: &str) -> String {
 /// with its command, if there is one.
 fn mitsuba_reference(config: &BenchConfig, number: usize, name: &str) -> Result<Option<(PathBuf, Image, String)>> {
     let stem = numbered(number, name);
-    let path = Path::new(MITSUBA_REFERENCES).join(format!("{stem}-{}x{}.exr", config.width, config.height));
+    let path = mitsuba_references(&config.suite).join(format!("{stem}-{}x{}.exr", config.width, config.height));
     if !path.exists() {
         return Ok(None);
     }
@@ -542,7 +536,7 @@ fn reference_image(
     if entry.env.is_some() {
         parts.insert(1, env_bytes);
     }
-    let key = fingerprint(&parts);
+    let key = crate::fingerprint(&parts);
     let name = numbered(number, name);
     let path = config.references.join(format!("{name}-{:016x}.exr", key));
     if let Ok(r) = read_exr(&path) {
@@ -735,6 +729,12 @@ mod tests {
         let quick = BenchConfig::quick(PathBuf::from("unused"));
         assert!(mitsuba_reference(&quick, 1, "01-red-room-mirror").unwrap().is_none());
         assert_eq!(reference_source(&config, Path::new("bench/references/x.exr")), "path");
+        // The held-out set's, by its manifest's name.
+        let heldout = BenchConfig { suite: PathBuf::from("bench/heldout.json"), width: 256, height: 256, ..config };
+        let (path, image, command) = mitsuba_reference(&heldout, 3, "03-corridor").unwrap().unwrap();
+        assert_eq!((image.width, image.height), (256, 256));
+        assert_eq!(reference_source(&heldout, &path), "mitsuba");
+        assert!(command.starts_with("python3 scripts/mitsuba_reference.py scenes/heldout/03-corridor.gltf"));
     }
 
     #[test]

@@ -39,18 +39,47 @@ impl Image {
 /// attributes (prefixed `pipecast:`). Writes to a temporary name first so a
 /// failed write never leaves a file that looks complete.
 pub fn write_exr(path: &Path, image: &Image, metadata: &[(String, String)]) -> Result<()> {
+    write_exr_with(path, image, metadata, Vec::new())
+}
+
+/// The samples of one extra EXR channel, a value a pixel in row order.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Channel {
+    F32(Vec<f32>),
+    U32(Vec<u32>),
+}
+
+/// `write_exr` with `extra` channels (named, a value a pixel) beside R, G
+/// and B.
+pub fn write_exr_with(
+    path: &Path,
+    image: &Image,
+    metadata: &[(String, String)],
+    extra: Vec<(String, Channel)>,
+) -> Result<()> {
     use exr::meta::attribute::{AttributeValue, Text};
     use exr::prelude::*;
-    let w = image.width as usize;
-    let pixels = &image.pixels;
+    let rgb = (0..3).map(|c| {
+        let name = ["R", "G", "B"][c].to_string();
+        (name, Channel::F32(image.pixels.iter().map(|p| p[c]).collect()))
+    });
+    let mut list = SmallVec::new();
+    for (name, samples) in rgb.chain(extra) {
+        if samples.len() != image.pixels.len() {
+            bail!("{}: channel {name} has {} values for {} pixels", path.display(), samples.len(), image.pixels.len());
+        }
+        let samples = match samples {
+            Channel::F32(v) => FlatSamples::F32(v),
+            Channel::U32(v) => FlatSamples::U32(v),
+        };
+        let name = Text::new_or_none(name.as_str()).ok_or_else(|| anyhow!("channel name {name} is not EXR text"))?;
+        list.push(AnyChannel::new(name, samples));
+    }
     let layer = Layer::new(
-        (w, image.height as usize),
+        (image.width as usize, image.height as usize),
         LayerAttributes { software_name: Some(Text::from("pipecast")), ..LayerAttributes::default() },
         Encoding::SMALL_LOSSLESS,
-        SpecificChannels::rgb(|pos: Vec2<usize>| {
-            let p = pixels[pos.y() * w + pos.x()];
-            (p[0], p[1], p[2])
-        }),
+        AnyChannels::sort(list),
     );
     let mut out = exr::image::Image::from_layer(layer);
     for (k, v) in metadata {
@@ -62,6 +91,70 @@ pub fn write_exr(path: &Path, image: &Image, metadata: &[(String, String)]) -> R
     let tmp = tmp_name(path);
     out.write().to_file(&tmp).map_err(|e| anyhow!("{}: cannot write EXR: {e}", path.display()))?;
     std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot write", path.display()))
+}
+
+impl Channel {
+    pub fn len(&self) -> usize {
+        match self {
+            Channel::F32(v) => v.len(),
+            Channel::U32(v) => v.len(),
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// An EXR file's first layer as pipecast wrote it: the RGB image, the
+/// `pipecast:` text attributes (without the prefix) and the other float
+/// and integer channels by name.
+pub struct ExrFile {
+    pub image: Image,
+    pub metadata: std::collections::BTreeMap<String, String>,
+    pub channels: std::collections::BTreeMap<String, Channel>,
+}
+
+/// Reads every channel and text attribute of an EXR file's first layer.
+pub fn read_exr_file(path: &Path) -> Result<ExrFile> {
+    use exr::meta::attribute::AttributeValue;
+    use exr::prelude::*;
+    let name = path.display();
+    let file = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .first_valid_layer()
+        .all_attributes()
+        .from_file(path)
+        .map_err(|e| anyhow!("{name}: cannot read EXR: {e}"))?;
+    let layer = &file.layer_data;
+    let (w, h) = (layer.size.width(), layer.size.height());
+    let mut image = crate::image::Image::new(w as u32, h as u32);
+    let mut channels = std::collections::BTreeMap::new();
+    for channel in &layer.channel_data.list {
+        let key = channel.name.to_string();
+        let samples = match &channel.sample_data {
+            FlatSamples::F32(v) => Channel::F32(v.clone()),
+            FlatSamples::U32(v) => Channel::U32(v.clone()),
+            FlatSamples::F16(v) => Channel::F32(v.iter().map(|x| x.to_f32()).collect()),
+        };
+        match (["R", "G", "B"].iter().position(|c| *c == key), &samples) {
+            (Some(c), Channel::F32(v)) => image.pixels.iter_mut().zip(v).for_each(|(p, x)| p[c] = *x),
+            (Some(_), _) => bail!("{name}: channel {key} is not a float channel"),
+            (None, _) => {
+                channels.insert(key, samples);
+            }
+        }
+    }
+    let mut metadata = std::collections::BTreeMap::new();
+    // Text attributes written for the image come back as the layer's.
+    for (k, v) in file.attributes.other.iter().chain(&layer.attributes.other) {
+        if let (Some(k), AttributeValue::Text(v)) = (k.to_string().strip_prefix("pipecast:"), v) {
+            metadata.insert(k.to_string(), v.to_string());
+        }
+    }
+    Ok(ExrFile { image, metadata, channels })
 }
 
 /// Reads the RGB channels of an EXR file's first layer.

@@ -192,6 +192,18 @@ pub struct RenderSettings {
     /// Device memory the render stays within, the scene included (pipe
     /// casting sizes its graph and batches by it; the loader's budget).
     pub memory: u64,
+    /// The first sample (`--sample-offset`): the render takes samples
+    /// `sample_offset .. sample_offset + spp` of the render `seed` defines,
+    /// a piece of it that `pipecast merge` puts together with the others.
+    /// Even, so that each piece's samples pair up into the two halves of
+    /// the error estimate as one render's do.
+    pub sample_offset: u32,
+    /// The whole render's samples per pixel when this render is a piece of
+    /// it (`--total-spp`; None: `sample_offset + spp`). Pipe casting numbers
+    /// its further camera samples after all of the whole render's paths, so
+    /// that no two pieces share one, and sizes its cells for the whole
+    /// render's samples.
+    pub total_spp: Option<u32>,
 }
 
 impl Default for RenderSettings {
@@ -211,6 +223,8 @@ impl Default for RenderSettings {
             min_spp: 0,
             abort: None,
             memory: DEFAULT_MEMORY,
+            sample_offset: 0,
+            total_spp: None,
         }
     }
 }
@@ -275,10 +289,36 @@ impl RenderSettings {
         if let Some(e) = self.target_error.filter(|e| !(e.is_finite() && *e > 0.0)) {
             bail!("target_error {e} must be a positive relative MSE");
         }
+        if self.sample_offset % 2 == 1 {
+            bail!(
+                "sample_offset {} must be even: a piece's samples pair up into the halves of the error estimate as the whole render's do",
+                self.sample_offset
+            );
+        }
+        let end = self.sample_offset as u64 + self.spp as u64;
+        if end > self.total_spp() as u64 {
+            bail!(
+                "samples {} to {} lie beyond the whole render's {} (total_spp)",
+                self.sample_offset,
+                end - 1,
+                self.total_spp()
+            );
+        }
         if self.memory < MIN_MEMORY {
             bail!("memory {} is too small: a render needs at least {} MiB", self.memory, MIN_MEMORY >> 20);
         }
         Ok(())
+    }
+
+    /// Whether this render is a piece of a larger one (a sample offset or
+    /// a total given), whose exact sums its output keeps for `pipecast merge`.
+    pub fn is_piece(&self) -> bool {
+        self.sample_offset > 0 || self.total_spp.is_some()
+    }
+
+    /// The whole render's samples per pixel (`total_spp`).
+    pub fn total_spp(&self) -> u32 {
+        self.total_spp.unwrap_or(self.sample_offset.saturating_add(self.spp))
     }
 
     /// Image size from the camera's aspect when only one side (or none) is given.
@@ -322,6 +362,9 @@ pub struct RenderStats {
     /// Node visits and triangle tests per ray kind, where the scene's
     /// kernels count them (`SceneFeatures::traversal_stats`).
     pub traversal: Option<traversal::TraversalStats>,
+    /// The exact per-pixel sums, kept for a piece of a render
+    /// (`RenderSettings::is_piece`) for `pipecast merge`.
+    pub sums: Option<std::sync::Arc<film::Sums>>,
 }
 
 impl RenderStats {

@@ -7,7 +7,7 @@
 //! radiance to the host's accumulator (`film.rs`).
 
 use super::estimate::estimate;
-use super::film::{tracing_params, Accumulator};
+use super::film::{tracing_params, Accumulator, Sums};
 use super::gpu_scene::GpuScene;
 use super::kernels::KernelSource;
 use super::stop::Stopper;
@@ -90,14 +90,14 @@ impl PathTracer {
                 let n = (pixels - offset).min(tile as u64) as u32;
                 params.pixel_offset = offset as u32;
                 params.pixel_count = n;
-                params.sample_start = done;
+                params.sample_start = settings.sample_offset + done;
                 params.sample_count = count;
                 let times = gpu.record(|r| {
                     r.pass("trace");
                     r.dispatch(&self.kernel, &bindings, &params, n * count)
                 })?;
                 stats.passes.merge(&times);
-                sum.add(&gpu.download_as(&film)?, offset, n, (done, count), &mut stats)?;
+                sum.add(&gpu.download_as(&film)?, offset, n, (params.sample_start, count), &mut stats)?;
                 offset += n as u64;
             }
             done += count;
@@ -109,6 +109,10 @@ impl PathTracer {
         stats.spp = done;
         stats.stopped = stop.reason;
         stats.estimate = estimate(&sum, None, done, settings.width);
-        Ok((sum.image(settings.width, settings.height, done), stats))
+        let image = sum.image(settings.width, settings.height, done);
+        if settings.is_piece() {
+            stats.sums = Some(std::sync::Arc::new(Sums { film: sum, bias: None }));
+        }
+        Ok((image, stats))
     }
 }

@@ -19,7 +19,7 @@ use crate::render::contract::{
     STATUS_NONFINITE_JOINTS, STATUS_RECORDS, STATUS_RUNS, STATUS_SHORT_EDGES, STATUS_TABLE_FULL, SWEEP_BLOCK,
 };
 use crate::render::estimate::estimate;
-use crate::render::film::{tracing_params, Accumulator};
+use crate::render::film::{tracing_params, Accumulator, Sums};
 use crate::render::gpu_scene::GpuScene;
 use crate::render::stop::{StopReason, Stopper};
 use crate::render::{MethodStats, Progress, RenderSettings, RenderStats};
@@ -92,7 +92,9 @@ impl<'a> Run<'a> {
         let vertex_slots = levels.max(1);
         let per_vertex = pipe.grid == Grid::PerVertex;
         let short = pipe.short_segments > 0.0;
-        if per_vertex && total_paths > u32::MAX as u64 {
+        // Paths are numbered by sample, the offset's included.
+        let numbered = pixels * (settings.sample_offset as u64 + settings.spp as u64);
+        if per_vertex && numbered > u32::MAX as u64 {
             bail!("grid vertex numbers every path with 32 bits: lower spp or the image size");
         }
         let (graph, cell_pixels, extent) = graph_params(scene, camera, settings, pipe);
@@ -238,7 +240,7 @@ impl<'a> Run<'a> {
         }
         self.params.pixel_offset = pixel as u32;
         self.params.pixel_count = n;
-        self.params.sample_start = sample;
+        self.params.sample_start = self.settings.sample_offset + sample;
         self.params.sample_count = count;
         n * count
     }
@@ -492,7 +494,11 @@ impl<'a> Run<'a> {
         stats.stopped = stopped;
         stats.estimate = estimate(&self.sum, Some(&self.bias_sum), done, width);
         stats.method = MethodStats::Pipe(Box::new(self.ps));
-        Ok((self.sum.image(width, height, done), stats))
+        let image = self.sum.image(width, height, done);
+        if self.settings.is_piece() {
+            stats.sums = Some(std::sync::Arc::new(Sums { film: self.sum, bias: Some(self.bias_sum) }));
+        }
+        Ok((image, stats))
     }
 }
 
@@ -506,7 +512,11 @@ fn graph_params(
     pipe: &PipeSettings,
 ) -> (GraphParams, f32, f32) {
     let pixels = settings.width as u64 * settings.height as u64;
-    let total_paths = pixels * settings.spp as u64;
+    // Cells are sized for the whole render when this one is a piece of it,
+    // so that merged pieces make nearly the single render (docs/pieces.md:
+    // sized for each piece's own samples, 8 pieces of a 64-spp Cornell box
+    // had 29% more L2 RGB error than one render, sized for the whole 4%).
+    let total_paths = pixels * settings.total_spp() as u64;
     let levels = settings.depth - 1;
     let (lo, hi) = scene.bounds;
     let extent = (hi - lo).max_element().max(scene.scene_eps * 1e3);
@@ -516,7 +526,7 @@ fn graph_params(
         Grid::Auto => auto_grid(total_paths * levels.max(1) as u64, MAX_GRID),
         Grid::Adaptive => 0,
     };
-    let cell_pixels = pipe.cell_pixels.unwrap_or_else(|| auto_cell_pixels(pixels, settings.spp));
+    let cell_pixels = pipe.cell_pixels.unwrap_or_else(|| auto_cell_pixels(pixels, settings.total_spp()));
     // A pixel's angle at the image's centre, times the pixels a cell spans.
     let pixel_angle = 2.0 * (0.5 * camera.yfov as f64).tan() / settings.height as f64;
     let footprint = match pipe.grid {
@@ -538,7 +548,7 @@ fn graph_params(
         jitter: pipe.jitter as u32,
         seed: settings.seed,
         camera_samples: pipe.camera_samples_at(settings.depth),
-        spp: settings.spp,
+        spp: settings.total_spp(),
         gather: pipe.gather as u32,
         footprint: footprint as f32,
         growth: pipe.cell_growth,

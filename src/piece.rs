@@ -1,0 +1,308 @@
+//! A render in pieces. A piece renders a range of the samples of the
+//! render its settings and seed define (`--sample-offset`, `--total-spp`),
+//! and its EXR keeps the exact per-pixel sums (`film::Sums`) beside the
+//! image; `pipecast merge` adds up the pieces of one render.
+//!
+//! The path tracer's samples are indexed by sample (their random streams
+//! and camera points), and its sums are exact integers, so merged pieces
+//! are the single render of all their samples, bit for bit. A piece of a
+//! pipe-casting render is a render of its own (its graph holds only its own
+//! paths; its further camera samples are numbered after all of the whole
+//! render's, so no two pieces share one): the merge is the mean of
+//! independent renders weighted by their samples, with less sharing than
+//! one render has. In both, the merged error estimate comes from the
+//! merged halves' sums.
+//!
+//! A piece's file holds, per accumulator (`film`, and pipe casting's
+//! `bias`) and colour C, four u32 channels `pipecast.NAME.C.sum0` to
+//! `sum3` (the i128 sum, low word first) and one f32 channel
+//! `pipecast.NAME.C.odd` (the odd-numbered samples' sum): 60 bytes a pixel
+//! for the path tracer, 120 for pipe casting, before compression.
+
+use crate::image::{read_exr_file, write_exr_with, Channel, ExrFile, Image};
+use crate::render::estimate::estimate;
+use crate::render::film::{Accumulator, Fixed, Sums};
+use anyhow::{anyhow, bail, Result};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// The sample ranges a file holds, of a whole render's `total`: half-open
+/// `[first, end)`, sorted, disjoint; in metadata as `0-16,32-48 of 64`.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Samples {
+    pub ranges: Vec<(u32, u32)>,
+    pub total: u32,
+}
+
+impl Samples {
+    pub fn describe(&self) -> String {
+        let ranges: Vec<String> = self.ranges.iter().map(|(a, b)| format!("{a}-{b}")).collect();
+        format!("{} of {}", ranges.join(","), self.total)
+    }
+
+    pub fn parse(text: &str) -> Option<Samples> {
+        let (ranges, total) = text.split_once(" of ")?;
+        let ranges = ranges
+            .split(',')
+            .map(|r| {
+                let (a, b) = r.split_once('-')?;
+                Some((a.parse().ok()?, b.parse().ok()?))
+            })
+            .collect::<Option<Vec<(u32, u32)>>>()?;
+        let total = total.parse().ok()?;
+        let ordered = ranges.iter().all(|(a, b)| a < b && *b <= total) && ranges.windows(2).all(|w| w[0].1 <= w[1].0);
+        ordered.then_some(Samples { ranges, total })
+    }
+
+    /// Samples per pixel in all the ranges.
+    pub fn count(&self) -> u32 {
+        self.ranges.iter().map(|(a, b)| b - a).sum()
+    }
+}
+
+/// The metadata keys a piece adds: the render it belongs to (`key`, a
+/// fingerprint of the scene's bytes and the settings that define the
+/// render) and the samples it holds.
+pub fn metadata(key: u64, samples: &Samples) -> Vec<(String, String)> {
+    vec![("piece_render".into(), format!("{key:016x}")), ("piece_samples".into(), samples.describe())]
+}
+
+/// The EXR channels that keep a piece's sums (the module's comment).
+pub fn channels(sums: &Sums) -> Vec<(String, Channel)> {
+    let mut out = Vec::new();
+    push_channels(&mut out, "film", &sums.film);
+    if let Some(bias) = &sums.bias {
+        push_channels(&mut out, "bias", bias);
+    }
+    out
+}
+
+const COLOURS: [&str; 3] = ["R", "G", "B"];
+
+fn push_channels(out: &mut Vec<(String, Channel)>, name: &str, acc: &Accumulator) {
+    let (sum, odd) = acc.fixed_sums();
+    for (c, colour) in COLOURS.iter().enumerate() {
+        for word in 0..4 {
+            let words = sum.iter().map(|s| (s[c] >> (32 * word)) as u32).collect();
+            out.push((format!("pipecast.{name}.{colour}.sum{word}"), Channel::U32(words)));
+        }
+        out.push((format!("pipecast.{name}.{colour}.odd"), Channel::F32(odd.iter().map(|o| o[c]).collect())));
+    }
+}
+
+/// The accumulator `name` of a piece's file, None where it has none.
+fn read_accumulator(file: &ExrFile, name: &str, path: &Path) -> Result<Option<Accumulator>> {
+    if !file.channels.contains_key(&format!("pipecast.{name}.R.sum0")) {
+        return Ok(None);
+    }
+    let pixels = file.image.pixels.len();
+    let mut sum = vec![[0 as Fixed; 3]; pixels];
+    let mut odd = vec![[0f32; 3]; pixels];
+    for (c, colour) in COLOURS.iter().enumerate() {
+        for word in 0..4 {
+            let key = format!("pipecast.{name}.{colour}.sum{word}");
+            let Some(Channel::U32(words)) = file.channels.get(&key) else {
+                bail!("{}: channel {key} is missing or not u32: not a whole piece", path.display());
+            };
+            for (s, &w) in sum.iter_mut().zip(words) {
+                s[c] = (s[c] as u128 | (w as u128) << (32 * word)) as i128;
+            }
+        }
+        let key = format!("pipecast.{name}.{colour}.odd");
+        let Some(Channel::F32(values)) = file.channels.get(&key) else {
+            bail!("{}: channel {key} is missing or not f32: not a whole piece", path.display());
+        };
+        odd.iter_mut().zip(values).for_each(|(o, &v)| o[c] = v);
+    }
+    Ok(Some(Accumulator::from_sums(sum, odd)?))
+}
+
+/// A piece of a render, read from its EXR.
+pub struct Piece {
+    pub path: PathBuf,
+    pub width: u32,
+    pub height: u32,
+    pub metadata: BTreeMap<String, String>,
+    pub render: String,
+    pub samples: Samples,
+    pub sums: Sums,
+}
+
+impl Piece {
+    pub fn read(path: &Path) -> Result<Piece> {
+        let name = path.display();
+        let file = read_exr_file(path)?;
+        let (Some(render), Some(samples)) = (file.metadata.get("piece_render"), file.metadata.get("piece_samples"))
+        else {
+            bail!("{name}: not a piece of a render (it was rendered without --sample-offset or --total-spp)");
+        };
+        let samples =
+            Samples::parse(samples).ok_or_else(|| anyhow!("{name}: piece_samples {samples:?} is malformed"))?;
+        let film = read_accumulator(&file, "film", path)?
+            .ok_or_else(|| anyhow!("{name}: its sums (pipecast.film.* channels) are missing"))?;
+        let bias = read_accumulator(&file, "bias", path)?;
+        Ok(Piece {
+            path: path.to_path_buf(),
+            width: file.image.width,
+            height: file.image.height,
+            render: render.clone(),
+            samples,
+            sums: Sums { film, bias },
+            metadata: file.metadata,
+        })
+    }
+}
+
+/// The samples of all `pieces`, checked: the same render (its fingerprint,
+/// size and total), no sample in two pieces, and at most one range of an
+/// odd number of samples (the error estimate's halves, `estimate.rs`,
+/// count floor(spp / 2) odd-numbered samples).
+fn union(pieces: &[Piece]) -> Result<Samples> {
+    let first = &pieces[0];
+    for p in &pieces[1..] {
+        if p.render != first.render {
+            bail!(
+                "{}: a piece of another render than {} (their scenes, sizes, depths, methods and settings, seeds or builds differ)",
+                p.path.display(),
+                first.path.display()
+            );
+        }
+        if (p.width, p.height, p.samples.total) != (first.width, first.height, first.samples.total) {
+            bail!("{}: its size or total samples differ from {}'s", p.path.display(), first.path.display());
+        }
+    }
+    let mut ranges: Vec<(u32, u32, &Path)> =
+        pieces.iter().flat_map(|p| p.samples.ranges.iter().map(|&(a, b)| (a, b, p.path.as_path()))).collect();
+    ranges.sort();
+    for w in ranges.windows(2) {
+        let ((a0, a1, pa), (b0, _, pb)) = (w[0], w[1]);
+        if b0 < a1 {
+            bail!("{} and {} both hold samples {} to {}", pa.display(), pb.display(), b0.max(a0), a1 - 1);
+        }
+    }
+    let mut merged: Vec<(u32, u32)> = Vec::new();
+    for (a, b, _) in ranges {
+        match merged.last_mut() {
+            Some(last) if last.1 == a => last.1 = b,
+            _ => merged.push((a, b)),
+        }
+    }
+    let odd: Vec<String> =
+        merged.iter().filter(|(a, b)| (b - a) % 2 == 1).map(|(a, b)| format!("{a} to {}", b - 1)).collect();
+    if odd.len() > 1 {
+        bail!(
+            "samples {} are ranges of odd length: the error estimate pairs samples 2k and 2k + 1, so at most one range may be odd",
+            odd.join(" and ")
+        );
+    }
+    Ok(Samples { ranges: merged, total: first.samples.total })
+}
+
+/// The metadata keys copied from the first piece: what defines the render.
+const SHARED: [&str; 10] = [
+    "method",
+    "scene",
+    "depth",
+    "seed",
+    "russian_roulette",
+    "background",
+    "environment",
+    "version",
+    "build",
+    "piece_render",
+];
+/// The keys whose values the pieces' add up.
+const SUMMED: [&str; 6] = ["render_seconds", "gpu_seconds", "rays", "dispatches", "submissions", "nonfinite_samples"];
+
+/// The merged file's metadata: the render's, the pieces' summed figures
+/// (GPU seconds per pass too), the most device memory a piece used, the
+/// devices and the pieces it is made of.
+fn merged_metadata(pieces: &[Piece], samples: &Samples) -> Vec<(String, String)> {
+    let first = &pieces[0].metadata;
+    let mut out: Vec<(String, String)> =
+        SHARED.iter().filter_map(|k| first.get(*k).map(|v| (k.to_string(), v.clone()))).collect();
+    out.push(("spp".into(), samples.count().to_string()));
+    let passes: Vec<&String> = first.keys().filter(|k| k.starts_with("gpu_seconds_")).collect();
+    for key in SUMMED.iter().map(|k| k.to_string()).chain(passes.into_iter().cloned()) {
+        let values: Vec<f64> = pieces.iter().filter_map(|p| p.metadata.get(&key)?.parse().ok()).collect();
+        if values.len() == pieces.len() {
+            let total: f64 = values.iter().sum();
+            let text = if key.contains("seconds") { format!("{total:.6}") } else { format!("{}", total as u64) };
+            out.push((key, text));
+        }
+    }
+    let peak = pieces.iter().filter_map(|p| p.metadata.get("peak_device_bytes")?.parse::<u64>().ok()).max();
+    out.extend(peak.map(|b| ("peak_device_bytes".to_string(), b.to_string())));
+    let mut devices: Vec<&str> = pieces.iter().filter_map(|p| p.metadata.get("device").map(String::as_str)).collect();
+    devices.dedup();
+    out.push(("device".into(), devices.join("; ")));
+    out.push(("piece_samples".into(), samples.describe()));
+    out.push(("merged_pieces".into(), pieces.len().to_string()));
+    let from: Vec<String> = pieces.iter().map(|p| format!("{} ({})", p.path.display(), p.samples.describe())).collect();
+    out.push(("merged_from".into(), from.join(", ")));
+    out
+}
+
+/// `pipecast merge OUT PIECE...`: the pieces of one render added up into
+/// `out` (itself a piece, so merges merge again); returns the summary line.
+pub fn merge(out: &Path, inputs: &[PathBuf]) -> Result<String> {
+    if out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() != Some("exr") {
+        bail!("{}: the merged file's name must end in .exr", out.display());
+    }
+    if inputs.is_empty() {
+        bail!("merge needs at least one piece");
+    }
+    if let Some(p) = inputs.iter().find(|p| p.as_path() == out) {
+        bail!("{}: the output is also a piece: name another file", p.display());
+    }
+    let pieces = inputs.iter().map(|p| Piece::read(p)).collect::<Result<Vec<_>>>()?;
+    let samples = union(&pieces)?;
+    let mut iter = pieces.iter();
+    let first = iter.next().expect("at least one piece");
+    let mut film =
+        Accumulator::from_sums(first.sums.film.fixed_sums().0.to_vec(), first.sums.film.fixed_sums().1.to_vec())?;
+    let mut bias = first
+        .sums
+        .bias
+        .as_ref()
+        .map(|b| Accumulator::from_sums(b.fixed_sums().0.to_vec(), b.fixed_sums().1.to_vec()))
+        .transpose()?;
+    for p in iter {
+        film.merge(&p.sums.film);
+        match (&mut bias, &p.sums.bias) {
+            (Some(b), Some(other)) => b.merge(other),
+            (None, None) => {}
+            _ => bail!("{}: a piece of another method than {}", p.path.display(), first.path.display()),
+        }
+    }
+    let spp = samples.count();
+    let image: Image = film.image(first.width, first.height, spp);
+    let mut metadata = merged_metadata(&pieces, &samples);
+    let estimate = estimate(&film, bias.as_ref(), spp, first.width);
+    metadata.extend(estimate.iter().flat_map(|e| e.pairs()));
+    let sums = Sums { film, bias };
+    write_exr_with(out, &image, &metadata, channels(&sums))?;
+    let seconds: f64 = pieces.iter().filter_map(|p| p.metadata.get("render_seconds")?.parse::<f64>().ok()).sum();
+    Ok(format!(
+        "pipecast: merged {} pieces, samples {} ({spp} spp, {seconds:.2} s of rendering) -> {}",
+        pieces.len(),
+        samples.describe(),
+        out.display()
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sample_ranges_read_back_and_refuse_what_is_not_one() {
+        let s = Samples { ranges: vec![(0, 16), (32, 48)], total: 64 };
+        assert_eq!(s.describe(), "0-16,32-48 of 64");
+        assert_eq!(Samples::parse(&s.describe()), Some(s.clone()));
+        assert_eq!(s.count(), 32);
+        for bad in ["0-16", "16-0 of 64", "0-65 of 64", "0-16,8-20 of 64", "a-b of 4", ""] {
+            assert_eq!(Samples::parse(bad), None, "{bad}");
+        }
+    }
+}

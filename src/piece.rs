@@ -257,35 +257,27 @@ pub fn merge(out: &Path, inputs: &[PathBuf]) -> Result<String> {
     }
     let pieces = inputs.iter().map(|p| Piece::read(p)).collect::<Result<Vec<_>>>()?;
     let samples = union(&pieces)?;
-    let mut iter = pieces.iter();
-    let first = iter.next().expect("at least one piece");
-    let mut film =
-        Accumulator::from_sums(first.sums.film.fixed_sums().0.to_vec(), first.sums.film.fixed_sums().1.to_vec())?;
-    let mut bias = first
-        .sums
-        .bias
-        .as_ref()
-        .map(|b| Accumulator::from_sums(b.fixed_sums().0.to_vec(), b.fixed_sums().1.to_vec()))
-        .transpose()?;
-    for p in iter {
-        film.merge(&p.sums.film);
-        match (&mut bias, &p.sums.bias) {
+    let mut metadata = merged_metadata(&pieces, &samples);
+    let seconds: f64 = pieces.iter().filter_map(|p| p.metadata.get("render_seconds")?.parse::<f64>().ok()).sum();
+    let (count, width, height) = (pieces.len(), pieces[0].width, pieces[0].height);
+    let mut rest = pieces.into_iter();
+    let first = rest.next().expect("at least one piece");
+    let mut sums = first.sums;
+    for p in rest {
+        sums.film.merge(&p.sums.film);
+        match (&mut sums.bias, &p.sums.bias) {
             (Some(b), Some(other)) => b.merge(other),
             (None, None) => {}
             _ => bail!("{}: a piece of another method than {}", p.path.display(), first.path.display()),
         }
     }
     let spp = samples.count();
-    let image: Image = film.image(first.width, first.height, spp);
-    let mut metadata = merged_metadata(&pieces, &samples);
-    let estimate = estimate(&film, bias.as_ref(), spp, first.width);
+    let image: Image = sums.film.image(width, height, spp);
+    let estimate = estimate(&sums.film, sums.bias.as_ref(), spp, width);
     metadata.extend(estimate.iter().flat_map(|e| e.pairs()));
-    let sums = Sums { film, bias };
     write_exr_with(out, &image, &metadata, channels(&sums))?;
-    let seconds: f64 = pieces.iter().filter_map(|p| p.metadata.get("render_seconds")?.parse::<f64>().ok()).sum();
     Ok(format!(
-        "pipecast: merged {} pieces, samples {} ({spp} spp, {seconds:.2} s of rendering) -> {}",
-        pieces.len(),
+        "pipecast: merged {count} pieces, samples {} ({spp} spp, {seconds:.2} s of rendering) -> {}",
         samples.describe(),
         out.display()
     ))

@@ -233,8 +233,12 @@ fn merged_metadata(pieces: &[Piece], samples: &Samples) -> Vec<(String, String)>
     }
     let peak = pieces.iter().filter_map(|p| p.metadata.get("peak_device_bytes")?.parse::<u64>().ok()).max();
     out.extend(peak.map(|b| ("peak_device_bytes".to_string(), b.to_string())));
-    let mut devices: Vec<&str> = pieces.iter().filter_map(|p| p.metadata.get("device").map(String::as_str)).collect();
-    devices.dedup();
+    let mut devices: Vec<&str> = Vec::new();
+    for device in pieces.iter().filter_map(|p| p.metadata.get("device").map(String::as_str)) {
+        if !devices.contains(&device) {
+            devices.push(device);
+        }
+    }
     out.push(("device".into(), devices.join("; ")));
     out.push(("piece_samples".into(), samples.describe()));
     out.push(("merged_pieces".into(), pieces.len().to_string()));

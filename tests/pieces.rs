@@ -76,6 +76,10 @@ fn the_path_tracer_s_pieces_merge_into_the_single_render_bit_for_bit() {
     assert_eq!(meta["spp"], "12");
     assert_eq!(meta["merged_pieces"], "3");
     assert_eq!(meta["piece_samples"], "0-12 of 12");
+    // A gap in the samples: the render of the samples there are.
+    assert!(pipecast(&d, &["merge", "ac.exr", "a.exr", "c.exr"]).0);
+    let gap = read_exr_file(&d.join("ac.exr")).unwrap().metadata;
+    assert_eq!((gap["spp"].as_str(), gap["piece_samples"].as_str()), ("6", "0-4,10-12 of 12"));
     let seconds: f64 = ["a.exr", "b.exr", "c.exr"]
         .iter()
         .map(|f| read_exr_file(&d.join(f)).unwrap().metadata["render_seconds"].parse::<f64>().unwrap())

@@ -63,9 +63,9 @@ pub struct Sums {
     pub bias: Option<Accumulator>,
 }
 
-/// A sum of samples in units of 2^-64: exact for every f32 sample at or
-/// above 2^-64 (5.4e-20; the bits below are dropped) and up to a sum of
-/// 2^63 (9.2e18, where it saturates).
+/// A sum of samples in units of 2^-64: every bit of a sample at or above
+/// 2^-64 (5.4e-20) is kept, the bits below are dropped (so a sample is
+/// exact from 2^-41, 4.5e-13, up), and sums saturate at 2^63 (9.2e18).
 pub type Fixed = i128;
 
 /// The fixed-point value of a sample (`Fixed`), exact from its bits.

@@ -5,7 +5,10 @@
     python3 scripts/farm.py --pieces 4 -- render --spp 256 -o render.exr
 
 splits the render's samples into PIECES ranges (`render --sample-offset S
---spp N --total-spp T`, each even but the last), submits each as a Ray task
+--spp N --total-spp T`, each even but the last), and with `--tiles CxR` its
+image into C columns by R rows of tiles (`render --crop X0,Y0,X1,Y1`; the
+render's --width and --height given), each tile rendered in PIECES sample
+ranges, submits each piece as a Ray task
 that needs one unit of the custom `vulkan` resource (so only workers that
 declared a device take it: `ray start --resources='{"vulkan": 1}'`), gathers
 the pieces' EXRs, merges them with `pipecast merge`, and prints what ran
@@ -22,7 +25,9 @@ only the pipecast binary at the path --pipecast gives (default: `pipecast`
 on the PATH, else this checkout's target/release/pipecast). On a cluster of
 several machines: `ray start --head` on one, `ray start --address HEAD:6379
 --resources='{"vulkan": 1}'` on each machine with a device, and --address
-HEAD:6379 here. Requirements: scripts/requirements-farm.txt.
+HEAD:6379 here; `--local N` instead starts a cluster of this machine alone
+for the farm's run, N pieces at a time, and stops it at the end.
+Requirements: scripts/requirements-farm.txt.
 """
 import argparse
 import os
@@ -80,13 +85,36 @@ def split_samples(spp, pieces):
     return ranges
 
 
+def split_tiles(width, height, tiles):
+    """The windows (x0, y0, x1, y1) of `tiles` = (columns, rows) tiles of a
+    `width` x `height` image, row by row, as equal as whole pixels allow."""
+    columns, rows = tiles
+    if columns > width or rows > height:
+        raise SystemExit(f"farm.py: --tiles {columns}x{rows} is more tiles than the {width}x{height} image has pixels")
+    xs = [k * width // columns for k in range(columns + 1)]
+    ys = [k * height // rows for k in range(rows + 1)]
+    return [(xs[i], ys[j], xs[i + 1], ys[j + 1]) for j in range(rows) for i in range(columns)]
+
+
+def parse_tiles(text):
+    """`CxR` as (columns, rows), each at least 1."""
+    try:
+        columns, rows = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}': expected COLUMNSxROWS, as 2x2")
+    if columns < 1 or rows < 1:
+        raise argparse.ArgumentTypeError(f"'{text}': at least one column and one row")
+    return columns, rows
+
+
 def positional_scene(args):
     """The index of the render's scene argument, or None (the built-in box)."""
     takes_value = {"--spp", "--depth", "--width", "--height", "--seed", "--background", "--env", "--env-rotate",
                    "--env-strength", "--camera", "--rr", "--batch", "--time", "--target-error", "--exposure",
                    "--device", "--method", "--grid", "--cell-pixels", "--cell-growth", "--joint-normals",
                    "--jitter", "--camera-samples", "--short-segments", "--graph", "--memory", "--max-triangles",
-                   "--sample-offset", "--total-spp", "-o", "--output", "--png", "--progress-image", "--reference"}
+                   "--sample-offset", "--total-spp", "--crop", "-o", "--output", "--png", "--progress-image",
+                   "--reference"}
     i = 1  # args[0] is "render"
     while i < len(args):
         a = args[i]
@@ -156,29 +184,42 @@ def run_piece(binary, args, files, output):
             blobs = {output: (work / output).read_bytes()}
         import ray
         node = ray.get_runtime_context().get_node_id()
-        return {"host": socket.gethostname(), "node": node[:12], "seconds": seconds, "files": blobs}
+        return {"host": socket.gethostname(), "node": node[:12], "worker": os.getpid(), "seconds": seconds,
+                "files": blobs}
     finally:
         shutil.rmtree(work, ignore_errors=True)
 
 
-def plan(args, pieces):
-    """The pieces of the render `args` (`render [SCENE] [flags]`): the
-    output, and each piece's (label, arguments, output) with the scene and
-    the --env image as `args` name them."""
-    if flag_value(args, ["--sample-offset", "--total-spp"]) is not None:
-        raise SystemExit("farm.py: the render's own --sample-offset or --total-spp: farm.py sets them for each piece")
+def plan(args, pieces, tiles=(1, 1)):
+    """The pieces of the render `args` (`render [SCENE] [flags]`) in
+    `pieces` sample ranges of each of `tiles` (columns, rows): the output,
+    and each piece's (label, arguments, output) with the scene and the
+    --env image as `args` name them."""
+    if flag_value(args, ["--sample-offset", "--total-spp", "--crop"]) is not None:
+        raise SystemExit("farm.py: the render's own --sample-offset, --total-spp or --crop: farm.py sets them for each piece")
     for flag in ("--reference", "--progress-image", "--png"):
         if flag_value(args, [flag]) is not None:
             raise SystemExit(f"farm.py: {flag} is not supported for a render in pieces")
     spp = int(flag_value(args, ["--spp"], "64"))
     output = flag_value(args, ["-o", "--output"], "render.exr")
     base = without(args, ["-o", "--output", "--spp"])
+    windows = [None]
+    if tiles != (1, 1):
+        width, height = flag_value(args, ["--width"]), flag_value(args, ["--height"])
+        if width is None or height is None:
+            raise SystemExit("farm.py: --tiles needs the render's --width and --height")
+        windows = split_tiles(int(width), int(height), tiles)
     out = []
-    for k, (first, count) in enumerate(split_samples(spp, pieces)):
-        name = f"piece-{k:03}.exr"
-        piece = base + ["--sample-offset", str(first), "--spp", str(count), "--total-spp", str(spp),
-                        "-o", name, "--no-png", "-q"]
-        out.append((f"samples {first} to {first + count - 1}", piece, name))
+    for window in windows:
+        crop = [] if window is None else ["--crop", ",".join(map(str, window))]
+        for first, count in split_samples(spp, pieces):
+            name = f"piece-{len(out):03}.exr"
+            piece = base + crop + ["--sample-offset", str(first), "--spp", str(count), "--total-spp", str(spp),
+                                   "-o", name, "--no-png", "-q"]
+            label = f"samples {first} to {first + count - 1}"
+            if window is not None:
+                label = f"tile {crop[1]}, {label}"
+            out.append((label, piece, name))
     return output, out
 
 
@@ -202,7 +243,7 @@ def shipped(args):
 
 
 def render_pieces(opts, args):
-    output, pieces = plan(args, opts.pieces)
+    output, pieces = plan(args, opts.pieces, opts.tiles)
     remote = remote_task()
     tasks = []
     for label, piece_args, name in pieces:
@@ -258,7 +299,7 @@ def gather(tasks, labels):
             cause = getattr(e, "cause", None) or e
             reason = str(cause).strip().splitlines()[-1] if str(cause).strip() else type(cause).__name__
             raise SystemExit(f"farm.py: {label} failed after its retries, nothing merged: {reason}")
-        print(f"{label}: {r['host']} (node {r['node']}), {r['seconds']:.2f} s", file=sys.stderr)
+        print(f"{label}: {r['host']} (node {r['node']}, worker {r['worker']}), {r['seconds']:.2f} s", file=sys.stderr)
         results.append(r)
     return results
 
@@ -266,7 +307,11 @@ def gather(tasks, labels):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--pieces", type=int, default=4, help="sample ranges to split a render into (default 4)")
+    ap.add_argument("--tiles", type=parse_tiles, default=(1, 1), metavar="CxR",
+                    help="split the image into C columns by R rows of tiles, each in --pieces sample ranges")
     ap.add_argument("--address", default=None, help="the Ray cluster (default: a running local one, or a new one)")
+    ap.add_argument("--local", type=int, default=None, metavar="N",
+                    help="start a cluster of this machine alone for this run, N pieces at a time, and stop it after")
     ap.add_argument("--retries", type=int, default=2, help="Ray retries of a failed piece (default 2)")
     ap.add_argument("--pipecast", default=default_binary(), help="the pipecast binary on the workers")
     ap.add_argument("--plan", action="store_true",
@@ -281,11 +326,17 @@ def main():
     if opts.plan:
         if args[0] != "render":
             raise SystemExit("farm.py: --plan shows a render's pieces")
-        for _, piece_args, _ in plan(args, opts.pieces)[1]:
+        for _, piece_args, _ in plan(args, opts.pieces, opts.tiles)[1]:
             print(" ".join(piece_args))
         return
     import ray
-    ray.init(address=opts.address, log_to_driver=False)
+    if opts.local is not None:
+        if opts.address is not None or opts.local < 1:
+            raise SystemExit("farm.py: --local N (at least 1) starts a cluster of its own: give it or --address")
+        ray.init(address="local", num_cpus=opts.local, resources={"vulkan": opts.local}, include_dashboard=False,
+                 log_to_driver=False)
+    else:
+        ray.init(address=opts.address, log_to_driver=False)
     if ray.cluster_resources().get("vulkan", 0) < 1:
         raise SystemExit("farm.py: no worker declares the vulkan resource: ray start --resources='{\"vulkan\": 1}'")
     if args[0] == "render":

@@ -2,10 +2,10 @@
 //! compare two EXRs, list devices.
 
 use crate::gpu::{Gpu, GpuOptions};
-use crate::image::{read_exr, write_exr, write_exr_with, write_png, Errors, Image};
+use crate::image::{read_exr, read_exr_file, write_exr, write_exr_with, write_png, Errors, Image, Placement};
 use crate::piece;
 use crate::render::gpu_scene::GpuScene;
-use crate::render::{auto, Method, RenderSettings};
+use crate::render::{auto, Crop, Method, RenderSettings};
 use crate::scene::budget::LoadBudget;
 use crate::scene::{load, Environment, Scene};
 use anyhow::{bail, Context as _, Result};
@@ -63,6 +63,8 @@ pub struct RenderJob {
     /// (`--sample-offset`, `--total-spp`).
     pub sample_offset: u32,
     pub total_spp: Option<u32>,
+    /// The window of the image to render (`--crop`).
+    pub crop: Option<Crop>,
 }
 
 /// `PIPECAST_VALIDATION=1` turns on the Khronos validation layer.
@@ -165,7 +167,9 @@ pub fn render(job: &RenderJob) -> Result<String> {
         metadata.extend(piece::metadata(render_key(job, &settings)?, &samples));
         extra = piece::channels(sums);
     }
-    write_exr_with(&job.exr, image, &metadata, extra)?;
+    let window = settings.window();
+    let placement = Placement { x: window.x0, y: window.y0, full_width: settings.width, full_height: settings.height };
+    write_exr_with(&job.exr, image, &placement, &metadata, extra)?;
     let mut outputs = job.exr.display().to_string();
     if let Some(p) = &png {
         write_png(p, image, job.exposure)?;
@@ -250,6 +254,7 @@ fn settings_for(job: &RenderJob, scene: &Scene) -> Result<RenderSettings> {
         memory: job.budget.bytes,
         sample_offset: job.sample_offset,
         total_spp: job.total_spp,
+        crop: job.crop,
         ..RenderSettings::default()
     };
     settings.validate()?;
@@ -259,7 +264,7 @@ fn settings_for(job: &RenderJob, scene: &Scene) -> Result<RenderSettings> {
     Ok(settings)
 }
 
-/// The `--reference` image, of the render's size.
+/// The `--reference` image, of the render's size (a crop's window of it).
 fn read_reference(job: &RenderJob, settings: &RenderSettings) -> Result<Option<Image>> {
     let Some(path) = &job.reference else {
         return Ok(None);
@@ -269,7 +274,8 @@ fn read_reference(job: &RenderJob, settings: &RenderSettings) -> Result<Option<I
     if (r.width, r.height) != (width, height) {
         bail!("--reference {}: it is {}x{}, the render {width}x{height}", path.display(), r.width, r.height);
     }
-    Ok(Some(r))
+    let w = settings.window();
+    Ok(Some(r.window((w.x0, w.y0), w.width(), w.height())))
 }
 
 /// What a render shows as it goes: the progress bar and the progress image.
@@ -444,6 +450,9 @@ fn metadata(
         ("version".into(), env!("CARGO_PKG_VERSION").into()),
         ("build".into(), crate::build::describe()),
     ];
+    if let Some(c) = settings.crop {
+        metadata.push(("crop".into(), crop_text(c, settings.width, settings.height)));
+    }
     metadata.extend(stats.passes.0.iter().map(|(pass, s)| (format!("gpu_seconds_{pass}"), format!("{s:.6}"))));
     metadata.extend(stats.estimate.iter().flat_map(|e| e.pairs()));
     metadata.extend(stats.method.pairs(stats));
@@ -456,11 +465,18 @@ fn metadata(
     metadata
 }
 
+/// A crop's metadata value, `x0,y0,x1,y1 of WxH` (the EXR's data and
+/// display windows say the same).
+pub fn crop_text(c: Crop, width: u32, height: u32) -> String {
+    format!("{} of {width}x{height}", c.describe())
+}
+
 /// The closing lines: time, rate, outputs, why it stopped, its error estimate.
 fn summary(settings: &RenderSettings, rendered: &Rendered, outputs: &str) -> String {
     let (method, stats) = (&rendered.method, &rendered.stats);
+    let crop = settings.crop.map_or(String::new(), |c| format!(" (crop {})", c.describe()));
     let mut summary = format!(
-        "pipecast: {} {}x{}, {} spp, depth {} in {:.2} s ({:.4} s/spp, {:.1} Mrays/s, GPU {:.2} s, {:.1} MiB device memory) -> {}",
+        "pipecast: {} {}x{}{crop}, {} spp, depth {} in {:.2} s ({:.4} s/spp, {:.1} Mrays/s, GPU {:.2} s, {:.1} MiB device memory) -> {}",
         method.name(),
         settings.width,
         settings.height,
@@ -548,8 +564,14 @@ fn format_errors(e: &Errors) -> String {
 }
 
 /// `pipecast compare IMAGE REFERENCE`: the error metrics of one EXR against another.
+/// A crop (an EXR whose data window is part of its display window) is
+/// compared with its window of a reference of the whole image.
 pub fn compare(image: &Path, reference: &Path) -> Result<String> {
-    let (a, b): (Image, Image) = (read_exr(image)?, read_exr(reference)?);
+    let (file, mut b) = (read_exr_file(image)?, read_exr(reference)?);
+    let (a, p) = (file.image, file.placement);
+    if (a.width, a.height) != (b.width, b.height) && (p.full_width, p.full_height) == (b.width, b.height) {
+        b = b.window((p.x, p.y), a.width, a.height);
+    }
     let e = Errors::between(&a, &b)
         .map_err(|err| anyhow::anyhow!("{} vs {}: {err}", image.display(), reference.display()))?;
     let mut out = format!("{} vs {} ({}x{})\n", image.display(), reference.display(), a.width, a.height);

@@ -8,7 +8,7 @@ use crate::render::contract::MAX_GRID;
 use crate::render::pipe::{
     Grid, PipeSettings, MAX_CAMERA_SAMPLES, MAX_CELL_PIXELS, MAX_SHORT_SEGMENTS, MIN_CELL_PIXELS,
 };
-use crate::render::{Method, DEFAULT_MEMORY, MAX_DEPTH, MAX_SIDE, MIN_MEMORY};
+use crate::render::{Crop, Method, DEFAULT_MEMORY, MAX_DEPTH, MAX_SIDE, MIN_MEMORY};
 use crate::scene::budget::{LoadBudget, OverBudget};
 use clap::{Parser, Subcommand};
 use glam::Vec3;
@@ -30,11 +30,14 @@ enum Command {
     Devices,
     /// Benchmark pipe casting against path tracing over the scene suite (the thesis's Table 6.1)
     Bench(BenchArgs),
-    /// Add up the pieces of one render (`render --sample-offset`) into one EXR
+    /// Add up the pieces of one render (`render --sample-offset`, `--crop`) into one EXR
     ///
     /// The pieces must be of one render (the same scene, size, depth, method and settings, seed,
-    /// total samples and build) and hold no sample twice; the merged file says what it is made of,
-    /// its error estimate comes from the merged sums, and it is itself a piece that merges again.
+    /// total samples and build) and hold no sample twice; sample ranges of a window are summed,
+    /// windows (tiles) are placed by their EXR data windows, and the tiles must hold the same
+    /// samples, not overlap and together cover a rectangle (the whole image, or a crop of it). The
+    /// merged file says what it is made of, its error estimate comes from the merged sums, and it
+    /// is itself a piece that merges again.
     Merge {
         /// The merged EXR.
         output: PathBuf,
@@ -130,6 +133,14 @@ struct RenderArgs {
     /// `pipecast merge` merges only pieces of one total.
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..))]
     total_spp: Option<u32>,
+    /// Render only the window X0,Y0,X1,Y1 of the image (pixels; X1 and Y1 exclusive): a tile for `pipecast merge`
+    ///
+    /// The window's pixels take the same samples as in the render of the whole image. Its EXR is the
+    /// window (OpenEXR's data window) inside the whole image (the display window), with the exact
+    /// sums that `pipecast merge` places; the PNG preview is the window alone. Pipe casting's crop
+    /// traces only the window's paths, so its joints see only them.
+    #[arg(long, value_name = "X0,Y0,X1,Y1", value_parser = parse_crop)]
+    crop: Option<Crop>,
     /// Rewrite this EXR or PNG with the image so far, at most once a second
     #[arg(long, value_name = "FILE")]
     progress_image: Option<PathBuf>,
@@ -492,6 +503,19 @@ fn parse_on_off(s: &str) -> Result<bool, String> {
     }
 }
 
+/// A window `x0,y0,x1,y1` (`--crop`), its bounds checked against the image later.
+fn parse_crop(s: &str) -> Result<Crop, String> {
+    let v: Vec<u32> =
+        s.split(',').map(|p| p.trim().parse::<u32>()).collect::<Result<_, _>>().map_err(|e| format!("{e}"))?;
+    let [x0, y0, x1, y1] = v[..] else {
+        return Err(format!("'{s}': expected four pixel numbers X0,Y0,X1,Y1"));
+    };
+    if x0 >= x1 || y0 >= y1 {
+        return Err(format!("'{s}': an empty window: it needs X0 < X1 and Y0 < Y1 (X1 and Y1 exclusive)"));
+    }
+    Ok(Crop { x0, y0, x1, y1 })
+}
+
 /// An even sample number (`--sample-offset`).
 fn even(s: &str) -> Result<u32, String> {
     let n: u32 = s.parse().map_err(|e| format!("{e}"))?;
@@ -609,8 +633,8 @@ fn render(a: RenderArgs) -> anyhow::Result<()> {
         (MethodArg::Auto, _) if a.time.is_none() && a.target_error.is_none() => anyhow::bail!(
             "--method auto needs --time or --target-error: it chooses the method that reaches the error first or is most accurate in the time"
         ),
-        (MethodArg::Auto, _) if a.sample_offset.is_some() || a.total_spp.is_some() => anyhow::bail!(
-            "--sample-offset and --total-spp render a piece of one render: --method auto may choose another method for each piece, so give --method path or pipe"
+        (MethodArg::Auto, _) if a.sample_offset.is_some() || a.total_spp.is_some() || a.crop.is_some() => anyhow::bail!(
+            "--sample-offset, --total-spp and --crop render a piece of one render: --method auto may choose another method for each piece, so give --method path or pipe"
         ),
         (MethodArg::Auto, None) => JobMethod::Auto,
         (MethodArg::Auto, Some(flag)) => anyhow::bail!(
@@ -655,6 +679,7 @@ fn render(a: RenderArgs) -> anyhow::Result<()> {
         budget: a.memory.budget(),
         sample_offset: a.sample_offset.unwrap_or(0),
         total_spp: a.total_spp,
+        crop: a.crop,
     };
     let summary = app::render(&job)?;
     if !job.quiet {

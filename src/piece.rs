@@ -1,7 +1,9 @@
 //! A render in pieces. A piece renders a range of the samples of the
 //! render its settings and seed define (`--sample-offset`, `--total-spp`),
-//! and its EXR keeps the exact per-pixel sums (`film::Sums`) beside the
-//! image; `pipecast merge` adds up the pieces of one render.
+//! a window of its image (`--crop`, the EXR's data window in its display
+//! window), or both, and its EXR keeps the exact per-pixel sums
+//! (`film::Sums`) beside the image; `pipecast merge` adds up the sample
+//! ranges of each window and places the windows.
 //!
 //! The path tracer's samples are indexed by sample (their random streams
 //! and camera points), and its sums are exact integers, so merged pieces
@@ -19,9 +21,10 @@
 //! `pipecast.NAME.C.odd` (the odd-numbered samples' sum): 60 bytes a pixel
 //! for the path tracer, 120 for pipe casting, before compression.
 
-use crate::image::{read_exr_file, write_exr_with, Channel, ExrFile, Image};
+use crate::image::{read_exr_file, write_exr_with, Channel, ExrFile, Image, Placement};
 use crate::render::estimate::estimate;
 use crate::render::film::{Accumulator, Fixed, Sums};
+use crate::render::Crop;
 use anyhow::{anyhow, bail, Result};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -117,11 +120,13 @@ fn read_accumulator(file: &ExrFile, name: &str, path: &Path) -> Result<Option<Ac
     Ok(Some(Accumulator::from_sums(sum, odd)?))
 }
 
-/// A piece of a render, read from its EXR.
+/// A piece of a render, read from its EXR: its window of the render's
+/// image (all of it for a range of samples alone) and its samples.
 pub struct Piece {
     pub path: PathBuf,
-    pub width: u32,
-    pub height: u32,
+    pub window: Crop,
+    /// The render's image size (the EXR's display window).
+    pub full: (u32, u32),
     pub metadata: BTreeMap<String, String>,
     pub render: String,
     pub samples: Samples,
@@ -134,17 +139,18 @@ impl Piece {
         let file = read_exr_file(path)?;
         let (Some(render), Some(samples)) = (file.metadata.get("piece_render"), file.metadata.get("piece_samples"))
         else {
-            bail!("{name}: not a piece of a render (it was rendered without --sample-offset or --total-spp)");
+            bail!("{name}: not a piece of a render (it was rendered without --sample-offset, --total-spp or --crop)");
         };
         let samples =
             Samples::parse(samples).ok_or_else(|| anyhow!("{name}: piece_samples {samples:?} is malformed"))?;
         let film = read_accumulator(&file, "film", path)?
             .ok_or_else(|| anyhow!("{name}: its sums (pipecast.film.* channels) are missing"))?;
         let bias = read_accumulator(&file, "bias", path)?;
+        let (p, image) = (file.placement, &file.image);
         Ok(Piece {
             path: path.to_path_buf(),
-            width: file.image.width,
-            height: file.image.height,
+            window: Crop { x0: p.x, y0: p.y, x1: p.x + image.width, y1: p.y + image.height },
+            full: (p.full_width, p.full_height),
             render: render.clone(),
             samples,
             sums: Sums { film, bias },
@@ -153,11 +159,9 @@ impl Piece {
     }
 }
 
-/// The samples of all `pieces`, checked: the same render (its fingerprint,
-/// size and total), no sample in two pieces, and at most one range of an
-/// odd number of samples (the error estimate's halves, `estimate.rs`,
-/// count floor(spp / 2) odd-numbered samples).
-fn union(pieces: &[Piece]) -> Result<Samples> {
+/// Checks that `pieces` belong to one render: its fingerprint, image size
+/// and total samples.
+fn same_render(pieces: &[Piece]) -> Result<()> {
     let first = &pieces[0];
     for p in &pieces[1..] {
         if p.render != first.render {
@@ -167,10 +171,21 @@ fn union(pieces: &[Piece]) -> Result<Samples> {
                 first.path.display()
             );
         }
-        if (p.width, p.height, p.samples.total) != (first.width, first.height, first.samples.total) {
-            bail!("{}: its size or total samples differ from {}'s", p.path.display(), first.path.display());
+        if (p.full, p.samples.total) != (first.full, first.samples.total) {
+            bail!("{}: its image size or total samples differ from {}'s", p.path.display(), first.path.display());
+        }
+        if p.sums.bias.is_some() != first.sums.bias.is_some() {
+            bail!("{}: a piece of another method than {}", p.path.display(), first.path.display());
         }
     }
+    Ok(())
+}
+
+/// The samples of `pieces` (of one window), checked: no sample in two
+/// pieces, and at most one range of an odd number of samples (the error
+/// estimate's halves, `estimate.rs`, count floor(spp / 2) odd-numbered
+/// samples).
+fn union(pieces: &[&Piece]) -> Result<Samples> {
     let mut ranges: Vec<(u32, u32, &Path)> =
         pieces.iter().flat_map(|p| p.samples.ranges.iter().map(|&(a, b)| (a, b, p.path.as_path()))).collect();
     ranges.sort();
@@ -195,7 +210,116 @@ fn union(pieces: &[Piece]) -> Result<Samples> {
             odd.join(" and ")
         );
     }
-    Ok(Samples { ranges: merged, total: first.samples.total })
+    Ok(Samples { ranges: merged, total: pieces[0].samples.total })
+}
+
+/// One window of a merge and the pieces that render it (sample ranges of it).
+struct Tile<'a> {
+    window: Crop,
+    pieces: Vec<&'a Piece>,
+}
+
+/// The pieces grouped by window, each window's pieces in the order given.
+fn tiles(pieces: &[Piece]) -> Vec<Tile<'_>> {
+    let mut tiles: Vec<Tile> = Vec::new();
+    for p in pieces {
+        match tiles.iter_mut().find(|t| t.window == p.window) {
+            Some(t) => t.pieces.push(p),
+            None => tiles.push(Tile { window: p.window, pieces: vec![p] }),
+        }
+    }
+    tiles
+}
+
+/// The samples every tile holds, which must be the same for each.
+fn common_samples(tiles: &[Tile]) -> Result<Samples> {
+    let samples = tiles.iter().map(|t| union(&t.pieces)).collect::<Result<Vec<_>>>()?;
+    for (t, s) in tiles.iter().zip(&samples).skip(1) {
+        if *s != samples[0] {
+            bail!(
+                "{} holds samples {} of window {}, {} samples {} of window {}: every tile of a merge needs the same samples",
+                t.pieces[0].path.display(),
+                s.describe(),
+                t.window.describe(),
+                tiles[0].pieces[0].path.display(),
+                samples[0].describe(),
+                tiles[0].window.describe()
+            );
+        }
+    }
+    Ok(samples.into_iter().next().expect("at least one tile"))
+}
+
+/// The window the tiles make up, checked: no two overlap and together they
+/// cover a rectangle, their bounding window.
+fn covered(tiles: &[Tile]) -> Result<Crop> {
+    for (i, a) in tiles.iter().enumerate() {
+        for b in &tiles[i + 1..] {
+            let (wa, wb) = (a.window, b.window);
+            if wa.x0 < wb.x1 && wb.x0 < wa.x1 && wa.y0 < wb.y1 && wb.y0 < wa.y1 {
+                bail!(
+                    "{} and {} overlap: their windows {} and {} share pixel ({}, {})",
+                    a.pieces[0].path.display(),
+                    b.pieces[0].path.display(),
+                    wa.describe(),
+                    wb.describe(),
+                    wa.x0.max(wb.x0),
+                    wa.y0.max(wb.y0)
+                );
+            }
+        }
+    }
+    let windows: Vec<Crop> = tiles.iter().map(|t| t.window).collect();
+    let all = Crop {
+        x0: windows.iter().map(|w| w.x0).min().expect("at least one tile"),
+        y0: windows.iter().map(|w| w.y0).min().expect("at least one tile"),
+        x1: windows.iter().map(|w| w.x1).max().expect("at least one tile"),
+        y1: windows.iter().map(|w| w.y1).max().expect("at least one tile"),
+    };
+    let area: u64 = windows.iter().map(Crop::pixels).sum();
+    if area < all.pixels() {
+        // The topmost, then leftmost, pixel that no tile covers has a
+        // covered pixel or the edge to its left and above it.
+        let xs = std::iter::once(all.x0).chain(windows.iter().map(|w| w.x1));
+        let ys: Vec<u32> = std::iter::once(all.y0).chain(windows.iter().map(|w| w.y1)).collect();
+        let inside = |x: u32, y: u32| windows.iter().any(|w| (w.x0..w.x1).contains(&x) && (w.y0..w.y1).contains(&y));
+        let gap = xs
+            .flat_map(|x| ys.iter().map(move |&y| (y, x)))
+            .filter(|&(y, x)| x < all.x1 && y < all.y1 && !inside(x, y))
+            .min()
+            .expect("an uncovered pixel at a tile's edge");
+        bail!(
+            "the tiles cover {area} of the {} pixels of window {} and not pixel ({}, {}): a tile is missing",
+            all.pixels(),
+            all.describe(),
+            gap.1,
+            gap.0
+        );
+    }
+    Ok(all)
+}
+
+/// The sums of every tile's pieces, each tile placed in `window`.
+fn merged_sums(tiles: &[Tile], window: Crop) -> Result<Sums> {
+    let with_bias = tiles[0].pieces[0].sums.bias.is_some();
+    let mut film = Accumulator::new(window.pixels())?;
+    let mut bias = with_bias.then(|| Accumulator::new(window.pixels())).transpose()?;
+    for t in tiles {
+        let mut tile_film = Accumulator::new(t.window.pixels())?;
+        let mut tile_bias = with_bias.then(|| Accumulator::new(t.window.pixels())).transpose()?;
+        for p in &t.pieces {
+            tile_film.merge(&p.sums.film);
+            if let (Some(b), Some(other)) = (&mut tile_bias, &p.sums.bias) {
+                b.merge(other);
+            }
+        }
+        let at = (t.window.x0 - window.x0, t.window.y0 - window.y0);
+        film.place(&tile_film, t.window.width(), at, window.width());
+        if let (Some(b), Some(tile)) = (&mut bias, &tile_bias) {
+            b.place(tile, t.window.width(), at, window.width());
+        }
+    }
+    Ok(Sums { film, bias })
 }
 
 /// The metadata keys copied from the first piece: what defines the render.
@@ -242,13 +366,21 @@ fn merged_metadata(pieces: &[Piece], samples: &Samples) -> Vec<(String, String)>
     out.push(("device".into(), devices.join("; ")));
     out.push(("piece_samples".into(), samples.describe()));
     out.push(("merged_pieces".into(), pieces.len().to_string()));
-    let from: Vec<String> = pieces.iter().map(|p| format!("{} ({})", p.path.display(), p.samples.describe())).collect();
+    let whole = Crop::whole(pieces[0].full.0, pieces[0].full.1);
+    let from: Vec<String> = pieces
+        .iter()
+        .map(|p| match p.window == whole {
+            true => format!("{} ({})", p.path.display(), p.samples.describe()),
+            false => format!("{} ({}, crop {})", p.path.display(), p.samples.describe(), p.window.describe()),
+        })
+        .collect();
     out.push(("merged_from".into(), from.join(", ")));
     out
 }
 
 /// `pipecast merge OUT PIECE...`: the pieces of one render added up into
-/// `out` (itself a piece, so merges merge again); returns the summary line.
+/// `out`: sample ranges of a window summed, windows placed (itself a piece,
+/// so merges merge again); returns the summary line.
 pub fn merge(out: &Path, inputs: &[PathBuf]) -> Result<String> {
     if out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() != Some("exr") {
         bail!("{}: the merged file's name must end in .exr", out.display());
@@ -260,28 +392,29 @@ pub fn merge(out: &Path, inputs: &[PathBuf]) -> Result<String> {
         bail!("{}: the output is also a piece: name another file", p.display());
     }
     let pieces = inputs.iter().map(|p| Piece::read(p)).collect::<Result<Vec<_>>>()?;
-    let samples = union(&pieces)?;
+    same_render(&pieces)?;
+    let tiles = tiles(&pieces);
+    let samples = common_samples(&tiles)?;
+    let window = covered(&tiles)?;
+    let (width, height) = pieces[0].full;
     let mut metadata = merged_metadata(&pieces, &samples);
-    let seconds: f64 = pieces.iter().filter_map(|p| p.metadata.get("render_seconds")?.parse::<f64>().ok()).sum();
-    let (count, width, height) = (pieces.len(), pieces[0].width, pieces[0].height);
-    let mut rest = pieces.into_iter();
-    let first = rest.next().expect("at least one piece");
-    let mut sums = first.sums;
-    for p in rest {
-        sums.film.merge(&p.sums.film);
-        match (&mut sums.bias, &p.sums.bias) {
-            (Some(b), Some(other)) => b.merge(other),
-            (None, None) => {}
-            _ => bail!("{}: a piece of another method than {}", p.path.display(), first.path.display()),
-        }
+    let cropped = window != Crop::whole(width, height);
+    if cropped {
+        metadata.push(("crop".into(), crate::app::crop_text(window, width, height)));
     }
+    let sums = merged_sums(&tiles, window)?;
     let spp = samples.count();
-    let image: Image = sums.film.image(width, height, spp);
-    let estimate = estimate(&sums.film, sums.bias.as_ref(), spp, width);
+    let image: Image = sums.film.image(window.width(), window.height(), spp);
+    let estimate = estimate(&sums.film, sums.bias.as_ref(), spp, window.width());
     metadata.extend(estimate.iter().flat_map(|e| e.pairs()));
-    write_exr_with(out, &image, &metadata, channels(&sums))?;
+    let placement = Placement { x: window.x0, y: window.y0, full_width: width, full_height: height };
+    write_exr_with(out, &image, &placement, &metadata, channels(&sums))?;
+    let seconds: f64 = pieces.iter().filter_map(|p| p.metadata.get("render_seconds")?.parse::<f64>().ok()).sum();
+    let what = if tiles.len() > 1 { format!(" in {} tiles", tiles.len()) } else { String::new() };
+    let crop = if cropped { format!(", crop {} of {width}x{height}", window.describe()) } else { String::new() };
     Ok(format!(
-        "pipecast: merged {count} pieces, samples {} ({spp} spp, {seconds:.2} s of rendering) -> {}",
+        "pipecast: merged {} pieces{what}, samples {} ({spp} spp, {seconds:.2} s of rendering{crop}) -> {}",
+        pieces.len(),
         samples.describe(),
         out.display()
     ))

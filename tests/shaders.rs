@@ -38,6 +38,7 @@ fn variants() -> Vec<SceneFeatures> {
             // quadruple the test's time for code that shares no branch).
             normal_maps: bits & 257 == 257,
             alpha: bits & 260 == 4 || bits & 258 == 258,
+            scene_eps: 1e-6,
         })
         .collect()
 }

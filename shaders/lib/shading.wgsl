@@ -118,7 +118,7 @@ fn env_direct(sp: SurfacePoint, m: Material, lobe: u32, dir: vec3<f32>, u1: f32,
     if pdf_light <= 0.0 || !lit_side(sp, lobe, wi) {
         return vec3<f32>(0.0);
     }
-    let f = unshadowed_lobe(sp, m, lobe, dir, wi, offset_origin(sp.p, shadow_side(sp, lobe, wi), params.scene_eps), 3.0e38);
+    let f = unshadowed_lobe(sp, m, lobe, dir, wi, offset_origin(sp.p, shadow_side(sp, lobe, wi), SCENE_EPS), 3.0e38);
     if all(f.xyz == vec3<f32>(0.0)) {
         return vec3<f32>(0.0);
     }
@@ -149,7 +149,7 @@ fn sky(dir: vec3<f32>, bsdf_pdf: f32) -> vec3<f32> {
 fn light_direct(sp: SurfacePoint, m: Material, lobe: u32, dir: vec3<f32>, light: Light) -> vec3<f32> {
     let kind = bitcast<u32>(light.position.w);
     let towards = select(light.position.xyz - sp.p, -light.direction.xyz, kind == LIGHT_DIRECTIONAL);
-    let org = offset_origin(sp.p, shadow_side(sp, lobe, towards), params.scene_eps);
+    let org = offset_origin(sp.p, shadow_side(sp, lobe, towards), SCENE_EPS);
     var wi = -light.direction.xyz;
     var t_max = 3.0e38;
     var e = light.intensity.xyz;
@@ -206,7 +206,7 @@ fn sample_direct(sp: SurfacePoint, m: Material, lobe: u32, dir: vec3<f32>, rng: 
         emission = vec4<f32>(emission.xyz * opacity(mi, e.tri, b), emission.w);
     }
     let emitter_pdf_area = tri_shading(3u * e.tri + 1u).w;
-    let org = offset_origin(sp.p, shadow_side(sp, lobe, y - sp.p), params.scene_eps);
+    let org = offset_origin(sp.p, shadow_side(sp, lobe, y - sp.p), SCENE_EPS);
     let to_light = y - org;
     let dist2 = dot(to_light, to_light);
     let dist = sqrt(dist2);
@@ -217,7 +217,7 @@ fn sample_direct(sp: SurfacePoint, m: Material, lobe: u32, dir: vec3<f32>, rng: 
         return vec3<f32>(0.0);
     }
     // Stop short of the emitter by the same relative margin as the origin.
-    let y_off = offset_origin(y, select(-nl, nl, cos_l > 0.0), params.scene_eps);
+    let y_off = offset_origin(y, select(-nl, nl, cos_l > 0.0), SCENE_EPS);
     let f = unshadowed_lobe(sp, m, lobe, dir, wi, org, length(y_off - org));
     if all(f.xyz == vec3<f32>(0.0)) {
         return vec3<f32>(0.0);
@@ -500,7 +500,7 @@ struct Bounce {
 // on the wrong side of the geometric surface (possible with shading
 // normals) ends the path, as in Mitsuba.
 fn bounce(sp: SurfacePoint, m: Material, lobe: u32, albedo: vec3<f32>, dir: vec3<f32>, rng: ptr<function, Rng>) -> Bounce {
-    let up = offset_origin(sp.p, sp.ng, params.scene_eps);
+    let up = offset_origin(sp.p, sp.ng, SCENE_EPS);
     if lobe == LOBE_MIRROR || lobe == LOBE_LAYER_MIRROR {
         // The smooth layer reflects s F(n.v) of the light, chosen with its share.
         let r = reflect(dir, sp.ns);
@@ -522,7 +522,7 @@ fn bounce(sp: SurfacePoint, m: Material, lobe: u32, albedo: vec3<f32>, dir: vec3
         }
         let t = normalize(dir / eta + (cos_i / eta - f.y) * sp.ns);
         // Radiance is compressed into the denser medium's solid angle.
-        let down = offset_origin(sp.p, -sp.ng, params.scene_eps);
+        let down = offset_origin(sp.p, -sp.ng, SCENE_EPS);
         let w = m.base_color.xyz / (eta * eta);
         return Bounce(t, down, w, w, 0.0, dot(t, sp.ng) < 0.0);
     }
@@ -548,7 +548,7 @@ fn bounce(sp: SurfacePoint, m: Material, lobe: u32, albedo: vec3<f32>, dir: vec3
         let side = select(l.z < 0.0 && dot(r, sp.ng) < 0.0, l.z > 0.0 && dot(r, sp.ng) > 0.0, above);
         let ok = v.z > 0.0 && e.w > 0.0 && side;
         let w = select(vec3<f32>(0.0), e.xyz / e.w, e.w > 0.0);
-        let down = offset_origin(sp.p, -sp.ng, params.scene_eps);
+        let down = offset_origin(sp.p, -sp.ng, SCENE_EPS);
         return Bounce(r, select(down, up, above), w, w, e.w, ok);
     }
     if is_microfacet(lobe) {

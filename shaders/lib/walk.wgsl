@@ -78,7 +78,9 @@ fn random_walk(pixel: u32, sample: u32, rng: ptr<function, Rng>) {
 }
 
 // The invocation's (pixel, sample) of a dispatch over pixel_count pixels
-// and sample_count samples, or false past its end.
+// of the render's window and sample_count samples, or false past its end.
+// `pixel` is the image's pixel (y * width + x), whatever the window, so a
+// crop's samples are the whole render's.
 struct Task {
     index: u32,
     pixel: u32,
@@ -89,7 +91,9 @@ struct Task {
 fn task(gid: vec3<u32>, groups: vec3<u32>) -> Task {
     let index = invocation(gid, groups);
     let valid = index < params.pixel_count * params.sample_count;
-    let pixel = params.pixel_offset + index % max(params.pixel_count, 1u);
+    let local = params.pixel_offset + index % max(params.pixel_count, 1u);
+    let row = local / max(params.window_width, 1u);
+    let pixel = params.window_origin + row * params.width + (local - row * params.window_width);
     let sample = params.sample_start + index / max(params.pixel_count, 1u);
     return Task(index, pixel, sample, valid);
 }

@@ -23,6 +23,16 @@ impl Image {
         self.pixels[(y * self.width + x) as usize]
     }
 
+    /// The `width` x `height` window at column x, row y (within the image).
+    pub fn window(&self, (x, y): (u32, u32), width: u32, height: u32) -> Image {
+        let mut out = Image::new(width, height);
+        for (row, y) in out.pixels.chunks_exact_mut(width as usize).zip(y..) {
+            let start = (y * self.width + x) as usize;
+            row.copy_from_slice(&self.pixels[start..start + width as usize]);
+        }
+        out
+    }
+
     /// Mean of each channel.
     pub fn mean(&self) -> [f64; 3] {
         let mut m = [0.0f64; 3];
@@ -35,11 +45,29 @@ impl Image {
     }
 }
 
+/// Where an image lies in the image it is a window of (a crop's): at
+/// column `x`, row `y` of a `full_width` x `full_height` image. In an EXR,
+/// the image is the data window and the full image the display window.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Placement {
+    pub x: u32,
+    pub y: u32,
+    pub full_width: u32,
+    pub full_height: u32,
+}
+
+impl Placement {
+    /// An image that is all of its image.
+    pub fn whole(image: &Image) -> Placement {
+        Placement { x: 0, y: 0, full_width: image.width, full_height: image.height }
+    }
+}
+
 /// Writes `image` as a float32 RGB OpenEXR file with `metadata` as text
 /// attributes (prefixed `pipecast:`). Writes to a temporary name first so a
 /// failed write never leaves a file that looks complete.
 pub fn write_exr(path: &Path, image: &Image, metadata: &[(String, String)]) -> Result<()> {
-    write_exr_with(path, image, metadata, Vec::new())
+    write_exr_with(path, image, &Placement::whole(image), metadata, Vec::new())
 }
 
 /// The samples of one extra EXR channel, a value a pixel in row order.
@@ -50,10 +78,12 @@ pub enum Channel {
 }
 
 /// `write_exr` with `extra` channels (named, a value a pixel) beside R, G
-/// and B.
+/// and B, the image placed in its full image (its data window in the
+/// display window).
 pub fn write_exr_with(
     path: &Path,
     image: &Image,
+    placement: &Placement,
     metadata: &[(String, String)],
     extra: Vec<(String, Channel)>,
 ) -> Result<()> {
@@ -75,13 +105,20 @@ pub fn write_exr_with(
         let name = Text::new_or_none(name.as_str()).ok_or_else(|| anyhow!("channel name {name} is not EXR text"))?;
         list.push(AnyChannel::new(name, samples));
     }
+    let p = placement;
+    let attributes = LayerAttributes {
+        software_name: Some(Text::from("pipecast")),
+        layer_position: Vec2(p.x as i32, p.y as i32),
+        ..LayerAttributes::default()
+    };
     let layer = Layer::new(
         (image.width as usize, image.height as usize),
-        LayerAttributes { software_name: Some(Text::from("pipecast")), ..LayerAttributes::default() },
+        attributes,
         Encoding::SMALL_LOSSLESS,
         AnyChannels::sort(list),
     );
     let mut out = exr::image::Image::from_layer(layer);
+    out.attributes.display_window = IntegerBounds::new((0, 0), (p.full_width as usize, p.full_height as usize));
     for (k, v) in metadata {
         let key =
             Text::new_or_none(format!("pipecast:{k}")).ok_or_else(|| anyhow!("metadata key {k} is not EXR text"))?;
@@ -106,11 +143,13 @@ impl Channel {
     }
 }
 
-/// An EXR file's first layer as pipecast wrote it: the RGB image, the
+/// An EXR file's first layer as pipecast wrote it: the RGB image (its
+/// data window), where it lies in the full image (the display window), the
 /// `pipecast:` text attributes (without the prefix) and the other float
 /// and integer channels by name.
 pub struct ExrFile {
     pub image: Image,
+    pub placement: Placement,
     pub metadata: std::collections::BTreeMap<String, String>,
     pub channels: std::collections::BTreeMap<String, Channel>,
 }
@@ -147,6 +186,14 @@ pub fn read_exr_file(path: &Path) -> Result<ExrFile> {
             }
         }
     }
+    let (at, display) = (layer.attributes.layer_position, file.attributes.display_window);
+    let (x, y) = (at.x() as i64 - display.position.x() as i64, at.y() as i64 - display.position.y() as i64);
+    let (full_width, full_height) = (display.size.width() as i64, display.size.height() as i64);
+    if x < 0 || y < 0 || x + w as i64 > full_width || y + h as i64 > full_height {
+        bail!("{name}: its data window lies outside its display window");
+    }
+    let placement =
+        Placement { x: x as u32, y: y as u32, full_width: full_width as u32, full_height: full_height as u32 };
     let mut metadata = std::collections::BTreeMap::new();
     // Text attributes written for the image come back as the layer's.
     for (k, v) in file.attributes.other.iter().chain(&layer.attributes.other) {
@@ -154,7 +201,7 @@ pub fn read_exr_file(path: &Path) -> Result<ExrFile> {
             metadata.insert(k.to_string(), v.to_string());
         }
     }
-    Ok(ExrFile { image, metadata, channels })
+    Ok(ExrFile { image, placement, metadata, channels })
 }
 
 /// Reads the RGB channels of an EXR file's first layer.

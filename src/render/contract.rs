@@ -22,7 +22,8 @@ gpu_structs! {
         pub width: u32,
         pub height: u32,
         /// This dispatch covers pixels [pixel_offset, pixel_offset + pixel_count)
-        /// and samples [sample_start, sample_start + sample_count).
+        /// of the render's window (its crop, or the whole image) and samples
+        /// [sample_start, sample_start + sample_count).
         pub pixel_offset: u32,
         pub pixel_count: u32,
         pub sample_start: u32,
@@ -32,8 +33,11 @@ gpu_structs! {
         pub emitter_count: u32,
         /// First segment at which Russian roulette may end a path; 0 = never.
         pub rr_depth: u32,
-        pub scene_eps: f32,
-        pub pad: u32,
+        /// The window's top left pixel (y0 * width + x0) and its width:
+        /// window pixel i is image pixel window_origin + (i / window_width)
+        /// * width + i % window_width (lib/walk.wgsl's `task`).
+        pub window_origin: u32,
+        pub window_width: u32,
     }
 
     /// A material as the kernels read it (`materials` in lib/scene.wgsl).

@@ -18,6 +18,7 @@ pub fn tracing_params(scene: &GpuScene, camera: &Camera, settings: &RenderSettin
     let right = camera.forward.cross(camera.up).normalize() * tan_half * aspect;
     let up = camera.up * tan_half;
     let bg = settings.background;
+    let window = settings.window();
     Params {
         cam_origin: camera.origin.extend(0.0).into(),
         cam_right: right.extend(0.0).into(),
@@ -30,7 +31,8 @@ pub fn tracing_params(scene: &GpuScene, camera: &Camera, settings: &RenderSettin
         max_depth: settings.depth,
         emitter_count: scene.emitter_count,
         rr_depth: settings.russian_roulette.unwrap_or(0),
-        scene_eps: scene.scene_eps,
+        window_origin: window.y0 * settings.width + window.x0,
+        window_width: window.width(),
         ..Params::default()
     }
 }
@@ -164,6 +166,17 @@ impl Accumulator {
         }
         for (a, b) in self.odd.iter_mut().zip(&other.odd) {
             *a = [a[0] + b[0], a[1] + b[1], a[2] + b[2]];
+        }
+    }
+
+    /// Puts a tile's sums (a `tile_width`-wide window's) at column x, row y
+    /// of this `width`-wide image's.
+    pub fn place(&mut self, tile: &Accumulator, tile_width: u32, (x, y): (u32, u32), width: u32) {
+        let rows = tile.sum.chunks_exact(tile_width as usize).zip(tile.odd.chunks_exact(tile_width as usize));
+        for ((sum, odd), row) in rows.zip(y as usize..) {
+            let start = row * width as usize + x as usize;
+            self.sum[start..start + sum.len()].copy_from_slice(sum);
+            self.odd[start..start + odd.len()].copy_from_slice(odd);
         }
     }
 

@@ -38,6 +38,9 @@ crate::gpu_overrides! {
     override HAS_TEXTURES: bool = true;
     override HAS_NORMAL_MAPS: bool = true;
     override HAS_ALPHA: bool = false;
+    /// The scene-relative part of the ray offset (lib/sampling.wgsl's
+    /// `offset_origin`; `GpuScene::scene_eps`).
+    override SCENE_EPS: f32 = 0.0;
     /// The traversal counts node visits and triangle tests (lib/bvh.wgsl).
     override BVH_STATS: bool = false;
     /// The arrays that may outgrow one binding (lib/scene.wgsl): the parts
@@ -105,6 +108,8 @@ pub struct SceneFeatures {
     pub textures: bool,
     pub normal_maps: bool,
     pub alpha: bool,
+    /// The scene-relative part of the ray offset (see `offset_origin`).
+    pub scene_eps: f32,
     /// The kernels count node visits and triangle tests (their statistics
     /// specialisation: `--stats`; `RenderStats::traversal`).
     pub traversal_stats: bool,
@@ -128,6 +133,7 @@ impl SceneFeatures {
             (HAS_TEXTURES, b(self.textures)),
             (HAS_NORMAL_MAPS, b(self.normal_maps)),
             (HAS_ALPHA, b(self.alpha)),
+            (SCENE_EPS, self.scene_eps as f64),
         ];
         o.extend(self.layout_overrides());
         o
@@ -331,8 +337,6 @@ pub struct GpuScene {
     pub bvh_stats: Buffer,
     pub features: SceneFeatures,
     pub emitter_count: u32,
-    /// Scene-relative part of the ray offset (see `offset_origin`).
-    pub scene_eps: f32,
     /// `order[i]` is the scene triangle at GPU position `i`.
     pub order: Vec<u32>,
     pub triangles: usize,
@@ -432,6 +436,7 @@ impl GpuScene {
             normal_maps: !tri_uvs.is_empty() && !tri_tangents.is_empty() && used(|m| m.normal_texture.is_some()),
             alpha: used(|m| m.has_alpha()),
             splits: [verts_split, shading_split, nodes_split],
+            scene_eps: extent * 1e-6,
             traversal_stats: false,
         };
         let emitter_count = emitters.len() as u32;
@@ -453,7 +458,6 @@ impl GpuScene {
             bvh_stats: super::traversal::TraversalStats::buffer(gpu)?,
             features,
             emitter_count,
-            scene_eps: extent * 1e-6,
             triangles: bvh.order.len(),
             order: bvh.order,
             bvh_nodes: bvh.nodes.len(),

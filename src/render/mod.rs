@@ -204,6 +204,44 @@ pub struct RenderSettings {
     /// that no two pieces share one, and sizes its cells for the whole
     /// render's samples.
     pub total_spp: Option<u32>,
+    /// The window of the image to render (`--crop`; None: all of it), with
+    /// the same samples per pixel as the whole image's render: the image
+    /// returned is the window's, a piece that `pipecast merge` places.
+    pub crop: Option<Crop>,
+}
+
+/// A window of an image's pixels: columns x0 .. x1 and rows y0 .. y1,
+/// half-open, so that abutting windows share an edge, not a pixel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Crop {
+    pub x0: u32,
+    pub y0: u32,
+    pub x1: u32,
+    pub y1: u32,
+}
+
+impl Crop {
+    /// The whole of a `width` x `height` image.
+    pub fn whole(width: u32, height: u32) -> Crop {
+        Crop { x0: 0, y0: 0, x1: width, y1: height }
+    }
+
+    pub fn width(&self) -> u32 {
+        self.x1 - self.x0
+    }
+
+    pub fn height(&self) -> u32 {
+        self.y1 - self.y0
+    }
+
+    pub fn pixels(&self) -> u64 {
+        self.width() as u64 * self.height() as u64
+    }
+
+    /// As the command line writes it: `x0,y0,x1,y1`.
+    pub fn describe(&self) -> String {
+        format!("{},{},{},{}", self.x0, self.y0, self.x1, self.y1)
+    }
 }
 
 impl Default for RenderSettings {
@@ -225,6 +263,7 @@ impl Default for RenderSettings {
             memory: DEFAULT_MEMORY,
             sample_offset: 0,
             total_spp: None,
+            crop: None,
         }
     }
 }
@@ -304,16 +343,34 @@ impl RenderSettings {
                 self.total_spp()
             );
         }
+        if let Some(c) = self.crop {
+            if c.x0 >= c.x1 || c.y0 >= c.y1 || c.x1 > self.width || c.y1 > self.height {
+                bail!(
+                    "crop {} is not a window of the {}x{} image: it needs x0 < x1 <= {} and y0 < y1 <= {} (x1 and y1 exclusive)",
+                    c.describe(),
+                    self.width,
+                    self.height,
+                    self.width,
+                    self.height
+                );
+            }
+        }
         if self.memory < MIN_MEMORY {
             bail!("memory {} is too small: a render needs at least {} MiB", self.memory, MIN_MEMORY >> 20);
         }
         Ok(())
     }
 
-    /// Whether this render is a piece of a larger one (a sample offset or
-    /// a total given), whose exact sums its output keeps for `pipecast merge`.
+    /// Whether this render is a piece of a larger one (a sample offset, a
+    /// total or a crop given), whose exact sums its output keeps for
+    /// `pipecast merge`.
     pub fn is_piece(&self) -> bool {
-        self.sample_offset > 0 || self.total_spp.is_some()
+        self.sample_offset > 0 || self.total_spp.is_some() || self.crop.is_some()
+    }
+
+    /// The pixels the render computes: its crop, or the whole image.
+    pub fn window(&self) -> Crop {
+        self.crop.unwrap_or(Crop::whole(self.width, self.height))
     }
 
     /// The whole render's samples per pixel (`total_spp`).

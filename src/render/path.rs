@@ -71,7 +71,8 @@ impl PathTracer {
     ) -> Result<(Image, RenderStats)> {
         let start = Instant::now();
         gpu.reset_peak_memory();
-        let pixels = settings.width as u64 * settings.height as u64;
+        let window = settings.window();
+        let pixels = window.pixels();
         let (tile, batch) = schedule(pixels, settings.depth, settings.spp, settings.batch);
         let film = gpu.readback_buffer(tile as u64 * batch as u64 * 16, "the film")?;
         let mut params = tracing_params(scene, camera, settings);
@@ -84,7 +85,7 @@ impl PathTracer {
         bindings.push(("film", &film));
         let mut stop = Stopper::new(settings, start);
         let mut done = 0u32;
-        while let Some(count) = stop.next(done, batch, || estimate(&sum, None, done, settings.width)) {
+        while let Some(count) = stop.next(done, batch, || estimate(&sum, None, done, window.width())) {
             let mut offset = 0u64;
             while offset < pixels {
                 let n = (pixels - offset).min(tile as u64) as u32;
@@ -101,15 +102,15 @@ impl PathTracer {
                 offset += n as u64;
             }
             done += count;
-            let image = || sum.image(settings.width, settings.height, done);
+            let image = || sum.image(window.width(), window.height(), done);
             progress(&Progress { spp: done, rays: stats.rays, image: &|| Some(image()) });
         }
         stats.seconds = start.elapsed().as_secs_f64();
         stats.peak_memory = gpu.peak_memory();
         stats.spp = done;
         stats.stopped = stop.reason;
-        stats.estimate = estimate(&sum, None, done, settings.width);
-        let image = sum.image(settings.width, settings.height, done);
+        stats.estimate = estimate(&sum, None, done, window.width());
+        let image = sum.image(window.width(), window.height(), done);
         if settings.is_piece() {
             stats.sums = Some(std::sync::Arc::new(Sums { film: sum, bias: None }));
         }

@@ -4,7 +4,7 @@
 //! evaluation (`shaders/bsdf_probe.wgsl`: lib/shading.wgsl's lobes, for
 //! checking each lobe's samples against its density).
 
-use super::contract::{BsdfQuery, Params, RayQuery, BOUNCE_OK, NO_HIT};
+use super::contract::{BsdfQuery, RayQuery, BOUNCE_OK, NO_HIT};
 use super::gpu_scene::{gpu_material, GpuScene};
 use super::kernels::KernelSource;
 use super::traversal::TraversalStats;
@@ -109,7 +109,8 @@ pub fn bsdf_samples(gpu: &Gpu, material: &Material, queries: &[BsdfProbe], strea
     let query_buf = gpu.buffer_with(&gpu_queries, "the BSDF queries")?;
     let sample_buf = gpu.readback_buffer(queries.len() as u64 * 48, "the BSDF samples")?;
     let bindings = [("bsdf_queries", &query_buf), ("bsdf_samples", &sample_buf)];
-    gpu.dispatch(&kernel, &bindings, &Params::default(), queries.len() as u32)?;
+    // No immediate block: the probe reads no tracing parameters.
+    gpu.dispatch(&kernel, &bindings, &(), queries.len() as u32)?;
     let words: Vec<[u32; 4]> = gpu.download_as(&sample_buf)?;
     let f = |w: [u32; 4]| w.map(f32::from_bits);
     Ok(words

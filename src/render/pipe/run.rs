@@ -85,15 +85,17 @@ impl<'a> Run<'a> {
         pipe: &PipeSettings,
     ) -> Result<Run<'a>> {
         let scene_bytes = gpu.peak_memory();
-        let pixels = settings.width as u64 * settings.height as u64;
+        // The window's pixels: its paths are the render's.
+        let pixels = settings.window().pixels();
         let total_paths = pixels * settings.spp as u64;
         // Levels 0 ..= depth - 2; records at the vertices of segments 1 .. depth - 1.
         let levels = settings.depth - 1;
         let vertex_slots = levels.max(1);
         let per_vertex = pipe.grid == Grid::PerVertex;
         let short = pipe.short_segments > 0.0;
-        // Paths are numbered by sample, the offset's included.
-        let numbered = pixels * (settings.sample_offset as u64 + settings.spp as u64);
+        // Paths are numbered by sample and image pixel, the offset's included.
+        let image_pixels = settings.width as u64 * settings.height as u64;
+        let numbered = image_pixels * (settings.sample_offset as u64 + settings.spp as u64);
         if per_vertex && numbered > u32::MAX as u64 {
             bail!("grid vertex numbers every path with 32 bits: lower spp or the image size");
         }
@@ -207,7 +209,7 @@ impl<'a> Run<'a> {
     /// At a whole `sample`: the samples the stopper allows next (None: it
     /// stops here), with the batch buffers grown where the step outgrew them.
     pub fn next_step(&mut self, stop: &mut Stopper, sample: u32) -> Result<Option<u32>> {
-        let error = || estimate(&self.sum, Some(&self.bias_sum), sample, self.settings.width);
+        let error = || estimate(&self.sum, Some(&self.bias_sum), sample, self.settings.window().width());
         // A step as large as the budget allows, whatever the buffers hold now.
         let slots = self.joints.slots;
         let reserve = self.budget.reserve(self.whole, slots, self.size.kept);
@@ -440,7 +442,7 @@ impl<'a> Run<'a> {
         let passes = std::cell::RefCell::new(PassTimes::default());
         let this = &*self;
         let image = || {
-            let (w, h) = (this.settings.width, this.settings.height);
+            let (w, h) = (this.settings.window().width(), this.settings.window().height());
             if !this.whole {
                 return Some(this.sum.image(w, h, done));
             }
@@ -486,7 +488,7 @@ impl<'a> Run<'a> {
         }
         self.ps.table_slots = self.joints.slots;
         let done = (self.next / self.pixels) as u32;
-        let (width, height) = (self.settings.width, self.settings.height);
+        let (width, height) = (self.settings.window().width(), self.settings.window().height());
         let mut stats = self.stats;
         stats.seconds = start.elapsed().as_secs_f64();
         stats.peak_memory = self.gpu.peak_memory();
@@ -511,6 +513,7 @@ fn graph_params(
     settings: &RenderSettings,
     pipe: &PipeSettings,
 ) -> (GraphParams, f32, f32) {
+    // The whole image's pixels, whatever the window.
     let pixels = settings.width as u64 * settings.height as u64;
     // Cells are sized for the whole render when this one is a piece of it,
     // so that merged pieces make nearly the single render (docs/pieces.md:
@@ -519,7 +522,7 @@ fn graph_params(
     let total_paths = pixels * settings.total_spp() as u64;
     let levels = settings.depth - 1;
     let (lo, hi) = scene.bounds;
-    let extent = (hi - lo).max_element().max(scene.scene_eps * 1e3);
+    let extent = (hi - lo).max_element().max(scene.features.scene_eps * 1e3);
     let grid_n = match pipe.grid {
         Grid::Cells(g) => g,
         Grid::PerVertex => 1,

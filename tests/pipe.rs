@@ -317,6 +317,45 @@ fn mitsuba_cornell_box() -> pipecast::image::Image {
 }
 
 #[test]
+fn automatic_cells_converge_where_fixed_cells_stop_at_their_bias() {
+    // Issue 28's consistency test. On the Cornell box at 32x32 against
+    // Mitsuba's converged image (its 64x64 reference's 2x2 means: a box-
+    // filtered pixel of the smaller image is the mean of the four it
+    // covers), cells of `--cell-pixels auto` shrink with the samples
+    // (3 (pixels / (1024 spp))^(1/4): 1.06 pixels at 64 spp, 0.53 at 1024)
+    // and the relative MSE keeps falling (measured, seed 1: 5.8e-4 at 64
+    // spp, 5.6e-5 at 1024), while cells fixed at 2 pixels stop at their
+    // bias (7.1e-4 at 1024; 7.5e-4 at 256 with seed 0). The estimate follows
+    // the error: within 1.5x at 64 spp (1.26), as the ladder checks it up to
+    // 256; at 1024 spp it underestimates (0.67 with seed 1, 0.98 with seed
+    // 0), so the bound there is 2x.
+    let full = mitsuba_cornell_box();
+    let mut reference = pipecast::image::Image::new(32, 32);
+    for (i, p) in reference.pixels.iter_mut().enumerate() {
+        let (x, y) = (2 * (i as u32 % 32), 2 * (i as u32 / 32));
+        let four = [full.at(x, y), full.at(x + 1, y), full.at(x, y + 1), full.at(x + 1, y + 1)];
+        *p = [0, 1, 2].map(|c| four.iter().map(|q| q[c]).sum::<f32>() / 4.0);
+    }
+    let scene = cornell();
+    let run = |spp: u32, cell_pixels: Option<f32>| {
+        let p = PipeSettings { cell_pixels, ..PipeSettings::default() };
+        let (image, stats) = render_pipe(&scene, &settings(32, spp, 8), &p);
+        let measured = pipecast::image::Errors::between(&image, &reference).unwrap().rel_mse;
+        let estimated = stats.estimate.expect("an estimate").rel_mse();
+        eprintln!("{spp} spp, cells {cell_pixels:?}: relative MSE {measured:.3e}, estimated {estimated:.3e}");
+        (measured, estimated)
+    };
+    let (low, low_estimate) = run(64, None);
+    let (high, high_estimate) = run(1024, None);
+    let (fixed, _) = run(1024, Some(2.0));
+    assert!(high < 1.0e-4 && fixed > 5.0e-4, "automatic cells {high:.3e}, fixed cells {fixed:.3e} at 1024 spp");
+    assert!(high < 0.2 * low, "from 64 to 1024 spp: {low:.3e} to {high:.3e}");
+    for (e, est, factor) in [(low, low_estimate, 1.5), (high, high_estimate, 2.0)] {
+        assert!((1.0 / factor..=factor).contains(&(est / e)), "estimated {est:.3e}, measured {e:.3e}");
+    }
+}
+
+#[test]
 fn at_depth_2_the_gather_with_k_camera_samples_is_the_path_tracer_at_k_times_the_samples() {
     // At depth 2 the gather reads no joint: each camera sample is the path
     // tracer's sample (emission, next-event sample and the emission its

@@ -451,7 +451,7 @@ fn metadata(
         ("build".into(), crate::build::describe()),
     ];
     if let Some(c) = settings.crop {
-        metadata.push(("crop".into(), crop_text(c, settings.width, settings.height)));
+        metadata.push(("crop".into(), c.describe_in(settings.width, settings.height)));
     }
     metadata.extend(stats.passes.0.iter().map(|(pass, s)| (format!("gpu_seconds_{pass}"), format!("{s:.6}"))));
     metadata.extend(stats.estimate.iter().flat_map(|e| e.pairs()));
@@ -463,12 +463,6 @@ fn metadata(
         metadata.extend(e.named().iter().map(|(k, v)| (format!("error_{k}"), format!("{v:.6e}"))));
     }
     metadata
-}
-
-/// A crop's metadata value, `x0,y0,x1,y1 of WxH` (the EXR's data and
-/// display windows say the same).
-pub fn crop_text(c: Crop, width: u32, height: u32) -> String {
-    format!("{} of {width}x{height}", c.describe())
 }
 
 /// The closing lines: time, rate, outputs, why it stopped, its error estimate.

@@ -400,7 +400,7 @@ pub fn merge(out: &Path, inputs: &[PathBuf]) -> Result<String> {
     let mut metadata = merged_metadata(&pieces, &samples);
     let cropped = window != Crop::whole(width, height);
     if cropped {
-        metadata.push(("crop".into(), crate::app::crop_text(window, width, height)));
+        metadata.push(("crop".into(), window.describe_in(width, height)));
     }
     let sums = merged_sums(&tiles, window)?;
     let spp = samples.count();
@@ -411,7 +411,7 @@ pub fn merge(out: &Path, inputs: &[PathBuf]) -> Result<String> {
     write_exr_with(out, &image, &placement, &metadata, channels(&sums))?;
     let seconds: f64 = pieces.iter().filter_map(|p| p.metadata.get("render_seconds")?.parse::<f64>().ok()).sum();
     let what = if tiles.len() > 1 { format!(" in {} tiles", tiles.len()) } else { String::new() };
-    let crop = if cropped { format!(", crop {} of {width}x{height}", window.describe()) } else { String::new() };
+    let crop = if cropped { format!(", crop {}", window.describe_in(width, height)) } else { String::new() };
     Ok(format!(
         "pipecast: merged {} pieces{what}, samples {} ({spp} spp, {seconds:.2} s of rendering{crop}) -> {}",
         pieces.len(),

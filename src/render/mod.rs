@@ -242,6 +242,12 @@ impl Crop {
     pub fn describe(&self) -> String {
         format!("{},{},{},{}", self.x0, self.y0, self.x1, self.y1)
     }
+
+    /// As the EXR's `crop` metadata writes it: `x0,y0,x1,y1 of WxH` (its
+    /// data and display windows say the same).
+    pub fn describe_in(&self, width: u32, height: u32) -> String {
+        format!("{} of {width}x{height}", self.describe())
+    }
 }
 
 impl Default for RenderSettings {

@@ -2,7 +2,7 @@
 //! compare two EXRs, list devices.
 
 use crate::gpu::{Gpu, GpuOptions};
-use crate::image::{read_exr, read_exr_file, write_exr, write_exr_with, write_png, Errors, Image, Placement};
+use crate::image::{read_exr, read_placement, write_exr, write_exr_with, write_png, Errors, Image, Placement};
 use crate::piece;
 use crate::render::gpu_scene::GpuScene;
 use crate::render::{auto, Crop, Method, RenderSettings};
@@ -561,8 +561,7 @@ fn format_errors(e: &Errors) -> String {
 /// A crop (an EXR whose data window is part of its display window) is
 /// compared with its window of a reference of the whole image.
 pub fn compare(image: &Path, reference: &Path) -> Result<String> {
-    let (file, mut b) = (read_exr_file(image)?, read_exr(reference)?);
-    let (a, p) = (file.image, file.placement);
+    let (a, p, mut b) = (read_exr(image)?, read_placement(image)?, read_exr(reference)?);
     if (a.width, a.height) != (b.width, b.height) && (p.full_width, p.full_height) == (b.width, b.height) {
         b = b.window((p.x, p.y), a.width, a.height);
     }

@@ -186,14 +186,7 @@ pub fn read_exr_file(path: &Path) -> Result<ExrFile> {
             }
         }
     }
-    let (at, display) = (layer.attributes.layer_position, file.attributes.display_window);
-    let (x, y) = (at.x() as i64 - display.position.x() as i64, at.y() as i64 - display.position.y() as i64);
-    let (full_width, full_height) = (display.size.width() as i64, display.size.height() as i64);
-    if x < 0 || y < 0 || x + w as i64 > full_width || y + h as i64 > full_height {
-        bail!("{name}: its data window lies outside its display window");
-    }
-    let placement =
-        Placement { x: x as u32, y: y as u32, full_width: full_width as u32, full_height: full_height as u32 };
+    let placement = placement_of(file.attributes.display_window, layer.attributes.layer_position, &image);
     let mut metadata = std::collections::BTreeMap::new();
     // Text attributes written for the image come back as the layer's.
     for (k, v) in file.attributes.other.iter().chain(&layer.attributes.other) {
@@ -202,6 +195,30 @@ pub fn read_exr_file(path: &Path) -> Result<ExrFile> {
         }
     }
     Ok(ExrFile { image, placement, metadata, channels })
+}
+
+/// Where an EXR's first layer lies in its image, from its headers alone.
+pub fn read_placement(path: &Path) -> Result<Placement> {
+    let meta = exr::meta::MetaData::read_from_file(path, false)
+        .map_err(|e| anyhow!("{}: cannot read EXR: {e}", path.display()))?;
+    let h = meta.headers.first().ok_or_else(|| anyhow!("{}: EXR has no layer", path.display()))?;
+    let image = Image::new(h.layer_size.width() as u32, h.layer_size.height() as u32);
+    Ok(placement_of(h.shared_attributes.display_window, h.own_attributes.layer_position, &image))
+}
+
+/// The placement of a layer of `image`'s size at `position` in `display`;
+/// a layer not inside its display window (overscan) is its own image.
+fn placement_of(
+    display: exr::meta::attribute::IntegerBounds,
+    position: exr::math::Vec2<i32>,
+    image: &Image,
+) -> Placement {
+    let (x, y) = (position.x() as i64 - display.position.x() as i64, position.y() as i64 - display.position.y() as i64);
+    let (full_width, full_height) = (display.size.width() as i64, display.size.height() as i64);
+    if x < 0 || y < 0 || x + image.width as i64 > full_width || y + image.height as i64 > full_height {
+        return Placement::whole(image);
+    }
+    Placement { x: x as u32, y: y as u32, full_width: full_width as u32, full_height: full_height as u32 }
 }
 
 /// Reads the RGB channels of an EXR file's first layer.

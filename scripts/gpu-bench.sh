@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The GPU benchmark: runs a pipecast binary built elsewhere on a machine
 # with a real GPU (it builds nothing) and writes bench/results/<device>/:
-#   cornell.log     the Cornell box at SIZE x SIZE, depth 8: s/spp, Mrays/s
-#                   and the traversal's statistics, both methods
+#   cornell.log     the Cornell box at SIZE x SIZE, depth 8: s/spp and
+#                   Mrays/s, both methods, then the traversal's statistics
+#                   (a 4-spp render each with --stats's counting kernels)
 #   scene-size.log  the Cornell room around a sphere of 10k to 10M
 #                   triangles (scripts/make_scenes.py): BVH build, s/spp
 #   bench/          `pipecast bench --quick` over the suite
@@ -51,12 +52,18 @@ size="${SIZE:-1024}"
   echo "command: SIZE=$size PATH_SPP=${PATH_SPP:-64} PIPE_SPP=${PIPE_SPP:-16} scripts/gpu-bench.sh"
 } >"$out/manifest.txt"
 
-render() { "$bin" render "$@" "${dev[@]}" --stats -o "$out/last.exr"; }
+render() { "$bin" render "$@" "${dev[@]}" -o "$out/last.exr"; }
 
+# The timed renders run the normal kernels; --stats's counting kernels
+# run apart, at a few samples, for the traversal's statistics.
 {
   echo "# Cornell box, ${size}x${size}, depth 8"
-  render --width "$size" --height "$size" --spp "${PATH_SPP:-64}" --depth 8 2>&1
-  render --method pipe --width "$size" --height "$size" --spp "${PIPE_SPP:-16}" --depth 8 2>&1
+  cornell=(--width "$size" --height "$size" --depth 8)
+  render "${cornell[@]}" --spp "${PATH_SPP:-64}" 2>&1
+  render "${cornell[@]}" --method pipe --spp "${PIPE_SPP:-16}" 2>&1
+  echo "# the same, with --stats (counting kernels: not timed)"
+  render "${cornell[@]}" --spp 4 --stats 2>&1
+  render "${cornell[@]}" --method pipe --spp 4 --stats 2>&1
 } | tee "$out/cornell.log"
 
 scenes=$(mktemp -d)

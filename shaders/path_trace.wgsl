@@ -3,7 +3,7 @@
 // invocation's loop iterations far below llvmpipe's per-invocation limit of
 // 65535 (past which it silently ends loops); a flag reports any invocation
 // that came near it. No atomics: each invocation's counts travel with its
-// film entry, and the host adds them up.
+// film entry, and accumulate.wgsl adds them up.
 //
 // Estimator (light depth D = most segments per path, camera ray included,
 // as Mitsuba's max_depth): for segments k = 1..D the path x0 (camera),

@@ -302,7 +302,9 @@ impl<'a> Shown<'a> {
 
     fn report(&mut self, p: &crate::render::Progress) {
         self.bar.set_position(p.spp as u64);
-        // Pipe casting's one graph counts its rays as it resolves, at the end.
+        // Rays are known as a render goes only where pipe casting sweeps
+        // batch by batch: its one graph counts them as it resolves, and the
+        // path tracer with its sums on the device, both at the end.
         if p.rays > 0 {
             let rate = p.rays as f64 / self.start.elapsed().as_secs_f64().max(1e-9) / 1e6;
             self.bar.set_message(format!("{rate:.1} Mrays/s"));

@@ -316,7 +316,7 @@ fn default_render_writes_exr_with_metadata_and_png() {
     for line in [
         "statistics",
         "BVH of",
-        "submissions: 1, dispatches: 1",
+        "submissions: 1, dispatches: 2",
         "dispatch: 256 pixels x 2 samples",
         "rays:",
         "peak device memory",

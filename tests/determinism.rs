@@ -15,8 +15,9 @@ fn same_seed_is_bit_identical_and_batches_do_not_matter() {
     assert_eq!(a.pixels, b.pixels, "same seed, same settings");
     s.batch = Some(1);
     let (c, stats) = render(&scene, &s);
-    assert_eq!(stats.dispatches, 8);
-    // Samples are summed on the host in sample order, so this is exact too.
+    // 8 batches, each a trace and the addition of its film to the sums.
+    assert_eq!(stats.dispatches, 16);
+    // Samples are summed in fixed point, in any order the same, so this is exact too.
     assert_eq!(a.pixels, c.pixels, "batch size 1 vs 8");
     s.batch = Some(3);
     assert_eq!(a.pixels, render(&scene, &s).0.pixels, "batch size 3 (a partial last batch)");

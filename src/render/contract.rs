@@ -210,6 +210,36 @@ gpu_structs! {
         pub records: u32,
     }
 
+    /// Immediate block of accumulate.wgsl: it adds columns [first_column,
+    /// first_column + pixel_count) of rows [first_row, first_row +
+    /// row_count) of a film of `row_length` entries a row (samples
+    /// first_sample, first_sample + 1, ...) to sums[sums_offset ..
+    /// sums_offset + pixel_count).
+    #[repr(C)]
+    pub struct AccumulateParams {
+        pub sums_offset: u32,
+        pub pixel_count: u32,
+        pub row_length: u32,
+        pub first_column: u32,
+        pub first_row: u32,
+        pub row_count: u32,
+        pub first_sample: u32,
+    }
+
+    /// A pixel's film sums on the device (`sums` in accumulate.wgsl): each
+    /// channel's sum of every sample in fixed point (`film::Fixed`, an i128
+    /// as four u32 words, least significant first), the odd-numbered
+    /// samples' sums in f32 (w unused), and its counts: rays (low and high
+    /// words), non-finite samples dropped, samples near the loop limit.
+    #[repr(C, align(16))]
+    pub struct FilmSums {
+        pub red: [u32; 4],
+        pub green: [u32; 4],
+        pub blue: [u32; 4],
+        pub odd: [f32; 4],
+        pub counts: [u32; 4],
+    }
+
     /// Immediate block of pipe_hash.wgsl.
     #[repr(C)]
     pub struct HashParams {

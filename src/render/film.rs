@@ -65,6 +65,16 @@ pub struct Sums {
     pub bias: Option<Accumulator>,
 }
 
+/// Fails a render in which `count` samples came near llvmpipe's loop limit.
+pub fn check_loop_limit(count: u64) -> Result<()> {
+    if count > 0 {
+        bail!(
+            "{count} path(s) came near the device's shader loop limit (llvmpipe silently ends loops after {LOOP_LIMIT} iterations); lower the depth (or pipe casting's camera samples) or enable Russian roulette"
+        );
+    }
+    Ok(())
+}
+
 /// A sum of samples in units of 2^-64: every bit of a sample at or above
 /// 2^-64 (5.4e-20) is kept, the bits below are dropped (so a sample is
 /// exact from 2^-41, 4.5e-13, up), and sums saturate at 2^63 (9.2e18).
@@ -138,12 +148,7 @@ impl Accumulator {
                 near_loop_limit += (s[3] & FLAG_LOOP_LIMIT != 0) as u64;
             }
         }
-        if near_loop_limit > 0 {
-            bail!(
-                "{near_loop_limit} path(s) came near the device's shader loop limit (llvmpipe silently ends loops after {LOOP_LIMIT} iterations); lower the depth (or pipe casting's camera samples) or enable Russian roulette"
-            );
-        }
-        Ok(())
+        check_loop_limit(near_loop_limit)
     }
 
     /// An accumulator holding these per-pixel sums (a piece's, read back).

@@ -58,10 +58,11 @@ pub enum KernelSource {
     PipeSweep,
     PipeResolve,
     PipeHash,
+    Accumulate,
 }
 
 impl KernelSource {
-    pub const ALL: [KernelSource; 8] = [
+    pub const ALL: [KernelSource; 9] = [
         KernelSource::PathTrace,
         KernelSource::BvhProbe,
         KernelSource::BsdfProbe,
@@ -70,6 +71,7 @@ impl KernelSource {
         KernelSource::PipeSweep,
         KernelSource::PipeResolve,
         KernelSource::PipeHash,
+        KernelSource::Accumulate,
     ];
 
     pub fn file(self) -> &'static str {
@@ -82,6 +84,7 @@ impl KernelSource {
             KernelSource::PipeSweep => "pipe_sweep.wgsl",
             KernelSource::PipeResolve => "pipe_resolve.wgsl",
             KernelSource::PipeHash => "pipe_hash.wgsl",
+            KernelSource::Accumulate => "accumulate.wgsl",
         }
     }
 
@@ -95,6 +98,7 @@ impl KernelSource {
             KernelSource::PipeSweep => include_str!("../../shaders/pipe_sweep.wgsl"),
             KernelSource::PipeResolve => include_str!("../../shaders/pipe_resolve.wgsl"),
             KernelSource::PipeHash => include_str!("../../shaders/pipe_hash.wgsl"),
+            KernelSource::Accumulate => include_str!("../../shaders/accumulate.wgsl"),
         }
     }
 
@@ -131,6 +135,7 @@ impl KernelSource {
             KernelSource::RadixSort => &[DISPATCH],
             KernelSource::PipeSweep => &[DISPATCH, FILM],
             KernelSource::PipeHash => &[DISPATCH, RNG, HASH],
+            KernelSource::Accumulate => &[DISPATCH],
         }
     }
 

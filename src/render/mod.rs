@@ -5,6 +5,7 @@
 
 pub mod auto;
 pub mod contract;
+pub mod device_film;
 pub mod estimate;
 pub mod film;
 pub mod gpu_scene;

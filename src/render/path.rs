@@ -3,11 +3,15 @@
 //!
 //! Each dispatch covers a tile (a range of pixels) and a batch of samples,
 //! one invocation per (pixel, sample), sized so that its film fits one
-//! binding and its work stays bounded; the film returns each sample's
-//! radiance to the host's accumulator (`film.rs`).
+//! binding and its work stays bounded; each batch is one submission, in
+//! which every tile's dispatch is followed by the addition of its film to
+//! the sums kept on the device (`device_film.rs`). The host reads the sums,
+//! and the rays counted with them, only when it needs an image or an
+//! estimate, so the progress reports no rays.
 
+use super::device_film::{DeviceFilm, FilmKernel};
 use super::estimate::estimate;
-use super::film::{tracing_params, Accumulator, Sums};
+use super::film::{tracing_params, Sums};
 use super::gpu_scene::GpuScene;
 use super::kernels::KernelSource;
 use super::stop::Stopper;
@@ -50,12 +54,13 @@ impl PathStats {
 /// The path tracer's kernel, compiled for one scene, for any number of renders.
 pub struct PathTracer {
     kernel: Kernel,
+    accumulate: FilmKernel,
 }
 
 impl PathTracer {
     pub fn new(gpu: &Gpu, scene: &GpuScene) -> Result<PathTracer> {
         let spirv = KernelSource::PathTrace.compile("main", &scene.features.overrides())?;
-        Ok(PathTracer { kernel: gpu.kernel(&spirv)? })
+        Ok(PathTracer { kernel: gpu.kernel(&spirv)?, accumulate: FilmKernel::new(gpu)? })
     }
 
     /// Renders up to `settings.spp` samples per pixel (fewer when its time
@@ -74,9 +79,9 @@ impl PathTracer {
         let window = settings.window();
         let pixels = window.pixels();
         let (tile, batch) = schedule(pixels, settings.depth, settings.spp, settings.batch);
-        let film = gpu.readback_buffer(tile as u64 * batch as u64 * 16, "the film")?;
+        let film = gpu.buffer(tile as u64 * batch as u64 * 16, "the film")?;
+        let sums = DeviceFilm::new(gpu, pixels, tile)?;
         let mut params = tracing_params(scene, camera, settings);
-        let mut sum = Accumulator::new(pixels)?;
         let mut stats = RenderStats {
             method: MethodStats::Path(PathStats { tile_pixels: tile, samples_per_dispatch: batch }),
             ..RenderStats::default()
@@ -85,32 +90,44 @@ impl PathTracer {
         bindings.push(("film", &film));
         let mut stop = Stopper::new(settings, start);
         let mut done = 0u32;
-        while let Some(count) = stop.next(done, batch, || estimate(&sum, None, done, window.width())) {
-            let mut offset = 0u64;
-            while offset < pixels {
-                let n = (pixels - offset).min(tile as u64) as u32;
-                params.pixel_offset = offset as u32;
-                params.pixel_count = n;
-                params.sample_start = settings.sample_offset + done;
-                params.sample_count = count;
-                let times = gpu.record(|r| {
+        let width = window.width();
+        loop {
+            let estimated = match stop.wants_estimate(done) {
+                true => estimate(&sums.download(gpu)?.0, None, done, width),
+                false => None,
+            };
+            let Some(count) = stop.next(done, batch, || estimated) else {
+                break;
+            };
+            let times = gpu.record(|r| {
+                for offset in (0..pixels).step_by(tile as usize) {
+                    let n = (pixels - offset).min(tile as u64) as u32;
+                    params.pixel_offset = offset as u32;
+                    params.pixel_count = n;
+                    params.sample_start = settings.sample_offset + done;
+                    params.sample_count = count;
                     r.pass("trace");
-                    r.dispatch(&self.kernel, &bindings, &params, n * count)
-                })?;
-                stats.passes.merge(&times);
-                sum.add(&gpu.download_as(&film)?, offset, n, (params.sample_start, count), &mut stats)?;
-                offset += n as u64;
-            }
+                    r.dispatch(&self.kernel, &bindings, &params, n * count)?;
+                    r.pass("accumulate");
+                    sums.record_add(r, &self.accumulate, &film, (offset, n), (params.sample_start, count))?;
+                }
+                Ok(())
+            })?;
+            stats.passes.merge(&times);
+            sums.check(gpu)?;
             done += count;
-            let image = || sum.image(window.width(), window.height(), done);
-            progress(&Progress { spp: done, rays: stats.rays, image: &|| Some(image()) });
+            // A preview that cannot be read back is skipped (the final read reports the error).
+            let image = || Some(sums.download(gpu).ok()?.0.image(width, window.height(), done));
+            progress(&Progress { spp: done, rays: 0, image: &image });
         }
+        let (sum, counts) = sums.download(gpu)?;
+        (stats.rays, stats.nonfinite) = (counts.rays, counts.nonfinite);
         stats.seconds = start.elapsed().as_secs_f64();
         stats.peak_memory = gpu.peak_memory();
         stats.spp = done;
         stats.stopped = stop.reason;
-        stats.estimate = estimate(&sum, None, done, window.width());
-        let image = sum.image(window.width(), window.height(), done);
+        stats.estimate = estimate(&sum, None, done, width);
+        let image = sum.image(width, window.height(), done);
         if settings.is_piece() {
             stats.sums = Some(std::sync::Arc::new(Sums { film: sum, bias: None }));
         }

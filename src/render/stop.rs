@@ -60,6 +60,11 @@ impl Stopper {
         }
     }
 
+    /// Whether `next` asks for an estimate with `done` samples taken.
+    pub fn wants_estimate(&self, done: u32) -> bool {
+        done < self.spp && (self.target.is_some() || self.abort.is_some())
+    }
+
     /// The samples per pixel to take next, at most `batch`, with `done`
     /// taken and `estimate` their error estimate (asked for only with a
     /// target or an abort test); None: stop, with `reason` set. With a time budget the first
@@ -87,7 +92,7 @@ impl Stopper {
         let mut count = batch.clamp(1, self.spp - done);
         let may_stop = done >= self.min_spp;
         let mut time_limited = false;
-        let estimate = if self.target.is_some() || self.abort.is_some() { estimate() } else { None };
+        let estimate = if self.wants_estimate(done) { estimate() } else { None };
         if let Some(abort) = self.abort.as_ref().filter(|_| done > 0) {
             if (abort.0)(done, elapsed, estimate.as_ref()) {
                 self.reason = StopReason::Abandoned;

@@ -53,8 +53,8 @@ done; done
 echo "# The Cornell room around a sphere: 256x256, 8 spp, depth 8 (2 rounds), then the traversal's counts"
 for n in ${CURVE:-10000 100000 1000000 2000000 5000000 10000000}; do
   for r in 1 2; do for b in "$before" "$after"; do
-    echo "## $b, $n triangles"; run "$b" render "$scenes/s$n.gltf" --width 256 --height 256 --spp 8 --depth 8
+    echo "## $b, $n triangles"; run "$b" render "$scenes/s$n.gltf" --width 256 --height 256 --spp 8 --depth 8 --memory 2G
   done; done
-  echo "## $after, $n triangles, --stats"; run "$after" render "$scenes/s$n.gltf" --width 256 --height 256 --spp 8 --depth 8 --stats
+  echo "## $after, $n triangles, --stats"; run "$after" render "$scenes/s$n.gltf" --width 256 --height 256 --spp 8 --depth 8 --memory 2G --stats
 done
 echo "## $after, Cornell box, --stats"; run "$after" render --width 256 --height 256 --spp 8 --depth 8 --stats

@@ -282,6 +282,7 @@ fn read_reference(job: &RenderJob, settings: &RenderSettings) -> Result<Option<I
 struct Shown<'a> {
     job: &'a RenderJob,
     bar: indicatif::ProgressBar,
+    start: std::time::Instant,
     /// When the progress image was last written (at most once a second;
     /// each write goes to a temporary name first, so a viewer never reads
     /// half a file), and the first error writing it.
@@ -293,13 +294,21 @@ impl<'a> Shown<'a> {
     fn new(job: &'a RenderJob, spp: u32) -> Shown<'a> {
         let bar = if job.quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(spp as u64) };
         bar.set_style(
-            indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} spp  ETA {eta}").expect("static template"),
+            indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} spp  {msg}  ETA {eta}")
+                .expect("static template"),
         );
-        Shown { job, bar, written: None, error: None }
+        Shown { job, bar, start: std::time::Instant::now(), written: None, error: None }
     }
 
     fn report(&mut self, p: &crate::render::Progress) {
         self.bar.set_position(p.spp as u64);
+        // Rays are known as a render goes only where pipe casting sweeps
+        // batch by batch: its one graph counts them as it resolves, and the
+        // path tracer with its sums on the device, both at the end.
+        if p.rays > 0 {
+            let rate = p.rays as f64 / self.start.elapsed().as_secs_f64().max(1e-9) / 1e6;
+            self.bar.set_message(format!("{rate:.1} Mrays/s"));
+        }
         let Some(path) = &self.job.progress_image else {
             return;
         };

@@ -1,5 +1,5 @@
-//! The film's sums on the device (`shaders/accumulate.wgsl`) are the sums
-//! `film.rs` defines, modelled here on the host, bit for bit: for values
+//! The film's sums on the device (`shaders/accumulate.wgsl`) are the host's
+//! fixed-point sums (`film::Accumulator::add`) bit for bit: for values
 //! across f32's range (zero, negative zero, subnormals, the 2^-64 cut, the
 //! 2^62 cap, infinities and NaNs, random bit patterns), through
 //! saturation of either sign, for additions split into tiles and sample
@@ -7,37 +7,10 @@
 
 mod common;
 use common::*;
-use pipecast::render::contract::{FLAG_LOOP_LIMIT, FLAG_NONFINITE, RAYS_MASK};
+use pipecast::render::contract::{FLAG_LOOP_LIMIT, FLAG_NONFINITE};
 use pipecast::render::device_film::{DeviceFilm, FilmKernel};
-use pipecast::render::film::{fixed, Fixed};
-
-/// The sums as film.rs defines them, added on the host: each sample's
-/// `fixed` value with i128 saturation, the odd-numbered samples' values in
-/// f32 in sample order, and the counts (rays, non-finite, near the loop limit).
-struct Model {
-    sum: Vec<[Fixed; 3]>,
-    odd: Vec<[f32; 3]>,
-    counts: (u64, u64, u64),
-}
-
-fn model(entries: &[[u32; 4]], n: u32) -> Model {
-    let mut m = Model { sum: vec![[0; 3]; n as usize], odd: vec![[0.0; 3]; n as usize], counts: (0, 0, 0) };
-    for (sample, row) in entries.chunks_exact(n as usize).enumerate() {
-        for (i, e) in row.iter().enumerate() {
-            for (c, &bits) in e[..3].iter().enumerate() {
-                let v = f32::from_bits(bits);
-                m.sum[i][c] = m.sum[i][c].saturating_add(fixed(v));
-                if sample % 2 == 1 {
-                    m.odd[i][c] += v;
-                }
-            }
-            m.counts.0 += (e[3] & RAYS_MASK) as u64;
-            m.counts.1 += (e[3] & FLAG_NONFINITE != 0) as u64;
-            m.counts.2 += (e[3] & FLAG_LOOP_LIMIT != 0) as u64;
-        }
-    }
-    m
-}
+use pipecast::render::film::{fixed, Accumulator};
+use pipecast::render::RenderStats;
 
 /// Film entries of `rows` samples of `n` pixels: pixel i's value cycles
 /// through `values`, its rays and flags through a pattern of their own.
@@ -72,12 +45,14 @@ fn random_bits(count: usize) -> Vec<f32> {
 /// Pixels [p0, p1) of rows (samples) [r0, r1).
 type Piece = ((u32, u32), (u32, u32));
 
-/// Adds the film on the host (`model`) and on the device (in `pieces`,
-/// with tiles of `tile` pixels) and compares.
+/// Adds the film on the host and on the device (in `pieces`, with tiles
+/// of `tile` pixels) and compares.
 fn compare(values: &[f32], n: u32, rows: u32, tile: u32, pieces: &[Piece], what: &str) {
     let gpu = gpu();
     let entries = film(values, n, rows, true);
-    let host = model(&entries, n);
+    let mut host = Accumulator::new(n as u64).unwrap();
+    let mut stats = RenderStats::default();
+    let loop_limit = host.add(&entries, 0, n, (0, rows), &mut stats).unwrap_err().to_string();
     let kernel = FilmKernel::new(&gpu).unwrap();
     let device = DeviceFilm::new(&gpu, n as u64, tile).unwrap();
     for &((p0, p1), (r0, r1)) in pieces {
@@ -87,15 +62,13 @@ fn compare(values: &[f32], n: u32, rows: u32, tile: u32, pieces: &[Piece], what:
         gpu.record(|r| device.record_add(r, &kernel, &buffer, (p0 as u64, p1 - p0), (r0, r1 - r0))).unwrap();
     }
     let (sums, counts) = device.download(&gpu).unwrap();
-    assert_eq!(sums.fixed_sums().0, &host.sum[..], "{what}: fixed-point sums");
+    assert_eq!(sums.fixed_sums().0, host.fixed_sums().0, "{what}: fixed-point sums");
     // Bit for bit, but for a NaN's payload (infinities of both signs meet in the f32 sums).
     let bits = |v: &f32| if v.is_nan() { f32::NAN.to_bits() } else { v.to_bits() };
-    let odd_bits = |odd: &[[f32; 3]]| odd.iter().flatten().map(bits).collect::<Vec<_>>();
-    assert_eq!(odd_bits(sums.fixed_sums().1), odd_bits(&host.odd), "{what}: odd-sample sums");
-    assert_eq!((counts.rays, counts.nonfinite, counts.near_loop_limit), host.counts, "{what}");
-    assert_eq!(host.counts.2, 1, "{what}: one sample near the loop limit");
-    let error = device.check(&gpu).unwrap_err().to_string();
-    assert!(error.starts_with("1 path(s) came near the device's shader loop limit"), "{what}: {error}");
+    let odd_bits = |a: &Accumulator| a.fixed_sums().1.iter().flatten().map(bits).collect::<Vec<_>>();
+    assert_eq!(odd_bits(&sums), odd_bits(&host), "{what}: odd-sample sums");
+    assert_eq!((counts.rays, counts.nonfinite, counts.near_loop_limit), (stats.rays, stats.nonfinite, 1), "{what}");
+    assert_eq!(device.check(&gpu).unwrap_err().to_string(), loop_limit, "{what}: the loop limit's error");
     assert_clean(&gpu);
 }
 
@@ -153,7 +126,9 @@ fn device_sums_are_the_hosts_bit_for_bit() {
         let device = DeviceFilm::new(&gpu, 5, 5).unwrap();
         let buffer = gpu.buffer_with(&entries, "a film").unwrap();
         gpu.record(|r| device.record_add(r, &kernel, &buffer, (0, 5), (0, 4))).unwrap();
-        (device.download(&gpu).unwrap().0.fixed_sums().0.to_vec(), model(&entries, 5).sum)
+        let mut host = Accumulator::new(5).unwrap();
+        host.add(&entries, 0, 5, (0, 4), &mut RenderStats::default()).unwrap();
+        (device.download(&gpu).unwrap().0.fixed_sums().0.to_vec(), host.fixed_sums().0.to_vec())
     };
     let (device, host) = sums(&edges);
     assert_eq!(device, host, "edge values");

@@ -645,8 +645,7 @@ fn a_graph_larger_than_the_budget_goes_on_in_batches() {
 #[test]
 fn a_graph_whose_runs_are_merged_keeps_every_batch_and_the_image() {
     // At grid 32 each of the 64x64, 64-spp render's batches has a run for
-    // most joints, so its runs are much of the graph: in 18 MiB (0.94 of
-    // them the three films' sums) the graph
+    // most joints, so its runs are much of the graph: in 17 MiB the graph
     // fits only once its runs are merged across the segments (one a joint,
     // or one per slice of the merged edges) and its last batches are made
     // smaller. Every batch stays in the one graph, the runs fall to a
@@ -658,17 +657,17 @@ fn a_graph_whose_runs_are_merged_keeps_every_batch_and_the_image() {
     let p = PipeSettings { grid: Grid::Cells(32), ..PipeSettings::default() };
     let (one, stats) = render_pipe(&scene, &s, &p);
     assert_eq!(stats.pipe().unwrap().batches, 1);
-    let tight = RenderSettings { memory: 18 << 20, ..s.clone() };
+    let tight = RenderSettings { memory: 17 << 20, ..s.clone() };
     let (img, stats) = render_pipe(&scene, &tight, &p);
     let ps = stats.pipe().unwrap();
     eprintln!(
-        "18 MiB: {} of {} batches in the graph, {} merges, {} smaller batches, runs {} of {}",
+        "17 MiB: {} of {} batches in the graph, {} merges, {} smaller batches, runs {} of {}",
         ps.graph_batches, ps.batches, ps.compactions, ps.batch_shrinks, ps.graph_runs, ps.runs
     );
     assert!(ps.compactions >= 1 && ps.batch_shrinks >= 1, "{} merges, {} shrinks", ps.compactions, ps.batch_shrinks);
     assert_eq!((ps.graph_batches, ps.batches_because.as_deref()), (ps.batches, None));
     assert!(ps.graph_runs > 0 && ps.graph_runs * 2 < ps.runs, "{} runs of {}", ps.graph_runs, ps.runs);
-    assert!(stats.peak_memory <= 18 << 20, "peak {} bytes", stats.peak_memory);
+    assert!(stats.peak_memory <= 17 << 20, "peak {} bytes", stats.peak_memory);
     let e = worst_relative(&img, &one);
     assert!(e < 1e-6, "worst relative difference {e:e}");
     // The same through staging copies, as on a discrete GPU: each merge
@@ -693,7 +692,7 @@ fn a_graph_whose_runs_are_merged_keeps_every_batch_and_the_image() {
         ps.graph_batches,
         ps.batches
     );
-    assert!(stats.peak_memory <= 18 << 20, "staged: peak {} bytes", stats.peak_memory);
+    assert!(stats.peak_memory <= 17 << 20, "staged: peak {} bytes", stats.peak_memory);
     let e = worst_relative(&staged, &one);
     assert!(e < 1e-6, "staged: worst relative difference {e:e}");
 }

@@ -1,6 +1,6 @@
 //! The film's sums kept on the device: each dispatch's film is added to
 //! per-pixel sums there (`shaders/accumulate.wgsl`) in the same submission,
-//! in fixed point as `film::fixed` defines it, so the
+//! exactly as `film::Accumulator::add` would add it on the host, so the
 //! host reads one word after each submission (whether a sample came near
 //! llvmpipe's loop limit) and the sums, with the rays and dropped samples
 //! counted per pixel, only when it needs an image or an estimate. Reading a 1024x1024 film back and
@@ -8,8 +8,8 @@
 //! machine (docs/performance.md): a ceiling of about 0.3 billion rays a
 //! second on the Cornell box, whatever the GPU.
 
-use super::contract::{AccumulateParams, FilmSums, LOOP_LIMIT};
-use super::film::{Accumulator, Fixed};
+use super::contract::{AccumulateParams, FilmSums};
+use super::film::{check_loop_limit, Accumulator, Fixed};
 use super::kernels::KernelSource;
 use crate::gpu::{Buffer, Gpu, Kernel, Recording};
 use anyhow::{bail, Result};
@@ -17,10 +17,6 @@ use anyhow::{bail, Result};
 /// Most film rows (samples) one accumulate dispatch adds: each invocation
 /// loops over them, far below llvmpipe's loop limit.
 const ROWS_PER_DISPATCH: u32 = 4096;
-
-/// Pixels a binding of sums holds where the film's dispatches do not set
-/// the tiles (pipe casting's films): 80 MiB.
-pub const FILM_TILE: u32 = 1 << 20;
 
 /// The accumulate kernel, compiled once.
 pub struct FilmKernel(Kernel);
@@ -56,8 +52,9 @@ pub struct FilmCounts {
 impl DeviceFilm {
     /// Zero sums for `pixels` pixels, in tiles of `tile`.
     pub fn new(gpu: &Gpu, pixels: u64, tile: u32) -> Result<DeviceFilm> {
+        let entry = std::mem::size_of::<FilmSums>() as u64;
         let tiles = (0..pixels.div_ceil(tile as u64))
-            .map(|i| gpu.buffer(DeviceFilm::bytes((pixels - i * tile as u64).min(tile as u64)), "the film's sums"))
+            .map(|i| gpu.buffer((pixels - i * tile as u64).min(tile as u64) * entry, "the film's sums"))
             .collect::<Result<Vec<_>>>()?;
         Ok(DeviceFilm {
             tiles,
@@ -66,18 +63,6 @@ impl DeviceFilm {
             near_limit: gpu.buffer(4, "the film's loop-limit flag")?,
             near_limit_read: gpu.readback_buffer(4, "the film's loop-limit flag")?,
         })
-    }
-
-    /// Device bytes of the sums of `pixels` pixels.
-    pub fn bytes(pixels: u64) -> u64 {
-        pixels * std::mem::size_of::<FilmSums>() as u64
-    }
-
-    /// Records setting every sum to zero.
-    pub fn record_zero(&self, r: &mut Recording) {
-        for tile in &self.tiles {
-            r.zero(tile);
-        }
     }
 
     /// Records adding a dispatch's film, `count` rows of `n` entries
@@ -149,16 +134,6 @@ impl DeviceFilm {
         }
         Ok((Accumulator::from_sums(sum, odd)?, counts))
     }
-}
-
-/// Fails a render in which `count` samples came near llvmpipe's loop limit.
-fn check_loop_limit(count: u64) -> Result<()> {
-    if count > 0 {
-        bail!(
-            "{count} path(s) came near the device's shader loop limit (llvmpipe silently ends loops after {LOOP_LIMIT} iterations); lower the depth (or pipe casting's camera samples) or enable Russian roulette"
-        );
-    }
-    Ok(())
 }
 
 /// An i128 from its four u32 words, least significant first.

@@ -1,13 +1,12 @@
 //! What the tracing kernels share on the host side: their immediate block
-//! (`contract::Params`) and the film's sums, in which per-sample entries
-//! add up exactly (in fixed point: `fixed`, which `shaders/accumulate.wgsl`
-//! implements on the device, `device_film.rs`), so an image is the same,
-//! bit for bit, whatever the batch size or the pieces it was rendered in,
-//! and its mean stays exact to float rounding at any sample count.
+//! (`contract::Params`) and the film, whose per-sample entries the host
+//! adds up exactly (in fixed point), so an image is the same, bit for bit,
+//! whatever the batch size or the pieces it was rendered in, and its mean
+//! stays exact to float rounding at any sample count.
 
-use super::contract::Params;
+use super::contract::{Params, FLAG_LOOP_LIMIT, FLAG_NONFINITE, LOOP_LIMIT, RAYS_MASK};
 use super::gpu_scene::GpuScene;
-use super::RenderSettings;
+use super::{RenderSettings, RenderStats};
 use crate::image::Image;
 use crate::scene::Camera;
 use anyhow::{anyhow, bail, Result};
@@ -66,6 +65,16 @@ pub struct Sums {
     pub bias: Option<Accumulator>,
 }
 
+/// Fails a render in which `count` samples came near llvmpipe's loop limit.
+pub fn check_loop_limit(count: u64) -> Result<()> {
+    if count > 0 {
+        bail!(
+            "{count} path(s) came near the device's shader loop limit (llvmpipe silently ends loops after {LOOP_LIMIT} iterations); lower the depth (or pipe casting's camera samples) or enable Russian roulette"
+        );
+    }
+    Ok(())
+}
+
 /// A sum of samples in units of 2^-64: every bit of a sample at or above
 /// 2^-64 (5.4e-20) is kept, the bits below are dropped (so a sample is
 /// exact from 2^-41, 4.5e-13, up), and sums saturate at 2^63 (9.2e18).
@@ -109,6 +118,37 @@ impl Accumulator {
         odd.try_reserve_exact(pixels as usize).map_err(|_| too_big())?;
         odd.resize(pixels as usize, [0.0; 3]);
         Ok(Accumulator { sum, odd })
+    }
+
+    /// Adds a dispatch's film: `count` rows of samples `first_sample`,
+    /// `first_sample + 1`, ..., each of the `n` pixels from `offset`,
+    /// counting rays and dropped samples into `stats`.
+    pub fn add(
+        &mut self,
+        film: &[[u32; 4]],
+        offset: u64,
+        n: u32,
+        (first_sample, count): (u32, u32),
+        stats: &mut RenderStats,
+    ) -> Result<()> {
+        let range = offset as usize..offset as usize + n as usize;
+        let mut near_loop_limit = 0u64;
+        for (row, sample) in film.chunks_exact(n as usize).take(count as usize).zip(first_sample..) {
+            let odd = sample % 2 == 1;
+            for ((acc, half), s) in self.sum[range.clone()].iter_mut().zip(&mut self.odd[range.clone()]).zip(row) {
+                for c in 0..3 {
+                    let v = f32::from_bits(s[c]);
+                    acc[c] = acc[c].saturating_add(fixed(v));
+                    if odd {
+                        half[c] += v;
+                    }
+                }
+                stats.rays += (s[3] & RAYS_MASK) as u64;
+                stats.nonfinite += (s[3] & FLAG_NONFINITE != 0) as u64;
+                near_loop_limit += (s[3] & FLAG_LOOP_LIMIT != 0) as u64;
+            }
+        }
+        check_loop_limit(near_loop_limit)
     }
 
     /// An accumulator holding these per-pixel sums (a piece's, read back).

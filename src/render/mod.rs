@@ -151,8 +151,9 @@ pub fn render(
 
 /// A render's progress, after each batch of whole samples per pixel.
 pub struct Progress<'a> {
-    /// Samples per pixel done.
+    /// Samples per pixel done, and the rays traced so far.
     pub spp: u32,
+    pub rays: u64,
     /// The image so far (the mean of the samples done; computed on call),
     /// or None where this point makes none: pipe casting's graph of all
     /// samples is swept and resolved for an image only as its samples

@@ -7,7 +7,7 @@
 //! which every tile's dispatch is followed by the addition of its film to
 //! the sums kept on the device (`device_film.rs`). The host reads the sums,
 //! and the rays counted with them, only when it needs an image or an
-//! estimate.
+//! estimate, so the progress reports no rays.
 
 use super::device_film::{DeviceFilm, FilmKernel};
 use super::estimate::estimate;
@@ -118,7 +118,7 @@ impl PathTracer {
             done += count;
             // A preview that cannot be read back is skipped (the final read reports the error).
             let image = || Some(sums.download(gpu).ok()?.0.image(width, window.height(), done));
-            progress(&Progress { spp: done, image: &image });
+            progress(&Progress { spp: done, rays: 0, image: &image });
         }
         let (sum, counts) = sums.download(gpu)?;
         (stats.rays, stats.nonfinite) = (counts.rays, counts.nonfinite);

@@ -58,3 +58,6 @@ for n in ${CURVE:-10000 100000 1000000 2000000 5000000 10000000}; do
   echo "## $after, $n triangles, --stats"; run "$after" render "$scenes/s$n.gltf" --width 256 --height 256 --spp 8 --depth 8 --memory 2G --stats
 done
 echo "## $after, Cornell box, --stats"; run "$after" render --width 256 --height 256 --spp 8 --depth 8 --stats
+echo "# Memory: pipe casting 512x512, 64 spp, grid 256, depth 8, the 1 GiB default budget (AFTER)"
+"$after" render --method pipe --width 512 --height 512 --spp 64 --grid 256 --depth 8 --stats -o "$out/m.exr" 2>&1 |
+  grep -E "^pipecast: pipe |peak device memory|graph_bytes|batches|graph_compactions|swept_one_by_one|graph_runs|records"

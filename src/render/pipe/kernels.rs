@@ -2,7 +2,6 @@
 //! by name from its file (`KernelSource::kernels`).
 
 use crate::gpu::{Gpu, Kernel};
-use crate::render::device_film::FilmKernel;
 use crate::render::gpu_scene::GpuScene;
 use crate::render::kernels::KernelSource;
 use anyhow::Result;
@@ -33,7 +32,6 @@ pub struct Kernels {
     pub move_scalar: Kernel,
     pub remap_edges: Kernel,
     pub remap_runs: Kernel,
-    pub accumulate: FilmKernel,
 }
 
 impl Kernels {
@@ -69,7 +67,6 @@ impl Kernels {
             move_scalar: hash.take("move_scalar")?,
             remap_edges: hash.take("remap_edges")?,
             remap_runs: hash.take("remap_runs")?,
-            accumulate: FilmKernel::new(gpu)?,
         })
     }
 }

@@ -25,7 +25,7 @@ pub(super) struct Budget {
     /// bytes a slot), as a fallback from the graph does, where they are not
     /// host visible.
     pub sums_staged: bool,
-    /// The scene's buffers and the films' sums.
+    /// The scene's buffers.
     pub fixed: u64,
     /// Bytes per joint slot: fewer while the joints sum one level at a time.
     pub per_slot: std::cell::Cell<u64>,
@@ -49,7 +49,7 @@ impl Budget {
         let paths = self.memory.saturating_sub(taken) / self.per_path;
         if paths < MIN_BATCH_PATHS {
             bail!(
-                "the memory budget of {} MiB is too small: the scene and the films' sums, a table of {slots} joint slots and the graph take {} MiB; lower the grid or raise the budget",
+                "the memory budget of {} MiB is too small: the scene, a table of {slots} joint slots and the graph take {} MiB; lower the grid or raise the budget",
                 self.memory >> 20,
                 taken >> 20
             );

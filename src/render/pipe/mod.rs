@@ -40,11 +40,11 @@ pub use settings::{
 pub use stats::PipeStats;
 
 use super::contract::{GraphParams, STATUS_NONFINITE_JOINTS};
-use super::device_film::DeviceFilm;
+use super::film::Accumulator;
 use super::gpu_scene::GpuScene;
 use super::stop::Stopper;
 use super::{Progress, RenderSettings, RenderStats};
-use crate::gpu::{Gpu, Recording};
+use crate::gpu::Gpu;
 use crate::image::Image;
 use crate::scene::Camera;
 use anyhow::Result;
@@ -132,19 +132,17 @@ impl PipeCaster {
         run.finish(start, stop.reason)
     }
 
-    /// Sweeps every level over the graph (its joints and `segments`), from
-    /// sums of zero, and resolves every segment's paths into `films` (the
-    /// film and the bias film, set to zero first): the image of the graph
-    /// so far, the paths its pixels represent and its joint values that
-    /// overflowed. With `levels_out`, each level's S_d and P_d (the joints
-    /// hold one level's) are read back into it as the level is swept, one
-    /// submission a level.
+    /// Sweeps every level over the graph (its joints and `segments`), from sums of zero,
+    /// and resolves every segment's paths: the image of the graph so far,
+    /// its rays and dropped samples counted into `stats`. With `levels_out`,
+    /// each level's S_d and P_d (the joints hold one level's) are read back
+    /// into it as the level is swept, one submission a level.
     fn resolve_graph(
         &self,
         gpu: &Gpu,
         sweep: &GraphShape,
         b: &BatchBuffers,
-        (joints, segments, films): (&Joints, &[Segment], (&DeviceFilm, &DeviceFilm)),
+        (joints, segments): (&Joints, &[Segment]),
         stats: &mut RenderStats,
         levels_out: Option<&mut Vec<(Vec<u8>, Vec<u8>)>>,
     ) -> Result<Resolved> {
@@ -168,8 +166,6 @@ impl PipeCaster {
                 if level == 0 {
                     r.write(&b.graph, bytemuck::bytes_of(&graph));
                     r.zero(&b.status);
-                    films.0.record_zero(r);
-                    films.1.record_zero(r);
                 }
                 let these = passes::Sweep { segments: &views, sums, reset: true, levels };
                 passes::record_sweeps(r, kernels, b, joints, &these, sweep)
@@ -180,48 +176,45 @@ impl PipeCaster {
             }
         }
         let nonfinite = gpu.download_as::<u32>(&b.status)?[STATUS_NONFINITE_JOINTS as usize] as u64;
-        let mut g = Resolved { paths: 0.0, nonfinite };
-        let out = out.bind();
+        let mut g = Resolved {
+            sum: Accumulator::new(sweep.pixels)?,
+            bias_sum: Accumulator::new(sweep.pixels)?,
+            paths: 0.0,
+            nonfinite,
+        };
+        let films = out.bind();
         for view in views.iter().filter(|v| v.paths > 0) {
-            let times = gpu.record(|r| {
-                passes::record_resolve(r, kernels, b, joints, sweep, view, &out)?;
-                record_films(r, kernels, &out, view, films)
-            })?;
+            let times = gpu.record(|r| passes::record_resolve(r, kernels, b, joints, sweep, view, &films))?;
             stats.passes.merge(&times);
-            g.paths += represented(gpu, &out, view, films)?;
+            g.paths += add_films(gpu, &films, view, (&mut g.sum, &mut g.bias_sum), stats)?;
         }
         Ok(g)
     }
 }
 
-/// What a graph's resolve leaves beside its films: the paths its pixels
-/// represent, and its joint values that overflowed.
+/// A graph's image: its film sums, the paths its pixels represent, and its
+/// joint values that overflowed.
 struct Resolved {
+    sum: Accumulator,
+    bias_sum: Accumulator,
     paths: f64,
     nonfinite: u64,
 }
 
-/// Records adding a resolved segment's film and bias film to `films`.
-fn record_films(
-    r: &mut Recording,
-    kernels: &Kernels,
-    out: &graph::Films,
+/// Adds a resolved segment's films to the film sums (rays and dropped
+/// samples counted into `stats`); returns the paths its pixels represent.
+fn add_films(
+    gpu: &Gpu,
+    films: &graph::Films,
     seg: &SegmentView,
-    (film, bias): (&DeviceFilm, &DeviceFilm),
-) -> Result<()> {
+    (sum, bias_sum): (&mut Accumulator, &mut Accumulator),
+    stats: &mut RenderStats,
+) -> Result<f64> {
     let p = seg.params;
-    let (pixels, rows) = ((p.pixel_offset as u64, p.pixel_count), (p.sample_start, p.sample_count));
-    r.pass("accumulate");
-    film.record_add(r, &kernels.accumulate, out.film, pixels, rows)?;
-    bias.record_add(r, &kernels.accumulate, out.bias_film, pixels, rows)
-}
-
-/// After a resolved segment's submission: the paths its pixels represent
-/// (and a failed render, if a sample came near the loop limit).
-fn represented(gpu: &Gpu, out: &graph::Films, seg: &SegmentView, films: (&DeviceFilm, &DeviceFilm)) -> Result<f64> {
-    films.0.check(gpu)?;
-    films.1.check(gpu)?;
-    let represented: Vec<f32> = gpu.download_as(out.represented)?;
+    let (offset, rows) = (p.pixel_offset as u64, (p.sample_start, p.sample_count));
+    sum.add(&gpu.download_as(films.film)?, offset, p.pixel_count, rows, stats)?;
+    bias_sum.add(&gpu.download_as(films.bias_film)?, offset, p.pixel_count, rows, stats)?;
+    let represented: Vec<f32> = gpu.download_as(films.represented)?;
     Ok(represented[..seg.paths as usize].iter().map(|&p| p as f64).sum())
 }
 

@@ -104,6 +104,7 @@ pub(super) struct GraphShape<'a> {
     pub levels: u32,
     pub per_vertex: bool,
     pub gather: bool,
+    pub pixels: u64,
 }
 
 /// The fold's windows for runs of at most `longest_run` records.

@@ -11,15 +11,14 @@ use super::memory::{Budget, GraphSize, Room, MAX_LOAD, MIN_BATCH_PATHS};
 use super::passes::{self, GraphShape, TraceJob};
 use super::settings::{auto_cell_pixels, auto_grid, Grid, PipeSettings};
 use super::stats::PipeStats;
-use super::{record_films, represented, set_table, PipeCaster, SMALLEST_TABLE};
+use super::{add_films, set_table, PipeCaster, SMALLEST_TABLE};
 use crate::gpu::{Gpu, PassTimes};
 use crate::image::Image;
 use crate::render::contract::{
     GraphParams, Params, DEST_MASK, MAX_GRID, STATUS_EDGES, STATUS_JOINTS, STATUS_LONGEST_PROBE, STATUS_LONGEST_RUN,
     STATUS_NONFINITE_JOINTS, STATUS_RECORDS, STATUS_RUNS, STATUS_SHORT_EDGES, STATUS_TABLE_FULL, SWEEP_BLOCK,
 };
-use crate::render::device_film::{DeviceFilm, FilmCounts, FILM_TILE};
-use crate::render::estimate::{estimate, ErrorEstimate};
+use crate::render::estimate::estimate;
 use crate::render::film::{tracing_params, Accumulator, Sums};
 use crate::render::gpu_scene::GpuScene;
 use crate::render::stop::{StopReason, Stopper};
@@ -63,13 +62,11 @@ pub(super) struct Run<'a> {
     least_batch: u64,
     pub segments: Vec<Segment>,
     size: GraphSize,
-    /// The film's and the bias film's sums on the device: of the batches
-    /// swept one by one, or of the graph's last resolve.
-    sum: DeviceFilm,
-    bias_sum: DeviceFilm,
+    sum: Accumulator,
+    bias_sum: Accumulator,
     /// The path tracer's estimates of the graph's kept paths, summed as
     /// they are traced (the bias film is their resolved estimates less these).
-    traced_sum: DeviceFilm,
+    traced_sum: Accumulator,
     stats: RenderStats,
     pub ps: PipeStats,
     /// The next path to trace.
@@ -122,8 +119,7 @@ impl<'a> Run<'a> {
             vertex_slots: vertex_slots as u64,
             total_paths,
             sums_staged: false,
-            // The scene's buffers and the three films' sums.
-            fixed: scene_bytes + 3 * DeviceFilm::bytes(pixels),
+            fixed: scene_bytes,
             per_slot: Joints::bytes_per_slot(levels, if whole { 1 } else { levels }).into(),
             per_path: BatchBuffers::bytes_per_path(vertex_slots, short),
             paths_cap: (gpu.info.max_storage_buffer_range / (32 * vertex_slots as u64)).min(1 << 22),
@@ -152,7 +148,7 @@ impl<'a> Run<'a> {
             whole,
             budget,
             graph,
-            sweep: GraphShape { scene, graph, levels, per_vertex, gather: pipe.gather },
+            sweep: GraphShape { scene, graph, levels, per_vertex, gather: pipe.gather, pixels },
             params: tracing_params(scene, camera, settings),
             joints: Joints::new(gpu, slots, levels, if whole { 1 } else { levels })?,
             batch: None,
@@ -161,9 +157,9 @@ impl<'a> Run<'a> {
             least_batch: 0,
             segments: Vec::new(),
             size: GraphSize::default(),
-            sum: DeviceFilm::new(gpu, pixels, FILM_TILE)?,
-            bias_sum: DeviceFilm::new(gpu, pixels, FILM_TILE)?,
-            traced_sum: DeviceFilm::new(gpu, pixels, FILM_TILE)?,
+            sum: Accumulator::new(pixels)?,
+            bias_sum: Accumulator::new(pixels)?,
+            traced_sum: Accumulator::new(pixels)?,
             stats: RenderStats::default(),
             ps,
             next: 0,
@@ -213,17 +209,12 @@ impl<'a> Run<'a> {
     /// At a whole `sample`: the samples the stopper allows next (None: it
     /// stops here), with the batch buffers grown where the step outgrew them.
     pub fn next_step(&mut self, stop: &mut Stopper, sample: u32) -> Result<Option<u32>> {
-        // A graph's films hold an image only once it is resolved (a time or
-        // target error renders batch by batch).
-        let estimated = match stop.wants_estimate(sample) && !self.whole {
-            true => self.estimate(sample)?,
-            false => None,
-        };
+        let error = || estimate(&self.sum, Some(&self.bias_sum), sample, self.settings.window().width());
         // A step as large as the budget allows, whatever the buffers hold now.
         let slots = self.joints.slots;
         let reserve = self.budget.reserve(self.whole, slots, self.size.kept);
         let most = self.rows_in(self.budget.batch_paths(slots, reserve)?.min(self.total_paths));
-        let Some(count) = stop.next(sample, most, || estimated) else {
+        let Some(count) = stop.next(sample, most, error) else {
             return Ok(None);
         };
         let wanted = count as u64 * self.pixels;
@@ -309,7 +300,7 @@ impl<'a> Run<'a> {
         let graph_batches = self.segments.iter().filter(|s| s.paths > 0).count();
         let small = BatchBuffers::new(gpu, MIN_BATCH_PATHS, self.vertex_slots, self.short)?;
         let mut level_sums = Vec::new();
-        let sources = (&self.joints, &self.segments[..], (&self.sum, &self.bias_sum));
+        let sources = (&self.joints, &self.segments[..]);
         let g = self.caster.resolve_graph(gpu, &self.sweep, &small, sources, &mut self.stats, Some(&mut level_sums))?;
         drop(small);
         self.segments.clear();
@@ -319,6 +310,8 @@ impl<'a> Run<'a> {
             gpu.upload(&self.joints.joint_p[d], p)?;
         }
         self.budget.per_slot.set(Joints::bytes_per_slot(self.levels, self.levels));
+        (self.sum, self.bias_sum) = (g.sum, g.bias_sum);
+        self.bias_sum.subtract(&self.traced_sum);
         (self.ps.paths, self.ps.nonfinite_joints) = (g.paths, g.nonfinite);
         self.ps.batches_because = Some(format!(
             "the graph of {} batches ({} MiB) and the next would pass the memory budget of {} MiB",
@@ -399,15 +392,12 @@ impl<'a> Run<'a> {
         }
         gpu.upload(&offsets, bytemuck::cast_slice(&words[..=chunks]))?;
         let seg = Segment::new(gpu, self.params, paths, edges, counts.1, counts.2)?;
-        let p = &self.params;
-        let (pixels, rows) = ((p.pixel_offset as u64, p.pixel_count), (p.sample_start, p.sample_count));
-        let recorded = gpu.record(|r| {
-            passes::record_keep(r, kernels, b, &self.joints, &view, &offsets, &seg)?;
-            r.pass("accumulate");
-            self.traced_sum.record_add(r, &kernels.accumulate, &b.path_film, pixels, rows)
-        });
+        let recorded = gpu.record(|r| passes::record_keep(r, kernels, b, &self.joints, &view, &offsets, &seg));
         self.stats.passes.merge(&recorded?);
-        self.traced_sum.check(gpu)?;
+        let p = &self.params;
+        let rows = (p.sample_start, p.sample_count);
+        let film = gpu.download_as(&b.path_film)?;
+        self.traced_sum.add(&film, p.pixel_offset as u64, p.pixel_count, rows, &mut self.stats)?;
         let size = &mut self.size;
         size.kept += seg.bytes();
         (size.most_paths, size.most_edges) = (size.most_paths.max(paths as u64), size.most_edges.max(edges as u64));
@@ -429,13 +419,12 @@ impl<'a> Run<'a> {
             let one =
                 passes::Sweep { segments: &[view], sums: b.block_sums(), reset: false, levels: 0..self.levels.max(1) };
             passes::record_sweeps(r, kernels, b, &self.joints, &one, &self.sweep)?;
-            passes::record_resolve(r, kernels, b, &self.joints, &self.sweep, &view, &b.films())?;
-            record_films(r, kernels, &b.films(), &view, (&self.sum, &self.bias_sum))
+            passes::record_resolve(r, kernels, b, &self.joints, &self.sweep, &view, &b.films())
         });
         self.stats.passes.merge(&recorded?);
         let nonfinite = gpu.download_as::<u32>(&b.status)?[STATUS_NONFINITE_JOINTS as usize] as u64;
         self.ps.nonfinite_joints += nonfinite;
-        self.ps.paths += represented(gpu, &b.films(), &view, (&self.sum, &self.bias_sum))?;
+        self.ps.paths += add_films(gpu, &b.films(), &view, (&mut self.sum, &mut self.bias_sum), &mut self.stats)?;
         if alone {
             self.ps.graph_batches = 1;
             self.whole = false;
@@ -444,8 +433,7 @@ impl<'a> Run<'a> {
     }
 
     /// Calls `progress` at a whole sample; the graph so far is swept and
-    /// resolved (into the films, which hold nothing else until the final
-    /// resolve) only if the image is asked for and the samples have
+    /// resolved only if the image is asked for and the samples have
     /// doubled since the last (its GPU time counted, its rays not: the
     /// final resolve counts them).
     pub fn report(&mut self, progress: &mut impl FnMut(&Progress)) {
@@ -455,22 +443,20 @@ impl<'a> Run<'a> {
         let this = &*self;
         let image = || {
             let (w, h) = (this.settings.window().width(), this.settings.window().height());
-            // A preview that cannot be read back is skipped (the final read reports the error).
             if !this.whole {
-                return Some(this.sum.download(this.gpu).ok()?.0.image(w, h, done));
+                return Some(this.sum.image(w, h, done));
             }
             if done < 2 * previewed.get() {
                 return None;
             }
             previewed.set(done);
             let mut scratch = RenderStats::default();
-            let sources = (&this.joints, &this.segments[..], (&this.sum, &this.bias_sum));
+            let sources = (&this.joints, &this.segments[..]);
             let g = this.caster.resolve_graph(this.gpu, &this.sweep, this.batch(), sources, &mut scratch, None);
             passes.borrow_mut().merge(&scratch.passes);
-            g.ok()?;
-            Some(this.sum.download(this.gpu).ok()?.0.image(w, h, done))
+            g.ok().map(|g| g.sum.image(w, h, done))
         };
-        progress(&Progress { spp: done, image: &image });
+        progress(&Progress { spp: done, rays: this.stats.rays, image: &image });
         self.previewed = previewed.get();
         self.stats.passes.merge(&passes.take());
     }
@@ -494,13 +480,12 @@ impl<'a> Run<'a> {
         if self.whole {
             self.ps.graph_runs = self.segments.iter().map(|s| s.runs as u64).sum();
             let b = self.batch.as_ref().expect("batch buffers between growths");
-            let sources = (&self.joints, &self.segments[..], (&self.sum, &self.bias_sum));
+            let sources = (&self.joints, &self.segments[..]);
             let g = self.caster.resolve_graph(self.gpu, &self.sweep, b, sources, &mut self.stats, None)?;
+            (self.sum, self.bias_sum) = (g.sum, g.bias_sum);
+            self.bias_sum.subtract(&self.traced_sum);
             (self.ps.paths, self.ps.nonfinite_joints) = (g.paths, g.nonfinite);
         }
-        let (sum, bias_sum, counts) = self.film_sums()?;
-        self.stats.rays += counts.rays;
-        self.stats.nonfinite += counts.nonfinite;
         self.ps.table_slots = self.joints.slots;
         let done = (self.next / self.pixels) as u32;
         let (width, height) = (self.settings.window().width(), self.settings.window().height());
@@ -509,34 +494,13 @@ impl<'a> Run<'a> {
         stats.peak_memory = self.gpu.peak_memory();
         stats.spp = done;
         stats.stopped = stopped;
-        stats.estimate = estimate(&sum, Some(&bias_sum), done, width);
+        stats.estimate = estimate(&self.sum, Some(&self.bias_sum), done, width);
         stats.method = MethodStats::Pipe(Box::new(self.ps));
-        let image = sum.image(width, height, done);
+        let image = self.sum.image(width, height, done);
         if self.settings.is_piece() {
-            stats.sums = Some(std::sync::Arc::new(Sums { film: sum, bias: Some(bias_sum) }));
+            stats.sums = Some(std::sync::Arc::new(Sums { film: self.sum, bias: Some(self.bias_sum) }));
         }
         Ok((image, stats))
-    }
-
-    /// The films' sums, read back: the film's, and the bias film's less
-    /// the traced paths' (`traced_sum`), and what all three counted.
-    fn film_sums(&self) -> Result<(Accumulator, Accumulator, FilmCounts)> {
-        let (sum, a) = self.sum.download(self.gpu)?;
-        let (mut bias_sum, b) = self.bias_sum.download(self.gpu)?;
-        let (traced, c) = self.traced_sum.download(self.gpu)?;
-        bias_sum.subtract(&traced);
-        let counts = FilmCounts {
-            rays: a.rays + b.rays + c.rays,
-            nonfinite: a.nonfinite + b.nonfinite + c.nonfinite,
-            near_loop_limit: a.near_loop_limit + b.near_loop_limit + c.near_loop_limit,
-        };
-        Ok((sum, bias_sum, counts))
-    }
-
-    /// The error estimate of the batches swept so far, `sample` samples.
-    fn estimate(&self, sample: u32) -> Result<Option<ErrorEstimate>> {
-        let (sum, bias_sum, _) = self.film_sums()?;
-        Ok(estimate(&sum, Some(&bias_sum), sample, self.settings.window().width()))
     }
 }
 

@@ -12,7 +12,7 @@ use super::contract::{AccumulateParams, FilmSums};
 use super::film::{check_loop_limit, Accumulator, Fixed};
 use super::kernels::KernelSource;
 use crate::gpu::{Buffer, Gpu, Kernel, Recording};
-use anyhow::{bail, Result};
+use anyhow::{anyhow, bail, Result};
 
 /// Most film rows (samples) one accumulate dispatch adds: each invocation
 /// loops over them, far below llvmpipe's loop limit.
@@ -120,19 +120,56 @@ impl DeviceFilm {
 
     /// The sums, read back, and what their samples counted.
     pub fn download(&self, gpu: &Gpu) -> Result<(Accumulator, FilmCounts)> {
-        let mut sum = Vec::with_capacity(self.pixels as usize);
-        let mut odd = Vec::with_capacity(self.pixels as usize);
-        let mut counts = FilmCounts::default();
+        let mut read = Read::new(self.pixels)?;
         for tile in &self.tiles {
-            for s in gpu.download_as::<FilmSums>(tile)? {
-                sum.push([s.red, s.green, s.blue].map(i128_of));
-                odd.push([s.odd[0], s.odd[1], s.odd[2]]);
-                counts.rays += s.counts[0] as u64 | (s.counts[1] as u64) << 32;
-                counts.nonfinite += s.counts[2] as u64;
-                counts.near_loop_limit += s.counts[3] as u64;
-            }
+            read.tile(gpu, tile)?;
         }
-        Ok((Accumulator::from_sums(sum, odd)?, counts))
+        read.finish()
+    }
+
+    /// The same, at the end of a render: each tile is freed once read, so
+    /// where device memory is the host's (lavapipe) the sums take little
+    /// more than their larger copy (80 bytes a pixel on the device, 60 on
+    /// the host) rather than both.
+    pub fn into_sums(self, gpu: &Gpu) -> Result<(Accumulator, FilmCounts)> {
+        let mut read = Read::new(self.pixels)?;
+        for tile in self.tiles {
+            read.tile(gpu, &tile)?;
+        }
+        read.finish()
+    }
+}
+
+/// Sums being read back, tile by tile.
+struct Read {
+    sum: Vec<[Fixed; 3]>,
+    odd: Vec<[f32; 3]>,
+    counts: FilmCounts,
+}
+
+impl Read {
+    fn new(pixels: u64) -> Result<Read> {
+        let too_big =
+            || anyhow!("cannot allocate the host's {} MiB of film sums for {pixels} pixels", (pixels * 60) >> 20);
+        let (mut sum, mut odd) = (Vec::new(), Vec::new());
+        sum.try_reserve_exact(pixels as usize).map_err(|_| too_big())?;
+        odd.try_reserve_exact(pixels as usize).map_err(|_| too_big())?;
+        Ok(Read { sum, odd, counts: FilmCounts::default() })
+    }
+
+    fn tile(&mut self, gpu: &Gpu, tile: &Buffer) -> Result<()> {
+        for s in gpu.download_as::<FilmSums>(tile)? {
+            self.sum.push([s.red, s.green, s.blue].map(i128_of));
+            self.odd.push([s.odd[0], s.odd[1], s.odd[2]]);
+            self.counts.rays += s.counts[0] as u64 | (s.counts[1] as u64) << 32;
+            self.counts.nonfinite += s.counts[2] as u64;
+            self.counts.near_loop_limit += s.counts[3] as u64;
+        }
+        Ok(())
+    }
+
+    fn finish(self) -> Result<(Accumulator, FilmCounts)> {
+        Ok((Accumulator::from_sums(self.sum, self.odd)?, self.counts))
     }
 }
 

@@ -291,9 +291,10 @@ impl std::fmt::Debug for Abort {
 
 /// Largest image side accepted.
 pub const MAX_SIDE: u32 = 65536;
-/// Most pixels in one image: the host keeps 36 bytes of sums per pixel
-/// (both halves of the samples, film.rs; twice that for pipe casting, which
-/// also sums the path tracer's film), 9 GiB at this size.
+/// Most pixels in one image: the path tracer keeps 80 bytes of sums a
+/// pixel on the device (20 GiB at this size) and 60 on the host once read
+/// back (`device_film.rs`); pipe casting 60 on the host for each of its
+/// three films (`film.rs`).
 pub const MAX_PIXELS: u64 = 1 << 28;
 /// Largest light depth accepted.
 pub const MAX_DEPTH: u32 = 1024;

@@ -120,7 +120,7 @@ impl PathTracer {
             let image = || Some(sums.download(gpu).ok()?.0.image(width, window.height(), done));
             progress(&Progress { spp: done, rays: 0, image: &image });
         }
-        let (sum, counts) = sums.download(gpu)?;
+        let (sum, counts) = sums.into_sums(gpu)?;
         (stats.rays, stats.nonfinite) = (counts.rays, counts.nonfinite);
         stats.seconds = start.elapsed().as_secs_f64();
         stats.peak_memory = gpu.peak_memory();

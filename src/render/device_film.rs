@@ -3,10 +3,12 @@
 //! exactly as `film::Accumulator::add` would add it on the host, so the
 //! host reads one word after each submission (whether a sample came near
 //! llvmpipe's loop limit) and the sums, with the rays and dropped samples
-//! counted per pixel, only when it needs an image or an estimate. Reading a 1024x1024 film back and
-//! adding it on the host took 27 to 34 ms a sample on this project's
-//! machine (docs/performance.md): a ceiling of about 0.3 billion rays a
-//! second on the Cornell box, whatever the GPU.
+//! counted per pixel, only when it needs an image or an estimate. Reading
+//! a 1024x1024 film back and adding it on the host took 27 to 34 ms a
+//! sample on this project's machine (docs/performance.md): a ceiling of
+//! about 0.3 billion rays a second on the Cornell box, whatever the GPU.
+//! Pipe casting's films are still added on the host (`film.rs`): their
+//! sums on the device took its graph's memory (docs/performance.md).
 
 use super::contract::{AccumulateParams, FilmSums};
 use super::film::{check_loop_limit, Accumulator, Fixed};
